@@ -1,0 +1,65 @@
+"""rac's exception types.
+
+Every error rac raises on bad input is a subclass of :class:`RacError`, and of the
+built-in exception a user would expect (``ValueError``, ``FileNotFoundError``...),
+so ``except ValueError`` keeps working.
+"""
+
+
+class RacError(Exception):
+    """Base class of all rac errors."""
+
+
+class RobotLoadError(RacError, ValueError):
+    """A robot model could not be loaded (malformed URDF, unknown robot name...)."""
+
+
+class RobotFileNotFoundError(RacError, FileNotFoundError):
+    """The URDF file given does not exist."""
+
+
+class UnknownRobotError(RobotLoadError):
+    """The name is neither a file nor a robot of example-robot-data."""
+
+
+class UnknownFrameError(RacError, KeyError):
+    """A frame or joint name is not in the model."""
+
+    def __str__(self) -> str:  # KeyError quotes its message; keep it readable
+        return str(self.args[0]) if self.args else ""
+
+
+class UnsupportedModelError(RacError, ValueError):
+    """The model has joints rac does not handle (nq != nv: free-flyer, continuous...)."""
+
+
+class NotRedundantError(RacError, ValueError):
+    """The task dimension m is not below the number of joints n."""
+
+
+class ShapeError(RacError, ValueError):
+    """An array argument has the wrong shape."""
+
+
+class SingularJacobianError(RacError, ArithmeticError):
+    """J J^T is (numerically) singular, so J^+ = J^T (J J^T)^-1 does not exist."""
+
+
+class GainError(RacError, ValueError):
+    """A gain is not valid (not symmetric positive definite, wrong sign...)."""
+
+
+class SimulationDivergedError(RacError, ArithmeticError):
+    """A simulation left the admissible region (non-finite state or a bound exceeded).
+
+    Attributes:
+        t: time (s) at which the divergence was detected.
+        reason: what was wrong, in words.
+        partial: the result up to the last good sample (a ``SimulationResult``) or None.
+    """
+
+    def __init__(self, t: float, reason: str, partial=None):
+        super().__init__(f"simulation diverged at t = {t:.6g} s: {reason}")
+        self.t = t
+        self.reason = reason
+        self.partial = partial

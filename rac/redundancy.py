@@ -1,0 +1,148 @@
+"""Redundancy quantities of section 2.1 and their time derivatives (section 4.2).
+
+For a full-rank task Jacobian J (m, n), m < n, r = n - m:
+
+* right pseudo-inverse  J⁺ = Jᵀ (J Jᵀ)⁻¹                       (section 2.1)
+* null-space projector  P_J = I_n - J⁺ J,  J P_J = 0             (eq. 3)
+* orthonormal null-space basis N_J (n, r), J N_J = 0, N_Jᵀ N_J = I_r,
+  N_J N_Jᵀ = P_J, and [J; N_Jᵀ]⁻¹ = [J⁺  N_J]                  (eqs. 4, 5)
+* d(J⁺)/dt = -J⁺ J̇ J⁺ + P_J J̇ᵀ (J Jᵀ)⁻¹                         (section 4.2)
+* Ṗ_J = -(d(J⁺)/dt) J - J⁺ J̇                                     (section 4.2)
+
+Singularities: J⁺ does not exist where J loses rank. rac does **not**
+regularise silently: :func:`pseudo_inverse` raises
+:class:`~rac.errors.SingularJacobianError` when the smallest singular value of J
+is (up to a factor √m) below ``min_singular_value``. The test used is
+trace((J Jᵀ)⁻¹) > 1/σ², which costs nothing beyond the inverse itself and
+bounds 1/σ_min² within a factor m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import SingularJacobianError
+
+#: default threshold on the smallest singular value of J
+MIN_SINGULAR_VALUE = 1e-4
+
+
+@dataclass
+class Redundancy:
+    """J⁺, P_J, (J Jᵀ)⁻¹ and their time derivatives at one state.
+
+    Attributes:
+        J_pinv: J⁺ (n, m).
+        P: P_J (n, n).
+        JJt_inv: (J Jᵀ)⁻¹ (m, m).
+        J_pinv_dot: d(J⁺)/dt (n, m), or None if J̇ was not given.
+        P_dot: Ṗ_J (n, n), or None.
+    """
+
+    J_pinv: np.ndarray
+    P: np.ndarray
+    JJt_inv: np.ndarray
+    J_pinv_dot: np.ndarray | None = None
+    P_dot: np.ndarray | None = None
+
+
+def pseudo_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE) -> tuple[np.ndarray, np.ndarray]:
+    """J⁺ = Jᵀ (J Jᵀ)⁻¹ and (J Jᵀ)⁻¹ (section 2.1).
+
+    Args:
+        J: (m, n) with m < n.
+        min_singular_value: raise below this (see the module docstring).
+
+    Returns:
+        (J⁺ (n, m), (J Jᵀ)⁻¹ (m, m)).
+
+    Raises:
+        SingularJacobianError: J is singular or nearly so; never returns NaN.
+    """
+    JJt = J @ J.T
+    try:
+        A = np.linalg.inv(JJt)
+    except np.linalg.LinAlgError:
+        raise SingularJacobianError("J J^T is singular: the task Jacobian has lost rank") from None
+    tr = np.trace(A)
+    if not np.isfinite(tr) or tr * min_singular_value**2 > 1.0:
+        smin = np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0))
+        raise SingularJacobianError(
+            f"task Jacobian is near-singular: smallest singular value {smin:.3g} < {min_singular_value:.3g}"
+        )
+    return J.T @ A, A
+
+
+def null_projector(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:
+    """P_J = I_n - J⁺ J (n, n) (eq. 3)."""
+    P = -J_pinv @ J
+    P[np.diag_indices_from(P)] += 1.0
+    return P
+
+
+def pseudo_inverse_derivative(J_pinv: np.ndarray, P: np.ndarray, JJt_inv: np.ndarray, Jdot: np.ndarray) -> np.ndarray:
+    """d(J⁺)/dt = -J⁺ J̇ J⁺ + P_J J̇ᵀ (J Jᵀ)⁻¹ (n, m) (section 4.2)."""
+    return -J_pinv @ (Jdot @ J_pinv) + P @ (Jdot.T @ JJt_inv)
+
+
+def projector_derivative(J: np.ndarray, J_pinv: np.ndarray, J_pinv_dot: np.ndarray, Jdot: np.ndarray) -> np.ndarray:
+    """Ṗ_J = -(d(J⁺)/dt) J - J⁺ J̇ (n, n) (section 4.2)."""
+    return -J_pinv_dot @ J - J_pinv @ Jdot
+
+
+def redundancy(J: np.ndarray, Jdot: np.ndarray | None = None, min_singular_value: float = MIN_SINGULAR_VALUE) -> Redundancy:
+    """All of J⁺, P_J, (J Jᵀ)⁻¹ and, if J̇ is given, d(J⁺)/dt and Ṗ_J."""
+    J_pinv, A = pseudo_inverse(J, min_singular_value)
+    P = null_projector(J, J_pinv)
+    if Jdot is None:
+        return Redundancy(J_pinv, P, A)
+    dJp = pseudo_inverse_derivative(J_pinv, P, A, Jdot)
+    return Redundancy(J_pinv, P, A, dJp, projector_derivative(J, J_pinv, dJp, Jdot))
+
+
+def _generalized_cross(J: np.ndarray) -> np.ndarray:
+    """The vector of signed m×m minors of J (m, m+1): orthogonal to every row of J.
+
+    For m = 2, n = 3 it is J₁ᵀ × J₂ᵀ (eq. 56). It is a polynomial in the entries
+    of J, hence continuous along any path, with norm √det(J Jᵀ).
+    """
+    m, n = J.shape
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = (-1) ** (i + m) * np.linalg.det(np.delete(J, i, axis=1))
+    return out
+
+
+def null_space_basis(J: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
+    """Orthonormal basis N_J (n, r) of ker(J) (eqs. 3-4).
+
+    For r = 1 the basis is the normalised generalised cross product of the rows of J
+    (eq. 56 for the RPR arm), whose sign is continuous along any path where J keeps
+    full rank. For r > 1 a basis from the SVD is returned; pass the basis of the
+    previous sample as ``previous`` to get the one closest to it (orthogonal
+    Procrustes), which makes a sequence of bases continuous.
+    For r = 1 ``previous`` only flips the sign if that makes N_J closer to it.
+    """
+    m, n = J.shape
+    r = n - m
+    if r < 1:
+        raise ValueError(f"J has shape {J.shape}: no null space (need m < n)")
+    if r == 1:
+        c = _generalized_cross(J)
+        nrm = np.linalg.norm(c)
+        if nrm < 1e-12:
+            raise SingularJacobianError("J has lost rank: its null space is more than one-dimensional")
+        N = (c / nrm)[:, None]
+        if previous is not None and float(previous[:, 0] @ N[:, 0]) < 0.0:
+            N = -N
+        return N
+    _, s, Vt = np.linalg.svd(J)
+    if s[-1] < 1e-12:
+        raise SingularJacobianError("J has lost rank: the null space has dimension > n - m")
+    N = Vt[m:].T.copy()
+    if previous is not None:
+        U, _, Wt = np.linalg.svd(N.T @ previous)
+        N = N @ (U @ Wt)
+    return N

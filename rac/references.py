@@ -1,0 +1,101 @@
+"""Reference joint velocity v and acceleration a (eqs. 27-29).
+
+.. math::
+
+    u &= \\dot x_d - \\gamma e, \\qquad \\dot u = \\ddot x_d - \\gamma \\dot e \\\\
+    v &= J^+ u + \\lambda P_J \\nabla H                                          && \\text{(eq. 28)} \\\\
+    \\dot v &= J^+ \\dot u + \\tfrac{d J^+}{dt} u + \\lambda P_J \\nabla^2 H \\dot q
+              + \\lambda \\dot P_J \\nabla H                                    && \\text{(eq. 29)} \\\\
+    a &= \\dot v - (\\dot q - v)\\, \\dot w_t / w_t                              && \\text{(eq. 27)}
+
+Implementation note: with g = ∇H, h = ∇²H q̇, y = u - λ J g and
+z = J̇ᵀ (J Jᵀ)⁻¹ y + λ h, the formulas of section 4.2 for d(J⁺)/dt and Ṗ_J give
+
+    v̇ = z + J⁺ (u̇ - λ J̇ g - J̇ J⁺ y - J z),
+
+which needs only matrix-vector products (no n×n matrix is formed). The test suite
+checks v̇ against a finite difference of v along trajectories.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .redundancy import MIN_SINGULAR_VALUE, pseudo_inverse
+from .tasks import TaskState
+
+
+@dataclass
+class References:
+    """v, v̇, a and the intermediate quantities at one state.
+
+    Attributes:
+        v: reference velocity (n,) (eq. 28).
+        vdot: its exact time derivative (n,).
+        a: reference acceleration (n,) (eq. 27/29).
+        e: task error (m,) (eq. 8).
+        edot: its time derivative (m,).
+        J_pinv: J⁺ (n, m).
+        grad: ∇H (n,).
+    """
+
+    v: np.ndarray
+    vdot: np.ndarray
+    a: np.ndarray
+    e: np.ndarray
+    edot: np.ndarray
+    J_pinv: np.ndarray
+    grad: np.ndarray
+
+
+def reference_velocity(
+    J: np.ndarray, e: np.ndarray, xd_dot: np.ndarray, grad: np.ndarray, gamma: float, lam: float,
+    min_singular_value: float = MIN_SINGULAR_VALUE,
+) -> np.ndarray:
+    """v = J⁺(ẋ_d - γ e) + λ P_J ∇H (eq. 28), shape (n,)."""
+    Jp, _ = pseudo_inverse(J, min_singular_value)
+    return Jp @ (xd_dot - gamma * e) + lam * (grad - Jp @ (J @ grad))
+
+
+def compute_references(
+    state: TaskState,
+    e: np.ndarray,
+    edot: np.ndarray,
+    xd_dot: np.ndarray,
+    xd_ddot: np.ndarray,
+    qd: np.ndarray,
+    grad: np.ndarray,
+    hess: np.ndarray,
+    gamma: float,
+    lam: float,
+    w_ratio: float,
+    min_singular_value: float = MIN_SINGULAR_VALUE,
+) -> References:
+    """v (eq. 28), v̇ and a (eqs. 27, 29) from the task kinematics at one state.
+
+    Args:
+        state: task kinematics (J (m, n), J̇ (m, n)).
+        e, edot: task error and its derivative (m,).
+        xd_dot, xd_ddot: desired task velocity and acceleration (m,).
+        qd: measured joint velocity (n,).
+        grad, hess: ∇H (n,) and ∇²H (n, n) at q.
+        gamma: γ > 0 of eq. (9), 1/s.
+        lam: λ ≠ 0 of eq. (9).
+        w_ratio: ẇ_t / w_t (1/s) of the weighting function (0 for w_t = 1).
+
+    Raises:
+        SingularJacobianError: J is near-singular (see rac.redundancy).
+    """
+    J, Jdot = state.J, state.Jdot
+    Jp, A = pseudo_inverse(J, min_singular_value)
+    u = xd_dot - gamma * e
+    udot = xd_ddot - gamma * edot
+    Jg = J @ grad
+    v = Jp @ u + lam * (grad - Jp @ Jg)  # eq. (28)
+    y = u - lam * Jg
+    z = Jdot.T @ (A @ y) + lam * (hess @ qd)
+    vdot = z + Jp @ (udot - lam * (Jdot @ grad) - Jdot @ (Jp @ y) - J @ z)  # eq. (29), first four terms
+    a = vdot - (qd - v) * w_ratio  # eq. (27): the last term of eq. (29)
+    return References(v=v, vdot=vdot, a=a, e=e, edot=edot, J_pinv=Jp, grad=grad)

@@ -1,0 +1,105 @@
+"""Desired end-effector paths x_d(t) with ẋ_d(t) and ẍ_d(t).
+
+A trajectory is any object with ``sample(t) -> (x_d, ẋ_d, ẍ_d)``; position tasks
+use arrays (m,), the Pose task an SE3 and two twists (6,).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Circle:
+    """A circle traced at constant speed in a plane.
+
+    x_d(t) = center + radius (cos φ(t) u + sin φ(t) w), φ(t) = phase + 2π s t / period,
+    s = +1 counter-clockwise, -1 clockwise (about u × w).
+
+    Args:
+        center: (2,) or (3,) centre (m).
+        radius: m.
+        period: time of one lap (s).
+        phase: angle at t = 0 (rad).
+        clockwise: direction.
+        plane: for 3-D circles, the two orthonormal in-plane axes (u, w); default x, y.
+    """
+
+    center: tuple
+    radius: float
+    period: float
+    phase: float = 0.0
+    clockwise: bool = False
+    plane: tuple | None = None
+
+    def __post_init__(self):
+        if not self.radius > 0 or not self.period > 0:
+            raise ValueError("Circle needs radius > 0 and period > 0")
+
+    @classmethod
+    def through(cls, point, radius: float, period: float, start_angle: float = 0.0, clockwise: bool = False) -> "Circle":
+        """The circle that is at ``point`` at t = 0, at angle ``start_angle`` seen from its centre."""
+        p = np.asarray(point, dtype=float)
+        d = np.zeros_like(p)
+        d[0], d[1] = np.cos(start_angle), np.sin(start_angle)
+        return cls(center=tuple(p - radius * d), radius=radius, period=period, phase=start_angle, clockwise=clockwise)
+
+    def sample(self, t: float):
+        c = np.asarray(self.center, dtype=float)
+        omega = (-1.0 if self.clockwise else 1.0) * 2 * np.pi / self.period
+        ph = self.phase + omega * t
+        cs, sn = np.cos(ph), np.sin(ph)
+        if c.shape[0] == 2 and self.plane is None:
+            u, w = np.array([1.0, 0.0]), np.array([0.0, 1.0])
+        elif self.plane is None:
+            u, w = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+        else:
+            u, w = (np.asarray(a, dtype=float) for a in self.plane)
+        r = self.radius
+        x = c + r * (cs * u + sn * w)
+        xd = r * omega * (-sn * u + cs * w)
+        xdd = -r * omega**2 * (cs * u + sn * w)
+        return x, xd, xdd
+
+
+@dataclass(frozen=True)
+class Fixed:
+    """A fixed target: x_d(t) = x, ẋ_d = ẍ_d = 0 (self-motion at a fixed end-effector)."""
+
+    x: tuple
+
+    def sample(self, t: float):
+        x = np.asarray(self.x, dtype=float)
+        return x, np.zeros_like(x), np.zeros_like(x)
+
+
+@dataclass(frozen=True)
+class MinimumJerk:
+    """Straight line from ``start`` to ``goal`` with a minimum-jerk time law over ``duration`` s."""
+
+    start: tuple
+    goal: tuple
+    duration: float
+
+    def sample(self, t: float):
+        p0, p1 = np.asarray(self.start, float), np.asarray(self.goal, float)
+        s = min(max(t / self.duration, 0.0), 1.0)
+        inside = 0.0 < t < self.duration
+        f = 10 * s**3 - 15 * s**4 + 6 * s**5
+        fd = (30 * s**2 - 60 * s**3 + 30 * s**4) / self.duration if inside else 0.0
+        fdd = (60 * s - 180 * s**2 + 120 * s**3) / self.duration**2 if inside else 0.0
+        d = p1 - p0
+        return p0 + f * d, fd * d, fdd * d
+
+
+@dataclass(frozen=True)
+class FromCallable:
+    """Wrap a user function ``f(t) -> (x_d, ẋ_d, ẍ_d)``."""
+
+    f: Callable
+
+    def sample(self, t: float):
+        return self.f(t)

@@ -1,0 +1,156 @@
+"""Time weighting functions w_t of eqs. (20)-(27) and section 6.6.
+
+The controller uses ρ = w_t (q̇ - v) (eq. 20); the reference acceleration needs
+ẇ_t / w_t (eq. 27). Each weighting has ``value(t)`` and ``ratio(t)`` = ẇ_t / w_t
+(exact, not a finite difference) and ``derivative(t)`` = ẇ_t.
+
+**Sampled controllers and w_max.** The adaptation gain seen by the closed loop
+grows like w_t² (θ̂̇ = -Γ⁻¹ Yᵀ (q̇ - v) w_t², eq. 22), and the fast mode of the
+velocity error / parameter error pair oscillates at about
+
+    ω_f ≈ w_t √(λ_max(Y Γ⁻¹ Yᵀ) / λ_min(D))   (rad/s).
+
+A controller sampled at period T (zero-order hold, explicit update) is stable only
+while ω_f T stays below about 1 (it is unstable past 2). The paper's w_t grows
+without bound, so every sampled implementation eventually fails; cap it with
+:class:`Saturated`, choosing
+
+    w_max ≈ 0.5 / (T √(λ_max(Y Γ⁻¹ Yᵀ) / λ_min(D)))
+
+for the largest |Y| expected along the task. :func:`safe_w_max` evaluates this.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+
+class Weighting:
+    """Interface: value(t) = w_t > 0, ratio(t) = ẇ_t / w_t."""
+
+    def value(self, t: float) -> float:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def ratio(self, t: float) -> float:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def derivative(self, t: float) -> float:
+        """ẇ_t."""
+        return self.ratio(t) * self.value(t)
+
+
+@dataclass(frozen=True)
+class Constant(Weighting):
+    """w_t = c (default 1: the unweighted law, used by the non-adaptive variant of section 6.4)."""
+
+    c: float = 1.0
+
+    def __post_init__(self):
+        if not self.c > 0:
+            raise ValueError(f"Constant weighting needs c > 0, got {self.c}")
+
+    def value(self, t):
+        return self.c
+
+    def ratio(self, t):
+        return 0.0
+
+
+@dataclass(frozen=True)
+class Power(Weighting):
+    """w_t = (t + 1)^(1+α), α > 0 (eq. 25)."""
+
+    alpha: float = 0.1
+
+    def __post_init__(self):
+        if not self.alpha > 0:
+            raise ValueError(f"Power weighting needs alpha > 0 (eq. 25), got {self.alpha}")
+
+    def value(self, t):
+        return (t + 1.0) ** (1.0 + self.alpha)
+
+    def ratio(self, t):
+        return (1.0 + self.alpha) / (t + 1.0)
+
+
+@dataclass(frozen=True)
+class Exponential(Weighting):
+    """w_t = exp(b t), b > 0 (Corollary 1)."""
+
+    b: float = 1.0
+
+    def __post_init__(self):
+        if not self.b > 0:
+            raise ValueError(f"Exponential weighting needs b > 0, got {self.b}")
+
+    def value(self, t):
+        return math.exp(self.b * t)
+
+    def ratio(self, t):
+        return self.b
+
+
+@dataclass(frozen=True)
+class PaperWeighting(Weighting):
+    """w_t⁻¹ = k_e exp(-b t) + k_p (t + 1)^(-c) (section 6.6; b = 2, c = 1.1, k_e = 0.1, k_p = 0.02).
+
+    w_0 = 1/(k_e + k_p) ≈ 8.33, and w_t ≈ 700 at t = 10 s. ẇ/w = -(d w⁻¹/dt) / w⁻¹.
+    """
+
+    b: float = 2.0
+    c: float = 1.1
+    k_exp: float = 0.1
+    k_pow: float = 0.02
+
+    def __post_init__(self):
+        if not (self.b > 0 and self.c > 0 and self.k_exp >= 0 and self.k_pow > 0):
+            raise ValueError("PaperWeighting needs b > 0, c > 0, k_exp >= 0, k_pow > 0")
+
+    def inverse(self, t):
+        return self.k_exp * math.exp(-self.b * t) + self.k_pow * (t + 1.0) ** (-self.c)
+
+    def value(self, t):
+        return 1.0 / self.inverse(t)
+
+    def ratio(self, t):
+        dinv = -self.b * self.k_exp * math.exp(-self.b * t) - self.c * self.k_pow * (t + 1.0) ** (-self.c - 1.0)
+        return -dinv / self.inverse(t)
+
+
+@dataclass(frozen=True)
+class Saturated(Weighting):
+    """min(w_t, w_max): any weighting capped at w_max (ẇ = 0 once capped).
+
+    The cap makes the law implementable by a sampled controller; see the module
+    docstring and :func:`safe_w_max` for choosing w_max from the sample period.
+    """
+
+    base: Weighting
+    w_max: float
+
+    def __post_init__(self):
+        if not self.w_max > 0:
+            raise ValueError(f"w_max must be > 0, got {self.w_max}")
+
+    def value(self, t):
+        return min(self.base.value(t), self.w_max)
+
+    def ratio(self, t):
+        return 0.0 if self.base.value(t) >= self.w_max else self.base.ratio(t)
+
+
+def safe_w_max(period: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarray, margin: float = 0.5) -> float:
+    """w_max = margin / (T √(λ_max(Y Γ⁻¹ Yᵀ) / λ_min(D))) for a sample period T (s).
+
+    ``Y`` (n, p) should be the largest regressor expected along the task, ``D`` (n, n) the
+    inertia matrix there.
+    """
+    lam_y = float(np.linalg.eigvalsh(Y @ Gamma_inv @ Y.T)[-1])
+    lam_d = float(np.linalg.eigvalsh(D)[0])
+    return margin / (period * math.sqrt(lam_y / lam_d))
+
+
+WEIGHTINGS = {"constant": Constant, "power": Power, "exponential": Exponential, "paper": PaperWeighting}
