@@ -62,12 +62,26 @@ def pseudo_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE
         SingularJacobianError: J is singular or nearly so; never returns NaN.
     """
     JJt = J @ J.T
-    try:
-        A = np.linalg.inv(JJt)
-    except np.linalg.LinAlgError:
-        raise SingularJacobianError("J J^T is singular: the task Jacobian has lost rank") from None
-    tr = np.trace(A)
-    if not np.isfinite(tr) or tr * min_singular_value**2 > 1.0:
+    m = JJt.shape[0]
+    if m == 2:  # closed form: numpy's inv costs ~10 µs on tiny matrices
+        a, b, d = JJt[0, 0], JJt[0, 1], JJt[1, 1]
+        det = a * d - b * b
+        A = np.array([[d, -b], [-b, a]]) / det if det > 0 else None
+        tr = (a + d) / det if det > 0 else np.inf
+    elif m == 3:
+        c = np.cross
+        r0, r1, r2 = JJt
+        adj = np.array([c(r1, r2), c(r2, r0), c(r0, r1)])  # rows of adj(JJᵀ)ᵀ = adj (symmetric)
+        det = float(r0 @ adj[0])
+        A = adj / det if det > 0 else None
+        tr = float(adj[0, 0] + adj[1, 1] + adj[2, 2]) / det if det > 0 else np.inf
+    else:
+        try:
+            A = np.linalg.inv(JJt)
+        except np.linalg.LinAlgError:
+            A = None
+        tr = np.trace(A) if A is not None else np.inf
+    if A is None or not np.isfinite(tr) or tr <= 0 or tr * min_singular_value**2 > 1.0:
         smin = np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0))
         raise SingularJacobianError(
             f"task Jacobian is near-singular: smallest singular value {smin:.3g} < {min_singular_value:.3g}"

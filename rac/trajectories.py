@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Callable
+import math
 
 import numpy as np
 
@@ -38,6 +39,21 @@ class Circle:
     def __post_init__(self):
         if not self.radius > 0 or not self.period > 0:
             raise ValueError("Circle needs radius > 0 and period > 0")
+        c = np.asarray(self.center, dtype=float)
+        if c.shape not in ((2,), (3,)):
+            raise ValueError(f"Circle center must have 2 or 3 entries, got shape {c.shape}")
+        if self.plane is None:
+            u, w = np.eye(c.shape[0])[:2]
+        else:
+            u, w = (np.asarray(a, dtype=float) for a in self.plane)
+            if u.shape != c.shape or w.shape != c.shape or abs(u @ w) > 1e-9:
+                raise ValueError("Circle plane must be two orthogonal vectors of the centre's dimension")
+            u, w = u / np.linalg.norm(u), w / np.linalg.norm(w)
+        omega = (-1.0 if self.clockwise else 1.0) * 2 * math.pi / self.period
+        object.__setattr__(self, "_c", c)
+        object.__setattr__(self, "_u", u)
+        object.__setattr__(self, "_w", w)
+        object.__setattr__(self, "_omega", omega)
 
     @classmethod
     def through(cls, point, radius: float, period: float, start_angle: float = 0.0, clockwise: bool = False) -> "Circle":
@@ -45,23 +61,18 @@ class Circle:
         p = np.asarray(point, dtype=float)
         d = np.zeros_like(p)
         d[0], d[1] = np.cos(start_angle), np.sin(start_angle)
-        return cls(center=tuple(p - radius * d), radius=radius, period=period, phase=start_angle, clockwise=clockwise)
+        return cls(center=tuple(float(v) for v in p - radius * d), radius=radius, period=period,
+                   phase=start_angle, clockwise=clockwise)
 
     def sample(self, t: float):
-        c = np.asarray(self.center, dtype=float)
-        omega = (-1.0 if self.clockwise else 1.0) * 2 * np.pi / self.period
-        ph = self.phase + omega * t
-        cs, sn = np.cos(ph), np.sin(ph)
-        if c.shape[0] == 2 and self.plane is None:
-            u, w = np.array([1.0, 0.0]), np.array([0.0, 1.0])
-        elif self.plane is None:
-            u, w = np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-        else:
-            u, w = (np.asarray(a, dtype=float) for a in self.plane)
-        r = self.radius
-        x = c + r * (cs * u + sn * w)
-        xd = r * omega * (-sn * u + cs * w)
-        xdd = -r * omega**2 * (cs * u + sn * w)
+        om = self._omega
+        ph = self.phase + om * t
+        cs, sn = math.cos(ph), math.sin(ph)
+        u, w, r = self._u, self._w, self.radius
+        radial = cs * u + sn * w
+        x = self._c + r * radial
+        xd = (r * om) * (cs * w - sn * u)
+        xdd = (-r * om * om) * radial
         return x, xd, xdd
 
 

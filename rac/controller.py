@@ -1,0 +1,233 @@
+"""The adaptive controller of Luo, Ahmad & Zribi (eqs. 18, 20-23, 27-29).
+
+.. math::
+
+    \\tau &= Y(q, \\dot q, v, a)\\, \\hat\\theta - K_r (\\dot q - v)                      && \\text{(eq. 18)} \\\\
+    \\rho &= w_t (\\dot q - v)                                                            && \\text{(eq. 20)} \\\\
+    \\dot{\\hat\\theta} &= -\\Gamma^{-1} Y^T \\rho\\, w_t - \\sigma(t) \\Gamma^{-1} \\hat\\theta  && \\text{(eq. 22)} \\\\
+    \\sigma(t) &= 0 \\text{ if } \\|\\hat\\theta\\| \\le \\bar\\theta, \\; \\sigma_0 \\text{ otherwise} && \\text{(eq. 23)}
+
+with v, a from eqs. (27)-(29) (:mod:`rac.references`).
+
+Two ways to drive it:
+
+* :meth:`AdaptiveController.evaluate` is a pure function of (t, q, q̇, θ̂) returning τ
+  and θ̂̇: the right-hand side of the closed-loop ODE whose state is (q, q̇, θ̂)
+  (used by :mod:`rac.simulate`).
+* :meth:`AdaptiveController.step` is for a user's own torque loop: it takes the
+  measured t, q, q̇ and the period dt, returns τ and advances its own θ̂ by one
+  explicit Euler step (zero-order hold). See :mod:`rac.weighting` for the w_max a
+  sampled loop needs.
+
+``adapt=False`` freezes θ̂: the non-adaptive variant of section 6.4.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._checks import as_vector, gain_matrix
+from .errors import GainError, ShapeError
+from .objectives import Zero, check_objective
+from .redundancy import MIN_SINGULAR_VALUE
+from .references import References, compute_references
+from .robot import Robot
+from .tasks import Task, TaskState
+from .weighting import Constant, Weighting
+
+
+@dataclass
+class ControlOutput:
+    """Everything one controller evaluation computed.
+
+    Attributes:
+        tau: joint torques (n,) (eq. 18), N m or N.
+        theta_hat_dot: θ̂̇ (p,) (eq. 22); zeros when adaptation is off.
+        refs: v, v̇, a, e, ė (:class:`rac.references.References`).
+        state: the task kinematics (x, J, J̇).
+        Y: regressor (n, p).
+        w: w_t.
+        w_ratio: ẇ_t / w_t (1/s).
+        rho: ρ = w_t (q̇ - v) (n,) (eq. 20).
+        sigma: σ(t) of eq. (23).
+        x_d: desired task value at t.
+    """
+
+    tau: np.ndarray
+    theta_hat_dot: np.ndarray
+    refs: References
+    state: TaskState
+    Y: np.ndarray
+    w: float
+    w_ratio: float
+    rho: np.ndarray
+    sigma: float
+    x_d: object
+
+
+class AdaptiveController:
+    """The adaptive law of eqs. (18), (20)-(23) on any redundant arm.
+
+    Args:
+        task: the end-effector task (its robot is the controller's model).
+        trajectory: object with ``sample(t) -> (x_d, ẋ_d, ẍ_d)``.
+        regressor: object with ``compute(q, q̇, v, a) -> Y (n, p)`` and ``n_params``
+            (:class:`rac.regressor.PinocchioRegressor` or :class:`rac.rpr.RPRRegressor`).
+        K_r: velocity-error gain, SPD (n, n) (scalar or diagonal accepted), N m s/rad.
+        Gamma_inv: adaptation gain Γ⁻¹, SPD (p, p) (scalar or diagonal accepted).
+        gamma: γ > 0 of eq. (9), 1/s.
+        lam: λ ≠ 0 of eq. (9) (λ < 0 descends H).
+        objective: H(q) with gradient/Hessian (default: none, H = 0).
+        weighting: w_t (default constant 1).
+        theta_bar: θ̄ of eq. (23) (default ∞: no σ-modification).
+        sigma0: σ0 ≥ 0 of eq. (23).
+        sigma_width: δ ≥ 0. 0 gives eq. (23) exactly (σ jumps from 0 to σ0 at ‖θ̂‖ = θ̄).
+            δ > 0 ramps σ continuously, σ = σ0 · clip((‖θ̂‖ - θ̄) / (δ θ̄), 0, 1), which an
+            error-controlled integrator can follow: the jump of eq. (23) makes θ̂ slide on
+            the sphere ‖θ̂‖ = θ̄ (a Filippov sliding mode), where an integrator's step
+            collapses. δ = 1 is Ioannou and Sun's continuous switching-σ. Theorem 1's
+            V̇ ≤ -ρᵀK_rρ holds for every δ, since σ > 0 only where ‖θ̂‖ > θ̄ > ‖θ‖.
+        theta_hat0: initial estimate (p,) (default zeros).
+        adapt: False freezes θ̂ (the non-adaptive variant, section 6.4).
+        min_singular_value: below this σ_min(J) the controller raises SingularJacobianError.
+
+    Raises:
+        GainError: a gain that is not SPD, γ ≤ 0, λ = 0, θ̄ ≤ 0 or σ0 < 0.
+        ShapeError: gains or θ̂(0) of the wrong size.
+    """
+
+    def __init__(
+        self,
+        task: Task,
+        trajectory,
+        regressor,
+        *,
+        K_r,
+        Gamma_inv,
+        gamma: float,
+        lam: float,
+        objective=None,
+        weighting: Weighting | None = None,
+        theta_bar: float = np.inf,
+        sigma0: float = 0.0,
+        sigma_width: float = 0.0,
+        theta_hat0=None,
+        adapt: bool = True,
+        min_singular_value: float = MIN_SINGULAR_VALUE,
+    ):
+        self.task = task
+        self.robot: Robot = task.robot
+        n = self.robot.nq
+        p = int(regressor.n_params)
+        self.n, self.p = n, p
+        self.trajectory = trajectory
+        self.regressor = regressor
+        self.K_r = gain_matrix(K_r, n, "K_r")
+        self.Gamma_inv = gain_matrix(Gamma_inv, p, "Gamma_inv")
+        if not (np.isfinite(gamma) and gamma > 0):
+            raise GainError(f"gamma must be > 0 (eq. 9), got {gamma}")
+        if not (np.isfinite(lam) and lam != 0):
+            raise GainError(f"lam (λ of eq. 9) must be finite and non-zero, got {lam}")
+        if not theta_bar > 0:
+            raise GainError(f"theta_bar must be > 0 (eq. 23), got {theta_bar}")
+        if not (np.isfinite(sigma0) and sigma0 >= 0):
+            raise GainError(f"sigma0 must be >= 0 (eq. 23), got {sigma0}")
+        self.gamma = float(gamma)
+        self.lam = float(lam)
+        if not (np.isfinite(sigma_width) and sigma_width >= 0):
+            raise GainError(f"sigma_width must be >= 0, got {sigma_width}")
+        self.theta_bar = float(theta_bar)
+        self.sigma_width = float(sigma_width)
+        self.sigma0 = float(sigma0)
+        self.objective = objective if objective is not None else Zero(n)
+        check_objective(self.objective, n)
+        self.weighting = weighting if weighting is not None else Constant()
+        self.adapt = bool(adapt)
+        self.min_singular_value = float(min_singular_value)
+        self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
+        self.theta_hat = self.theta_hat0.copy()
+        # the trajectory must match the task
+        task.check_target(*trajectory.sample(0.0))
+
+    # ------------------------------------------------------------------------------
+    def reset(self, theta_hat0=None) -> None:
+        """Set θ̂ back to θ̂(0) (or to a new value)."""
+        if theta_hat0 is not None:
+            self.theta_hat0 = as_vector(theta_hat0, self.p, "theta_hat0").copy()
+        self.theta_hat = self.theta_hat0.copy()
+
+    def sigma(self, theta_hat: np.ndarray) -> float:
+        """σ of eq. (23) (with the optional ramp of width δ = ``sigma_width``)."""
+        nsq = float(theta_hat @ theta_hat)
+        tb = self.theta_bar
+        if nsq <= tb * tb or self.sigma0 == 0.0:
+            return 0.0
+        if self.sigma_width == 0.0:
+            return self.sigma0  # eq. (23)
+        ramp = (np.sqrt(nsq) - tb) / (self.sigma_width * tb)
+        return self.sigma0 * min(ramp, 1.0)
+
+    def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControlOutput:
+        """τ (eq. 18) and θ̂̇ (eq. 22) at one state; no internal state changes.
+
+        Args:
+            t: time (s).
+            q, qd: joint positions and velocities (n,), model order.
+            theta_hat: parameter estimate (p,).
+
+        Raises:
+            SingularJacobianError: J is near-singular at q.
+        """
+        task = self.task
+        x_d, xd_dot, xd_ddot = self.trajectory.sample(t)
+        state = task.evaluate(q, qd)
+        e = task.error(state, x_d)
+        edot = task.error_rate(state, x_d, xd_dot)
+        obj = self.objective
+        w = self.weighting.value(t)
+        w_ratio = self.weighting.ratio(t)
+        refs = compute_references(
+            state, e, edot, xd_dot, xd_ddot, qd, obj.gradient(q), obj.hessian(q),
+            self.gamma, self.lam, w_ratio, self.min_singular_value,
+        )
+        Y = self.regressor.compute(q, qd, refs.v, refs.a)
+        s = qd - refs.v
+        tau = Y @ theta_hat - self.K_r @ s  # eq. (18) with (17)
+        rho = w * s  # eq. (20)
+        sigma = 0.0
+        if self.adapt:
+            sigma = self.sigma(theta_hat)
+            g = Y.T @ (rho * w)
+            if sigma:
+                g = g + sigma * theta_hat
+            thd = -(self.Gamma_inv @ g)  # eq. (22)
+        else:
+            thd = np.zeros(self.p)
+        return ControlOutput(tau, thd, refs, state, Y, w, w_ratio, rho, sigma, x_d)
+
+    def step(self, t: float, q, qd, dt: float) -> np.ndarray:
+        """One sample of a torque loop: returns τ (n,) and advances θ̂ by dt.
+
+        θ̂ ← θ̂ + dt θ̂̇ (explicit Euler, consistent with a zero-order hold on τ).
+
+        Raises:
+            ShapeError: q or qd not of shape (n,).
+            ValueError: non-finite inputs, or dt <= 0.
+            SingularJacobianError: J near-singular.
+        """
+        q = np.asarray(q, dtype=float)
+        qd = np.asarray(qd, dtype=float)
+        if q.shape != (self.n,) or qd.shape != (self.n,):
+            raise ShapeError(f"q and qd must have shape ({self.n},), got {q.shape} and {qd.shape}")
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            raise ValueError(f"non-finite measurement at t = {t}: q = {q}, qd = {qd}")
+        if not dt > 0:
+            raise ValueError(f"dt must be > 0, got {dt}")
+        out = self.evaluate(t, q, qd, self.theta_hat)
+        if not np.isfinite(out.tau).all():
+            raise ArithmeticError(f"non-finite torque at t = {t}")
+        if self.adapt:
+            self.theta_hat = self.theta_hat + dt * out.theta_hat_dot
+        return out.tau

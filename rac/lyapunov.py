@@ -1,0 +1,41 @@
+"""The Lyapunov function of Theorem 1 and its time derivative.
+
+    V = ½ ρᵀ D ρ + ½ θ̃ᵀ Γ θ̃,   ρ = w_t (q̇ - v),  θ̃ = θ̂ - θ          (Theorem 1, ERRATA item 5)
+    V̇ = -ρᵀ K_r ρ - σ θ̃ᵀ θ̂  ≤ -ρᵀ K_r ρ                              (along the closed loop)
+
+D and θ are the plant's true values (in the controller's parameterisation).
+:func:`lyapunov_rate` evaluates V̇ from its definition (ρᵀDρ̇ + ½ρᵀḊρ + θ̃ᵀΓθ̂̇,
+with q̈ from the plant and Ḋ = C + Cᵀ), so comparing it with -ρᵀK_rρ - σθ̃ᵀθ̂
+checks eqs. (16)-(29) together.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .controller import AdaptiveController, ControlOutput
+
+
+def lyapunov(ctrl: AdaptiveController, D: np.ndarray, out: ControlOutput, theta_hat: np.ndarray,
+             theta_true: np.ndarray, Gamma: np.ndarray | None = None) -> float:
+    """V of Theorem 1 at one state (D: true inertia (n, n); out: the controller output there)."""
+    G = np.linalg.inv(ctrl.Gamma_inv) if Gamma is None else Gamma
+    th = theta_hat - theta_true
+    return 0.5 * float(out.rho @ D @ out.rho) + 0.5 * float(th @ G @ th)
+
+
+def lyapunov_rate(ctrl: AdaptiveController, plant, t: float, q: np.ndarray, qd: np.ndarray,
+                  theta_hat: np.ndarray, theta_true: np.ndarray) -> tuple[float, float]:
+    """(V̇ from its definition, the bound -ρᵀK_rρ - σθ̃ᵀθ̂ of Theorem 1) at one state."""
+    out = ctrl.evaluate(t, q, qd, theta_hat)
+    qdd = plant.acceleration(t, q, qd, out.tau)
+    D = plant.mass_matrix(q)
+    C = plant.robot.coriolis_matrix(q, qd)
+    Ddot = C + C.T
+    rho = out.rho
+    rho_dot = out.w_ratio * rho + out.w * (qdd - out.refs.vdot)  # d/dt [w (q̇ - v)]
+    th = theta_hat - theta_true
+    G = np.linalg.inv(ctrl.Gamma_inv)
+    Vdot = float(rho @ D @ rho_dot + 0.5 * rho @ Ddot @ rho + th @ G @ out.theta_hat_dot)
+    bound = -float(rho @ ctrl.K_r @ rho) - out.sigma * float(th @ theta_hat)
+    return Vdot, bound
