@@ -83,12 +83,13 @@ class AdaptiveController:
         weighting: w_t (default constant 1).
         theta_bar: θ̄ of eq. (23) (default ∞: no σ-modification).
         sigma0: σ0 ≥ 0 of eq. (23).
-        sigma_width: δ ≥ 0. 0 gives eq. (23) exactly (σ jumps from 0 to σ0 at ‖θ̂‖ = θ̄).
-            δ > 0 ramps σ continuously, σ = σ0 · clip((‖θ̂‖ - θ̄) / (δ θ̄), 0, 1), which an
-            error-controlled integrator can follow: the jump of eq. (23) makes θ̂ slide on
-            the sphere ‖θ̂‖ = θ̄ (a Filippov sliding mode), where an integrator's step
-            collapses. δ = 1 is Ioannou and Sun's continuous switching-σ. Theorem 1's
-            V̇ ≤ -ρᵀK_rρ holds for every δ, since σ > 0 only where ‖θ̂‖ > θ̄ > ‖θ‖.
+        sigma_width: δ in [0, 1). 0 gives eq. (23) exactly (σ jumps from 0 to σ0 at ‖θ̂‖ = θ̄).
+            δ > 0 lets σ rise linearly from 0 at ‖θ̂‖ = (1 - δ) θ̄ to σ0 at θ̄, and keeps
+            σ = σ0 above θ̄ as eq. (23) does. An error-controlled integrator can follow
+            this; the jump of eq. (23) makes θ̂ slide on the sphere ‖θ̂‖ = θ̄ (a Filippov
+            sliding mode), where an integrator's step collapses. Theorem 1's
+            V̇ ≤ -ρᵀK_rρ still holds provided (1 - δ) θ̄ > ‖θ‖, since σ > 0 only where
+            ‖θ̂‖ > ‖θ‖.
         theta_hat0: initial estimate (p,) (default zeros).
         adapt: False freezes θ̂ (the non-adaptive variant, section 6.4).
         min_singular_value: below this σ_min(J) the controller raises SingularJacobianError.
@@ -136,8 +137,8 @@ class AdaptiveController:
             raise GainError(f"sigma0 must be >= 0 (eq. 23), got {sigma0}")
         self.gamma = float(gamma)
         self.lam = float(lam)
-        if not (np.isfinite(sigma_width) and sigma_width >= 0):
-            raise GainError(f"sigma_width must be >= 0, got {sigma_width}")
+        if not (np.isfinite(sigma_width) and 0 <= sigma_width < 1):
+            raise GainError(f"sigma_width must be in [0, 1), got {sigma_width}")
         self.theta_bar = float(theta_bar)
         self.sigma_width = float(sigma_width)
         self.sigma0 = float(sigma0)
@@ -159,15 +160,17 @@ class AdaptiveController:
         self.theta_hat = self.theta_hat0.copy()
 
     def sigma(self, theta_hat: np.ndarray) -> float:
-        """σ of eq. (23) (with the optional ramp of width δ = ``sigma_width``)."""
+        """σ of eq. (23) (with the optional lead-in ramp of width δ = ``sigma_width``)."""
+        if self.sigma0 == 0.0:
+            return 0.0
         nsq = float(theta_hat @ theta_hat)
         tb = self.theta_bar
-        if nsq <= tb * tb or self.sigma0 == 0.0:
-            return 0.0
         if self.sigma_width == 0.0:
-            return self.sigma0  # eq. (23)
-        ramp = (np.sqrt(nsq) - tb) / (self.sigma_width * tb)
-        return self.sigma0 * min(ramp, 1.0)
+            return self.sigma0 if nsq > tb * tb else 0.0  # eq. (23)
+        lo = (1.0 - self.sigma_width) * tb
+        if nsq <= lo * lo:
+            return 0.0
+        return self.sigma0 * min((np.sqrt(nsq) - lo) / (self.sigma_width * tb), 1.0)
 
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControlOutput:
         """τ (eq. 18) and θ̂̇ (eq. 22) at one state; no internal state changes.

@@ -64,17 +64,17 @@ def pseudo_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE
     JJt = J @ J.T
     m = JJt.shape[0]
     if m == 2:  # closed form: numpy's inv costs ~10 µs on tiny matrices
-        a, b, d = JJt[0, 0], JJt[0, 1], JJt[1, 1]
+        (a, b), (_, d) = JJt.tolist()
         det = a * d - b * b
         A = np.array([[d, -b], [-b, a]]) / det if det > 0 else None
         tr = (a + d) / det if det > 0 else np.inf
     elif m == 3:
-        c = np.cross
-        r0, r1, r2 = JJt
-        adj = np.array([c(r1, r2), c(r2, r0), c(r0, r1)])  # rows of adj(JJᵀ)ᵀ = adj (symmetric)
-        det = float(r0 @ adj[0])
-        A = adj / det if det > 0 else None
-        tr = float(adj[0, 0] + adj[1, 1] + adj[2, 2]) / det if det > 0 else np.inf
+        (a, b, c), (_, d, e), (_, _, f) = JJt.tolist()
+        A00, A01, A02 = d * f - e * e, c * e - b * f, b * e - c * d
+        A11, A12, A22 = a * f - c * c, b * c - a * e, a * d - b * b
+        det = a * A00 + b * A01 + c * A02
+        A = np.array([[A00, A01, A02], [A01, A11, A12], [A02, A12, A22]]) / det if det > 0 else None
+        tr = (A00 + A11 + A22) / det if det > 0 else np.inf
     else:
         try:
             A = np.linalg.inv(JJt)

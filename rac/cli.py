@@ -1,0 +1,92 @@
+"""The ``rac`` command line: ``rac info``, ``rac reproduce``, ``rac bench``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from dataclasses import fields
+
+from .errors import RacError
+
+
+def _info(a) -> int:
+    from .regressor import base_parameters
+    from .robot import load_robot
+
+    robot = load_robot(a.robot, locked_joints=a.lock or ())
+    print(robot.summary())
+    bp = base_parameters(robot, assume_zero="model" if a.assume_zero else None)
+    print(f"  base parameters: {bp.n_base} of {10 * robot.nq} standard"
+          + (" (parameters that are zero in the URDF taken as known)" if a.assume_zero else ""))
+    for line in bp.describe():
+        print(f"    {line}")
+    return 0
+
+
+def _reproduce(a) -> int:
+    from .experiments.paper import PaperConfig, reproduce
+
+    cfg = PaperConfig()
+    for f in fields(PaperConfig):
+        val = getattr(a, f.name, None)
+        if val is not None:
+            setattr(cfg, f.name, val)
+    print(f"running the paper's adaptive run (section 6.6), {cfg.duration} s simulated ...", flush=True)
+    m = reproduce(a.out, cfg)
+    ad = m["experiments"]["adaptive"]
+    print(json.dumps(ad, indent=2))
+    print(f"wrote {a.out}/metrics.json and {a.out}/adaptive.npz")
+    return 0
+
+
+def _bench(a) -> int:
+    from .bench import run
+
+    run(a.repeat, sim=not a.no_sim)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="rac", description="Adaptive control of kinematically redundant robots "
+                                 "(Luo, Ahmad & Zribi 1992) on Pinocchio models.")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    p = sub.add_parser("info", help="load a robot and print its model summary and base parameters")
+    p.add_argument("robot", nargs="?", default="rpr", help="'rpr', a URDF path or an example-robot-data name")
+    p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position")
+    p.add_argument("--assume-zero", action="store_true", help="treat parameters that are zero in the URDF as known")
+    p.set_defaults(func=_info)
+
+    p = sub.add_parser("reproduce", help="run the paper's section 6.6 experiment and write metrics.json")
+    p.add_argument("--out", required=True, help="output directory")
+    p.add_argument("--duration", type=float, help="simulated time, s (default 10)")
+    p.add_argument("--gamma", type=float, help="gamma of eq. (9), 1/s (default 10; not given in the paper)")
+    p.add_argument("--h-r1-center", dest="h_r1_center", type=float,
+                   help="r1 centre of H (default 0.6; the paper prints 0.8, ERRATA item 6)")
+    p.add_argument("--sigma-width", dest="sigma_width", type=float,
+                   help="ramp width of sigma as a fraction of theta_bar (0 = eq. 23 exactly; default 0.01)")
+    p.add_argument("--method", choices=["dopri5", "rk4"], help="integrator (default dopri5)")
+    p.add_argument("--rtol", type=float, help="dopri5 relative tolerance (default 1e-7)")
+    p.add_argument("--payload-change", dest="payload_change", type=float, help="extra load in the plant, kg")
+    p.add_argument("--friction", type=float, help="plant joint viscous friction, N m s/rad")
+    p.set_defaults(func=_reproduce)
+
+    p = sub.add_parser("bench", help="time the controller step and the paper run")
+    p.add_argument("--repeat", type=int, default=2000)
+    p.add_argument("--no-sim", action="store_true")
+    p.set_defaults(func=_bench)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except RacError as exc:
+        print(f"rac: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

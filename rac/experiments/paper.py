@@ -1,0 +1,165 @@
+"""Section 6.2/6.6 of the paper: the adaptive run on the RPR arm.
+
+Every value the paper gives is used as printed; where it is silent or contradicts
+itself, the choice is a field of :class:`PaperConfig` (and written to metrics.json):
+
+* γ (eq. 9) is never given: ``gamma = 10`` 1/s.
+* The circle is "radius 0.2 m passing through (0.83, 0.19), traced in 5 s": rac
+  starts it at that point at t = 0 (angle 0 seen from the centre, so the centre is
+  (0.63, 0.19)) and runs counter-clockwise. K(q0) = (0.8294, 0.1933), so the
+  initial error is 3.3 mm. The run lasts two laps (10 s).
+* H (ERRATA item 6): section 6.1 prints ½[100(r1 - 0.8)² + φ1² + φ2²], section 6.3
+  uses (r1 - 0.6) and the text says r1 settles at 0.6. Default 0.6 (``h_r1_center``);
+  with 0.8, r1 settles near 0.78 instead.
+* eq. (23)'s σ jumps at ‖θ̂‖ = θ̄. In this run ‖θ̂‖ reaches θ̄ = 7 within 0.03 s and
+  the jump makes θ̂ slide on that sphere, which no error-controlled integrator
+  follows (the step collapses to ~5e-7 s). ``sigma_width = 0.01`` lets σ rise from 0
+  at 0.99 θ̄ to σ0 at θ̄ instead (eq. 23 unchanged above θ̄); since 0.99 θ̄ = 6.93 >
+  ‖θ‖ = 6.84, Theorem 1's bound on V̇ is unchanged.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..controller import AdaptiveController
+from ..objectives import paper_objective
+from ..plant import Plant
+from ..robot import load_robot
+from ..rpr import Q0_PAPER, RPRRegressor, from_paper, to_paper
+from ..simulate import SimulationResult, simulate
+from ..tasks import PlanarPosition
+from ..trajectories import Circle
+from ..weighting import PaperWeighting
+
+METRICS_FORMAT = "rac.metrics/1"
+
+
+@dataclass
+class PaperConfig:
+    """Settings of the paper's adaptive run (section 6.6); SI units, paper's joint order for q0."""
+
+    # path (section 6.2)
+    circle_point: tuple = (0.83, 0.19)
+    circle_radius: float = 0.2
+    circle_period: float = 5.0
+    circle_start_angle: float = 0.0
+    circle_clockwise: bool = False
+    duration: float = 10.0
+    q0_paper: tuple = tuple(Q0_PAPER)
+    # gains (section 6.6)
+    K_r: float = 50.0
+    Gamma_inv: float = 5.0
+    gamma: float = 10.0
+    lam: float = -1.0
+    theta_bar: float = 7.0
+    sigma0: float = 20.0
+    sigma_width: float = 0.01
+    theta_hat0: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
+    # weighting w_t^-1 = k_exp exp(-b t) + k_pow (t + 1)^-c (section 6.6)
+    b: float = 2.0
+    c: float = 1.1
+    k_exp: float = 0.1
+    k_pow: float = 0.02
+    # objective H (section 6.1, ERRATA item 6)
+    h_r1_center: float = 0.6
+    h_r1_weight: float = 100.0
+    h_angle_weight: float = 1.0
+    # plant
+    payload_change: float = 0.0
+    friction: float = 0.0
+    # integration
+    method: str = "dopri5"
+    rtol: float = 1e-7
+    atol: float = 1e-9
+    output_period: float = 1e-3
+
+    def circle(self) -> Circle:
+        return Circle.through(self.circle_point, self.circle_radius, self.circle_period,
+                              start_angle=self.circle_start_angle, clockwise=self.circle_clockwise)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["circle_center"] = list(self.circle().center)
+        d["h"] = {"center_paper_order": [self.h_r1_center, 0.0, 0.0],
+                  "weights_paper_order": [self.h_r1_weight, self.h_angle_weight, self.h_angle_weight]}
+        d["joint_order"] = "metrics use the paper's order q = (r1, phi1, phi2), theta = (theta1..theta5)"
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+
+
+def build_adaptive(cfg: PaperConfig, adapt: bool = True, theta_hat0=None, weighting=None):
+    """(controller, plant, q0 in rac's order) for the paper's run."""
+    robot = load_robot("rpr")
+    task = PlanarPosition(robot, "ee")
+    obj = paper_objective(cfg.h_r1_center, cfg.h_r1_weight)
+    if cfg.h_angle_weight != 1.0:
+        from ..objectives import Quadratic
+        obj = Quadratic(obj.center, np.array([cfg.h_angle_weight, cfg.h_r1_weight, cfg.h_angle_weight]))
+    ctrl = AdaptiveController(
+        task, cfg.circle(), RPRRegressor(),
+        K_r=cfg.K_r, Gamma_inv=cfg.Gamma_inv, gamma=cfg.gamma, lam=cfg.lam, objective=obj,
+        weighting=weighting if weighting is not None else PaperWeighting(cfg.b, cfg.c, cfg.k_exp, cfg.k_pow),
+        theta_bar=cfg.theta_bar, sigma0=cfg.sigma0, sigma_width=cfg.sigma_width,
+        theta_hat0=np.asarray(cfg.theta_hat0 if theta_hat0 is None else theta_hat0, dtype=float), adapt=adapt,
+    )
+    plant = Plant(robot, payload_mass=cfg.payload_change, payload_frame="ee", friction=cfg.friction)
+    return ctrl, plant, from_paper(np.asarray(cfg.q0_paper, dtype=float))
+
+
+def run_adaptive(cfg: PaperConfig | None = None) -> SimulationResult:
+    """Simulate the section 6.6 run."""
+    cfg = cfg or PaperConfig()
+    ctrl, plant, q0 = build_adaptive(cfg)
+    return simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
+                    method=cfg.method, rtol=cfg.rtol, atol=cfg.atol)
+
+
+def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
+    """The ``experiments.adaptive`` block of metrics.json (see README, 'metrics.json')."""
+    en = np.linalg.norm(res.e, axis=1)
+    last = res.t >= res.t[-1] - window
+    thn = np.linalg.norm(res.theta_hat, axis=1)
+    dV = np.diff(res.V)
+    q_paper = to_paper(res.q)
+    return {
+        "e_max": float(en.max()),
+        "e_final": float(en[-1]),
+        "e_rms_last_5s": float(np.sqrt(np.mean(en[last] ** 2))),
+        "r1_final": float(q_paper[-1, 0]),
+        "q_final_paper": q_paper[-1].tolist(),
+        "theta_hat_final": res.theta_hat[-1].tolist(),
+        "theta_true": None if res.theta_true is None else res.theta_true.tolist(),
+        "theta_hat_norm_max": float(thn.max()),
+        "tau_max": float(np.nanmax(np.abs(res.tau))),
+        "lyapunov_initial": float(res.V[0]),
+        "lyapunov_final": float(res.V[-1]),
+        "lyapunov_increase_max": float(max(0.0, np.nanmax(dV))) if dV.size else 0.0,
+        "joint_limit_violations": int(res.joint_limit_violations),
+        "wall_time_s": float(res.info.get("wall_time_s", float("nan"))),
+        "integrator_steps": int(res.info.get("steps_accepted", 0)),
+    }
+
+
+def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True) -> dict:
+    """Run the paper's experiments and write ``out/metrics.json`` (and ``out/adaptive.npz``)."""
+    cfg = cfg or PaperConfig()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    res = run_adaptive(cfg)
+    if save_results:
+        res.save(out / "adaptive.npz")
+    metrics = {
+        "format": METRICS_FORMAT,
+        "paper": "Luo, Ahmad, Zribi, Adaptive control of kinematically redundant robots, TR-EE 92-22, 1992",
+        "config": cfg.to_dict(),
+        "experiments": {"adaptive": adaptive_metrics(res)},
+        "total_wall_time_s": time.perf_counter() - t0,
+    }
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    return metrics
