@@ -105,6 +105,8 @@ def paper_objective(r1_center: float = 0.6, r1_weight: float = 100.0) -> Quadrat
 
 def check_objective(objective, n: int) -> None:
     """Raise ShapeError if an objective's gradient/Hessian do not have n entries."""
+    if hasattr(objective, "check"):
+        objective.check(n)
     q = np.zeros(n)
     g = np.asarray(objective.gradient(q))
     h = np.asarray(objective.hessian(q))

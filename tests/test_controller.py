@@ -1,0 +1,139 @@
+import numpy as np
+import pytest
+
+from rac.controller import AdaptiveController
+from rac.errors import GainError, ShapeError, SingularJacobianError
+from rac.experiments.paper import PaperConfig, build_adaptive
+from rac.lyapunov import lyapunov_rate
+from rac.objectives import Quadratic, paper_objective
+from rac.plant import Plant
+from rac.rpr import THETA_PAPER, RPRRegressor
+from rac.simulate import simulate
+from rac.tasks import PlanarPosition
+from rac.trajectories import Circle
+from rac.weighting import Constant
+
+
+def _ctrl(rpr, **kw):
+    args = dict(K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=paper_objective())
+    args.update(kw)
+    return AdaptiveController(PlanarPosition(rpr, "ee"), Circle.through((0.83, 0.19), 0.2, 5.0), RPRRegressor(),
+                              **args)
+
+
+@pytest.mark.parametrize("kw, msg", [
+    (dict(K_r=np.diag([1.0, -1.0, 1.0])), "K_r must be positive definite"),
+    (dict(K_r=np.array([[1.0, 0.5, 0], [0, 1, 0], [0, 0, 1]])), "K_r must be symmetric"),
+    (dict(Gamma_inv=np.zeros(5)), "Gamma_inv must be positive definite"),
+    (dict(gamma=0.0), "gamma must be > 0"),
+    (dict(lam=0.0), "non-zero"),
+    (dict(theta_bar=-1.0), "theta_bar"),
+    (dict(sigma0=-1.0), "sigma0"),
+    (dict(sigma_width=1.5), "sigma_width"),
+])
+def test_gain_validation(rpr, kw, msg):
+    with pytest.raises(GainError, match=msg):
+        _ctrl(rpr, **kw)
+
+
+def test_shape_validation(rpr):
+    with pytest.raises(ShapeError, match=r"K_r must be .*\(3, 3\)"):
+        _ctrl(rpr, K_r=np.eye(4))
+    with pytest.raises(ShapeError, match="theta_hat0"):
+        _ctrl(rpr, theta_hat0=np.zeros(4))
+    with pytest.raises(ShapeError, match="objective"):
+        _ctrl(rpr, objective=Quadratic(np.zeros(4), 1.0))
+    c = _ctrl(rpr)
+    with pytest.raises(ShapeError, match=r"shape \(3,\)"):
+        c.step(0.0, np.zeros(2), np.zeros(3), 1e-3)
+    with pytest.raises(ValueError, match="non-finite"):
+        c.step(0.0, np.array([np.nan, 0.3, 0.0]), np.zeros(3), 1e-3)
+
+
+def test_singular_configuration_raises(rpr):
+    c = _ctrl(rpr)
+    with pytest.raises(SingularJacobianError):
+        c.step(0.0, np.array([0.3, 0.0, np.pi / 2]), np.zeros(3), 1e-3)
+
+
+def test_torque_is_eq18_with_true_parameters(rpr, rng):
+    """With θ̂ = θ, Y θ̂ = D a + C v: τ equals the model-based law."""
+    c = _ctrl(rpr, theta_hat0=THETA_PAPER)
+    q, qd = np.array([0.7, 0.4, -0.7]), rng.standard_normal(3)
+    out = c.evaluate(0.2, q, qd, THETA_PAPER)
+    D, C = rpr.mass_matrix(q), rpr.coriolis_matrix(q, qd)
+    np.testing.assert_allclose(out.tau, D @ out.refs.a + C @ out.refs.v - 50.0 * (qd - out.refs.v), atol=1e-10)
+
+
+def test_adaptation_law_eq22(rpr, rng):
+    c = _ctrl(rpr, theta_bar=1.0, sigma0=3.0)
+    q, qd = np.array([0.7, 0.4, -0.7]), rng.standard_normal(3)
+    th = np.full(5, 2.0)  # |θ̂| > θ̄: σ = σ0
+    out = c.evaluate(0.2, q, qd, th)
+    assert out.sigma == 3.0
+    np.testing.assert_allclose(out.theta_hat_dot, -5.0 * (out.Y.T @ out.rho * out.w) - 3.0 * 5.0 * th, atol=1e-12)
+    assert _ctrl(rpr, theta_bar=10.0, sigma0=3.0).evaluate(0.2, q, qd, th).sigma == 0.0
+    c_frozen = _ctrl(rpr, adapt=False)
+    np.testing.assert_array_equal(c_frozen.evaluate(0.2, q, qd, th).theta_hat_dot, 0.0)
+
+
+def test_sigma_ramp(rpr):
+    c = _ctrl(rpr, theta_bar=7.0, sigma0=20.0, sigma_width=0.1)
+    unit = np.ones(5) / np.sqrt(5)
+    assert c.sigma(6.2 * unit) == 0.0
+    assert c.sigma(6.65 * unit) == pytest.approx(10.0)
+    assert c.sigma(7.5 * unit) == 20.0
+
+
+def test_lyapunov_derivative_matches_theorem1(rpr, rng):
+    """V̇ computed from its definition equals -ρᵀK_rρ - σθ̃ᵀθ̂ (Theorem 1) at arbitrary states."""
+    cfg = PaperConfig()
+    ctrl, plant, _ = build_adaptive(cfg)
+    for _ in range(10):
+        q = np.array([rng.uniform(-1, 1), rng.uniform(0.3, 0.9), rng.uniform(-2, -0.3)])
+        qd = rng.standard_normal(3)
+        th = rng.standard_normal(5) * 3
+        t = rng.uniform(0, 10)
+        Vdot, bound = lyapunov_rate(ctrl, plant, t, q, qd, th, THETA_PAPER)
+        assert Vdot == pytest.approx(bound, rel=1e-8, abs=1e-8 * ctrl.weighting.value(t) ** 2)
+        out = ctrl.evaluate(t, q, qd, th)
+        assert bound <= -out.rho @ ctrl.K_r @ out.rho + 1e-9
+
+
+def _rk4_plant(plant, t, q, qd, tau, dt, sub=10):
+    h = dt / sub
+    for _ in range(sub):
+        def f(y):
+            return np.concatenate([y[3:], plant.acceleration(t, y[:3], y[3:], tau)])
+        y = np.concatenate([q, qd])
+        k1 = f(y); k2 = f(y + h / 2 * k1); k3 = f(y + h / 2 * k2); k4 = f(y + h * k3)
+        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        q, qd = y[:3], y[3:]
+        t += h
+    return q, qd
+
+
+def _sampled_run(ctrl, plant, q0, dt, T):
+    q, qd = q0.copy(), np.zeros(3)
+    ctrl.reset()
+    n = int(round(T / dt))
+    for k in range(n):
+        tau = ctrl.step(k * dt, q, qd, dt)
+        q, qd = _rk4_plant(plant, k * dt, q, qd, tau, dt)
+    return q, ctrl.theta_hat.copy()
+
+
+def test_step_at_1khz_agrees_with_continuous_run(rpr):
+    """A user's 1 kHz loop (zero-order hold) stays within 2e-3 rad/m of the continuous
+    closed loop over 0.5 s, and the gap shrinks about linearly with the period."""
+    ctrl = _ctrl(rpr, K_r=10.0, Gamma_inv=1.0, gamma=5.0, weighting=Constant())
+    plant = Plant(rpr)
+    q0 = np.array([0.7, 0.3, -0.7])
+    T = 0.5
+    cont = simulate(ctrl, plant, q0, duration=T, output_period=0.01, rtol=1e-10, atol=1e-12)
+    gaps = []
+    for dt in (1e-3, 2.5e-4):
+        q, th = _sampled_run(ctrl, plant, q0, dt, T)
+        gaps.append(max(np.abs(q - cont.q[-1]).max(), np.abs(th - cont.theta_hat[-1]).max() * 1e-1))
+    assert gaps[0] < 2e-3
+    assert gaps[1] < gaps[0] / 2.5

@@ -1,0 +1,110 @@
+import numpy as np
+import pytest
+
+from rac.errors import SimulationDivergedError
+from rac.experiments.paper import PaperConfig, build_adaptive
+from rac.lyapunov import lyapunov_rate
+from rac.rpr import THETA_PAPER
+from rac.simulate import SimulationResult, simulate
+from rac.weighting import Constant
+
+
+@pytest.fixture(scope="module")
+def adaptive_run():
+    cfg = PaperConfig(duration=1.5)
+    ctrl, plant, q0 = build_adaptive(cfg)
+    return ctrl, plant, simulate(ctrl, plant, q0, duration=cfg.duration)
+
+
+def test_lyapunov_never_increases(adaptive_run):
+    """Theorem 1: V is non-increasing along the adaptive run (beyond integration error)."""
+    _, _, res = adaptive_run
+    assert np.isfinite(res.V).all()
+    dV = np.diff(res.V)
+    assert dV.max() <= 1e-7 * res.V[0]
+    assert res.V[-1] < 0.05 * res.V[0]  # and it does decrease
+
+
+def test_lyapunov_bound_along_run(adaptive_run):
+    """V̇ ≤ -ρᵀK_rρ at samples of the run, and V̇ equals Theorem 1's expression."""
+    ctrl, plant, res = adaptive_run
+    for i in range(0, len(res.t), 150):
+        Vdot, bound = lyapunov_rate(ctrl, plant, res.t[i], res.q[i], res.qd[i], res.theta_hat[i], THETA_PAPER)
+        out = ctrl.evaluate(res.t[i], res.q[i], res.qd[i], res.theta_hat[i])
+        assert Vdot == pytest.approx(bound, rel=1e-7, abs=1e-9)
+        assert Vdot <= -out.rho @ ctrl.K_r @ out.rho + 1e-9
+
+
+def test_non_adaptive_true_parameters_track_exactly():
+    """Section 6.4 with θ̂ = θ: the error decays like exp(-γ t) down to round-off."""
+    cfg = PaperConfig(duration=4.0)
+    ctrl, plant, q0 = build_adaptive(cfg, adapt=False, theta_hat0=THETA_PAPER, weighting=Constant())
+    res = simulate(ctrl, plant, q0, duration=cfg.duration)
+    en = np.linalg.norm(res.e, axis=1)
+    assert en[-1] < 1e-10
+    np.testing.assert_array_equal(res.theta_hat, np.tile(THETA_PAPER, (len(res.t), 1)))
+
+
+def test_non_adaptive_wrong_parameters_keep_an_error():
+    """Section 6.4 with θ̂ = (1, 1, 1, 1, 1): a steady-state error remains."""
+    cfg = PaperConfig(duration=10.0)
+    ctrl, plant, q0 = build_adaptive(cfg, adapt=False, theta_hat0=np.ones(5), weighting=Constant())
+    res = simulate(ctrl, plant, q0, duration=cfg.duration)
+    en = np.linalg.norm(res.e, axis=1)
+    last_lap = res.t >= 5.0
+    assert np.sqrt(np.mean(en[last_lap] ** 2)) > 5e-4
+    assert en[last_lap].max() < 0.05  # bounded
+
+
+def test_fixed_rk4_at_1ms_diverges_on_the_paper_run():
+    """The stiffness warning of the issue: RK4 at 1 ms leaves its stability region late in the run."""
+    ctrl, plant, q0 = build_adaptive(PaperConfig())
+    with pytest.raises(SimulationDivergedError) as info:
+        simulate(ctrl, plant, q0, duration=10.0, method="rk4")
+    err = info.value
+    assert 2.0 < err.t < 10.0
+    assert "exceeds" in err.reason or "non-finite" in err.reason or "singular" in err.reason
+    assert err.partial is not None and len(err.partial) > 1000 and not err.partial.info["complete"]
+
+
+def test_save_and_load(adaptive_run, tmp_path):
+    _, _, res = adaptive_run
+    path = res.save(tmp_path / "run.npz")
+    back = SimulationResult.load(path)
+    for k in SimulationResult._ARRAYS:
+        np.testing.assert_array_equal(getattr(back, k), getattr(res, k))
+    np.testing.assert_array_equal(back.theta_true, res.theta_true)
+    assert back.joint_names == res.joint_names and back.info["method"] == "dopri5"
+    with pytest.raises(FileNotFoundError):
+        SimulationResult.load(tmp_path / "missing.npz")
+
+
+def test_joint_limit_violations_are_reported():
+    """H centred at r1 = -0.3 drives the prismatic joint below 0: reported, not hidden."""
+    cfg = PaperConfig(duration=3.0, h_r1_center=-0.3, lam=-5.0)
+    ctrl, plant, q0 = build_adaptive(cfg, adapt=False, theta_hat0=THETA_PAPER, weighting=Constant())
+    try:
+        res = simulate(ctrl, plant, q0, duration=cfg.duration)
+    except SimulationDivergedError as exc:  # may end at the r1 = 0 singularity; the partial run tells
+        res = exc.partial
+    assert res.joint_limit_violations >= 1
+    assert res.joint_limit_samples > 0
+    assert res.q[:, 1].min() < 0.0
+
+
+def test_plant_with_other_payload_is_not_the_model():
+    """A heavier load in the plant (+1 kg): the adaptive law still tracks, θ_true reflects the load."""
+    cfg = PaperConfig(duration=3.0, payload_change=1.0, theta_bar=10.0)  # Theorem 1 needs θ̄ > ‖θ‖ = 8.06
+    ctrl, plant, q0 = build_adaptive(cfg)
+    res = simulate(ctrl, plant, q0, duration=cfg.duration)
+    assert res.theta_true[0] == pytest.approx(6.8)
+    assert np.linalg.norm(res.e[-1]) < 1e-4
+    assert np.diff(res.V).max() <= 1e-7 * res.V[0]
+
+
+def test_bad_arguments(adaptive_run):
+    ctrl, plant, _ = adaptive_run
+    with pytest.raises(ValueError, match="method"):
+        simulate(ctrl, plant, np.zeros(3), method="euler")
+    with pytest.raises(ValueError, match="q0"):
+        simulate(ctrl, plant, np.zeros(2))
