@@ -24,6 +24,7 @@ Two ways to drive it:
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,6 +128,7 @@ class AdaptiveController:
         self.regressor = regressor
         self.K_r = gain_matrix(K_r, n, "K_r")
         self.Gamma_inv = gain_matrix(Gamma_inv, p, "Gamma_inv")
+        self._neg_Gamma_inv = -self.Gamma_inv
         if not (np.isfinite(gamma) and gamma > 0):
             raise GainError(f"gamma must be > 0 (eq. 9), got {gamma}")
         if not (np.isfinite(lam) and lam != 0):
@@ -149,8 +151,15 @@ class AdaptiveController:
         self.min_singular_value = float(min_singular_value)
         self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
         self.theta_hat = self.theta_hat0.copy()
-        # the trajectory must match the task
+        # the trajectory must match the task, the regressor the robot
         task.check_target(*trajectory.sample(0.0))
+        z = np.zeros(n)
+        try:
+            Y0 = np.asarray(regressor.compute(self.robot.neutral(), z, z, z))
+        except (ValueError, TypeError, RuntimeError) as exc:
+            raise ShapeError(f"the regressor does not fit {self.robot.name} (n = {n}): {exc}") from exc
+        if Y0.shape != (n, p):
+            raise ShapeError(f"regressor returns Y of shape {Y0.shape}, expected ({n}, {p}) for {self.robot.name}")
 
     # ------------------------------------------------------------------------------
     def reset(self, theta_hat0=None) -> None:
@@ -202,10 +211,10 @@ class AdaptiveController:
         sigma = 0.0
         if self.adapt:
             sigma = self.sigma(theta_hat)
-            g = Y.T @ (rho * w)
+            g = Y.T @ (w * rho)
             if sigma:
-                g = g + sigma * theta_hat
-            thd = -(self.Gamma_inv @ g)  # eq. (22)
+                g += sigma * theta_hat
+            thd = self._neg_Gamma_inv @ g  # eq. (22)
         else:
             thd = np.zeros(self.p)
         return ControlOutput(tau, thd, refs, state, Y, w, w_ratio, rho, sigma, x_d)
@@ -224,12 +233,12 @@ class AdaptiveController:
         qd = np.asarray(qd, dtype=float)
         if q.shape != (self.n,) or qd.shape != (self.n,):
             raise ShapeError(f"q and qd must have shape ({self.n},), got {q.shape} and {qd.shape}")
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+        if not math.isfinite(q @ q + qd @ qd):  # one cheap test for NaN/inf in either
             raise ValueError(f"non-finite measurement at t = {t}: q = {q}, qd = {qd}")
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
         out = self.evaluate(t, q, qd, self.theta_hat)
-        if not np.isfinite(out.tau).all():
+        if not math.isfinite(out.tau @ out.tau):
             raise ArithmeticError(f"non-finite torque at t = {t}")
         if self.adapt:
             self.theta_hat = self.theta_hat + dt * out.theta_hat_dot

@@ -11,7 +11,8 @@
 Implementation note: with g = ∇H, h = ∇²H q̇, y = u - λ J g and
 z = J̇ᵀ (J Jᵀ)⁻¹ y + λ h, the formulas of section 4.2 for d(J⁺)/dt and Ṗ_J give
 
-    v̇ = z + J⁺ (u̇ - λ J̇ g - J̇ J⁺ y - J z),
+    v = λ g + J⁺ y,
+    v̇ = z + J⁺ (u̇ - J̇ (λ g + J⁺ y) - J z),
 
 which needs only matrix-vector products (no n×n matrix is formed). The test suite
 checks v̇ against a finite difference of v along trajectories.
@@ -90,12 +91,13 @@ def compute_references(
     """
     J, Jdot = state.J, state.Jdot
     Jp, A = pseudo_inverse(J, min_singular_value)
+    lg = lam * grad
     u = xd_dot - gamma * e
-    udot = xd_ddot - gamma * edot
-    Jg = J @ grad
-    v = Jp @ u + lam * (grad - Jp @ Jg)  # eq. (28)
-    y = u - lam * Jg
-    z = Jdot.T @ (A @ y) + lam * (hess @ qd)
-    vdot = z + Jp @ (udot - lam * (Jdot @ grad) - Jdot @ (Jp @ y) - J @ z)  # eq. (29), first four terms
+    y = u - J @ lg
+    Jpy = Jp @ y
+    v = lg + Jpy  # eq. (28): J⁺u + λ P_J ∇H = λ∇H + J⁺(u - λ J ∇H)
+    z = Jdot.T @ (A @ y) + hess @ (lam * qd)
+    w = xd_ddot - gamma * edot - Jdot @ (lg + Jpy) - J @ z
+    vdot = z + Jp @ w  # eq. (29), first four terms
     a = vdot - (qd - v) * w_ratio  # eq. (27): the last term of eq. (29)
     return References(v=v, vdot=vdot, a=a, e=e, edot=edot, J_pinv=Jp, grad=grad)

@@ -40,10 +40,11 @@ def standard_regressor(robot: Robot, q: np.ndarray, qd: np.ndarray, v: np.ndarra
     Y @ robot.standard_parameters() equals M(q) a + C(q, q̇) v + g(q).
     """
     x = 0.5 * (qd + v)
-    y = 0.5 * (qd - v)
+    y = x - v  # (q̇ - v) / 2
     Yg = pin.computeJointTorqueRegressor(robot.model, robot.data, q, x, a)
-    Y0 = pin.computeJointTorqueRegressor(robot.model_no_gravity, robot.data_no_gravity, q, y, np.zeros_like(a))
-    return Yg - Y0  # a new array: neither buffer of data is kept
+    Y0 = pin.computeJointTorqueRegressor(robot.model_no_gravity, robot.data_no_gravity, q, y, robot.zero_velocity)
+    Yg -= Y0  # Pinocchio returns new arrays here; neither is kept past this call
+    return Yg
 
 
 def _pivoted_qr_columns(A: np.ndarray, tol: float) -> list[int]:
@@ -88,6 +89,18 @@ class BaseParameters:
     def from_standard(self, theta_std: np.ndarray) -> np.ndarray:
         """β = θ_std[indices] + K θ_std[dependent] (nb,)."""
         return theta_std[self.indices] + self.K @ theta_std[self.dependent]
+
+    def to_standard(self, beta: np.ndarray) -> np.ndarray:
+        """The map back: a standard parameter vector (10 n,) whose base parameters are β.
+
+        It puts β on the base columns and zeros elsewhere, so Y_std θ_std = Y_base β.
+        (The standard parameters are not unique: any θ_std with the same β gives the
+        same torques.)
+        """
+        n_std = len(self._body_names) * 10
+        th = np.zeros(n_std)
+        th[self.indices] = beta
+        return th
 
     def describe(self) -> list[str]:
         """Each base parameter as a linear combination of standard ones, as text."""

@@ -66,6 +66,8 @@ class Robot:
     #: gravity-free copy of the model and its data (see rac.regressor)
     model_no_gravity: pin.Model = field(init=False, repr=False)
     data_no_gravity: pin.Data = field(init=False, repr=False)
+    #: a zero vector (n,), read-only use
+    zero_velocity: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.model.nq != self.model.nv:
@@ -79,6 +81,7 @@ class Robot:
         self.model_no_gravity = self.model.copy()
         self.model_no_gravity.gravity = pin.Motion.Zero()
         self.data_no_gravity = self.model_no_gravity.createData()
+        self.zero_velocity = np.zeros(self.model.nv)
 
     # -- basic facts -----------------------------------------------------------------
     @property

@@ -27,6 +27,8 @@ entries; this one satisfies Y θ = D a + C v exactly and is checked against Pino
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 #: Table 1
@@ -89,36 +91,39 @@ class RPRRegressor:
     n_params = 5
 
     def compute(self, q: np.ndarray, qd: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        # paper order: index 0 = r1, 1 = φ1, 2 = φ2
-        r1, phi2 = q[1], q[2]
-        x0, x1, x2 = qd[1], qd[0], qd[2]
-        y0, y1, y2 = v[1], v[0], v[2]
-        a0, a1, a2 = a[1], a[0], a[2]
-        s, c = np.sin(phi2), np.cos(phi2)
-        Y = np.empty((3, 5))
+        # Python floats (tolist) are much faster than numpy scalars for this scalar algebra.
+        # Paper order: index 0 = r1, 1 = φ1, 2 = φ2; rac order is (φ1, r1, φ2).
+        _, r1, phi2 = q.tolist()
+        x1, x0, x2 = qd.tolist()
+        y1, y0, y2 = v.tolist()
+        a1, a0, a2 = a.tolist()
+        s, c = math.sin(phi2), math.cos(phi2)
         # Each column: D_k a + ½[(x_r A_k + x_φ2 B_k) y + (y_r A_k + y_φ2 B_k) x - (xᵀA_k y, 0, xᵀB_k y)]
         # θ1: D = diag(1, r1², 0); A = 2 r1 E22; B = 0
-        Y[:, 0] = (a0 - r1 * x1 * y1, r1**2 * a1 + r1 * (x0 * y1 + y0 * x1), 0.0)
+        t1 = (a0 - r1 * x1 * y1, r1 * r1 * a1 + r1 * (x0 * y1 + y0 * x1), 0.0)
         # θ2: D = [[0,-s,-s],[-s,2 r1 c, r1 c],[-s, r1 c, 0]]
         #     A = [[0,0,0],[0,2c,c],[0,c,0]],  B = [[0,-c,-c],[-c,-2 r1 s,-r1 s],[-c,-r1 s,0]]
-        Da = (-s * (a1 + a2), -s * a0 + 2 * r1 * c * a1 + r1 * c * a2, -s * a0 + r1 * c * a1)
-        Ay = (0.0, 2 * c * y1 + c * y2, c * y1)
-        Ax = (0.0, 2 * c * x1 + c * x2, c * x1)
-        By = (-c * (y1 + y2), -c * y0 - 2 * r1 * s * y1 - r1 * s * y2, -c * y0 - r1 * s * y1)
-        Bx = (-c * (x1 + x2), -c * x0 - 2 * r1 * s * x1 - r1 * s * x2, -c * x0 - r1 * s * x1)
-        xAy = x1 * Ay[1] + x2 * Ay[2]
-        xBy = x0 * By[0] + x1 * By[1] + x2 * By[2]
-        Y[0, 1] = Da[0] + 0.5 * (x0 * Ay[0] + x2 * By[0] + y0 * Ax[0] + y2 * Bx[0] - xAy)
-        Y[1, 1] = Da[1] + 0.5 * (x0 * Ay[1] + x2 * By[1] + y0 * Ax[1] + y2 * Bx[1])
-        Y[2, 1] = Da[2] + 0.5 * (x0 * Ay[2] + x2 * By[2] + y0 * Ax[2] + y2 * Bx[2] - xBy)
-        # θ3: D = [[0,0,0],[0,1,1],[0,1,1]]
-        Y[:, 2] = (0.0, a1 + a2, a1 + a2)
-        # θ4: D = -r1 E22; A = -E22
-        Y[:, 3] = (0.5 * x1 * y1, -r1 * a1 - 0.5 * (x0 * y1 + y0 * x1), 0.0)
-        # θ5: D = E22
-        Y[:, 4] = (0.0, a1, 0.0)
-        # rows back to rac's order (φ1, r1, φ2)
-        return Y[PAPER_ORDER]
+        rs, rc = r1 * s, r1 * c
+        Ay1, Ay2 = 2 * c * y1 + c * y2, c * y1
+        Ax1, Ax2 = 2 * c * x1 + c * x2, c * x1
+        By0, By1, By2 = -c * (y1 + y2), -c * y0 - 2 * rs * y1 - rs * y2, -c * y0 - rs * y1
+        Bx0, Bx1, Bx2 = -c * (x1 + x2), -c * x0 - 2 * rs * x1 - rs * x2, -c * x0 - rs * x1
+        xAy = x1 * Ay1 + x2 * Ay2
+        xBy = x0 * By0 + x1 * By1 + x2 * By2
+        t2 = (
+            -s * (a1 + a2) + 0.5 * (x2 * By0 + y2 * Bx0 - xAy),
+            -s * a0 + 2 * rc * a1 + rc * a2 + 0.5 * (x0 * Ay1 + x2 * By1 + y0 * Ax1 + y2 * Bx1),
+            -s * a0 + rc * a1 + 0.5 * (x0 * Ay2 + x2 * By2 + y0 * Ax2 + y2 * Bx2 - xBy),
+        )
+        # θ3: D = [[0,0,0],[0,1,1],[0,1,1]];  θ4: D = -r1 E22, A = -E22;  θ5: D = E22
+        a12 = a1 + a2
+        t4 = (0.5 * x1 * y1, -r1 * a1 - 0.5 * (x0 * y1 + y0 * x1), 0.0)
+        # rows in rac's order (φ1, r1, φ2) = paper rows (1, 0, 2)
+        return np.array([
+            [t1[1], t2[1], a12, t4[1], a1],
+            [t1[0], t2[0], 0.0, t4[0], 0.0],
+            [t1[2], t2[2], a12, t4[2], 0.0],
+        ])
 
     def parameters_of(self, robot=None) -> np.ndarray:
         """θ of the paper (from Table 1). A plant with another payload has other θ: see

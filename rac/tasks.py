@@ -87,9 +87,10 @@ class Task:
     def evaluate(self, q: np.ndarray, qd: np.ndarray) -> TaskState:
         """K(q), J(q), J̇(q, q̇) and J q̇ (eqs. 1-2). ``q``, ``qd``: (n,)."""
         M, J6, dJ6 = self._frame_kinematics(q, qd)
-        J = J6[self._rows].copy()
-        Jdot = dJ6[self._rows].copy()
-        return TaskState(x=np.array(M.translation[self._rows]), J=J, Jdot=Jdot, xdot=J @ qd)
+        # getFrameJacobian* return new arrays (not buffers of data): views are safe
+        J = J6[self._rows]
+        # but the placement M is a view into data.oMf: copy it
+        return TaskState(x=np.array(M.translation[self._rows]), J=J, Jdot=dJ6[self._rows], xdot=J @ qd)
 
     def error(self, state: TaskState, x_d) -> np.ndarray:
         """e = K(q) - x_d (eq. 8), shape (m,)."""
@@ -149,10 +150,7 @@ class Pose(Task):
 
     def evaluate(self, q: np.ndarray, qd: np.ndarray) -> TaskState:
         M, J6, dJ6 = self._frame_kinematics(q, qd)
-        J = J6.copy()
-        return TaskState(
-            x=np.array(M.translation), J=J, Jdot=dJ6.copy(), xdot=J @ qd, rotation=np.array(M.rotation)
-        )
+        return TaskState(x=np.array(M.translation), J=J6, Jdot=dJ6, xdot=J6 @ qd, rotation=np.array(M.rotation))
 
     @staticmethod
     def _split(x_d):

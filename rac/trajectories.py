@@ -54,6 +54,7 @@ class Circle:
         object.__setattr__(self, "_u", u)
         object.__setattr__(self, "_w", w)
         object.__setattr__(self, "_omega", omega)
+        object.__setattr__(self, "_cuw", tuple(zip(c.tolist(), u.tolist(), w.tolist())))
 
     @classmethod
     def through(cls, point, radius: float, period: float, start_angle: float = 0.0, clockwise: bool = False) -> "Circle":
@@ -65,15 +66,19 @@ class Circle:
                    phase=start_angle, clockwise=clockwise)
 
     def sample(self, t: float):
+        # scalar algebra on Python floats, one array per output: ~3x faster than numpy ops on 2-3 entries
         om = self._omega
         ph = self.phase + om * t
         cs, sn = math.cos(ph), math.sin(ph)
-        u, w, r = self._u, self._w, self.radius
-        radial = cs * u + sn * w
-        x = self._c + r * radial
-        xd = (r * om) * (cs * w - sn * u)
-        xdd = (-r * om * om) * radial
-        return x, xd, xdd
+        r = self.radius
+        rv, rom = r * om, -r * om * om
+        x, xd, xdd = [], [], []
+        for ci, ui, wi in self._cuw:
+            radial = cs * ui + sn * wi
+            x.append(ci + r * radial)
+            xd.append(rv * (cs * wi - sn * ui))
+            xdd.append(rom * radial)
+        return np.array(x), np.array(xd), np.array(xdd)
 
 
 @dataclass(frozen=True)

@@ -137,3 +137,59 @@ def test_step_at_1khz_agrees_with_continuous_run(rpr):
         gaps.append(max(np.abs(q - cont.q[-1]).max(), np.abs(th - cont.theta_hat[-1]).max() * 1e-1))
     assert gaps[0] < 2e-3
     assert gaps[1] < gaps[0] / 2.5
+
+
+def test_regressor_must_fit_robot(panda):
+    from rac.tasks import Position
+    with pytest.raises(ShapeError, match="does not fit panda"):
+        AdaptiveController(Position(panda, "panda_hand_tcp"), Circle((0.3, 0.0, 0.5), 0.1, 4.0), RPRRegressor(),
+                           K_r=1.0, Gamma_inv=1.0, gamma=1.0, lam=-1.0)
+
+
+def _panda_setup(panda, kind):
+    import pinocchio as pin
+    from rac.regressor import PinocchioRegressor
+    from rac.tasks import Pose, Position
+    from rac.trajectories import FromCallable
+    from rac.weighting import PaperWeighting
+
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    reg = PinocchioRegressor(panda)
+    if kind == "position":
+        task = Position(panda, "panda_hand_tcp")
+        traj = Circle(center=tuple(task.value(q0) - [0.1, 0, 0]), radius=0.1, period=4.0)
+    else:
+        task = Pose(panda, "panda_hand_tcp")
+        M0 = task.value(q0)
+        wd, pd = np.array([0.2, -0.1, 0.3]), np.array([0.05, 0.02, -0.03])
+        traj = FromCallable(lambda t: (pin.SE3(pin.exp3(wd * t) @ M0.rotation, M0.translation + pd * t),
+                                       np.concatenate([pd, wd]), np.zeros(6)))
+    ctrl = AdaptiveController(task, traj, reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0,
+                              objective=Quadratic(q0, 1.0), weighting=PaperWeighting(),
+                              theta_hat0=0.8 * reg.parameters_of(panda))
+    return ctrl, q0
+
+
+@pytest.mark.parametrize("kind", ["position", "pose"])
+def test_lyapunov_derivative_panda(panda, rng, kind):
+    """Theorem 1's V̇ identity on a 7-joint arm with gravity, for the 3-D and the 6-D task:
+    checks v̇ (incl. the SO(3) error rate), the regressor and the adaptation law together."""
+    ctrl, q0 = _panda_setup(panda, kind)
+    plant = Plant(panda)
+    theta = ctrl.regressor.parameters_of(panda)
+    for _ in range(5):
+        q = q0 + 0.1 * rng.standard_normal(7)
+        qd = rng.standard_normal(7)
+        th = theta + rng.standard_normal(theta.size)
+        t = rng.uniform(0, 3)
+        Vdot, bound = lyapunov_rate(ctrl, plant, t, q, qd, th, theta)
+        assert Vdot == pytest.approx(bound, rel=1e-7, abs=1e-7 * ctrl.weighting.value(t) ** 2)
+
+
+def test_panda_closed_loop(panda):
+    """The adaptive law on Panda (3-D position task, 43 base parameters, gravity): V decreases, e shrinks."""
+    ctrl, q0 = _panda_setup(panda, "position")
+    res = simulate(ctrl, Plant(panda), q0, duration=1.0)
+    assert np.diff(res.V).max() <= 1e-7 * res.V[0]
+    en = np.linalg.norm(res.e, axis=1)
+    assert en[-1] < 1e-3 and en[-1] < 0.2 * en.max()

@@ -90,3 +90,16 @@ def test_base_regressor_panda(panda, rng):
     # the base columns are independent: the stacked base regressor has full column rank
     W = np.vstack([reg.compute(panda.random_configuration(rng), *rng.standard_normal((3, 7))) for _ in range(30)])
     assert np.linalg.matrix_rank(W) == reg.n_params
+
+
+def test_base_parameters_map_back(panda, rng):
+    """to_standard(β) is a standard vector with the same torques as β."""
+    reg = PinocchioRegressor(panda)
+    bp = reg.base_params
+    beta = reg.parameters_of(panda)
+    th = bp.to_standard(beta)
+    np.testing.assert_allclose(bp.from_standard(th), beta, atol=1e-12)
+    q = panda.random_configuration(rng)
+    qd, v, a = rng.standard_normal((3, 7))
+    np.testing.assert_allclose(standard_regressor(panda, q, qd, v, a) @ th, reg.compute(q, qd, v, a) @ beta,
+                               atol=1e-9)
