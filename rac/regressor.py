@@ -74,13 +74,18 @@ class BaseParameters:
         indices: standard-parameter columns kept as base columns (nb,).
         dependent: the other columns (nd,).
         K: (nb, nd) with Y_std[:, dependent] = Y_std[:, indices] @ K.
-        names: a readable name of each base column (body:parameter).
+        body_names: the joint (body) names, in model order.
     """
 
     indices: np.ndarray
     dependent: np.ndarray
     K: np.ndarray
-    names: list[str]
+    body_names: list
+
+    @property
+    def names(self) -> list:
+        """A readable name of each base column (body:parameter)."""
+        return [self._std_name(j) for j in self.indices]
 
     @property
     def n_base(self) -> int:
@@ -97,7 +102,7 @@ class BaseParameters:
         (The standard parameters are not unique: any θ_std with the same β gives the
         same torques.)
         """
-        n_std = len(self._body_names) * 10
+        n_std = len(self.body_names) * 10
         th = np.zeros(n_std)
         th[self.indices] = beta
         return th
@@ -115,9 +120,7 @@ class BaseParameters:
         return out
 
     def _std_name(self, col: int) -> str:
-        return self._body_names[col // 10] + ":" + _PARAM_NAMES[col % 10]
-
-    _body_names: list | None = None  # set by base_parameters
+        return self.body_names[col // 10] + ":" + _PARAM_NAMES[col % 10]
 
 
 def base_parameters(
@@ -173,10 +176,7 @@ def base_parameters(
     else:
         K = np.zeros((idx_local.size, 0))
     bodies = [robot.model.names[i] for i in range(1, robot.model.njoints)]
-    bp = BaseParameters(indices=free[idx_local], dependent=free[dep_local], K=K, names=[])
-    bp._body_names = bodies
-    bp.names = [bp._std_name(j) for j in bp.indices]
-    return bp
+    return BaseParameters(indices=free[idx_local], dependent=free[dep_local], K=K, body_names=bodies)
 
 
 class PinocchioRegressor:

@@ -193,3 +193,30 @@ def test_panda_closed_loop(panda):
     assert np.diff(res.V).max() <= 1e-7 * res.V[0]
     en = np.linalg.norm(res.e, axis=1)
     assert en[-1] < 1e-3 and en[-1] < 0.2 * en.max()
+
+
+def test_sampled_loop_needs_w_max(rpr):
+    """rac.weighting's claim: at 1 kHz the paper's unbounded w_t destabilises the loop
+    (within 0.5 s on this arm), while w capped at safe_w_max(1 ms) keeps it bounded."""
+    from rac.weighting import PaperWeighting, Saturated, safe_w_max
+
+    dt = 1e-3
+    ctrl, plant, q0 = build_adaptive(PaperConfig())
+    probe = ctrl.evaluate(0.3, q0, np.array([1.0, 2.0, -3.0]), np.zeros(5))
+    w_max = safe_w_max(dt, probe.Y, ctrl.Gamma_inv, plant.mass_matrix(q0))
+
+    def peak_torque(weighting, T):
+        c, _, _ = build_adaptive(PaperConfig(), weighting=weighting)
+        q, qd, peak = q0.copy(), np.zeros(3), 0.0
+        for k in range(int(round(T / dt))):
+            tau = c.step(k * dt, q, qd, dt)
+            peak = max(peak, np.abs(tau).max())
+            if peak > 1e4:
+                return peak, k * dt
+            q, qd = _rk4_plant(plant, k * dt, q, qd, tau, dt, sub=4)
+        return peak, T
+
+    peak, t_end = peak_torque(PaperWeighting(), 0.5)
+    assert peak > 1e4 and t_end < 0.5
+    peak, t_end = peak_torque(Saturated(PaperWeighting(), w_max), 2.0)
+    assert peak < 200.0 and t_end == 2.0
