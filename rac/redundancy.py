@@ -19,6 +19,7 @@ bounds 1/σ_min² within a factor m.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,25 +64,33 @@ def pseudo_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE
     """
     JJt = J @ J.T
     m = JJt.shape[0]
-    if m == 2:  # closed form: numpy's inv costs ~10 µs on tiny matrices
+    # m = 2, 3: closed-form inverse in Python floats (numpy's inv costs ~10 µs on tiny matrices)
+    A = None
+    tr = math.inf
+    if m == 2:
         (a, b), (_, d) = JJt.tolist()
         det = a * d - b * b
-        A = np.array([[d, -b], [-b, a]]) / det if det > 0 else None
-        tr = (a + d) / det if det > 0 else np.inf
+        if det > 0:
+            k = 1.0 / det
+            A = np.array([[d * k, -b * k], [-b * k, a * k]])
+            tr = (a + d) * k
     elif m == 3:
         (a, b, c), (_, d, e), (_, _, f) = JJt.tolist()
         A00, A01, A02 = d * f - e * e, c * e - b * f, b * e - c * d
         A11, A12, A22 = a * f - c * c, b * c - a * e, a * d - b * b
         det = a * A00 + b * A01 + c * A02
-        A = np.array([[A00, A01, A02], [A01, A11, A12], [A02, A12, A22]]) / det if det > 0 else None
-        tr = (A00 + A11 + A22) / det if det > 0 else np.inf
+        if det > 0:
+            k = 1.0 / det
+            A01, A02, A12 = A01 * k, A02 * k, A12 * k
+            A = np.array([[A00 * k, A01, A02], [A01, A11 * k, A12], [A02, A12, A22 * k]])
+            tr = (A00 + A11 + A22) * k
     else:
         try:
             A = np.linalg.inv(JJt)
+            tr = float(np.trace(A))
         except np.linalg.LinAlgError:
             A = None
-        tr = np.trace(A) if A is not None else np.inf
-    if A is None or not np.isfinite(tr) or tr <= 0 or tr * min_singular_value**2 > 1.0:
+    if A is None or not math.isfinite(tr) or tr <= 0 or tr * min_singular_value**2 > 1.0:
         smin = np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0))
         raise SingularJacobianError(
             f"task Jacobian is near-singular: smallest singular value {smin:.3g} < {min_singular_value:.3g}"

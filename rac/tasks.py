@@ -79,10 +79,10 @@ class Task:
     def _frame_kinematics(self, q: np.ndarray, qd: np.ndarray):
         m, d, f = self.robot.model, self.robot.data, self.frame_id
         pin.computeJointJacobiansTimeVariation(m, d, q, qd)  # also does FK and the joint Jacobians
-        pin.updateFramePlacement(m, d, f)
+        M = pin.updateFramePlacement(m, d, f)  # a view of data.oMf[f]
         J6 = pin.getFrameJacobian(m, d, f, pin.LOCAL_WORLD_ALIGNED)
         dJ6 = pin.getFrameJacobianTimeVariation(m, d, f, pin.LOCAL_WORLD_ALIGNED)
-        return d.oMf[f], J6, dJ6
+        return M, J6, dJ6
 
     def evaluate(self, q: np.ndarray, qd: np.ndarray) -> TaskState:
         """K(q), J(q), J̇(q, q̇) and J q̇ (eqs. 1-2). ``q``, ``qd``: (n,)."""
@@ -90,7 +90,7 @@ class Task:
         # getFrameJacobian* return new arrays (not buffers of data): views are safe
         J = J6[self._rows]
         # but the placement M is a view into data.oMf: copy it
-        return TaskState(x=np.array(M.translation[self._rows]), J=J, Jdot=dJ6[self._rows], xdot=J @ qd)
+        return TaskState(x=M.translation[self._rows].copy(), J=J, Jdot=dJ6[self._rows], xdot=J @ qd)
 
     def error(self, state: TaskState, x_d) -> np.ndarray:
         """e = K(q) - x_d (eq. 8), shape (m,)."""
