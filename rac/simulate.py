@@ -136,7 +136,10 @@ class _Closed:
     def __call__(self, t: float, y: np.ndarray) -> np.ndarray:
         n = self.n
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
-        out = self.ctrl.evaluate(t, q, qd, th)
+        try:
+            out = self.ctrl.evaluate(t, q, qd, th)
+        except SingularJacobianError as exc:
+            raise SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}") from exc
         qdd = self.plant.acceleration(t, q, qd, out.tau)
         self.nfev += 1
         return np.concatenate([qd, qdd, out.theta_hat_dot])
@@ -180,6 +183,10 @@ def _dopri_segment(f, t0, y0, k0, t1, h, rtol, atol, max_step, h_min, stats, che
         scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
         err = float(np.sqrt(np.mean((err_vec / scale) ** 2)))
         if not np.isfinite(err):
+            for j, kj in enumerate(K):
+                if not np.isfinite(kj).all():
+                    raise SimulationDivergedError(
+                        t + _C[j] * h, f"non-finite derivative (stage {j}) from the state at t = {t:.6g} s")
             err = np.inf
         if err <= 1.0:
             t = t1 if last else t + h
@@ -292,15 +299,10 @@ def simulate(
                 y = _rk4_segment(rhs, times[i - 1], y, times[i], substeps, rhs.check)
                 Y[i] = y
                 done = i + 1
-    except (SimulationDivergedError, SingularJacobianError, FloatingPointError) as exc:
-        if isinstance(exc, SimulationDivergedError):
-            err = exc
-        else:
-            t_fail = times[min(done, n_out - 1)]
-            err = SimulationDivergedError(t_fail, f"{type(exc).__name__}: {exc}")
+    except SimulationDivergedError as err:
         err.partial = _postprocess(controller, plant, times[:done], Y[:done], theta_true, stats,
                                    time.perf_counter() - wall0, method, rtol, atol, rhs.nfev, complete=False)
-        raise err from exc
+        raise
     wall = time.perf_counter() - wall0
     return _postprocess(controller, plant, times, Y, theta_true, stats, wall, method, rtol, atol, rhs.nfev)
 

@@ -108,3 +108,24 @@ def test_bad_arguments(adaptive_run):
         simulate(ctrl, plant, np.zeros(3), method="euler")
     with pytest.raises(ValueError, match="q0"):
         simulate(ctrl, plant, np.zeros(2))
+
+
+def test_singular_jacobian_stops_the_run_with_time_and_place(rpr):
+    """H pulling the arm to r1 = 0, φ2 = π/2 (singular, section 6.1) along the self-motion
+    manifold of a fixed target: the run stops there and says when and where."""
+    from rac.controller import AdaptiveController
+    from rac.objectives import Quadratic
+    from rac.plant import Plant
+    from rac.rpr import RPRRegressor
+    from rac.tasks import PlanarPosition
+    from rac.trajectories import Fixed
+
+    ctrl = AdaptiveController(PlanarPosition(rpr, "ee"), Fixed((0.0, 0.6)), RPRRegressor(), K_r=50.0,
+                              Gamma_inv=1.0, gamma=5.0, lam=-5.0, objective=Quadratic([0, 0, np.pi / 2], [1, 100, 1]),
+                              theta_hat0=THETA_PAPER, adapt=False)
+    with pytest.raises(SimulationDivergedError, match="singular") as info:
+        simulate(ctrl, Plant(rpr), np.array([0.3, 0.4, 1.2]), duration=6.0)
+    err = info.value
+    assert 1.0 < err.t < 6.0
+    assert "q = [" in err.reason
+    assert err.partial is not None and abs(err.partial.t[-1] - err.t) < 2e-3
