@@ -17,7 +17,10 @@ without bound, so every sampled implementation eventually fails; cap it with
 
     w_max ≈ 0.5 / (T √(λ_max(Y Γ⁻¹ Yᵀ) / λ_min(D)))
 
-for the largest |Y| expected along the task. :func:`safe_w_max` evaluates this.
+for the largest |Y| expected along the task. :func:`safe_w_max` evaluates this. It is
+a rule of thumb from one probe state, not a guarantee: the velocity loop must be
+sampled fast enough too (T · λ_max(M⁻¹K_r) well below 1; shape K_r like M for arms
+with light wrists, see scripts/panda_loop.py).
 """
 
 from __future__ import annotations
