@@ -12,7 +12,7 @@ Implementation note: with g = ∇H, h = ∇²H q̇, y = u - λ J g and
 z = J̇ᵀ (J Jᵀ)⁻¹ y + λ h, the formulas of section 4.2 for d(J⁺)/dt and Ṗ_J give
 
     v = λ g + J⁺ y,
-    v̇ = z + J⁺ (u̇ - J̇ (λ g + J⁺ y) - J z),
+    v̇ = z + J⁺ (u̇ - J̇ v - J z),
 
 which needs only matrix-vector products (no n×n matrix is formed). The test suite
 checks v̇ against a finite difference of v along trajectories.
@@ -97,7 +97,7 @@ def compute_references(
     Jpy = Jp @ y
     v = lg + Jpy  # eq. (28): J⁺u + λ P_J ∇H = λ∇H + J⁺(u - λ J ∇H)
     z = Jdot.T @ (A @ y) + hess @ (lam * qd)
-    w = xd_ddot - gamma * edot - Jdot @ (lg + Jpy) - J @ z
+    w = xd_ddot - gamma * edot - Jdot @ v - J @ z
     vdot = z + Jp @ w  # eq. (29), first four terms
     a = vdot - (qd - v) * w_ratio  # eq. (27): the last term of eq. (29)
     return References(v=v, vdot=vdot, a=a, e=e, edot=edot, J_pinv=Jp, grad=grad)
