@@ -43,8 +43,7 @@ def standard_regressor(robot: Robot, q: np.ndarray, qd: np.ndarray, v: np.ndarra
     y = x - v  # (q̇ - v) / 2
     Yg = pin.computeJointTorqueRegressor(robot.model, robot.data, q, x, a)
     Y0 = pin.computeJointTorqueRegressor(robot.model_no_gravity, robot.data_no_gravity, q, y, robot.zero_velocity)
-    Yg -= Y0  # Pinocchio returns new arrays here; neither is kept past this call
-    return Yg
+    return Yg - Y0  # a new array: safe even where Pinocchio returns a buffer owned by data
 
 
 def _pivoted_qr_columns(A: np.ndarray, tol: float) -> list[int]:
