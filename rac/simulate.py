@@ -239,7 +239,7 @@ def simulate(
     qd_max: float = 1e3,
     theta_max: float = 1e6,
     theta_true=None,
-    max_steps: int = 2_000_000,
+    max_steps: int = 500_000,
 ) -> SimulationResult:
     """Simulate the closed loop from (q0, q̇0, θ̂(0) = controller.theta_hat0).
 
