@@ -83,11 +83,17 @@ class Circle:
 
 @dataclass(frozen=True)
 class Fixed:
-    """A fixed target: x_d(t) = x, ẋ_d = ẍ_d = 0 (self-motion at a fixed end-effector)."""
+    """A fixed target: x_d(t) = x, ẋ_d = ẍ_d = 0 (self-motion at a fixed end-effector).
 
-    x: tuple
+    ``x`` is a position (m,) for position tasks or a ``pinocchio.SE3`` for the Pose task
+    (whose velocity and acceleration are then 6-vectors of zeros).
+    """
+
+    x: object
 
     def sample(self, t: float):
+        if hasattr(self.x, "rotation"):
+            return self.x, np.zeros(6), np.zeros(6)
         x = np.asarray(self.x, dtype=float)
         return x, np.zeros_like(x), np.zeros_like(x)
 
