@@ -13,7 +13,7 @@ from .plant import Plant
 from .regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
 from .robot import Robot, load_robot
 from .rpr import RPRRegressor
-from .simulate import SimulationResult, simulate
+from .simulate import SimulationResult, simulate, simulate_sampled
 from .tasks import PlanarPosition, Pose, Position, make_task
 from .trajectories import Circle, Fixed, FromCallable, MinimumJerk
 from .weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
@@ -24,7 +24,7 @@ __all__ = [
     "AdaptiveController", "ControlOutput", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
     "make_task", "Quadratic", "paper_objective", "PinocchioRegressor", "RPRRegressor", "BaseParameters",
     "base_parameters", "standard_regressor", "Constant", "Power", "Exponential", "PaperWeighting", "Saturated",
-    "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "simulate", "SimulationResult",
+    "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "simulate", "simulate_sampled", "SimulationResult",
     "RacError", "GainError", "NotRedundantError", "RobotFileNotFoundError", "RobotLoadError", "ShapeError",
     "SimulationDivergedError", "SingularJacobianError", "UnknownFrameError", "UnknownRobotError",
     "UnsupportedModelError",

@@ -307,6 +307,86 @@ def simulate(
     return _postprocess(controller, plant, times, Y, theta_true, stats, wall, method, rtol, atol, rhs.nfev)
 
 
+def simulate_sampled(
+    controller: AdaptiveController,
+    plant: Plant,
+    q0,
+    qd0=None,
+    duration: float = 1.0,
+    *,
+    period: float = 1e-3,
+    substeps: int = 10,
+    qd_max: float = 1e3,
+    theta_max: float = 1e6,
+    theta_true=None,
+) -> SimulationResult:
+    """Simulate a sampled torque loop: ``controller.step`` every ``period`` s, τ held
+    (zero-order hold) while the plant is integrated by RK4 in ``substeps`` steps.
+
+    This is how the controller runs on a real arm; compare with :func:`simulate`
+    (the continuous closed loop) to see what sampling costs. ``controller.theta_hat``
+    is reset to θ̂(0) first and holds the final estimate afterwards. The result has one
+    sample per period; ``theta_hat[k]`` is the estimate used for ``tau[k]``.
+
+    Raises:
+        SimulationDivergedError: non-finite state, |q̇| or |θ̂| above the bounds, or a
+            singular Jacobian, with the time and the partial result.
+    """
+    n, p = controller.n, controller.p
+    q = controller.robot.check_q(q0, "q0").copy()
+    qd = np.zeros(n) if qd0 is None else controller.robot.check_q(qd0, "qd0").copy()
+    if plant.n != n:
+        raise ValueError(f"plant has {plant.n} joints, controller {n}")
+    if not (duration > 0 and period > 0 and substeps >= 1):
+        raise ValueError("duration and period must be > 0 and substeps >= 1")
+    if theta_true is None and hasattr(controller.regressor, "parameters_of"):
+        theta_true = np.asarray(controller.regressor.parameters_of(plant.robot), dtype=float)
+    n_out = int(round(duration / period)) + 1
+    times = np.arange(n_out) * period
+    Y = np.empty((n_out, 2 * n + p))
+    checker = _Closed(controller, plant, qd_max, theta_max)
+    controller.reset()
+    h = period / substeps
+    wall0 = time.perf_counter()
+    done = 0
+
+    def acc(t, x, tau):
+        return np.concatenate([x[n:], plant.acceleration(t, x[:n], x[n:], tau)])
+
+    try:
+        for k in range(n_out):
+            t = times[k]
+            x = np.concatenate([q, qd])
+            Y[k] = np.concatenate([x, controller.theta_hat])
+            checker.check(t, Y[k])
+            done = k + 1
+            if k == n_out - 1:
+                break
+            try:
+                tau = controller.step(t, q, qd, period)
+            except SingularJacobianError as exc:
+                raise SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}") from exc
+            tk = t
+            for _ in range(substeps):  # RK4 on the plant with τ held
+                k1 = acc(tk, x, tau)
+                k2 = acc(tk + h / 2, x + h / 2 * k1, tau)
+                k3 = acc(tk + h / 2, x + h / 2 * k2, tau)
+                k4 = acc(tk + h, x + h * k3, tau)
+                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+                tk += h
+            q, qd = x[:n], x[n:]
+    except SimulationDivergedError as err:
+        err.partial = _postprocess(controller, plant, times[:done], Y[:done], theta_true, _NO_STATS,
+                                   time.perf_counter() - wall0, f"sampled {period:g} s", None, None, 0,
+                                   complete=False)
+        raise
+    return _postprocess(controller, plant, times, Y, theta_true, _NO_STATS, time.perf_counter() - wall0,
+                        f"sampled {period:g} s", None, None, 0)
+
+
+_NO_STATS = {"accepted": 0, "rejected": 0, "h_min_used": np.inf}
+
+
 def _postprocess(ctrl, plant, times, Ys, theta_true, stats, wall, method, rtol, atol, nfev, complete=True):
     n, p = ctrl.n, ctrl.p
     N = len(times)

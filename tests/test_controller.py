@@ -8,7 +8,7 @@ from rac.lyapunov import lyapunov_rate
 from rac.objectives import Quadratic, paper_objective
 from rac.plant import Plant
 from rac.rpr import THETA_PAPER, RPRRegressor
-from rac.simulate import simulate
+from rac.simulate import simulate, simulate_sampled
 from rac.tasks import PlanarPosition
 from rac.trajectories import Circle
 from rac.weighting import Constant
@@ -100,43 +100,24 @@ def test_lyapunov_derivative_matches_theorem1(rpr, rng):
         assert bound <= -out.rho @ ctrl.K_r @ out.rho + 1e-9
 
 
-def _rk4_plant(plant, t, q, qd, tau, dt, sub=10):
-    h = dt / sub
-    for _ in range(sub):
-        def f(y):
-            return np.concatenate([y[3:], plant.acceleration(t, y[:3], y[3:], tau)])
-        y = np.concatenate([q, qd])
-        k1 = f(y); k2 = f(y + h / 2 * k1); k3 = f(y + h / 2 * k2); k4 = f(y + h * k3)
-        y = y + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        q, qd = y[:3], y[3:]
-        t += h
-    return q, qd
-
-
-def _sampled_run(ctrl, plant, q0, dt, T):
-    q, qd = q0.copy(), np.zeros(3)
-    ctrl.reset()
-    n = int(round(T / dt))
-    for k in range(n):
-        tau = ctrl.step(k * dt, q, qd, dt)
-        q, qd = _rk4_plant(plant, k * dt, q, qd, tau, dt)
-    return q, ctrl.theta_hat.copy()
-
-
 def test_step_at_1khz_agrees_with_continuous_run(rpr):
-    """A user's 1 kHz loop (zero-order hold) stays within 2e-3 rad/m of the continuous
-    closed loop over 0.5 s, and the gap shrinks about linearly with the period."""
+    """A 1 kHz loop (zero-order hold) stays within 2e-3 rad/m of the continuous closed loop
+    over 0.5 s, and the gap shrinks about linearly with the period."""
     ctrl = _ctrl(rpr, K_r=10.0, Gamma_inv=1.0, gamma=5.0, weighting=Constant())
     plant = Plant(rpr)
     q0 = np.array([0.7, 0.3, -0.7])
     T = 0.5
     cont = simulate(ctrl, plant, q0, duration=T, output_period=0.01, rtol=1e-10, atol=1e-12)
+    assert np.abs(cont.q[-1] - q0).max() > 0.5  # the arm really moves
     gaps = []
     for dt in (1e-3, 2.5e-4):
-        q, th = _sampled_run(ctrl, plant, q0, dt, T)
-        gaps.append(max(np.abs(q - cont.q[-1]).max(), np.abs(th - cont.theta_hat[-1]).max() * 1e-1))
+        res = simulate_sampled(ctrl, plant, q0, duration=T, period=dt)
+        assert res.t[-1] == pytest.approx(T)
+        gaps.append(max(np.abs(res.q[-1] - cont.q[-1]).max(), 0.1 * np.abs(res.theta_hat[-1] - cont.theta_hat[-1]).max()))
     assert gaps[0] < 2e-3
     assert gaps[1] < gaps[0] / 2.5
+    # step() leaves the controller holding the final estimate
+    np.testing.assert_array_equal(ctrl.theta_hat, res.theta_hat[-1])
 
 
 def test_regressor_must_fit_robot(panda):
@@ -198,25 +179,17 @@ def test_panda_closed_loop(panda):
 def test_sampled_loop_needs_w_max(rpr):
     """rac.weighting's claim: at 1 kHz the paper's unbounded w_t destabilises the loop
     (within 0.5 s on this arm), while w capped at safe_w_max(1 ms) keeps it bounded."""
+    from rac.errors import SimulationDivergedError
     from rac.weighting import PaperWeighting, Saturated, safe_w_max
 
     dt = 1e-3
     ctrl, plant, q0 = build_adaptive(PaperConfig())
     probe = ctrl.evaluate(0.3, q0, np.array([1.0, 2.0, -3.0]), np.zeros(5))
     w_max = safe_w_max(dt, probe.Y, ctrl.Gamma_inv, plant.mass_matrix(q0))
-
-    def peak_torque(weighting, T):
-        c, _, _ = build_adaptive(PaperConfig(), weighting=weighting)
-        q, qd, peak = q0.copy(), np.zeros(3), 0.0
-        for k in range(int(round(T / dt))):
-            tau = c.step(k * dt, q, qd, dt)
-            peak = max(peak, np.abs(tau).max())
-            if peak > 1e4:
-                return peak, k * dt
-            q, qd = _rk4_plant(plant, k * dt, q, qd, tau, dt, sub=4)
-        return peak, T
-
-    peak, t_end = peak_torque(PaperWeighting(), 0.5)
-    assert peak > 1e4 and t_end < 0.5
-    peak, t_end = peak_torque(Saturated(PaperWeighting(), w_max), 2.0)
-    assert peak < 200.0 and t_end == 2.0
+    with pytest.raises(SimulationDivergedError) as info:
+        simulate_sampled(ctrl, plant, q0, duration=1.0, period=dt, substeps=4)
+    assert info.value.t < 0.5
+    capped, _, _ = build_adaptive(PaperConfig(), weighting=Saturated(PaperWeighting(), w_max))
+    res = simulate_sampled(capped, plant, q0, duration=2.0, period=dt, substeps=4)
+    assert np.abs(res.tau).max() < 200.0
+    assert np.linalg.norm(res.e[-1]) < 0.01
