@@ -223,6 +223,18 @@ def _rk4_segment(f, t0, y0, t1, substeps, check):
     return y
 
 
+def _start(controller, plant, q0, qd0, theta_true):
+    """Validated initial state (copies) and the plant's θ for V."""
+    n = controller.n
+    q0 = controller.robot.check_q(q0, "q0").copy()
+    qd0 = np.zeros(n) if qd0 is None else controller.robot.check_q(qd0, "qd0").copy()
+    if plant.n != n:
+        raise ValueError(f"plant has {plant.n} joints, controller {n}")
+    if theta_true is None and hasattr(controller.regressor, "parameters_of"):
+        theta_true = controller.regressor.parameters_of(plant.robot)
+    return q0, qd0, None if theta_true is None else np.asarray(theta_true, dtype=float)
+
+
 def simulate(
     controller: AdaptiveController,
     plant: Plant,
@@ -264,16 +276,11 @@ def simulate(
         SimulationDivergedError: see the module docstring (with ``partial`` results).
     """
     n, p = controller.n, controller.p
-    q0 = controller.robot.check_q(q0, "q0")
-    qd0 = np.zeros(n) if qd0 is None else controller.robot.check_q(qd0, "qd0")
-    if plant.n != n:
-        raise ValueError(f"plant has {plant.n} joints, controller {n}")
+    q0, qd0, theta_true = _start(controller, plant, q0, qd0, theta_true)
     if method not in ("dopri5", "rk4"):
         raise ValueError(f"unknown method {method!r}: choose 'dopri5' or 'rk4'")
     if not (duration > 0 and output_period > 0):
         raise ValueError("duration and output_period must be > 0")
-    if theta_true is None and hasattr(controller.regressor, "parameters_of"):
-        theta_true = np.asarray(controller.regressor.parameters_of(plant.robot), dtype=float)
 
     n_out = int(round(duration / output_period)) + 1
     times = np.linspace(0.0, (n_out - 1) * output_period, n_out)
@@ -333,14 +340,9 @@ def simulate_sampled(
             singular Jacobian, with the time and the partial result.
     """
     n, p = controller.n, controller.p
-    q = controller.robot.check_q(q0, "q0").copy()
-    qd = np.zeros(n) if qd0 is None else controller.robot.check_q(qd0, "qd0").copy()
-    if plant.n != n:
-        raise ValueError(f"plant has {plant.n} joints, controller {n}")
+    q, qd, theta_true = _start(controller, plant, q0, qd0, theta_true)
     if not (duration > 0 and period > 0 and substeps >= 1):
         raise ValueError("duration and period must be > 0 and substeps >= 1")
-    if theta_true is None and hasattr(controller.regressor, "parameters_of"):
-        theta_true = np.asarray(controller.regressor.parameters_of(plant.robot), dtype=float)
     n_out = int(round(duration / period)) + 1
     times = np.arange(n_out) * period
     Y = np.empty((n_out, 2 * n + p))
