@@ -129,3 +129,13 @@ def test_singular_jacobian_stops_the_run_with_time_and_place(rpr):
     assert 1.0 < err.t < 6.0
     assert "q = [" in err.reason
     assert err.partial is not None and abs(err.partial.t[-1] - err.t) < 2e-3
+
+
+def test_default_tolerance_is_accurate_on_the_paper_run():
+    """The default rtol 1e-7 agrees with rtol 1e-10 over the first 2 s (the stiff transient)."""
+    ctrl, plant, q0 = build_adaptive(PaperConfig())
+    a = simulate(ctrl, plant, q0, duration=2.0)
+    b = simulate(ctrl, plant, q0, duration=2.0, rtol=1e-10, atol=1e-12)
+    assert np.abs(a.q - b.q).max() < 1e-6
+    assert np.abs(a.e - b.e).max() < 1e-7      # against errors of ~1e-6..4e-3 m
+    assert np.abs(a.theta_hat - b.theta_hat).max() < 1e-4
