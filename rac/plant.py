@@ -49,7 +49,7 @@ class Plant:
             if model.inertias[joint].mass <= 0:
                 raise ValueError(f"payload {payload_mass} kg leaves body {model.names[joint]} with non-positive mass")
         self.robot = Robot(model=model, data=model.createData(), name=robot.name + "-plant", source=robot.source,
-                           urdf_path=robot.urdf_path)
+                           urdf_path=robot.urdf_path, unbounded_joints=robot.unbounded_joints)
         n = robot.nq
         f = np.asarray(friction, dtype=float)
         self.friction = np.full(n, float(f)) if f.ndim == 0 else as_vector(f, n, "friction")

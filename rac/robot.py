@@ -63,6 +63,8 @@ class Robot:
     visual_model: object | None = None
     collision_model: object | None = None
     urdf_path: Path | None = None
+    #: joints without position limits (URDF "continuous", loaded as revolute angles)
+    unbounded_joints: tuple = ()
     #: gravity-free copy of the model and its data (see rac.regressor)
     model_no_gravity: pin.Model = field(init=False, repr=False)
     data_no_gravity: pin.Data = field(init=False, repr=False)
@@ -73,8 +75,8 @@ class Robot:
         if self.model.nq != self.model.nv:
             raise UnsupportedModelError(
                 f"{self.name}: nq = {self.model.nq} != nv = {self.model.nv}; rac handles fixed-base arms "
-                "with revolute/prismatic joints only (no free-flyer, spherical or continuous joints). "
-                "Lock such joints or use a model with bounded revolute joints."
+                "with revolute/prismatic joints only (no free-flyer or spherical joints). "
+                "Lock such joints, or load with continuous_as_revolute=True for continuous joints."
             )
         if self.model.nv == 0:
             raise UnsupportedModelError(f"{self.name}: the model has no degrees of freedom")
@@ -95,14 +97,19 @@ class Robot:
         return [self.model.names[i] for i in range(1, self.model.njoints)]
 
     @property
+    def bounded(self) -> np.ndarray:
+        """Mask (n,) of joints with position limits (False for continuous joints)."""
+        return np.array([name not in self.unbounded_joints for name in self.joint_names])
+
+    @property
     def lower_limits(self) -> np.ndarray:
-        """Lower joint position limits, shape (n,)."""
-        return np.array(self.model.lowerPositionLimit, dtype=float)
+        """Lower joint position limits, shape (n,); -inf for continuous joints."""
+        return np.where(self.bounded, np.array(self.model.lowerPositionLimit, dtype=float), -np.inf)
 
     @property
     def upper_limits(self) -> np.ndarray:
-        """Upper joint position limits, shape (n,)."""
-        return np.array(self.model.upperPositionLimit, dtype=float)
+        """Upper joint position limits, shape (n,); +inf for continuous joints."""
+        return np.where(self.bounded, np.array(self.model.upperPositionLimit, dtype=float), np.inf)
 
     def frame_id(self, frame: str) -> int:
         """Index of a frame, or UnknownFrameError listing close names."""
@@ -120,7 +127,7 @@ class Robot:
     def neutral(self) -> np.ndarray:
         """The neutral configuration, clipped into the joint limits, shape (n,)."""
         q = pin.neutral(self.model)
-        return np.clip(q, self.lower_limits, self.upper_limits)
+        return np.clip(q, self.lower_limits, self.upper_limits)  # unbounded: inf limits
 
     def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> np.ndarray:
         """A configuration drawn uniformly inside the joint limits (shrunk by ``margin`` of the range)."""
@@ -207,11 +214,44 @@ def _lock(model: pin.Model, geoms: list, locked: Mapping[str, float] | Sequence[
     return rmodel, out
 
 
+def _continuous_to_revolute(xml: str) -> tuple[str, list[str]]:
+    """URDF text with every continuous joint turned into a revolute one (an angle)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(xml)
+    changed = []
+    for j in root.iter("joint"):
+        if j.get("type") == "continuous":
+            j.set("type", "revolute")
+            lim = j.find("limit")
+            if lim is None:
+                lim = ET.SubElement(j, "limit", {"effort": "0", "velocity": "0"})
+            # a finite range Pinocchio accepts; rac treats these joints as unbounded
+            lim.set("lower", str(-_UNBOUNDED))
+            lim.set("upper", str(_UNBOUNDED))
+            changed.append(j.get("name"))
+    return ET.tostring(root, encoding="unicode"), changed
+
+
+_UNBOUNDED = 1e4  # rad
+
+
+def _model_from_urdf(path: Path, continuous_as_revolute: bool) -> tuple[pin.Model, list[str]]:
+    try:
+        if not continuous_as_revolute:
+            return pin.buildModelFromUrdf(str(path)), []
+        xml, changed = _continuous_to_revolute(path.read_text())
+        return pin.buildModelFromXML(xml), changed
+    except (ValueError, RuntimeError, SyntaxError) as exc:  # ET.ParseError is a SyntaxError
+        raise RobotLoadError(f"{path} is not a valid URDF model: {exc}") from exc
+
+
 def load_robot(
     source: str | Path,
     *,
     locked_joints: Mapping[str, float] | Sequence[str] = (),
     with_geometry: bool = False,
+    continuous_as_revolute: bool = True,
 ) -> Robot:
     """Load a robot.
 
@@ -221,13 +261,17 @@ def load_robot(
         locked_joints: joints to remove from the model, fixed at a value: a mapping
             ``{name: position}`` or a sequence of names (fixed at the neutral position).
         with_geometry: also build the visual and collision geometry (for viewers).
+        continuous_as_revolute: load URDF "continuous" joints as revolute angles without
+            limits (Pinocchio would give them a (cos, sin) configuration, nq = 2, which
+            rac does not handle). Their names are in ``Robot.unbounded_joints``.
 
     Raises:
         RobotFileNotFoundError: a path that does not exist.
         RobotLoadError: a file that is not a valid URDF.
         UnknownRobotError: a name that is neither built-in nor in example-robot-data.
         UnknownFrameError: a locked joint that is not in the model.
-        UnsupportedModelError: a model with nq != nv (free-flyer, continuous joints).
+        UnsupportedModelError: a model with nq != nv (free-flyer or spherical joints, or
+            continuous ones with ``continuous_as_revolute=False``).
     """
     src = str(source)
     path: Path | None = None
@@ -238,12 +282,10 @@ def load_robot(
         if not path.is_file():
             raise RobotFileNotFoundError(f"URDF file not found: {path}")
 
+    unbounded: list[str] = []
     if path is not None:
         name = path.stem
-        try:
-            model = pin.buildModelFromUrdf(str(path))
-        except (ValueError, RuntimeError) as exc:
-            raise RobotLoadError(f"{path} is not a valid URDF model: {exc}") from exc
+        model, unbounded = _model_from_urdf(path, continuous_as_revolute)
         visual = collision = None
         if with_geometry:
             pkg = [str(path.parent), str(path.parent.parent)]
@@ -269,6 +311,10 @@ def load_robot(
         visual = wrapper.visual_model if with_geometry else None
         collision = wrapper.collision_model if with_geometry else None
         path = Path(wrapper.urdf) if getattr(wrapper, "urdf", None) else None
+        has_free_flyer = model.njoints > 1 and model.joints[1].shortname() == "JointModelFreeFlyer"
+        if continuous_as_revolute and model.nq != model.nv and path is not None and not has_free_flyer:
+            # same joints in the same order, so the geometry models still fit
+            model, unbounded = _model_from_urdf(path, True)
 
     model, (visual, collision) = _lock(model, [visual, collision], locked_joints, name)
     robot = Robot(
@@ -279,5 +325,6 @@ def load_robot(
         visual_model=visual,
         collision_model=collision,
         urdf_path=path,
+        unbounded_joints=tuple(j for j in unbounded if model.existJointName(j)),
     )
     return robot

@@ -10,9 +10,9 @@ def _reference_torque(robot, q, qd, v, a):
     return robot.mass_matrix(q) @ a + robot.coriolis_matrix(q, qd) @ v + robot.gravity(q)
 
 
-@pytest.mark.parametrize("name", ["rpr", "panda"])
-def test_regressor_times_theta_is_dynamics(name, rpr, panda, rng):
-    robot = rpr if name == "rpr" else panda
+@pytest.mark.parametrize("name", ["rpr", "panda", "kinova", "ur5"])
+def test_regressor_times_theta_is_dynamics(name, request, rng):
+    robot = request.getfixturevalue(name)
     theta = robot.standard_parameters()
     for _ in range(10):
         q = robot.random_configuration(rng)
@@ -78,17 +78,20 @@ def test_base_parameters_rpr(rpr):
     np.testing.assert_allclose(reg.parameters_of(rpr), THETA_PAPER, atol=1e-12)
 
 
-def test_base_regressor_panda(panda, rng):
+@pytest.mark.parametrize("name", ["panda", "kinova"])
+def test_base_regressor(name, request, rng):
+    panda = request.getfixturevalue(name)
+    n = panda.nq
     reg = PinocchioRegressor(panda)
-    assert reg.n_params < 70
+    assert reg.n_params < 10 * n
     beta = reg.parameters_of(panda)
     for _ in range(5):
         q = panda.random_configuration(rng)
-        qd, v, a = rng.standard_normal((3, 7))
+        qd, v, a = rng.standard_normal((3, n))
         np.testing.assert_allclose(reg.compute(q, qd, v, a) @ beta, _reference_torque(panda, q, qd, v, a),
                                    atol=1e-9)
     # the base columns are independent: the stacked base regressor has full column rank
-    W = np.vstack([reg.compute(panda.random_configuration(rng), *rng.standard_normal((3, 7))) for _ in range(30)])
+    W = np.vstack([reg.compute(panda.random_configuration(rng), *rng.standard_normal((3, n))) for _ in range(30)])
     assert np.linalg.matrix_rank(W) == reg.n_params
 
 

@@ -100,10 +100,30 @@ def test_unknown_locked_joint():
         load_robot("rpr", locked_joints=["elbow"])
 
 
-def test_continuous_joint_is_rejected(tmp_path):
-    f = tmp_path / "cont.urdf"
-    f.write_text("""<robot name="c"><link name="a"/><link name="b"><inertial><mass value="1"/>
+CONTINUOUS = """<robot name="c"><link name="a"/><link name="b"><inertial><mass value="1"/>
     <inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>
-    <joint name="j" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint></robot>""")
+    <joint name="j" type="continuous"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/></joint></robot>"""
+
+
+def test_continuous_joint_is_loaded_as_an_unbounded_angle(tmp_path):
+    f = tmp_path / "cont.urdf"
+    f.write_text(CONTINUOUS)
+    r = load_robot(f)
+    assert r.nq == 1 and r.unbounded_joints == ("j",)
+    assert r.lower_limits[0] == -np.inf and r.upper_limits[0] == np.inf
     with pytest.raises(UnsupportedModelError, match="nq = 2 != nv = 1"):
-        load_robot(f)
+        load_robot(f, continuous_as_revolute=False)
+
+
+def test_kinova_continuous_joints(rng):
+    """Kinova's URDF has three continuous joints: loaded as angles, same kinematics as yourdfpy's."""
+    kinova = load_robot("kinova")
+    assert kinova.nq == 6 and len(kinova.unbounded_joints) == 3
+    urdf = yourdfpy.URDF.load(str(kinova.urdf_path), load_meshes=False, build_collision_scene_graph=False)
+    for _ in range(3):
+        q = kinova.random_configuration(rng)
+        urdf.update_cfg({n: q[i] for i, n in enumerate(kinova.joint_names)})
+        pin.framesForwardKinematics(kinova.model, kinova.data, q)
+        T = urdf.get_transform("j2s6s200_end_effector", urdf.base_link)
+        np.testing.assert_allclose(kinova.data.oMf[kinova.frame_id("j2s6s200_end_effector")].homogeneous, T,
+                                   atol=1e-9)
