@@ -66,3 +66,13 @@ def test_paper_run_lyapunov(reproduced):
 def test_cli_reports_bad_input(capsys):
     assert main(["info", "no_such_robot"]) == 2
     assert "no_such_robot" in capsys.readouterr().err
+
+
+def test_cli_options_reach_the_config(tmp_path):
+    out = tmp_path / "short"
+    assert main(["reproduce", "--out", str(out), "--duration", "0.5", "--h-r1-center", "0.8", "--gamma", "4",
+                 "--sigma-width", "0.05"]) == 0
+    cfg = json.loads((out / "metrics.json").read_text())["config"]
+    assert (cfg["duration"], cfg["h_r1_center"], cfg["gamma"], cfg["sigma_width"]) == (0.5, 0.8, 4.0, 0.05)
+    res = SimulationResult.load(out / "adaptive.npz")
+    assert res.t[-1] == pytest.approx(0.5)
