@@ -91,16 +91,17 @@ class Zero:
             raise ShapeError(f"objective is defined for {self.n} joints, the robot has {n}")
 
 
-def paper_objective(r1_center: float = 0.6, r1_weight: float = 100.0) -> Quadratic:
+def paper_objective(r1_center: float = 0.6, r1_weight: float = 100.0, angle_weight: float = 1.0) -> Quadratic:
     """The RPR arm's H of section 6.1, in rac's URDF joint order (φ1, r1, φ2).
 
-    H(q) = ½ [100 (r1 - r1_center)² + φ1² + φ2²].
+    H(q) = ½ [r1_weight (r1 - r1_center)² + angle_weight (φ1² + φ2²)], the paper's
+    weights being 100 and 1.
 
     The paper prints r1_center = 0.8 in section 6.1 but uses 0.6 in the
     zero-dynamics equation of section 6.3 and says twice that r1 settles at 0.6
     (ERRATA item 6). rac's default is 0.6; pass 0.8 for the printed form.
     """
-    return Quadratic(center=np.array([0.0, r1_center, 0.0]), weights=np.array([1.0, r1_weight, 1.0]))
+    return Quadratic(center=np.array([0.0, r1_center, 0.0]), weights=np.array([angle_weight, r1_weight, angle_weight]))
 
 
 def check_objective(objective, n: int) -> None:

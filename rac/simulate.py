@@ -390,7 +390,7 @@ _NO_STATS = {"accepted": 0, "rejected": 0, "h_min_used": np.inf}
 
 
 def _postprocess(ctrl, plant, times, Ys, theta_true, stats, wall, method, rtol, atol, nfev, complete=True):
-    n, p = ctrl.n, ctrl.p
+    n = ctrl.n
     N = len(times)
     q, qd, th = Ys[:, :n].copy(), Ys[:, n:2 * n].copy(), Ys[:, 2 * n:].copy()
     k = 3 if ctrl.task.dim == 6 else ctrl.task.dim

@@ -29,7 +29,7 @@ def test_printed_inertia_with_s12_c12_is_wrong(rpr):
     q = np.array([0.7, 0.3, -0.7])
     phi1, r1, phi2 = q
     t1, t2, t3, t4, t5 = THETA_PAPER
-    s12, c12 = np.sin(phi1 + phi2), np.cos(phi1 + phi2)
+    c12 = np.cos(phi1 + phi2)
     printed_d22 = t1 * r1**2 - t4 * r1 + 2 * t2 * r1 * c12 + t3 + t5
     assert abs(printed_d22 - rpr.mass_matrix(q)[0, 0]) > 0.1
 

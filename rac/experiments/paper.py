@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -96,10 +96,7 @@ def build_adaptive(cfg: PaperConfig, adapt: bool = True, theta_hat0=None, weight
     """(controller, plant, q0 in rac's order) for the paper's run."""
     robot = load_robot("rpr")
     task = PlanarPosition(robot, "ee")
-    obj = paper_objective(cfg.h_r1_center, cfg.h_r1_weight)
-    if cfg.h_angle_weight != 1.0:
-        from ..objectives import Quadratic
-        obj = Quadratic(obj.center, np.array([cfg.h_angle_weight, cfg.h_r1_weight, cfg.h_angle_weight]))
+    obj = paper_objective(cfg.h_r1_center, cfg.h_r1_weight, cfg.h_angle_weight)
     ctrl = AdaptiveController(
         task, cfg.circle(), RPRRegressor(),
         K_r=cfg.K_r, Gamma_inv=cfg.Gamma_inv, gamma=cfg.gamma, lam=cfg.lam, objective=obj,
