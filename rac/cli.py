@@ -6,6 +6,7 @@ import argparse
 import json
 import sys
 from dataclasses import fields
+from pathlib import Path
 
 from .errors import RacError
 
@@ -36,7 +37,8 @@ def _reproduce(a) -> int:
     m = reproduce(a.out, cfg)
     ad = m["experiments"]["adaptive"]
     print(json.dumps(ad, indent=2))
-    print(f"wrote {a.out}/metrics.json and {a.out}/adaptive.npz")
+    out = Path(a.out)
+    print(f"wrote {out / 'metrics.json'} and {out / 'adaptive.npz'}")
     return 0
 
 
