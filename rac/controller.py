@@ -219,6 +219,12 @@ class AdaptiveController:
             thd = np.zeros(self.p)
         return ControlOutput(tau, thd, refs, state, Y, w, w_ratio, rho, sigma, x_d)
 
+    @staticmethod
+    def _check_finite(t, q, qd) -> None:
+        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
+            raise ValueError(f"non-finite measurement at t = {t}: q = {q}, qd = {qd}")
+        raise ValueError(f"measurement too large at t = {t}: q = {q}, qd = {qd}")  # |q|² overflowed
+
     def step(self, t: float, q, qd, dt: float) -> np.ndarray:
         """One sample of a torque loop: returns τ (n,) and advances θ̂ by dt.
 
@@ -233,13 +239,13 @@ class AdaptiveController:
         qd = np.asarray(qd, dtype=float)
         if q.shape != (self.n,) or qd.shape != (self.n,):
             raise ShapeError(f"q and qd must have shape ({self.n},), got {q.shape} and {qd.shape}")
-        if not math.isfinite(q @ q + qd @ qd):  # one cheap test for NaN/inf in either
-            raise ValueError(f"non-finite measurement at t = {t}: q = {q}, qd = {qd}")
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
+        if not math.isfinite(q @ q + qd @ qd):  # one cheap test for NaN/inf in either
+            self._check_finite(t, q, qd)
         out = self.evaluate(t, q, qd, self.theta_hat)
         if not math.isfinite(out.tau @ out.tau):
-            raise ArithmeticError(f"non-finite torque at t = {t}")
+            raise ArithmeticError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
         if self.adapt:
             self.theta_hat = self.theta_hat + dt * out.theta_hat_dot
         return out.tau

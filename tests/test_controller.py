@@ -46,8 +46,12 @@ def test_shape_validation(rpr):
     c = _ctrl(rpr)
     with pytest.raises(ShapeError, match=r"shape \(3,\)"):
         c.step(0.0, np.zeros(2), np.zeros(3), 1e-3)
-    with pytest.raises(ValueError, match="non-finite"):
-        c.step(0.0, np.array([np.nan, 0.3, 0.0]), np.zeros(3), 1e-3)
+    for q, qd in ((np.array([np.nan, 0.3, 0.0]), np.zeros(3)), (np.array([0.7, 0.3, -0.7]), np.array([0, np.inf, 0])),
+                  (np.array([0.7, 0.3, -0.7]), np.array([np.nan, 0, 0]))):
+        with pytest.raises(ValueError, match="non-finite measurement"):
+            c.step(0.0, q, qd, 1e-3)
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        c.step(0.0, np.array([0.7, 0.3, -0.7]), np.zeros(3), 0.0)
 
 
 def test_singular_configuration_raises(rpr):
