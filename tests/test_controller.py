@@ -197,3 +197,13 @@ def test_sampled_loop_needs_w_max(rpr):
     res = simulate_sampled(capped, plant, q0, duration=2.0, period=dt, substeps=4)
     assert np.abs(res.tau).max() < 200.0
     assert np.linalg.norm(res.e[-1]) < 0.01
+
+
+def test_panda_pose_task_closed_loop(panda):
+    """6-D pose task (r = 1) with a moving, rotating target: V decreases, both errors stay small."""
+    ctrl, q0 = _panda_setup(panda, "pose")
+    res = simulate(ctrl, Plant(panda), q0, duration=1.0)
+    assert np.diff(res.V).max() <= 1e-7 * res.V[0]
+    e_pos, e_rot = np.linalg.norm(res.e[:, :3], axis=1), np.linalg.norm(res.e[:, 3:], axis=1)
+    assert e_pos.max() < 2e-3 and e_rot.max() < 2e-3
+    assert e_pos[-1] < 1e-4 and e_rot[-1] < 1e-4
