@@ -54,6 +54,8 @@ class Robot:
         visual_model: Pinocchio geometry model for viewers, or None.
         collision_model: Pinocchio geometry model, or None.
         urdf_path: the URDF file the model was built from, if known.
+        unbounded_joints: names of joints without position limits (URDF "continuous"
+            joints, loaded as revolute angles); their limits read ±inf.
     """
 
     model: pin.Model
@@ -290,8 +292,8 @@ def load_robot(
         if with_geometry:
             pkg = [str(path.parent), str(path.parent.parent)]
             try:
-                visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, pkg)
-                collision = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION, pkg)
+                visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL, package_dirs=pkg)
+                collision = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.COLLISION, package_dirs=pkg)
             except (ValueError, RuntimeError) as exc:
                 raise RobotLoadError(f"{path}: could not build geometry: {exc}") from exc
     else:

@@ -127,3 +127,16 @@ def test_kinova_continuous_joints(rng):
         T = urdf.get_transform("j2s6s200_end_effector", urdf.base_link)
         np.testing.assert_allclose(kinova.data.oMf[kinova.frame_id("j2s6s200_end_effector")].homogeneous, T,
                                    atol=1e-9)
+
+
+def test_geometry_for_viewers():
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        r = load_robot("rpr", with_geometry=True)
+    assert [g.name for g in r.visual_model.geometryObjects] == ["base_link_0", "rotor_0", "link1_0", "link2_0",
+                                                                "load_0"]
+    p = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"], with_geometry=True)
+    assert p.nq == 7 and p.visual_model.ngeoms > 7
+    assert max(g.parentJoint for g in p.visual_model.geometryObjects) <= p.model.njoints - 1
