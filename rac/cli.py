@@ -34,7 +34,11 @@ def _reproduce(a) -> int:
         if val is not None:
             setattr(cfg, f.name, val)
     print(f"running the paper's adaptive run (section 6.6), {cfg.duration} s simulated ...", flush=True)
-    m = reproduce(a.out, cfg)
+    try:
+        m = reproduce(a.out, cfg)
+    except RacError:
+        print(f"the run diverged; its partial result and metrics are in {a.out}", file=sys.stderr)
+        raise
     ad = m["experiments"]["adaptive"]
     print(json.dumps(ad, indent=2))
     out = Path(a.out)
@@ -70,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="ramp width of sigma as a fraction of theta_bar (0 = eq. 23 exactly; default 0.01)")
     p.add_argument("--method", choices=["dopri5", "rk4"], help="integrator (default dopri5)")
     p.add_argument("--rtol", type=float, help="dopri5 relative tolerance (default 1e-7)")
+    p.add_argument("--substeps", type=int, help="rk4 steps per 1 ms output period (default 1)")
     p.add_argument("--payload-change", dest="payload_change", type=float, help="extra load in the plant, kg")
     p.add_argument("--friction", type=float, help="plant joint viscous friction, N m s/rad")
     p.set_defaults(func=_reproduce)

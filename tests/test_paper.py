@@ -76,3 +76,15 @@ def test_cli_options_reach_the_config(tmp_path):
     assert (cfg["duration"], cfg["h_r1_center"], cfg["gamma"], cfg["sigma_width"]) == (0.5, 0.8, 4.0, 0.05)
     res = SimulationResult.load(out / "adaptive.npz")
     assert res.t[-1] == pytest.approx(0.5)
+
+
+def test_diverged_run_keeps_its_results(tmp_path, capsys):
+    """Fixed RK4 at 1 ms diverges late in the paper's run: the CLI says so, and keeps the partial run."""
+    out = tmp_path / "rk4"
+    assert main(["reproduce", "--out", str(out), "--method", "rk4"]) == 2
+    err = capsys.readouterr().err
+    assert "diverged at t =" in err and "partial result" in err
+    ad = json.loads((out / "metrics.json").read_text())["experiments"]["adaptive"]
+    assert 2.0 < ad["diverged"]["t"] < 10.0
+    res = SimulationResult.load(out / "adaptive.npz")
+    assert res.t[-1] == pytest.approx(ad["diverged"]["t"], abs=2e-3) and not res.info["complete"]

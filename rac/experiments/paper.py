@@ -32,6 +32,7 @@ from ..objectives import paper_objective
 from ..plant import Plant
 from ..robot import load_robot
 from ..rpr import Q0_PAPER, RPRRegressor, from_paper, to_paper
+from ..errors import SimulationDivergedError
 from ..simulate import SimulationResult, simulate
 from ..tasks import PlanarPosition
 from ..trajectories import Circle
@@ -75,6 +76,7 @@ class PaperConfig:
     friction: float = 0.0
     # integration
     method: str = "dopri5"
+    substeps: int = 1
     rtol: float = 1e-7
     atol: float = 1e-9
     output_period: float = 1e-3
@@ -113,7 +115,7 @@ def run_adaptive(cfg: PaperConfig | None = None) -> SimulationResult:
     cfg = cfg or PaperConfig()
     ctrl, plant, q0 = build_adaptive(cfg)
     return simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
-                    method=cfg.method, rtol=cfg.rtol, atol=cfg.atol)
+                    method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps)
 
 
 def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
@@ -143,20 +145,33 @@ def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
 
 
 def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True) -> dict:
-    """Run the paper's experiments and write ``out/metrics.json`` (and ``out/adaptive.npz``)."""
+    """Run the paper's experiments and write ``out/metrics.json`` (and ``out/adaptive.npz``).
+
+    If the run diverges, the partial result and its metrics (with a ``diverged`` entry:
+    time and reason) are still written, then the SimulationDivergedError is raised.
+    """
     cfg = cfg or PaperConfig()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    res = run_adaptive(cfg)
-    if save_results:
+    failure = None
+    try:
+        res = run_adaptive(cfg)
+    except SimulationDivergedError as exc:
+        failure, res = exc, exc.partial
+    block = adaptive_metrics(res) if res is not None and len(res) > 1 else {}
+    if failure is not None:
+        block["diverged"] = {"t": failure.t, "reason": failure.reason}
+    if save_results and res is not None:
         res.save(out / "adaptive.npz")
     metrics = {
         "format": METRICS_FORMAT,
         "paper": "Luo, Ahmad, Zribi, Adaptive control of kinematically redundant robots, TR-EE 92-22, 1992",
         "config": cfg.to_dict(),
-        "experiments": {"adaptive": adaptive_metrics(res)},
+        "experiments": {"adaptive": block},
         "total_wall_time_s": time.perf_counter() - t0,
     }
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    if failure is not None:
+        raise failure
     return metrics
