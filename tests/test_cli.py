@@ -1,0 +1,32 @@
+import numpy as np
+
+from rac.cli import main
+from rac.simulate import SimulationResult
+
+
+def test_simulate_any_arm(tmp_path, capsys):
+    """`rac simulate` runs the adaptive law on an example-robot-data arm with a heavier hand."""
+    out = tmp_path / "panda.npz"
+    assert main(["simulate", "panda", "--lock", "panda_finger_joint1", "panda_finger_joint2", "--frame",
+                 "panda_hand_tcp", "--q0", "0", "-0.3", "0", "-2.2", "0", "2.0", "0.8", "--payload", "0.5",
+                 "--duration", "1.5", "--out", str(out)]) == 0
+    assert "43 base parameters" in capsys.readouterr().out
+    res = SimulationResult.load(out)
+    assert np.linalg.norm(res.e[-1]) < 1e-4
+    assert np.diff(res.V).max() <= 1e-7 * res.V[0]
+
+
+def test_simulate_reports_bad_frame(capsys):
+    assert main(["simulate", "rpr", "--frame", "tip", "--task", "planar"]) == 2
+    assert "no frame 'tip'" in capsys.readouterr().err
+
+
+def test_simulate_not_redundant(capsys):
+    assert main(["simulate", "rpr", "--frame", "ee", "--task", "position"]) == 2
+    assert "not redundant" in capsys.readouterr().err
+
+
+def test_info(capsys):
+    assert main(["info", "rpr", "--assume-zero"]) == 0
+    out = capsys.readouterr().out
+    assert "base parameters: 5 of 30" in out and "phi1" in out
