@@ -279,7 +279,7 @@ def load_robot(
     path: Path | None = None
     if src in BUILTIN_ROBOTS:
         path = builtin_urdf(src)
-    elif src.endswith(".urdf") or "/" in src or Path(src).exists():
+    elif src.endswith((".urdf", ".xml")) or "/" in src or Path(src).is_file():
         path = Path(src).expanduser()
         if not path.is_file():
             raise RobotFileNotFoundError(f"URDF file not found: {path}")
