@@ -124,6 +124,14 @@ class SimulationResult:
         return len(self.t)
 
 
+def _singular(t: float, q: np.ndarray, exc: SingularJacobianError) -> SimulationDivergedError:
+    return SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}")
+
+
+def _no_check(t, y) -> None:
+    pass
+
+
 class _Closed:
     """The closed-loop right-hand side with divergence checks."""
 
@@ -139,7 +147,7 @@ class _Closed:
         try:
             out = self.ctrl.evaluate(t, q, qd, th)
         except SingularJacobianError as exc:
-            raise SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}") from exc
+            raise _singular(t, q, exc) from exc
         qdd = self.plant.acceleration(t, q, qd, out.tau)
         self.nfev += 1
         return np.concatenate([qd, qdd, out.theta_hat_dot])
@@ -348,7 +356,6 @@ def simulate_sampled(
     Y = np.empty((n_out, 2 * n + p))
     checker = _Closed(controller, plant, qd_max, theta_max)
     controller.reset()
-    h = period / substeps
     wall0 = time.perf_counter()
     done = 0
 
@@ -367,15 +374,9 @@ def simulate_sampled(
             try:
                 tau = controller.step(t, q, qd, period)
             except SingularJacobianError as exc:
-                raise SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}") from exc
-            tk = t
-            for _ in range(substeps):  # RK4 on the plant with τ held
-                k1 = acc(tk, x, tau)
-                k2 = acc(tk + h / 2, x + h / 2 * k1, tau)
-                k3 = acc(tk + h / 2, x + h / 2 * k2, tau)
-                k4 = acc(tk + h, x + h * k3, tau)
-                x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-                tk += h
+                raise _singular(t, q, exc) from exc
+            # RK4 on the plant with τ held; the full state is checked once per period above
+            x = _rk4_segment(lambda s, z: acc(s, z, tau), t, x, t + period, substeps, _no_check)
             q, qd = x[:n], x[n:]
     except SimulationDivergedError as err:
         err.partial = _postprocess(controller, plant, times[:done], Y[:done], theta_true, _NO_STATS,
