@@ -4,16 +4,15 @@ Implements Luo, Ahmad & Zribi, "Adaptive control of kinematically redundant
 robots" (Purdue TR-EE 92-22, 1992) on Pinocchio models.
 """
 
-from .controller import AdaptiveController, ControlOutput
+from .controllers import AdaptiveController, ControlOutput, Controller, ControllerOutput
 from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundError, RobotLoadError, ShapeError,
                      SimulationDivergedError, SingularJacobianError, UnknownFrameError, UnknownRobotError,
                      UnsupportedModelError)
 from .objectives import Quadratic, paper_objective
-from .plant import Plant
 from .regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
 from .robot import Robot, load_robot
 from .rpr import RPRRegressor
-from .simulate import SimulationResult, simulate, simulate_sampled
+from .sim import PinocchioPlant, Plant, Sample, SimulationResult, simulate, simulate_sampled
 from .tasks import PlanarPosition, Pose, Position, make_task
 from .trajectories import Circle, Fixed, FromCallable, MinimumJerk
 from .weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
@@ -21,7 +20,7 @@ from .weighting import Constant, Exponential, PaperWeighting, Power, Saturated, 
 __version__ = "0.1.0"
 
 __all__ = [
-    "AdaptiveController", "ControlOutput", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
+    "AdaptiveController", "ControlOutput", "Controller", "ControllerOutput", "PinocchioPlant", "Sample", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
     "make_task", "Quadratic", "paper_objective", "PinocchioRegressor", "RPRRegressor", "BaseParameters",
     "base_parameters", "standard_regressor", "Constant", "Power", "Exponential", "PaperWeighting", "Saturated",
     "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "simulate", "simulate_sampled", "SimulationResult",

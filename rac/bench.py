@@ -9,7 +9,7 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from .controller import AdaptiveController
+from .controllers import AdaptiveController
 from .objectives import Quadratic
 from .regressor import PinocchioRegressor
 from .robot import load_robot
@@ -71,7 +71,7 @@ def run(repeat: int = 2000, sim: bool = True) -> dict:
         wall = time.perf_counter() - t0
         out["paper_run"] = {"simulated_s": cfg.duration, "wall_s": wall, "real_time_factor": cfg.duration / wall,
                             "steps": res.info["steps_accepted"], "rhs_evaluations": res.info["rhs_evaluations"]}
-        print(f"paper run (section 6.6, dopri5 rtol {cfg.rtol:g}): {cfg.duration:.1f} s simulated in {wall:.1f} s "
+        print(f"paper run (section 6.6, {cfg.method} rtol {cfg.rtol:g}): {cfg.duration:.1f} s simulated in {wall:.1f} s "
               f"wall, real-time factor {cfg.duration / wall:.2f}, {res.info['steps_accepted']} steps, "
               f"{res.info['rhs_evaluations']} RHS evaluations")
     return out

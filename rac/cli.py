@@ -9,6 +9,7 @@ from dataclasses import fields
 from pathlib import Path
 
 from .errors import RacError
+from .sim.integrate import DEFAULT_METHOD, METHODS
 
 
 def _info(a) -> int:
@@ -49,12 +50,12 @@ def _reproduce(a) -> int:
 def _simulate(a) -> int:
     import numpy as np
 
-    from .controller import AdaptiveController
+    from .controllers import AdaptiveController
     from .objectives import Quadratic
-    from .plant import Plant
+    from .sim import PinocchioPlant
     from .regressor import PinocchioRegressor
     from .robot import load_robot
-    from .simulate import simulate
+    from .sim import simulate
     from .tasks import make_task
     from .trajectories import Circle
     from .weighting import Constant, PaperWeighting
@@ -75,7 +76,7 @@ def _simulate(a) -> int:
         objective=Quadratic(q0, 1.0), weighting=PaperWeighting() if a.weighting == "paper" else Constant(),
         theta_hat0=a.theta_scale * theta, adapt=not a.no_adapt,
     )
-    plant = Plant(robot, payload_mass=a.payload, payload_frame=a.frame)
+    plant = PinocchioPlant(robot, payload_mass=a.payload, payload_frame=a.frame)
     res = simulate(ctrl, plant, q0, duration=a.duration)
     en = np.linalg.norm(res.e, axis=1)
     print(f"{robot.name}: {a.task} task at {a.frame}, n = {robot.nq}, {reg.n_params} base parameters")
@@ -112,8 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="r1 centre of H (default 0.6; the paper prints 0.8, ERRATA item 6)")
     p.add_argument("--sigma-width", dest="sigma_width", type=float,
                    help="ramp width of sigma as a fraction of theta_bar (0 = eq. 23 exactly; default 0.01)")
-    p.add_argument("--method", choices=["dopri5", "rk4"], help="integrator (default dopri5)")
-    p.add_argument("--rtol", type=float, help="dopri5 relative tolerance (default 1e-7)")
+    p.add_argument("--method", choices=list(METHODS) + ["dopri5"], help=f"integrator (default {DEFAULT_METHOD})")
+    p.add_argument("--rtol", type=float, help="relative tolerance of the error-controlled integrators (default 1e-7)")
     p.add_argument("--substeps", type=int, help="rk4 steps per 1 ms output period (default 1)")
     p.add_argument("--payload-change", dest="payload_change", type=float, help="extra load in the plant, kg")
     p.add_argument("--friction", type=float, help="plant joint viscous friction, N m s/rad")

@@ -34,16 +34,35 @@ from .robot import Robot
 _PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
 
-def standard_regressor(robot: Robot, q: np.ndarray, qd: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-    """Y(q, q̇, v, a) (n, 10 n) on Pinocchio's standard parameters (eq. 16).
+class StandardRegressor:
+    """Y(q, q̇, v, a) (n, 10 n) on Pinocchio's standard parameters (eq. (16)), by two calls.
 
-    Y @ robot.standard_parameters() equals M(q) a + C(q, q̇) v + g(q).
+    Owns the gravity-free copy of the robot's model that the second call needs (see
+    the module docstring); nothing else in rac uses it.
     """
-    x = 0.5 * (qd + v)
-    y = x - v  # (q̇ - v) / 2
-    Yg = pin.computeJointTorqueRegressor(robot.model, robot.data, q, x, a)
-    Y0 = pin.computeJointTorqueRegressor(robot.model_no_gravity, robot.data_no_gravity, q, y, robot.zero_velocity)
-    return Yg - Y0  # a new array: safe even where Pinocchio returns a buffer owned by data
+
+    def __init__(self, robot: Robot):
+        self.model, self.data = robot.model, robot.data
+        self.model_no_gravity = robot.model.copy()
+        self.model_no_gravity.gravity = pin.Motion.Zero()
+        self.data_no_gravity = self.model_no_gravity.createData()
+        self._zero = np.zeros(robot.nq)
+
+    def __call__(self, q: np.ndarray, qd: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        x = 0.5 * (qd + v)
+        y = x - v  # (q̇ - v) / 2
+        Yg = pin.computeJointTorqueRegressor(self.model, self.data, q, x, a)
+        Y0 = pin.computeJointTorqueRegressor(self.model_no_gravity, self.data_no_gravity, q, y, self._zero)
+        return Yg - Y0  # a new array: safe even where Pinocchio returns a buffer owned by data
+
+
+def standard_regressor(robot: Robot, q: np.ndarray, qd: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Y(q, q̇, v, a) (n, 10 n) on Pinocchio's standard parameters (eq. (16)), one-off.
+
+    Y @ robot.standard_parameters() equals M(q) a + C(q, q̇) v + g(q). Builds a
+    :class:`StandardRegressor` each call: in a loop, make one and call it.
+    """
+    return StandardRegressor(robot)(q, qd, v, a)
 
 
 def _pivoted_qr_columns(A: np.ndarray, tol: float) -> list[int]:
@@ -160,10 +179,11 @@ def base_parameters(
             raise ValueError(f"assume_zero mask must have shape ({n_std},), got {known.shape}")
     free = np.flatnonzero(~known)
     blocks = []
+    Ystd = StandardRegressor(robot)
     for _ in range(n_samples):
         q = robot.random_configuration(rng)
         qd, v, a = rng.standard_normal((3, n))
-        blocks.append(standard_regressor(robot, q, qd, v, a))
+        blocks.append(Ystd(q, qd, v, a))
     W = np.vstack(blocks)[:, free]
     chosen_local = set(_pivoted_qr_columns(W, tol))
     idx_local = np.array(sorted(chosen_local), dtype=int)
@@ -196,6 +216,7 @@ class PinocchioRegressor:
         self.base = base
         self.base_params = (base_params or base_parameters(robot)) if base else None
         self.transform = None if transform is None else np.asarray(transform, dtype=float)
+        self._standard = StandardRegressor(robot)
 
     @property
     def n_params(self) -> int:
@@ -205,7 +226,7 @@ class PinocchioRegressor:
 
     def compute(self, q: np.ndarray, qd: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
         """Y (n, p) with Y θ = M a + C(q, q̇) v + g (eq. 16)."""
-        Y = standard_regressor(self.robot, q, qd, v, a)
+        Y = self._standard(q, qd, v, a)
         if self.base:
             Y = Y[:, self.base_params.indices]
         if self.transform is not None:

@@ -167,15 +167,16 @@ def paper_transform(robot, base_params, n_samples: int = 20, seed: int = 1) -> n
     Found by least squares on sampled regressors; raises if the two
     parameterisations do not span the same space (the residual is not ~0).
     """
-    from .regressor import standard_regressor
+    from .regressor import StandardRegressor
 
     rng = np.random.default_rng(seed)
+    Ystd = StandardRegressor(robot)
     rows_b, rows_p = [], []
     paper = RPRRegressor()
     for _ in range(n_samples):
         q = robot.random_configuration(rng)
         qd, v, a = rng.standard_normal((3, 3))
-        rows_b.append(standard_regressor(robot, q, qd, v, a)[:, base_params.indices])
+        rows_b.append(Ystd(q, qd, v, a)[:, base_params.indices])
         rows_p.append(paper.compute(q, qd, v, a))
     Yb, Yp = np.vstack(rows_b), np.vstack(rows_p)
     T, *_ = np.linalg.lstsq(Yb, Yp, rcond=None)

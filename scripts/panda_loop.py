@@ -41,7 +41,7 @@ def run(duration: float = 4.0, dt: float = 1e-3, verbose: bool = True) -> dict:
                                   objective=rac.Quadratic(q, 1.0), theta_hat0=theta_nominal,
                                   weighting=rac.Saturated(rac.PaperWeighting(), w_max=w_max))
 
-    arm = rac.Plant(robot, payload_mass=0.5, payload_frame="panda_hand_tcp", friction=0.1)
+    arm = rac.PinocchioPlant(robot, payload_mass=0.5, payload_frame="panda_hand_tcp", friction=0.1)
     qd = np.zeros(robot.nq)
     errors, step_time = [], 0.0
     for k in range(int(round(duration / dt))):

@@ -1,7 +1,7 @@
 import numpy as np
 
 from rac.cli import main
-from rac.simulate import SimulationResult
+from rac.sim import SimulationResult
 
 
 def test_simulate_any_arm(tmp_path, capsys):

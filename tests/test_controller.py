@@ -1,14 +1,14 @@
 import numpy as np
 import pytest
 
-from rac.controller import AdaptiveController
+from rac.controllers import AdaptiveController
 from rac.errors import GainError, ShapeError, SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.lyapunov import lyapunov_rate
+from rac.controllers.lyapunov import lyapunov_rate
 from rac.objectives import Quadratic, paper_objective
-from rac.plant import Plant
+from rac.sim import PinocchioPlant as Plant
 from rac.rpr import THETA_PAPER, RPRRegressor
-from rac.simulate import simulate, simulate_sampled
+from rac.sim import simulate, simulate_sampled
 from rac.tasks import PlanarPosition
 from rac.trajectories import Circle
 from rac.weighting import Constant
@@ -190,11 +190,12 @@ def test_sampled_loop_needs_w_max(rpr):
     ctrl, plant, q0 = build_adaptive(PaperConfig())
     probe = ctrl.evaluate(0.3, q0, np.array([1.0, 2.0, -3.0]), np.zeros(5))
     w_max = safe_w_max(dt, probe.Y, ctrl.Gamma_inv, plant.mass_matrix(q0))
+    plant.substeps = 4  # RK4 steps of the plant per period
     with pytest.raises(SimulationDivergedError) as info:
-        simulate_sampled(ctrl, plant, q0, duration=1.0, period=dt, substeps=4)
+        simulate_sampled(ctrl, plant, q0, duration=1.0, period=dt)
     assert info.value.t < 0.5
     capped, _, _ = build_adaptive(PaperConfig(), weighting=Saturated(PaperWeighting(), w_max))
-    res = simulate_sampled(capped, plant, q0, duration=2.0, period=dt, substeps=4)
+    res = simulate_sampled(capped, plant, q0, duration=2.0, period=dt)
     assert np.abs(res.tau).max() < 200.0
     assert np.linalg.norm(res.e[-1]) < 0.01
 

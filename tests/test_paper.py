@@ -7,7 +7,7 @@ import pytest
 
 from rac.cli import main
 from rac.rpr import THETA_PAPER
-from rac.simulate import SimulationResult
+from rac.sim import SimulationResult
 
 CONFIG_KEYS = {"K_r", "Gamma_inv", "gamma", "lam", "circle_center", "circle_radius", "circle_period",
                "h", "h_r1_center", "duration", "method", "rtol", "atol", "output_period", "b", "c",

@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from rac.errors import ShapeError
-from rac.plant import Plant
+from rac.sim import PinocchioPlant as Plant
 from rac.rpr import theta_from_masses, theta_from_robot
 
 

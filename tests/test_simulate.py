@@ -3,9 +3,9 @@ import pytest
 
 from rac.errors import SimulationDivergedError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.lyapunov import lyapunov_rate
+from rac.controllers.lyapunov import lyapunov_rate
 from rac.rpr import THETA_PAPER
-from rac.simulate import SimulationResult, simulate
+from rac.sim import SimulationResult, simulate
 from rac.weighting import Constant
 
 
@@ -39,7 +39,8 @@ def test_non_adaptive_true_parameters_track_exactly():
     """Section 6.4 with θ̂ = θ: the error decays like exp(-γ t) down to round-off."""
     cfg = PaperConfig(duration=4.0)
     ctrl, plant, q0 = build_adaptive(cfg, adapt=False, theta_hat0=THETA_PAPER, weighting=Constant())
-    res = simulate(ctrl, plant, q0, duration=cfg.duration)
+    # at the default atol = 1e-9 the integrator itself leaves ~3e-9 m; tighten it to see the law
+    res = simulate(ctrl, plant, q0, duration=cfg.duration, rtol=1e-10, atol=1e-12)
     en = np.linalg.norm(res.e, axis=1)
     assert en[-1] < 1e-10
     np.testing.assert_array_equal(res.theta_hat, np.tile(THETA_PAPER, (len(res.t), 1)))
@@ -73,8 +74,11 @@ def test_save_and_load(adaptive_run, tmp_path):
     back = SimulationResult.load(path)
     for k in SimulationResult._ARRAYS:
         np.testing.assert_array_equal(getattr(back, k), getattr(res, k))
+    assert sorted(back.signals) == sorted(res.signals) and {"v", "a", "rho", "w", "sigma", "V"} <= set(res.signals)
+    for k in res.signals:
+        np.testing.assert_array_equal(back.signals[k], res.signals[k])
     np.testing.assert_array_equal(back.theta_true, res.theta_true)
-    assert back.joint_names == res.joint_names and back.info["method"] == "dopri5"
+    assert back.joint_names == res.joint_names and back.info == res.info
     with pytest.raises(FileNotFoundError):
         SimulationResult.load(tmp_path / "missing.npz")
 
@@ -113,9 +117,9 @@ def test_bad_arguments(adaptive_run):
 def test_singular_jacobian_stops_the_run_with_time_and_place(rpr):
     """H pulling the arm to r1 = 0, φ2 = π/2 (singular, section 6.1) along the self-motion
     manifold of a fixed target: the run stops there and says when and where."""
-    from rac.controller import AdaptiveController
+    from rac.controllers import AdaptiveController
     from rac.objectives import Quadratic
-    from rac.plant import Plant
+    from rac.sim import PinocchioPlant as Plant
     from rac.rpr import RPRRegressor
     from rac.tasks import PlanarPosition
     from rac.trajectories import Fixed
@@ -128,7 +132,8 @@ def test_singular_jacobian_stops_the_run_with_time_and_place(rpr):
     err = info.value
     assert 1.0 < err.t < 6.0
     assert "q = [" in err.reason
-    assert err.partial is not None and abs(err.partial.t[-1] - err.t) < 2e-3
+    # the partial record ends at the last accepted integrator step before the failure
+    assert err.partial is not None and 0 <= err.t - err.partial.t[-1] < 0.1
 
 
 def test_default_tolerance_is_accurate_on_the_paper_run():

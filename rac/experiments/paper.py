@@ -27,13 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controller import AdaptiveController
+from ..controllers import AdaptiveController
 from ..objectives import paper_objective
-from ..plant import Plant
+from ..sim import PinocchioPlant
 from ..robot import load_robot
 from ..rpr import Q0_PAPER, RPRRegressor, from_paper, to_paper
 from ..errors import SimulationDivergedError
-from ..simulate import SimulationResult, simulate
+from ..sim import DEFAULT_METHOD, SimulationResult, simulate
 from ..tasks import PlanarPosition
 from ..trajectories import Circle
 from ..weighting import PaperWeighting
@@ -75,7 +75,7 @@ class PaperConfig:
     payload_change: float = 0.0
     friction: float = 0.0
     # integration
-    method: str = "dopri5"
+    method: str = DEFAULT_METHOD
     substeps: int = 1
     rtol: float = 1e-7
     atol: float = 1e-9
@@ -106,7 +106,7 @@ def build_adaptive(cfg: PaperConfig, adapt: bool = True, theta_hat0=None, weight
         theta_bar=cfg.theta_bar, sigma0=cfg.sigma0, sigma_width=cfg.sigma_width,
         theta_hat0=np.asarray(cfg.theta_hat0 if theta_hat0 is None else theta_hat0, dtype=float), adapt=adapt,
     )
-    plant = Plant(robot, payload_mass=cfg.payload_change, payload_frame="ee", friction=cfg.friction)
+    plant = PinocchioPlant(robot, payload_mass=cfg.payload_change, payload_frame="ee", friction=cfg.friction)
     return ctrl, plant, from_paper(np.asarray(cfg.q0_paper, dtype=float))
 
 

@@ -1,4 +1,4 @@
-"""The adaptive controller of Luo, Ahmad & Zribi (eqs. 18, 20-23, 27-29).
+"""The adaptive controller of Luo, Ahmad & Zribi: eq. (18), eq. (20), eq. (22), eq. (23).
 
 .. math::
 
@@ -7,13 +7,13 @@
     \\dot{\\hat\\theta} &= -\\Gamma^{-1} Y^T \\rho\\, w_t - \\sigma(t) \\Gamma^{-1} \\hat\\theta  && \\text{(eq. 22)} \\\\
     \\sigma(t) &= 0 \\text{ if } \\|\\hat\\theta\\| \\le \\bar\\theta, \\; \\sigma_0 \\text{ otherwise} && \\text{(eq. 23)}
 
-with v, a from eqs. (27)-(29) (:mod:`rac.references`).
+with v from eq. (28) and a from eq. (27) and eq. (29) (:mod:`rac.references`).
 
 Two ways to drive it:
 
 * :meth:`AdaptiveController.evaluate` is a pure function of (t, q, q̇, θ̂) returning τ
   and θ̂̇: the right-hand side of the closed-loop ODE whose state is (q, q̇, θ̂)
-  (used by :mod:`rac.simulate`).
+  (used by :mod:`rac.sim`).
 * :meth:`AdaptiveController.step` is for a user's own torque loop: it takes the
   measured t, q, q̇ and the period dt, returns τ and advances its own θ̂ by one
   explicit Euler step (zero-order hold). See :mod:`rac.weighting` for the w_max a
@@ -29,23 +29,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._checks import as_vector, gain_matrix
-from .errors import GainError, ShapeError
-from .objectives import Zero, check_objective
-from .redundancy import MIN_SINGULAR_VALUE
-from .references import References, compute_references
-from .robot import Robot
-from .tasks import Task, TaskState
-from .weighting import Constant, Weighting
+from .._checks import as_vector, gain_matrix
+from ..errors import GainError, ShapeError
+from ..objectives import Zero, check_objective
+from ..redundancy import MIN_SINGULAR_VALUE
+from ..references import References, compute_references
+from ..robot import Robot
+from ..tasks import Task, TaskState
+from ..weighting import Constant, Weighting
+from .base import Controller, ControllerOutput
+from .lyapunov import lyapunov
 
 
-@dataclass
-class ControlOutput:
-    """Everything one controller evaluation computed.
+@dataclass(kw_only=True)
+class ControlOutput(ControllerOutput):
+    """Everything one evaluation of the adaptive law computed.
+
+    Besides :class:`~rac.controllers.ControllerOutput`'s τ (eq. (18)), θ̂̇ (eq. (22); zeros
+    when adaptation is off), x, x_d, e and ``signals`` (v, a, rho, w, sigma):
 
     Attributes:
-        tau: joint torques (n,) (eq. 18), N m or N.
-        theta_hat_dot: θ̂̇ (p,) (eq. 22); zeros when adaptation is off.
         refs: v, v̇, a, e, ė (:class:`rac.references.References`).
         state: the task kinematics (x, J, J̇).
         Y: regressor (n, p).
@@ -53,11 +56,9 @@ class ControlOutput:
         w_ratio: ẇ_t / w_t (1/s).
         rho: ρ = w_t (q̇ - v) (n,) (eq. 20).
         sigma: σ(t) of eq. (23).
-        x_d: desired task value at t.
+        target: the desired task value as the path gives it (an SE3 for a Pose task).
     """
 
-    tau: np.ndarray
-    theta_hat_dot: np.ndarray
     refs: References
     state: TaskState
     Y: np.ndarray
@@ -65,10 +66,10 @@ class ControlOutput:
     w_ratio: float
     rho: np.ndarray
     sigma: float
-    x_d: object
+    target: object
 
 
-class AdaptiveController:
+class AdaptiveController(Controller):
     """The adaptive law of eqs. (18), (20)-(23) on any redundant arm.
 
     Args:
@@ -129,6 +130,7 @@ class AdaptiveController:
         self.K_r = gain_matrix(K_r, n, "K_r")
         self.Gamma_inv = gain_matrix(Gamma_inv, p, "Gamma_inv")
         self._neg_Gamma_inv = -self.Gamma_inv
+        self._Gamma = np.linalg.inv(self.Gamma_inv)
         if not (np.isfinite(gamma) and gamma > 0):
             raise GainError(f"gamma must be > 0 (eq. 9), got {gamma}")
         if not (np.isfinite(lam) and lam != 0):
@@ -151,6 +153,7 @@ class AdaptiveController:
         self.min_singular_value = float(min_singular_value)
         self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
         self.theta_hat = self.theta_hat0.copy()
+        self.last_output = None
         # the trajectory must match the task, the regressor the robot
         task.check_target(*trajectory.sample(0.0))
         z = np.zeros(n)
@@ -162,12 +165,6 @@ class AdaptiveController:
             raise ShapeError(f"regressor returns Y of shape {Y0.shape}, expected ({n}, {p}) for {self.robot.name}")
 
     # ------------------------------------------------------------------------------
-    def reset(self, theta_hat0=None) -> None:
-        """Set θ̂ back to θ̂(0) (or to a new value)."""
-        if theta_hat0 is not None:
-            self.theta_hat0 = as_vector(theta_hat0, self.p, "theta_hat0").copy()
-        self.theta_hat = self.theta_hat0.copy()
-
     def sigma(self, theta_hat: np.ndarray) -> float:
         """σ of eq. (23) (with the optional lead-in ramp of width δ = ``sigma_width``)."""
         if self.sigma0 == 0.0:
@@ -182,7 +179,7 @@ class AdaptiveController:
         return self.sigma0 * min((np.sqrt(nsq) - lo) / (self.sigma_width * tb), 1.0)
 
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControlOutput:
-        """τ (eq. 18) and θ̂̇ (eq. 22) at one state; no internal state changes.
+        """τ (eq. (18)) and θ̂̇ (eq. (22)) at one state; no internal state changes.
 
         Args:
             t: time (s).
@@ -217,35 +214,15 @@ class AdaptiveController:
             thd = self._neg_Gamma_inv @ g  # eq. (22)
         else:
             thd = np.zeros(self.p)
-        return ControlOutput(tau, thd, refs, state, Y, w, w_ratio, rho, sigma, x_d)
+        x_pos = state.x
+        xd_pos = np.asarray(x_d.translation) if state.rotation is not None else x_d
+        return ControlOutput(
+            tau=tau, theta_hat_dot=thd, x=x_pos, x_d=xd_pos, e=e,
+            signals={"v": refs.v, "a": refs.a, "rho": rho, "w": w, "sigma": sigma},
+            refs=refs, state=state, Y=Y, w=w, w_ratio=w_ratio, rho=rho, sigma=sigma, target=x_d,
+        )
 
-    @staticmethod
-    def _check_finite(t, q, qd) -> None:
-        if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-            raise ValueError(f"non-finite measurement at t = {t}: q = {q}, qd = {qd}")
-        raise ValueError(f"measurement too large at t = {t}: q = {q}, qd = {qd}")  # |q|² overflowed
-
-    def step(self, t: float, q, qd, dt: float) -> np.ndarray:
-        """One sample of a torque loop: returns τ (n,) and advances θ̂ by dt.
-
-        θ̂ ← θ̂ + dt θ̂̇ (explicit Euler, consistent with a zero-order hold on τ).
-
-        Raises:
-            ShapeError: q or qd not of shape (n,).
-            ValueError: non-finite inputs, or dt <= 0.
-            SingularJacobianError: J near-singular.
-        """
-        q = np.asarray(q, dtype=float)
-        qd = np.asarray(qd, dtype=float)
-        if q.shape != (self.n,) or qd.shape != (self.n,):
-            raise ShapeError(f"q and qd must have shape ({self.n},), got {q.shape} and {qd.shape}")
-        if not dt > 0:
-            raise ValueError(f"dt must be > 0, got {dt}")
-        if not math.isfinite(q @ q + qd @ qd):  # one cheap test for NaN/inf in either
-            self._check_finite(t, q, qd)
-        out = self.evaluate(t, q, qd, self.theta_hat)
-        if not math.isfinite(out.tau @ out.tau):
-            raise ArithmeticError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
-        if self.adapt:
-            self.theta_hat = self.theta_hat + dt * out.theta_hat_dot
-        return out.tau
+    def lyapunov(self, output: ControlOutput, D: np.ndarray, theta_hat: np.ndarray,
+                 theta_true: np.ndarray) -> float:
+        """V of Theorem 1 at a sample (see :mod:`rac.controllers.lyapunov`)."""
+        return lyapunov(self, D, output, theta_hat, theta_true, self._Gamma)

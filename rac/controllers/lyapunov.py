@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .controller import AdaptiveController, ControlOutput
 
 
-def lyapunov(ctrl: AdaptiveController, D: np.ndarray, out: ControlOutput, theta_hat: np.ndarray,
+def lyapunov(ctrl, D: np.ndarray, out, theta_hat: np.ndarray,
              theta_true: np.ndarray, Gamma: np.ndarray | None = None) -> float:
     """V of Theorem 1 at one state (D: true inertia (n, n); out: the controller output there)."""
     G = np.linalg.inv(ctrl.Gamma_inv) if Gamma is None else Gamma
@@ -24,7 +23,7 @@ def lyapunov(ctrl: AdaptiveController, D: np.ndarray, out: ControlOutput, theta_
     return 0.5 * float(out.rho @ D @ out.rho) + 0.5 * float(th @ G @ th)
 
 
-def lyapunov_rate(ctrl: AdaptiveController, plant, t: float, q: np.ndarray, qd: np.ndarray,
+def lyapunov_rate(ctrl, plant, t: float, q: np.ndarray, qd: np.ndarray,
                   theta_hat: np.ndarray, theta_true: np.ndarray) -> tuple[float, float]:
     """(V̇ from its definition, the bound -ρᵀK_rρ - σθ̃ᵀθ̂ of Theorem 1) at one state."""
     out = ctrl.evaluate(t, q, qd, theta_hat)

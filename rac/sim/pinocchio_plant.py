@@ -1,4 +1,4 @@
-"""The simulated arm: Pinocchio forward dynamics (ABA) with its own, true parameters.
+"""The Pinocchio plant: forward dynamics (ABA) of a copy of the model, with its own, true parameters.
 
 The plant is a separate copy of the model so that the controller's model is not
 the plant by construction: it can carry a different payload, joint viscous
@@ -14,12 +14,13 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
-from ._checks import as_vector
-from .robot import Robot
+from .._checks import as_vector
+from ..robot import Robot
+from .plant import Plant
 
 
-class Plant:
-    """A simulated arm.
+class PinocchioPlant(Plant):
+    """A simulated arm integrated from Pinocchio's ABA (the :class:`~rac.sim.Plant` of rac's own).
 
     Args:
         robot: the robot whose model is copied (not shared with the controller).
@@ -28,6 +29,7 @@ class Plant:
         payload_frame: frame name of the extra mass (default: the last frame of the model).
         friction: joint viscous friction coefficients F_v (n,) or a scalar (N m s/rad).
         disturbance: callable ``(t, q, qd) -> (n,)`` external torque.
+        substeps: RK4 steps per period when a sampled loop advances the plant (>= 1).
     """
 
     def __init__(
@@ -37,6 +39,7 @@ class Plant:
         payload_frame: str | None = None,
         friction=0.0,
         disturbance: Callable | None = None,
+        substeps: int = 10,
     ):
         model = robot.model.copy()
         if payload_mass:
@@ -55,6 +58,10 @@ class Plant:
         self.friction = np.full(n, float(f)) if f.ndim == 0 else as_vector(f, n, "friction")
         self.disturbance = disturbance
         self.n = n
+        self.joint_names = self.robot.joint_names
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps}")
+        self.substeps = int(substeps)
 
     @property
     def model(self) -> pin.Model:
@@ -70,3 +77,26 @@ class Plant:
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """True M(q) (n, n)."""
         return self.robot.mass_matrix(q)
+
+    @property
+    def lower_limits(self) -> np.ndarray:
+        return self.robot.lower_limits
+
+    @property
+    def upper_limits(self) -> np.ndarray:
+        return self.robot.upper_limits
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        v = np.array(self.robot.model.velocityLimit, dtype=float)
+        return np.where(v > 0, v, np.inf)  # URDF 0 means "not given"
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        e = np.array(self.robot.model.effortLimit, dtype=float)
+        return np.where(e > 0, e, np.inf)
+
+    def true_parameters(self, regressor) -> np.ndarray | None:
+        """``regressor.parameters_of(self.robot)`` where the regressor has it (the true θ)."""
+        f = getattr(regressor, "parameters_of", None)
+        return None if f is None else np.asarray(f(self.robot), dtype=float)

@@ -1,0 +1,353 @@
+"""Closed-loop drivers: any :class:`~rac.controllers.Controller` against any :class:`~rac.sim.Plant`.
+
+* :func:`simulate`: the continuous closed loop as one ODE with state y = (q, q̇, θ̂)
+  (n + n + p), so an error-controlled integrator treats the adaptation law like
+  the mechanics (integrators: :mod:`rac.sim.integrate`).
+* :func:`simulate_sampled`: a sampled torque loop, ``controller.step`` every period
+  with τ held while the plant advances itself (:meth:`rac.sim.Plant.advance`).
+
+Both record, at each output time, exactly what the controller returned there (one
+evaluation per sample, never repeated afterwards), Theorem 1's V where the
+controller provides a Lyapunov function and the plant knows its θ, and hand each
+sample to an optional ``on_sample(t, sample)`` callback (a live viewer, progress).
+
+A run that leaves the admissible region (non-finite state, |q̇| or |θ̂| above a
+bound, a singular Jacobian, a failing or collapsing integrator step) stops with
+:class:`~rac.errors.SimulationDivergedError`, which says when and why and carries
+the result up to the last good sample. Joint-limit excursions of the plant are not
+errors: they are counted and reported in the result.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..controllers.base import Controller, ControllerOutput
+from ..errors import SimulationDivergedError, SingularJacobianError
+from .integrate import DEFAULT_METHOD, SCIPY_METHODS, canonical_method, rk4_steps, scipy_solver
+from .plant import Plant
+from .result import SimulationResult
+
+
+@dataclass
+class Sample:
+    """One recorded sample, as handed to ``on_sample(t, sample)``.
+
+    Attributes:
+        index: sample number (0-based).   t: time, s.
+        q, qd: joint state (n,).   theta_hat: the estimate used at this sample (p,).
+        output: what the controller returned here.   V: Theorem 1's V, or None.
+    """
+
+    index: int
+    t: float
+    q: np.ndarray
+    qd: np.ndarray
+    theta_hat: np.ndarray
+    output: ControllerOutput
+    V: float | None
+
+
+class _Recorder:
+    """Preallocated per-sample arrays, filled from the controller's outputs."""
+
+    def __init__(self, controller: Controller, plant: Plant, times: np.ndarray, theta_true, on_sample):
+        self.ctrl, self.plant, self.times = controller, plant, times
+        self.theta_true = theta_true
+        self.on_sample = on_sample
+        n, p, N = controller.n, controller.p, len(times)
+        self.q = np.empty((N, n))
+        self.qd = np.empty((N, n))
+        self.theta_hat = np.empty((N, p))
+        self.tau = self.x = self.x_d = self.e = None
+        self.signals: dict = {}
+        self.count = 0
+
+    def _alloc(self, out: ControllerOutput) -> None:
+        N = len(self.times)
+        full = lambda a: np.full((N,) + np.shape(a), np.nan)  # noqa: E731
+        self.tau, self.x, self.x_d, self.e = full(out.tau), full(out.x), full(out.x_d), full(out.e)
+        self.signals = {k: full(v) for k, v in out.signals.items()}
+        self.signals["V"] = np.full(N, np.nan)
+
+    def record(self, t: float, q, qd, th, out: ControllerOutput) -> None:
+        i = self.count
+        if self.tau is None:
+            self._alloc(out)
+        self.q[i], self.qd[i], self.theta_hat[i] = q, qd, th
+        self.tau[i], self.x[i], self.x_d[i], self.e[i] = out.tau, out.x, out.x_d, out.e
+        for k, v in out.signals.items():
+            self.signals[k][i] = v
+        V = None
+        if self.theta_true is not None:
+            V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
+            if V is not None:
+                self.signals["V"][i] = V
+        self.count = i + 1
+        if self.on_sample is not None:
+            self.on_sample(t, Sample(i, t, self.q[i], self.qd[i], self.theta_hat[i], out, V))
+
+    def result(self, info: dict) -> SimulationResult:
+        N = self.count
+        cut = lambda a: a[:N].copy()  # noqa: E731
+        if self.tau is None:  # nothing recorded
+            n = self.ctrl.n
+            self.tau = self.x = self.x_d = self.e = np.empty((0, n))
+        q = cut(self.q)
+        signals = {k: cut(v) for k, v in self.signals.items()}
+        if "V" in signals and np.isnan(signals["V"]).all():
+            del signals["V"]
+        V = signals.get("V")
+        if V is not None and N > 1:
+            info["lyapunov_increase_max"] = float(max(0.0, np.nanmax(np.diff(V))))
+        lo, hi = self.plant.lower_limits, self.plant.upper_limits
+        outside = (q < lo - 1e-12) | (q > hi + 1e-12)
+        entries = int(outside[0].sum() + np.sum(outside[1:] & ~outside[:-1])) if N else 0
+        return SimulationResult(
+            t=self.times[:N].astype(float), q=q, qd=cut(self.qd), tau=cut(self.tau), theta_hat=cut(self.theta_hat),
+            x=cut(self.x), x_d=cut(self.x_d), e=cut(self.e), signals=signals,
+            theta_true=None if self.theta_true is None else np.asarray(self.theta_true, dtype=float),
+            joint_limit_violations=entries, joint_limit_samples=int(outside.any(axis=1).sum()),
+            joint_names=list(getattr(self.plant, "joint_names", [])), info=info,
+        )
+
+
+class _Checks:
+    """Divergence checks on the closed-loop state y = (q, q̇, θ̂)."""
+
+    def __init__(self, n: int, qd_max: float, theta_max: float):
+        self.n, self.qd_max, self.theta_max = n, qd_max, theta_max
+
+    def __call__(self, t: float, y: np.ndarray) -> None:
+        n = self.n
+        if not np.isfinite(y).all():
+            bad = np.flatnonzero(~np.isfinite(y))
+            raise SimulationDivergedError(t, f"non-finite state component(s) {self._names(bad)}")
+        qd = y[n:2 * n]
+        k = int(np.argmax(np.abs(qd)))
+        if abs(qd[k]) > self.qd_max:
+            raise SimulationDivergedError(t, f"|qd[{k}]| = {abs(qd[k]):.3g} exceeds qd_max = {self.qd_max:.3g}")
+        th = y[2 * n:]
+        if th.size and np.max(np.abs(th)) > self.theta_max:
+            k = int(np.argmax(np.abs(th)))
+            raise SimulationDivergedError(t, f"|theta_hat[{k}]| = {abs(th[k]):.3g} exceeds theta_max = {self.theta_max:.3g}")
+
+    def _names(self, idx) -> str:
+        n = self.n
+        return ", ".join(f"q[{i}]" if i < n else f"qd[{i - n}]" if i < 2 * n else f"theta_hat[{i - 2 * n}]"
+                         for i in idx[:6])
+
+
+def _singular(t: float, q: np.ndarray, exc: SingularJacobianError) -> SimulationDivergedError:
+    return SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}")
+
+
+def _evaluate(controller: Controller, t: float, q, qd, th) -> ControllerOutput:
+    try:
+        return controller.evaluate(t, q, qd, th)
+    except SingularJacobianError as exc:
+        raise _singular(t, q, exc) from exc
+
+
+def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: float, period: float):
+    """Validated initial state (copies), the plant's θ for V, and the output times."""
+    n = controller.n
+    q0 = controller.robot.check_q(q0, "q0").copy()
+    qd0 = np.zeros(n) if qd0 is None else controller.robot.check_q(qd0, "qd0").copy()
+    if plant.n != n:
+        raise ValueError(f"plant has {plant.n} joints, controller {n}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration must be a finite number > 0, got {duration}")
+    if not (np.isfinite(period) and period > 0):
+        raise ValueError(f"the output/sample period must be a finite number > 0, got {period}")
+    if theta_true is None:
+        theta_true = plant.true_parameters(getattr(controller, "regressor", None))
+    if theta_true is not None:
+        theta_true = np.asarray(theta_true, dtype=float)
+        if theta_true.shape != (controller.p,):
+            theta_true = None  # the plant's parameterisation is not the controller's
+    n_out = int(round(duration / period)) + 1
+    times = np.arange(n_out) * period
+    return q0, qd0, theta_true, times
+
+
+def simulate(
+    controller: Controller,
+    plant: Plant,
+    q0,
+    qd0=None,
+    duration: float = 10.0,
+    *,
+    output_period: float = 1e-3,
+    method: str = DEFAULT_METHOD,
+    rtol: float = 1e-7,
+    atol: float = 1e-9,
+    max_step: float = np.inf,
+    substeps: int = 1,
+    qd_max: float = 1e3,
+    theta_max: float = 1e6,
+    theta_true=None,
+    max_steps: int = 500_000,
+    on_sample: Callable[[float, Sample], None] | None = None,
+) -> SimulationResult:
+    """Simulate the continuous closed loop from (q0, q̇0, θ̂(0) = controller.theta_hat0).
+
+    Args:
+        controller: any :class:`~rac.controllers.Controller` (its ``theta_hat`` is not touched).
+        plant: the simulated arm (same joint structure as the controller's robot); it must
+            implement :meth:`~rac.sim.Plant.acceleration`.
+        q0, qd0: initial joint state (n,) (qd0 defaults to zeros).
+        duration: s.
+        output_period: sampling period of the result (s).
+        method: one of :data:`rac.sim.integrate.METHODS` (default ``"LSODA"``; ``"dopri5"``
+            means ``"RK45"``).
+        rtol, atol: tolerances of the error-controlled methods.
+        max_step: largest step of the error-controlled methods (s).
+        substeps: ``rk4`` steps per output period.
+        qd_max: bound on |q̇_i| (rad/s or m/s); exceeding it is divergence.
+        theta_max: bound on |θ̂_i|; exceeding it is divergence.
+        theta_true: the plant's θ in the controller's parameterisation, for V; by default
+            ``plant.true_parameters(controller.regressor)``.
+        max_steps: budget of integrator steps; exceeding it stops the run with
+            SimulationDivergedError (a stiff or discontinuous closed loop).
+        on_sample: called as ``on_sample(t, sample)`` after each recorded sample.
+
+    Raises:
+        SimulationDivergedError: see the module docstring (with ``partial`` results).
+    """
+    n = controller.n
+    method = canonical_method(method)
+    q0, qd0, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, output_period)
+    if method == "rk4" and (int(substeps) != substeps or substeps < 1):
+        raise ValueError(f"substeps must be an integer >= 1, got {substeps}")
+    check = _Checks(n, qd_max, theta_max)
+    rec = _Recorder(controller, plant, times, theta_true, on_sample)
+    stats = {"steps": 0, "nfev": 0}
+
+    def rhs(t, y):
+        q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
+        out = _evaluate(controller, t, q, qd, th)
+        stats["nfev"] += 1
+        qdd = plant.acceleration(t, q, qd, out.tau)
+        return np.concatenate([qd, qdd, out.theta_hat_dot])
+
+    def sample(i, y):
+        """Record sample i at state y; returns ẏ there (the controller's output reused)."""
+        q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
+        out = _evaluate(controller, times[i], q, qd, th)
+        rec.record(times[i], q, qd, th, out)
+        return np.concatenate([qd, plant.acceleration(times[i], q, qd, out.tau), out.theta_hat_dot])
+
+    wall0 = time.perf_counter()
+    y = np.concatenate([q0, qd0, controller.theta_hat0])
+
+    def info(complete: bool) -> dict:
+        return {"method": method, "rtol": rtol if method != "rk4" else None,
+                "atol": atol if method != "rk4" else None, "substeps": substeps if method == "rk4" else None,
+                "steps_accepted": stats["steps"], "rhs_evaluations": stats["nfev"],
+                "wall_time_s": time.perf_counter() - wall0, "complete": complete}
+
+    try:
+        check(0.0, y)
+        k1 = sample(0, y)
+        if method == "rk4":
+            for i in range(1, len(times)):
+                y = rk4_steps(rhs, times[i - 1], y, times[i], int(substeps), k1=k1, check=check)
+                stats["steps"] += int(substeps)
+                k1 = sample(i, y)
+        else:
+            _scipy_loop(method, rhs, y, times, rtol, atol, max_step, max_steps, check, sample, stats)
+    except SimulationDivergedError as err:
+        err.partial = rec.result(info(False))
+        raise
+    return rec.result(info(True))
+
+
+def _scipy_loop(method, rhs, y0, times, rtol, atol, max_step, max_steps, check, sample, stats):
+    """Drive a scipy OdeSolver to times[-1]; record each output time from the dense output of its step."""
+    first = min(times[1] - times[0], 1e-4) if len(times) > 1 else None
+    solver = scipy_solver(method, rhs, times[0], y0, times[-1], rtol=rtol, atol=atol, max_step=max_step,
+                          first_step=first)
+    i = 1
+    while i < len(times):
+        t_old = solver.t
+        msg = solver.step()
+        stats["steps"] += 1
+        if solver.status == "failed":
+            raise SimulationDivergedError(
+                t_old, f"the {method} integrator failed: {msg} (stiff or discontinuous dynamics; for eq. (23)'s "
+                "jump in sigma set sigma_width > 0, or try method='Radau')")
+        check(solver.t, solver.y)
+        if stats["steps"] > max_steps:
+            raise SimulationDivergedError(
+                solver.t, f"more than {max_steps} integration steps (current step {solver.step_size:.2e} s): the "
+                "closed loop is too stiff or discontinuous here (for eq. (23)'s jump in sigma, set sigma_width > 0)")
+        if i < len(times) and times[i] <= solver.t:
+            dense = solver.dense_output()
+            while i < len(times) and times[i] <= solver.t:
+                yi = solver.y if times[i] == solver.t else dense(times[i])
+                sample(i, yi)
+                i += 1
+        if solver.status == "finished" and i < len(times):  # round-off at the end
+            sample(i, solver.y)
+            i += 1
+
+
+def simulate_sampled(
+    controller: Controller,
+    plant: Plant,
+    q0,
+    qd0=None,
+    duration: float = 1.0,
+    *,
+    period: float = 1e-3,
+    qd_max: float = 1e3,
+    theta_max: float = 1e6,
+    theta_true=None,
+    on_sample: Callable[[float, Sample], None] | None = None,
+) -> SimulationResult:
+    """Simulate a sampled torque loop: ``controller.step`` every ``period`` s, τ held
+    (zero-order hold) while the plant advances itself (:meth:`rac.sim.Plant.advance`).
+
+    This is how the controller runs on a real arm; compare with :func:`simulate`
+    (the continuous closed loop) to see what sampling costs. ``controller.theta_hat``
+    is reset to θ̂(0) first and holds the final estimate afterwards. The result has one
+    sample per period: what ``step`` returned (its ``last_output``); ``theta_hat[k]``
+    is the estimate used for ``tau[k]``. The last sample is a pure evaluation (no step).
+
+    Raises:
+        SimulationDivergedError: non-finite state, |q̇| or |θ̂| above the bounds, or a
+            singular Jacobian, with the time and the partial result.
+    """
+    n = controller.n
+    q, qd, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, period)
+    check = _Checks(n, qd_max, theta_max)
+    rec = _Recorder(controller, plant, times, theta_true, on_sample)
+    controller.reset()
+    wall0 = time.perf_counter()
+
+    def info(complete: bool) -> dict:
+        return {"method": f"sampled {period:g} s", "period": period, "plant_substeps": getattr(plant, "substeps", None),
+                "steps_accepted": len(times) - 1, "wall_time_s": time.perf_counter() - wall0, "complete": complete}
+
+    try:
+        for k, t in enumerate(times):
+            check(t, np.concatenate([q, qd, controller.theta_hat]))
+            th = controller.theta_hat.copy()
+            if k == len(times) - 1:
+                rec.record(t, q, qd, th, _evaluate(controller, t, q, qd, th))
+                break
+            try:
+                tau = controller.step(t, q, qd, period)
+            except SingularJacobianError as exc:
+                raise _singular(t, q, exc) from exc
+            rec.record(t, q, qd, th, controller.last_output)
+            q, qd = plant.advance(t, q, qd, tau, period)
+    except SimulationDivergedError as err:
+        err.partial = rec.result(info(False))
+        raise
+    return rec.result(info(True))
