@@ -1,151 +1,25 @@
-"""The ``rac`` command line: ``rac info``, ``rac reproduce``, ``rac bench``."""
+"""The ``rac`` command line: ``rac info | reproduce | simulate | bench``.
+
+Each command lives in its own module of :mod:`rac.cli_cmds` with ``add_parser(sub)``
+(its options) and ``run(args) -> exit status``; this module builds the parser and
+turns rac's errors into one line on stderr.
+"""
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from dataclasses import fields
-from pathlib import Path
 
+from .cli_cmds import COMMANDS
 from .errors import RacError
-from .sim.integrate import DEFAULT_METHOD, METHODS
-
-
-def _info(a) -> int:
-    from .regressor import base_parameters
-    from .robot import load_robot
-
-    robot = load_robot(a.robot, locked_joints=a.lock or ())
-    print(robot.summary())
-    bp = base_parameters(robot, assume_zero="model" if a.assume_zero else None)
-    print(f"  base parameters: {bp.n_base} of {10 * robot.nq} standard"
-          + (" (parameters that are zero in the URDF taken as known)" if a.assume_zero else ""))
-    for line in bp.describe():
-        print(f"    {line}")
-    return 0
-
-
-def _reproduce(a) -> int:
-    from .experiments.paper import PaperConfig, reproduce
-
-    cfg = PaperConfig()
-    for f in fields(PaperConfig):
-        val = getattr(a, f.name, None)
-        if val is not None:
-            setattr(cfg, f.name, val)
-    print(f"running the paper's adaptive run (section 6.6), {cfg.duration} s simulated ...", flush=True)
-    try:
-        m = reproduce(a.out, cfg)
-    except RacError:
-        print(f"the run diverged; its partial result and metrics are in {a.out}", file=sys.stderr)
-        raise
-    ad = m["experiments"]["adaptive"]
-    print(json.dumps(ad, indent=2))
-    out = Path(a.out)
-    print(f"wrote {out / 'metrics.json'} and {out / 'adaptive.npz'}")
-    return 0
-
-
-def _simulate(a) -> int:
-    import numpy as np
-
-    from .controllers import AdaptiveController
-    from .objectives import Quadratic
-    from .sim import PinocchioPlant
-    from .regressor import PinocchioRegressor
-    from .robot import load_robot
-    from .sim import simulate
-    from .tasks import make_task
-    from .trajectories import Circle
-    from .weighting import Constant, PaperWeighting
-
-    robot = load_robot(a.robot, locked_joints=a.lock or ())
-    q0 = robot.neutral() if a.q0 is None else robot.check_q(a.q0, "--q0")
-    task = make_task(a.task, robot, a.frame)
-    if a.task == "pose":
-        raise SystemExit("rac simulate: the pose task needs an SE3 path; use the Python API (rac.FromCallable)")
-    x0 = task.value(q0)
-    offset = np.zeros_like(x0)
-    offset[0] = a.radius
-    traj = Circle(center=tuple(x0 - offset), radius=a.radius, period=a.period)
-    reg = PinocchioRegressor(robot)
-    theta = reg.parameters_of(robot)
-    ctrl = AdaptiveController(
-        task, traj, reg, K_r=a.kr * robot.mass_matrix(q0), Gamma_inv=a.gamma_inv, gamma=a.gamma, lam=a.lam,
-        objective=Quadratic(q0, 1.0), weighting=PaperWeighting() if a.weighting == "paper" else Constant(),
-        theta_hat0=a.theta_scale * theta, adapt=not a.no_adapt,
-    )
-    plant = PinocchioPlant(robot, payload_mass=a.payload, payload_frame=a.frame)
-    res = simulate(ctrl, plant, q0, duration=a.duration)
-    en = np.linalg.norm(res.e, axis=1)
-    print(f"{robot.name}: {a.task} task at {a.frame}, n = {robot.nq}, {reg.n_params} base parameters")
-    print(f"|e| max {en.max():.3e} m, final {en[-1]:.3e} m; V {res.V[0]:.4g} -> {res.V[-1]:.4g}; "
-          f"joint-limit exits {res.joint_limit_violations}; {res.info['wall_time_s']:.1f} s wall")
-    if a.out:
-        print(f"wrote {res.save(a.out)}")
-    return 0
-
-
-def _bench(a) -> int:
-    from .bench import run
-
-    run(a.repeat, sim=not a.no_sim)
-    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="rac", description="Adaptive control of kinematically redundant robots "
                                  "(Luo, Ahmad & Zribi 1992) on Pinocchio models.")
     sub = ap.add_subparsers(dest="cmd", required=True)
-
-    p = sub.add_parser("info", help="load a robot and print its model summary and base parameters")
-    p.add_argument("robot", nargs="?", default="rpr", help="'rpr', a URDF path or an example-robot-data name")
-    p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position")
-    p.add_argument("--assume-zero", action="store_true", help="treat parameters that are zero in the URDF as known")
-    p.set_defaults(func=_info)
-
-    p = sub.add_parser("reproduce", help="run the paper's section 6.6 experiment and write metrics.json")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--duration", type=float, help="simulated time, s (default 10)")
-    p.add_argument("--gamma", type=float, help="gamma of eq. (9), 1/s (default 10; not given in the paper)")
-    p.add_argument("--h-r1-center", dest="h_r1_center", type=float,
-                   help="r1 centre of H (default 0.6; the paper prints 0.8, ERRATA item 6)")
-    p.add_argument("--sigma-width", dest="sigma_width", type=float,
-                   help="ramp width of sigma as a fraction of theta_bar (0 = eq. 23 exactly; default 0.01)")
-    p.add_argument("--method", choices=list(METHODS) + ["dopri5"], help=f"integrator (default {DEFAULT_METHOD})")
-    p.add_argument("--rtol", type=float, help="relative tolerance of the error-controlled integrators (default 1e-7)")
-    p.add_argument("--substeps", type=int, help="rk4 steps per 1 ms output period (default 1)")
-    p.add_argument("--payload-change", dest="payload_change", type=float, help="extra load in the plant, kg")
-    p.add_argument("--friction", type=float, help="plant joint viscous friction, N m s/rad")
-    p.set_defaults(func=_reproduce)
-
-    p = sub.add_parser("simulate", help="the adaptive law on any arm, tracking a circle around its start")
-    p.add_argument("robot", help="'rpr', a URDF path or an example-robot-data name")
-    p.add_argument("--frame", required=True, help="controlled frame, e.g. panda_hand_tcp")
-    p.add_argument("--task", choices=["planar", "position"], default="position")
-    p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position")
-    p.add_argument("--q0", type=float, nargs="*", help="initial joint positions (default: neutral)")
-    p.add_argument("--radius", type=float, default=0.05, help="circle radius, m (default 0.05)")
-    p.add_argument("--period", type=float, default=4.0, help="circle period, s (default 4)")
-    p.add_argument("--duration", type=float, default=2.0, help="simulated time, s (default 2)")
-    p.add_argument("--kr", type=float, default=100.0, help="K_r = kr * M(q0), 1/s (default 100)")
-    p.add_argument("--gamma-inv", dest="gamma_inv", type=float, default=0.02, help="Gamma^-1 (scalar, default 0.02)")
-    p.add_argument("--gamma", type=float, default=10.0, help="gamma of eq. (9), 1/s (default 10)")
-    p.add_argument("--lam", type=float, default=-1.0, help="lambda of eq. (9) (default -1)")
-    p.add_argument("--theta-scale", dest="theta_scale", type=float, default=0.8,
-                   help="theta_hat(0) = scale * the URDF's base parameters (default 0.8)")
-    p.add_argument("--payload", type=float, default=0.0, help="extra mass at the frame in the plant, kg")
-    p.add_argument("--weighting", choices=["paper", "constant"], default="paper",
-                   help="w_t of section 6.6 (default) or w_t = 1")
-    p.add_argument("--no-adapt", action="store_true", help="freeze theta_hat (section 6.4)")
-    p.add_argument("--out", help="save the run as .npz")
-    p.set_defaults(func=_simulate)
-
-    p = sub.add_parser("bench", help="time the controller step and the paper run")
-    p.add_argument("--repeat", type=int, default=2000)
-    p.add_argument("--no-sim", action="store_true")
-    p.set_defaults(func=_bench)
+    for cmd in COMMANDS:
+        cmd.add_parser(sub)
     return ap
 
 

@@ -1,6 +1,6 @@
 """Objective functions H(q) for the null-space term, with gradient and Hessian.
 
-The reference velocity (eq. 28) uses λ P_J ∇H; the reference acceleration (eq. 29)
+The reference velocity (eq. (28)) uses λ P_J ∇H; the reference acceleration (eq. (29))
 also needs d(∇H)/dt = ∇²H q̇. An objective is anything with ``value``, ``gradient``
 and ``hessian`` methods taking q (n,).
 
@@ -19,7 +19,7 @@ from .errors import GainError, ShapeError
 
 @dataclass
 class Quadratic:
-    """H(q) = ½ (q - q_C)ᵀ M (q - q_C) (eq. 52).
+    """H(q) = ½ (q - q_C)ᵀ M (q - q_C) (eq. (52)).
 
     Args:
         center: q_C (n,).
@@ -47,7 +47,7 @@ class Quadratic:
         if not np.allclose(M, M.T):
             raise GainError("the weight matrix M of H must be symmetric")
         if np.linalg.eigvalsh(M)[0] <= 0:
-            raise GainError("the weight matrix M of H must be positive definite (eq. 52)")
+            raise GainError("the weight matrix M of H must be positive definite (eq. (52))")
         self.M = M
 
     @property

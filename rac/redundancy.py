@@ -3,9 +3,9 @@
 For a full-rank task Jacobian J (m, n), m < n, r = n - m:
 
 * right pseudo-inverse  J⁺ = Jᵀ (J Jᵀ)⁻¹                       (section 2.1)
-* null-space projector  P_J = I_n - J⁺ J,  J P_J = 0             (eq. 3)
+* null-space projector  P_J = I_n - J⁺ J,  J P_J = 0             (eq. (3))
 * orthonormal null-space basis N_J (n, r), J N_J = 0, N_Jᵀ N_J = I_r,
-  N_J N_Jᵀ = P_J, and [J; N_Jᵀ]⁻¹ = [J⁺  N_J]                  (eqs. 4, 5)
+  N_J N_Jᵀ = P_J, and [J; N_Jᵀ]⁻¹ = [J⁺  N_J]                  (eq. (4), eq. (5))
 * d(J⁺)/dt = -J⁺ J̇ J⁺ + P_J J̇ᵀ (J Jᵀ)⁻¹                         (section 4.2)
 * Ṗ_J = -(d(J⁺)/dt) J - J⁺ J̇                                     (section 4.2)
 
@@ -99,7 +99,7 @@ def pseudo_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE
 
 
 def null_projector(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:
-    """P_J = I_n - J⁺ J (n, n) (eq. 3)."""
+    """P_J = I_n - J⁺ J (n, n) (eq. (3))."""
     P = -J_pinv @ J
     P[np.diag_indices_from(P)] += 1.0
     return P
@@ -128,7 +128,7 @@ def redundancy(J: np.ndarray, Jdot: np.ndarray | None = None, min_singular_value
 def _generalized_cross(J: np.ndarray) -> np.ndarray:
     """The vector of signed m×m minors of J (m, m+1): orthogonal to every row of J.
 
-    For m = 2, n = 3 it is J₁ᵀ × J₂ᵀ (eq. 56). It is a polynomial in the entries
+    For m = 2, n = 3 it is J₁ᵀ × J₂ᵀ (eq. (56)). It is a polynomial in the entries
     of J, hence continuous along any path, with norm √det(J Jᵀ).
     """
     m, n = J.shape
@@ -139,10 +139,10 @@ def _generalized_cross(J: np.ndarray) -> np.ndarray:
 
 
 def null_space_basis(J: np.ndarray, previous: np.ndarray | None = None) -> np.ndarray:
-    """Orthonormal basis N_J (n, r) of ker(J) (eqs. 3-4).
+    """Orthonormal basis N_J (n, r) of ker(J) (eq. (3), eq. (4)).
 
     For r = 1 the basis is the normalised generalised cross product of the rows of J
-    (eq. 56 for the RPR arm), whose sign is continuous along any path where J keeps
+    (eq. (56) for the RPR arm), whose sign is continuous along any path where J keeps
     full rank. For r > 1 a basis from the SVD is returned; pass the basis of the
     previous sample as ``previous`` to get the one closest to it (orthogonal
     Procrustes), which makes a sequence of bases continuous.

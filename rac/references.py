@@ -1,12 +1,12 @@
-"""Reference joint velocity v and acceleration a (eqs. 27-29).
+"""Reference joint velocity v and acceleration a (eq. (27), eq. (28), eq. (29)).
 
 .. math::
 
     u &= \\dot x_d - \\gamma e, \\qquad \\dot u = \\ddot x_d - \\gamma \\dot e \\\\
-    v &= J^+ u + \\lambda P_J \\nabla H                                          && \\text{(eq. 28)} \\\\
+    v &= J^+ u + \\lambda P_J \\nabla H                                          && \\text{(eq. (28))} \\\\
     \\dot v &= J^+ \\dot u + \\tfrac{d J^+}{dt} u + \\lambda P_J \\nabla^2 H \\dot q
-              + \\lambda \\dot P_J \\nabla H                                    && \\text{(eq. 29)} \\\\
-    a &= \\dot v - (\\dot q - v)\\, \\dot w_t / w_t                              && \\text{(eq. 27)}
+              + \\lambda \\dot P_J \\nabla H                                    && \\text{(eq. (29))} \\\\
+    a &= \\dot v - (\\dot q - v)\\, \\dot w_t / w_t                              && \\text{(eq. (27))}
 
 Implementation note: with g = ∇H, h = ∇²H q̇, y = u - λ J g and
 z = J̇ᵀ (J Jᵀ)⁻¹ y + λ h, the formulas of section 4.2 for d(J⁺)/dt and Ṗ_J give
@@ -33,10 +33,10 @@ class References:
     """v, v̇, a and the intermediate quantities at one state.
 
     Attributes:
-        v: reference velocity (n,) (eq. 28).
+        v: reference velocity (n,) (eq. (28)).
         vdot: its exact time derivative (n,).
-        a: reference acceleration (n,) (eq. 27/29).
-        e: task error (m,) (eq. 8).
+        a: reference acceleration (n,) (eq. (2)7/29).
+        e: task error (m,) (eq. (8)).
         edot: its time derivative (m,).
         J_pinv: J⁺ (n, m).
         grad: ∇H (n,).
@@ -55,7 +55,7 @@ def reference_velocity(
     J: np.ndarray, e: np.ndarray, xd_dot: np.ndarray, grad: np.ndarray, gamma: float, lam: float,
     min_singular_value: float = MIN_SINGULAR_VALUE,
 ) -> np.ndarray:
-    """v = J⁺(ẋ_d - γ e) + λ P_J ∇H (eq. 28), shape (n,)."""
+    """v = J⁺(ẋ_d - γ e) + λ P_J ∇H (eq. (28)), shape (n,)."""
     Jp, _ = pseudo_inverse(J, min_singular_value)
     return Jp @ (xd_dot - gamma * e) + lam * (grad - Jp @ (J @ grad))
 
@@ -74,7 +74,7 @@ def compute_references(
     w_ratio: float,
     min_singular_value: float = MIN_SINGULAR_VALUE,
 ) -> References:
-    """v (eq. 28), v̇ and a (eqs. 27, 29) from the task kinematics at one state.
+    """v (eq. (28)), v̇ and a (eq. (27), eq. (29)) from the task kinematics at one state.
 
     Args:
         state: task kinematics (J (m, n), J̇ (m, n)).

@@ -1,9 +1,9 @@
-"""The dynamic regressor Y(q, q̇, v, a) of eqs. (15)-(17), and base parameters.
+"""The dynamic regressor Y(q, q̇, v, a) of eq. (15), eq. (16), eq. (17), and base parameters.
 
-Y θ = M(q) a + C(q, q̇) v + g(q)                                   (eq. 16)
+Y θ = M(q) a + C(q, q̇) v + g(q)                                   (eq. (16))
 
 with C the Christoffel-symbol Coriolis matrix, for which Ṁ - 2C is skew-symmetric
-(property P2, eq. 14) and which Pinocchio's ``computeCoriolisMatrix`` returns.
+(property P2, eq. (14)) and which Pinocchio's ``computeCoriolisMatrix`` returns.
 
 **The mixed term from Pinocchio.** ``computeJointTorqueRegressor(q, x, a)`` gives
 the regressor of M a + C(q, x) x + g, with the *same* vector x in both slots of C.
@@ -225,7 +225,7 @@ class PinocchioRegressor:
         return self.base_params.n_base if self.base else 10 * self.robot.nq
 
     def compute(self, q: np.ndarray, qd: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        """Y (n, p) with Y θ = M a + C(q, q̇) v + g (eq. 16)."""
+        """Y (n, p) with Y θ = M a + C(q, q̇) v + g (eq. (16))."""
         Y = self._standard(q, qd, v, a)
         if self.base:
             Y = Y[:, self.base_params.indices]

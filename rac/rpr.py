@@ -14,7 +14,7 @@ Inertia matrix in the paper's order, with s2 = sin φ2, c2 = cos φ2 (ERRATA ite
          [-θ2 s2,  θ1 r1² - θ4 r1 + 2θ2 r1 c2 + θ3 + θ5,  θ2 r1 c2 + θ3],
          [-θ2 s2,  θ2 r1 c2 + θ3,                         θ3          ]]
 
-Regressor (eq. 55, re-derived, ERRATA item 4). D depends on r1 and φ2 only; write
+Regressor (eq. (55), re-derived, ERRATA item 4). D depends on r1 and φ2 only; write
 A = ∂D/∂r1 and B = ∂D/∂φ2. The Christoffel Coriolis term is
 
     C(q, x) y = ½ [ (x_r1 A + x_φ2 B) y + (y_r1 A + y_φ2 B) x - (xᵀA y, 0, xᵀB y) ]
@@ -75,7 +75,7 @@ def paper_kinematics(q: np.ndarray) -> np.ndarray:
 
 
 def paper_null_vector(q: np.ndarray) -> np.ndarray:
-    """N_J = J₁ᵀ × J₂ᵀ = (r1 r2 S2, -r2 C2, r1 + r2 C2) (eq. 56, paper order), returned in rac's order."""
+    """N_J = J₁ᵀ × J₂ᵀ = (r1 r2 S2, -r2 C2, r1 + r2 C2) (eq. (56), paper order), returned in rac's order."""
     phi1, r1, phi2 = q
     n_paper = np.array([r1 * R2 * np.sin(phi2), -R2 * np.cos(phi2), r1 + R2 * np.cos(phi2)])
     return from_paper(n_paper)

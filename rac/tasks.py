@@ -1,8 +1,8 @@
 """End-effector tasks: the kinematic map K(q), its Jacobian J(q) and J̇(q, q̇).
 
 A task turns the measured joint state into what the redundancy resolution of
-section 2 needs (eqs. 1, 2, 8): the task value x = K(q), J = ∂K/∂q (m, n),
-J̇ (m, n), the error e = x - x_d (eq. 8) and its time derivative ė.
+section 2 needs (eq. (1), eq. (2), eq. (8)): the task value x = K(q), J = ∂K/∂q (m, n),
+J̇ (m, n), the error e = x - x_d (eq. (8)) and its time derivative ė.
 
 Three tasks are provided, all of one frame of the robot:
 
@@ -85,7 +85,7 @@ class Task:
         return M, J6, dJ6
 
     def evaluate(self, q: np.ndarray, qd: np.ndarray) -> TaskState:
-        """K(q), J(q), J̇(q, q̇) and J q̇ (eqs. 1-2). ``q``, ``qd``: (n,)."""
+        """K(q), J(q), J̇(q, q̇) and J q̇ (eq. (1), eq. (2)). ``q``, ``qd``: (n,)."""
         M, J6, dJ6 = self._frame_kinematics(q, qd)
         # getFrameJacobian* return new arrays (not buffers of data): views are safe
         J = J6[self._rows]
@@ -93,7 +93,7 @@ class Task:
         return TaskState(x=M.translation[self._rows].copy(), J=J, Jdot=dJ6[self._rows], xdot=J @ qd)
 
     def error(self, state: TaskState, x_d) -> np.ndarray:
-        """e = K(q) - x_d (eq. 8), shape (m,)."""
+        """e = K(q) - x_d (eq. (8)), shape (m,)."""
         return state.x - x_d
 
     def error_rate(self, state: TaskState, x_d, xd_dot: np.ndarray) -> np.ndarray:

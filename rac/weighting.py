@@ -1,11 +1,11 @@
-"""Time weighting functions w_t of eqs. (20)-(27) and section 6.6.
+"""Time weighting functions w_t of eq. (20) to eq. (27) and section 6.6.
 
-The controller uses ρ = w_t (q̇ - v) (eq. 20); the reference acceleration needs
-ẇ_t / w_t (eq. 27). Each weighting has ``value(t)`` and ``ratio(t)`` = ẇ_t / w_t
+The controller uses ρ = w_t (q̇ - v) (eq. (20)); the reference acceleration needs
+ẇ_t / w_t (eq. (27)). Each weighting has ``value(t)`` and ``ratio(t)`` = ẇ_t / w_t
 (exact, not a finite difference) and ``derivative(t)`` = ẇ_t.
 
 **Sampled controllers and w_max.** The adaptation gain seen by the closed loop
-grows like w_t² (θ̂̇ = -Γ⁻¹ Yᵀ (q̇ - v) w_t², eq. 22), and the fast mode of the
+grows like w_t² (θ̂̇ = -Γ⁻¹ Yᵀ (q̇ - v) w_t², eq. (22)), and the fast mode of the
 velocity error / parameter error pair oscillates at about
 
     ω_f ≈ w_t √(λ_max(Y Γ⁻¹ Yᵀ) / λ_min(D))   (rad/s).
@@ -64,13 +64,13 @@ class Constant(Weighting):
 
 @dataclass(frozen=True)
 class Power(Weighting):
-    """w_t = (t + 1)^(1+α), α > 0 (eq. 25)."""
+    """w_t = (t + 1)^(1+α), α > 0 (eq. (25))."""
 
     alpha: float = 0.1
 
     def __post_init__(self):
         if not self.alpha > 0:
-            raise ValueError(f"Power weighting needs alpha > 0 (eq. 25), got {self.alpha}")
+            raise ValueError(f"Power weighting needs alpha > 0 (eq. (25)), got {self.alpha}")
 
     def value(self, t):
         return (t + 1.0) ** (1.0 + self.alpha)

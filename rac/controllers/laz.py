@@ -2,10 +2,10 @@
 
 .. math::
 
-    \\tau &= Y(q, \\dot q, v, a)\\, \\hat\\theta - K_r (\\dot q - v)                      && \\text{(eq. 18)} \\\\
-    \\rho &= w_t (\\dot q - v)                                                            && \\text{(eq. 20)} \\\\
-    \\dot{\\hat\\theta} &= -\\Gamma^{-1} Y^T \\rho\\, w_t - \\sigma(t) \\Gamma^{-1} \\hat\\theta  && \\text{(eq. 22)} \\\\
-    \\sigma(t) &= 0 \\text{ if } \\|\\hat\\theta\\| \\le \\bar\\theta, \\; \\sigma_0 \\text{ otherwise} && \\text{(eq. 23)}
+    \\tau &= Y(q, \\dot q, v, a)\\, \\hat\\theta - K_r (\\dot q - v)                      && \\text{(eq. (18))} \\\\
+    \\rho &= w_t (\\dot q - v)                                                            && \\text{(eq. (20))} \\\\
+    \\dot{\\hat\\theta} &= -\\Gamma^{-1} Y^T \\rho\\, w_t - \\sigma(t) \\Gamma^{-1} \\hat\\theta  && \\text{(eq. (22))} \\\\
+    \\sigma(t) &= 0 \\text{ if } \\|\\hat\\theta\\| \\le \\bar\\theta, \\; \\sigma_0 \\text{ otherwise} && \\text{(eq. (23))}
 
 with v from eq. (28) and a from eq. (27) and eq. (29) (:mod:`rac.references`).
 
@@ -54,7 +54,7 @@ class ControlOutput(ControllerOutput):
         Y: regressor (n, p).
         w: w_t.
         w_ratio: ẇ_t / w_t (1/s).
-        rho: ρ = w_t (q̇ - v) (n,) (eq. 20).
+        rho: ρ = w_t (q̇ - v) (n,) (eq. (20)).
         sigma: σ(t) of eq. (23).
         target: the desired task value as the path gives it (an SE3 for a Pose task).
     """
@@ -70,7 +70,7 @@ class ControlOutput(ControllerOutput):
 
 
 class AdaptiveController(Controller):
-    """The adaptive law of eqs. (18), (20)-(23) on any redundant arm.
+    """The adaptive law of eq. (18), eq. (20), eq. (21), eq. (22), eq. (23) on any redundant arm.
 
     Args:
         task: the end-effector task (its robot is the controller's model).
@@ -132,13 +132,13 @@ class AdaptiveController(Controller):
         self._neg_Gamma_inv = -self.Gamma_inv
         self._Gamma = np.linalg.inv(self.Gamma_inv)
         if not (np.isfinite(gamma) and gamma > 0):
-            raise GainError(f"gamma must be > 0 (eq. 9), got {gamma}")
+            raise GainError(f"gamma must be > 0 (eq. (9)), got {gamma}")
         if not (np.isfinite(lam) and lam != 0):
-            raise GainError(f"lam (λ of eq. 9) must be finite and non-zero, got {lam}")
+            raise GainError(f"lam (λ of eq. (9)) must be finite and non-zero, got {lam}")
         if not theta_bar > 0:
-            raise GainError(f"theta_bar must be > 0 (eq. 23), got {theta_bar}")
+            raise GainError(f"theta_bar must be > 0 (eq. (23)), got {theta_bar}")
         if not (np.isfinite(sigma0) and sigma0 >= 0):
-            raise GainError(f"sigma0 must be >= 0 (eq. 23), got {sigma0}")
+            raise GainError(f"sigma0 must be >= 0 (eq. (23)), got {sigma0}")
         self.gamma = float(gamma)
         self.lam = float(lam)
         if not (np.isfinite(sigma_width) and 0 <= sigma_width < 1):

@@ -6,7 +6,7 @@
 D and θ are the plant's true values (in the controller's parameterisation).
 :func:`lyapunov_rate` evaluates V̇ from its definition (ρᵀDρ̇ + ½ρᵀḊρ + θ̃ᵀΓθ̂̇,
 with q̈ from the plant and Ḋ = C + Cᵀ), so comparing it with -ρᵀK_rρ - σθ̃ᵀθ̂
-checks eqs. (16)-(29) together.
+checks eq. (16) to eq. (29) together.
 """
 
 from __future__ import annotations

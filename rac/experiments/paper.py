@@ -3,7 +3,7 @@
 Every value the paper gives is used as printed; where it is silent or contradicts
 itself, the choice is a field of :class:`PaperConfig` (and written to metrics.json):
 
-* γ (eq. 9) is never given: ``gamma = 10`` 1/s.
+* γ (eq. (9)) is never given: ``gamma = 10`` 1/s.
 * The circle is "radius 0.2 m passing through (0.83, 0.19), traced in 5 s": rac
   starts it at that point at t = 0 (angle 0 seen from the centre, so the centre is
   (0.63, 0.19)) and runs counter-clockwise. K(q0) = (0.8294, 0.1933), so the
@@ -14,7 +14,7 @@ itself, the choice is a field of :class:`PaperConfig` (and written to metrics.js
 * eq. (23)'s σ jumps at ‖θ̂‖ = θ̄. In this run ‖θ̂‖ reaches θ̄ = 7 within 0.03 s and
   the jump makes θ̂ slide on that sphere, which no error-controlled integrator
   follows (the step collapses to ~5e-7 s). ``sigma_width = 0.01`` lets σ rise from 0
-  at 0.99 θ̄ to σ0 at θ̄ instead (eq. 23 unchanged above θ̄); since 0.99 θ̄ = 6.93 >
+  at 0.99 θ̄ to σ0 at θ̄ instead (eq. (23) unchanged above θ̄); since 0.99 θ̄ = 6.93 >
   ‖θ‖ = 6.84, Theorem 1's bound on V̇ is unchanged.
 """
 
