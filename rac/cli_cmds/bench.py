@@ -8,7 +8,6 @@ def add_parser(sub) -> None:
     p.add_argument("--repeat", type=int, default=2000)
     p.add_argument("--no-sim", action="store_true")
     p.set_defaults(func=run)
-    return ap
 
 
 def run(a) -> int:
