@@ -1,0 +1,1 @@
+"""Visualisation: the meshcat viewer and matplotlib figures (optional extras)."""
