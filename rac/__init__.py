@@ -4,7 +4,7 @@ Implements Luo, Ahmad & Zribi, "Adaptive control of kinematically redundant
 robots" (Purdue TR-EE 92-22, 1992) on Pinocchio models.
 """
 
-from .controllers import AdaptiveController, ControlOutput, Controller, ControllerOutput
+from .controllers import AdaptiveController, ControlOutput, Controller, ControllerOutput, NiemeyerSlotineController
 from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundError, RobotLoadError, ShapeError,
                      SimulationDivergedError, SingularJacobianError, UnknownFrameError, UnknownRobotError,
                      UnsupportedModelError)
@@ -20,7 +20,7 @@ from .weighting import Constant, Exponential, PaperWeighting, Power, Saturated, 
 __version__ = "0.1.0"
 
 __all__ = [
-    "AdaptiveController", "ControlOutput", "Controller", "ControllerOutput", "PinocchioPlant", "Sample", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
+    "AdaptiveController", "NiemeyerSlotineController", "ControlOutput", "Controller", "ControllerOutput", "PinocchioPlant", "Sample", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
     "make_task", "Quadratic", "paper_objective", "PinocchioRegressor", "RPRRegressor", "BaseParameters",
     "base_parameters", "standard_regressor", "Constant", "Power", "Exponential", "PaperWeighting", "Saturated",
     "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "simulate", "simulate_sampled", "SimulationResult",

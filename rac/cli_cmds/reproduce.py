@@ -1,8 +1,7 @@
-"""The ``rac reproduce`` command."""
+"""The ``rac reproduce`` command: all of the paper's section 6 (see :mod:`rac.experiments.section6`)."""
 
 from __future__ import annotations
 
-import json
 from dataclasses import fields
 from pathlib import Path
 import sys
@@ -12,14 +11,24 @@ from ..sim.integrate import DEFAULT_METHOD, METHODS
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("reproduce", help="run the paper's section 6.6 experiment and write metrics.json")
+    p = sub.add_parser("reproduce", help="run the paper's section 6 (zero dynamics, baselines, our law): "
+                       "metrics.json, figures, report.md")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--duration", type=float, help="simulated time, s (default 10)")
+    p.add_argument("--quick", action="store_true", help="shorten every run (2 s) for a smoke test")
+    p.add_argument("--only", nargs="+", metavar="NAME",
+                   help="run only these experiments (zero_dynamics, nonadaptive, nonadaptive_true_theta, ns_p5, "
+                        "ns_p200, ns_p5_printed, ns_p200_printed, ns_printed_sign, adaptive)")
+    p.add_argument("--no-figures", dest="no_figures", action="store_true", help="do not write the PNG figures")
+    p.add_argument("--duration", type=float, help="simulated time of each run, s (default 10)")
     p.add_argument("--gamma", type=float, help="gamma of eq. (9), 1/s (default 10; not given in the paper)")
     p.add_argument("--h-r1-center", dest="h_r1_center", type=float,
-                   help="r1 centre of H (default 0.6; the paper prints 0.8, ERRATA item 6)")
+                   help="r1 centre of H (default 0.6; the paper prints 0.8, see the report's errata)")
     p.add_argument("--sigma-width", dest="sigma_width", type=float,
                    help="ramp width of sigma as a fraction of theta_bar (0 = eq. (23) exactly; default 0.01)")
+    p.add_argument("--ns-lambda-s", dest="ns_lambda_s", type=float,
+                   help="lambda_s of the Niemeyer-Slotine runs ns_p5/ns_p200 (default 5; printed 50)")
+    p.add_argument("--ns-Lambda", dest="ns_Lambda", type=float,
+                   help="Lambda of the Niemeyer-Slotine scheme, 1/s (default gamma; not given in the paper)")
     p.add_argument("--method", choices=list(METHODS) + ["dopri5"], help=f"integrator (default {DEFAULT_METHOD})")
     p.add_argument("--rtol", type=float, help="relative tolerance of the error-controlled integrators (default 1e-7)")
     p.add_argument("--substeps", type=int, help="rk4 steps per 1 ms output period (default 1)")
@@ -28,22 +37,32 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
 def run(a) -> int:
-    from ..experiments.paper import PaperConfig, reproduce
+    from ..experiments.paper import PaperConfig
+    from ..experiments.section6 import reproduce_all
 
     cfg = PaperConfig()
     for f in fields(PaperConfig):
         val = getattr(a, f.name, None)
         if val is not None:
             setattr(cfg, f.name, val)
-    print(f"running the paper's adaptive run (section 6.6), {cfg.duration} s simulated ...", flush=True)
-    try:
-        m = reproduce(a.out, cfg)
-    except RacError:
-        print(f"the run diverged; its partial result and metrics are in {a.out}", file=sys.stderr)
-        raise
-    ad = m["experiments"]["adaptive"]
-    print(json.dumps(ad, indent=2))
     out = Path(a.out)
-    print(f"wrote {out / 'metrics.json'} and {out / 'adaptive.npz'}")
+    try:
+        m = reproduce_all(out, cfg, quick=a.quick, only=a.only, figures=not a.no_figures, say=_say,
+                          live=sys.stderr.isatty())
+    except RacError:
+        print(f"the run diverged; its partial result and metrics are in {out}", file=sys.stderr)
+        raise
+    for name, blk in m["experiments"].items():
+        state = f"diverged at t = {blk['diverged']['t']:.3g} s" if "diverged" in blk else "complete"
+        print(f"{name:24s} max |e| = {blk.get('e_max', float('nan')):.3g} m, RMS |e| last 5 s = "
+              f"{blk.get('e_rms_last_5s', float('nan')):.3g} m, r1 at the end = {blk.get('r1_final', float('nan')):.3f}"
+              f" m ({state})")
+    written = ["metrics.json"] + (["report.md"] if (out / "report.md").exists() else [])
+    print(f"wrote {', '.join(str(out / w) for w in written)} and the .npz files"
+          + (f" and {len(m['figures']['files'])} figures" if "files" in m.get("figures", {}) else ""))
     return 0

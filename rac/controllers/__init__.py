@@ -1,7 +1,10 @@
 """Controllers: the interface (``base.py``), the paper's adaptive law (``laz.py``) and
-Theorem 1's Lyapunov function (``lyapunov.py``)."""
+Theorem 1's Lyapunov function (``lyapunov.py``), and
+Niemeyer and Slotine's scheme of section 6.5 (``niemeyer_slotine.py``)."""
 
 from .base import Controller, ControllerOutput
 from .laz import AdaptiveController, ControlOutput
+from .niemeyer_slotine import NiemeyerSlotineController, NiemeyerSlotineOutput
 
-__all__ = ["AdaptiveController", "ControlOutput", "Controller", "ControllerOutput"]
+__all__ = ["AdaptiveController", "ControlOutput", "Controller", "ControllerOutput", "NiemeyerSlotineController",
+           "NiemeyerSlotineOutput"]

@@ -20,8 +20,6 @@ itself, the choice is a field of :class:`PaperConfig` (and written to metrics.js
 
 from __future__ import annotations
 
-import json
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -32,13 +30,14 @@ from ..objectives import paper_objective
 from ..sim import PinocchioPlant
 from ..robot import load_robot
 from ..rpr import Q0_PAPER, RPRRegressor, from_paper, to_paper
-from ..errors import SimulationDivergedError
 from ..sim import DEFAULT_METHOD, SimulationResult, simulate
 from ..tasks import PlanarPosition
 from ..trajectories import Circle
 from ..weighting import PaperWeighting
 
-METRICS_FORMAT = "rac.metrics/1"
+#: version of metrics.json (README, "metrics.json"): 2 added the section 6 baselines and ``zero_dynamics``;
+#: every key of format 1 keeps its meaning
+METRICS_FORMAT = "rac.metrics/2"
 
 
 @dataclass
@@ -74,6 +73,20 @@ class PaperConfig:
     # plant
     payload_change: float = 0.0
     friction: float = 0.0
+    # non-adaptive run (section 6.4): adaptation off, theta_hat = (1, 1, 1, 1, 1), w_t = 1
+    nonadaptive_theta_hat: tuple = (1.0, 1.0, 1.0, 1.0, 1.0)
+    # Niemeyer and Slotine's scheme (section 6.5; see rac.experiments.section6 for the choices)
+    ns_K_D: float = 50.0
+    ns_P_low: float = 5.0
+    ns_P_high: float = 200.0
+    ns_lambda_s_printed: float = 50.0
+    ns_lambda_s: float = 5.0
+    ns_Lambda: float | None = None  # None: Λ = gamma I (never given in the paper)
+    ns_error_sign: str = "usual"
+    # zero dynamics (sections 5 and 6.3)
+    zd_s_span: float = 7.0
+    zd_ds: float = 0.01
+    zd_h_centers: tuple = (0.6, 0.8)
     # integration
     method: str = DEFAULT_METHOD
     substeps: int = 1
@@ -145,33 +158,13 @@ def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
 
 
 def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True) -> dict:
-    """Run the paper's experiments and write ``out/metrics.json`` (and ``out/adaptive.npz``).
+    """Run only the section 6.6 experiment and write ``out/metrics.json`` (and ``out/adaptive.npz``).
 
-    If the run diverges, the partial result and its metrics (with a ``diverged`` entry:
-    time and reason) are still written, then the SimulationDivergedError is raised.
+    The same as :func:`rac.experiments.section6.reproduce_all` with ``only=["adaptive"]``
+    and no figures or report. If the run diverges, the partial result and its metrics
+    (with a ``diverged`` entry: time and reason) are still written, then the
+    SimulationDivergedError is raised.
     """
-    cfg = cfg or PaperConfig()
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    failure = None
-    try:
-        res = run_adaptive(cfg)
-    except SimulationDivergedError as exc:
-        failure, res = exc, exc.partial
-    block = adaptive_metrics(res) if res is not None and len(res) > 1 else {}
-    if failure is not None:
-        block["diverged"] = {"t": failure.t, "reason": failure.reason}
-    if save_results and res is not None:
-        res.save(out / "adaptive.npz")
-    metrics = {
-        "format": METRICS_FORMAT,
-        "paper": "Luo, Ahmad, Zribi, Adaptive control of kinematically redundant robots, TR-EE 92-22, 1992",
-        "config": cfg.to_dict(),
-        "experiments": {"adaptive": block},
-        "total_wall_time_s": time.perf_counter() - t0,
-    }
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    if failure is not None:
-        raise failure
-    return metrics
+    from .section6 import reproduce_all
+
+    return reproduce_all(out, cfg, only=["adaptive"], figures=False, report=False, save_results=save_results)

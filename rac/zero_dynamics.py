@@ -1,0 +1,318 @@
+"""The self-motion manifold and the zero dynamics on it (sections 5 and 6.3).
+
+For a redundant arm and a fixed task value x0 = K(q0), the self-motion manifold
+through q0 is {q : K(q) = x0}, connected to q0. Its tangent space is ker J = span N_J
+(eq. (35) integrates N_J to trace it). On it the unperturbed closed loop reduces to
+the zero dynamics
+
+    q̇ = λ P_J ∇H(q),  q ∈ Q_N                                    (eq. (51))
+
+and, writing the motion along the manifold's arc length s (ds = ‖dq‖), to the scalar
+flow ṡ = v_s(s) with
+
+    v_s = ⟨N_J, λ P_J ∇H⟩ = λ N_Jᵀ ∇H                             (section 6.3, Fig. 3)
+
+for a unit N_J pointing towards increasing s. The equilibria are the zeros of v_s;
+one is attractive where dv_s/ds < 0 and repelling where dv_s/ds > 0.
+
+What this module does:
+
+* :func:`trace_self_motion` integrates dq/ds = N_J(q) c (classical RK4 in s) from q0 in
+  both directions and after every step pulls q back onto K(q) = x0 by Gauss–Newton
+  steps q ← q − J⁺(K(q) − x0) (drift correction; J⁺ moves q orthogonally to the
+  manifold, so s is not disturbed to first order). For r = 1, N_J is the normalised
+  generalised cross product of J's rows (eq. (56) on the RPR arm) and c = 1. For r > 1
+  the traced curve is one chosen direction c (unit, r components) in an orthonormal
+  basis that is carried along the path by orthogonal Procrustes (the basis nearest the
+  previous one), so the direction is continuous; the manifold itself is r-dimensional
+  and the curve is one path on it.
+* :func:`phase_portrait` gives v_s along a traced path; :func:`find_equilibria` finds its
+  zeros (refined by root finding on the manifold) and their class;
+  :func:`simulate_zero_dynamics` integrates eq. (51) from any q, to confirm a class from
+  beside each equilibrium.
+* :meth:`SelfMotionPath.as_dict` exposes the traced path (s, q(s)) as plain data (for a
+  viewer that animates the self-motion).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.optimize import brentq
+
+from .errors import GainError, RacError, ShapeError, SingularJacobianError
+from .redundancy import MIN_SINGULAR_VALUE, null_space_basis, pseudo_inverse
+
+
+class ManifoldProjectionError(RacError, ArithmeticError):
+    """The drift correction could not bring q back onto K(q) = x0."""
+
+
+@dataclass
+class SelfMotionPath:
+    """A traced curve on the self-motion manifold K(q) = x0.
+
+    Attributes:
+        s: arc length (N,), 0 at q0, negative on the backward branch, increasing.
+        q: configurations (N, n), model (URDF) order.
+        tangent: unit tangent dq/ds (N, n) (N_J c, oriented along increasing s).
+        x0: the task value K(q0) (m,).
+        q0: the start (n,).
+        residual_max: max ‖K(q) − x0‖ over the path after the drift correction.
+        stop_reasons: why each branch ended, {"backward": ..., "forward": ...}.
+        joint_names: model joint names.
+    """
+
+    s: np.ndarray
+    q: np.ndarray
+    tangent: np.ndarray
+    x0: np.ndarray
+    q0: np.ndarray
+    residual_max: float
+    stop_reasons: dict = field(default_factory=dict)
+    joint_names: list = field(default_factory=list)
+
+    def __len__(self) -> int:
+        return len(self.s)
+
+    def as_dict(self) -> dict:
+        """Plain data: ``{"s": [...], "q": [[...], ...], "joint_names": [...], "x0": [...]}`` (model order)."""
+        return {"s": self.s.tolist(), "q": self.q.tolist(), "joint_names": list(self.joint_names),
+                "x0": self.x0.tolist(), "q0": self.q0.tolist(), "residual_max": self.residual_max,
+                "stop_reasons": dict(self.stop_reasons)}
+
+    def interpolate(self, s: float) -> np.ndarray:
+        """q at arc length s (linear between samples; (n,))."""
+        return np.array([np.interp(s, self.s, self.q[:, j]) for j in range(self.q.shape[1])])
+
+
+class _Manifold:
+    """K, J and the oriented null direction of one task at one x0."""
+
+    def __init__(self, task, x0, direction, min_singular_value):
+        self.task = task
+        self.x0 = np.asarray(x0, dtype=float)
+        self.r = task.r
+        c = np.ones(1) if direction is None else np.asarray(direction, dtype=float)
+        if c.shape != (self.r,) or not np.isfinite(c).all() or np.linalg.norm(c) == 0:
+            raise ShapeError(f"direction must be a non-zero vector of shape ({self.r},) (r = n - m), got {c!r}")
+        self.c = c / np.linalg.norm(c)
+        self.msv = min_singular_value
+        self.zero = np.zeros(task.n)
+
+    def jacobian(self, q):
+        return self.task.evaluate(q, self.zero).J
+
+    def tangent(self, q, prev_basis, prev_tangent):
+        """(unit tangent N_J c, basis) with the basis continuous from prev_basis and the tangent along prev_tangent."""
+        N = null_space_basis(self.jacobian(q), prev_basis)
+        t = N @ self.c
+        if prev_tangent is not None and float(t @ prev_tangent) < 0.0:
+            N, t = -N, -t
+        return t / np.linalg.norm(t), N
+
+    def project(self, q, tol=1e-13, max_iter=20):
+        """q pulled back onto K(q) = x0 (Gauss–Newton with J⁺)."""
+        for _ in range(max_iter):
+            res = self.task.value(q) - self.x0
+            if np.linalg.norm(res) < tol:
+                return q
+            Jp, _ = pseudo_inverse(self.jacobian(q), self.msv)
+            q = q - Jp @ res
+        res = np.linalg.norm(self.task.value(q) - self.x0)
+        if res < 1e-10:
+            return q
+        raise ManifoldProjectionError(f"could not return to K(q) = x0: residual {res:.3g} after {max_iter} steps")
+
+    def step(self, q, h, basis, tangent):
+        """One RK4 step of dq/ds = N_J c of length h (signed), then the drift correction."""
+        k1, B = self.tangent(q, basis, tangent)
+        k2, _ = self.tangent(q + 0.5 * h * k1, B, k1)
+        k3, _ = self.tangent(q + 0.5 * h * k2, B, k1)
+        k4, _ = self.tangent(q + h * k3, B, k1)
+        qn = self.project(q + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))
+        tn, Bn = self.tangent(qn, B, k1)
+        return qn, tn, Bn
+
+
+def trace_self_motion(task, q0, *, s_max: float = 6.0, s_min: float | None = None, ds: float = 0.01,
+                      direction=None, within_limits: bool = False,
+                      min_singular_value: float = MIN_SINGULAR_VALUE) -> SelfMotionPath:
+    """Trace the self-motion manifold through q0 by integrating N_J (eq. (35)) in both directions.
+
+    Args:
+        task: the task (its ``value``, ``evaluate`` give K and J; m < n).
+        q0: start (n,), model order; x0 = K(q0).
+        s_max: arc length of the forward branch (joint-space units: m and rad mixed).
+        s_min: end of the backward branch (≤ 0; default −s_max).
+        ds: step in s.
+        direction: for r > 1, the traced direction c (r,) in the transported null basis
+            (default: the first basis vector). Ignored (must be None or shape (1,)) for r = 1.
+        within_limits: stop a branch where a joint leaves its URDF range.
+        min_singular_value: a branch stops where J becomes this close to singular.
+
+    Returns:
+        The path, samples ordered by increasing s, with ``stop_reasons`` per branch.
+
+    Raises:
+        GainError: ds ≤ 0, s_max < 0 or s_min > 0.
+        SingularJacobianError: J is singular at q0 itself.
+    """
+    if not (np.isfinite(ds) and ds > 0):
+        raise GainError(f"ds must be a finite number > 0, got {ds}")
+    s_min = -s_max if s_min is None else s_min
+    if not (s_max >= 0 and s_min <= 0):
+        raise GainError(f"need s_min <= 0 <= s_max, got s_min = {s_min}, s_max = {s_max}")
+    q0 = task.robot.check_q(q0, "q0").astype(float).copy()
+    if task.r > 1 and direction is None:
+        direction = np.eye(task.r)[0]
+    man = _Manifold(task, task.value(q0), direction, min_singular_value)
+    lo, hi = task.robot.lower_limits, task.robot.upper_limits
+    t0, B0 = man.tangent(q0, None, None)
+    branches, reasons = {}, {}
+    for name, sign, length in (("forward", 1.0, s_max), ("backward", -1.0, -s_min)):
+        qs, ts, ss = [q0], [t0], [0.0]
+        q, t, B = q0, t0, B0
+        n_steps = int(np.ceil(length / ds - 1e-9))
+        reasons[name] = f"reached s = {sign * length:g}"
+        for k in range(n_steps):
+            h = min(ds, length - k * ds)
+            try:
+                q, t, B = man.step(q, sign * h, B, t)
+            except (SingularJacobianError, ManifoldProjectionError) as exc:
+                reasons[name] = f"stopped at s = {ss[-1]:.4g}: {exc}"
+                break
+            if within_limits and ((q < lo - 1e-12) | (q > hi + 1e-12)).any():
+                reasons[name] = f"stopped at s = {ss[-1]:.4g}: a joint leaves its range"
+                break
+            qs.append(q)
+            ts.append(t)
+            ss.append(ss[-1] + sign * h)
+        branches[name] = (np.array(ss), np.array(qs), np.array(ts))
+    sf, qf, tf = branches["forward"]
+    sb, qb, tb = branches["backward"]
+    s = np.concatenate([sb[:0:-1], sf])
+    q = np.concatenate([qb[:0:-1], qf])
+    tan = np.concatenate([tb[:0:-1], tf])  # both branches keep t0's orientation (towards +s)
+    resid = max(float(np.linalg.norm(task.value(qi) - man.x0)) for qi in q)
+    return SelfMotionPath(s=s, q=q, tangent=tan, x0=man.x0.copy(), q0=q0, residual_max=resid, stop_reasons=reasons,
+                          joint_names=list(task.robot.joint_names))
+
+
+def phase_portrait(path: SelfMotionPath, objective, lam: float) -> np.ndarray:
+    """v_s = λ N_Jᵀ ∇H along the path (N,) (section 6.3), N_J the path's unit tangent."""
+    return np.array([lam * float(t @ objective.gradient(q)) for q, t in zip(path.q, path.tangent)])
+
+
+@dataclass
+class Equilibrium:
+    """A zero of v_s on the traced path.
+
+    Attributes:
+        s: arc length.  q: configuration (n,), model order.
+        v_s: |v_s| there (≈ 0).  slope: dv_s/ds (1/s).
+        stable: slope < 0 (attractive).
+        within_limits: q inside the URDF joint ranges.
+    """
+
+    s: float
+    q: np.ndarray
+    v_s: float
+    slope: float
+    stable: bool
+    within_limits: bool
+
+
+def find_equilibria(task, path: SelfMotionPath, objective, lam: float, *, delta: float = 1e-4,
+                    min_singular_value: float = MIN_SINGULAR_VALUE) -> list[Equilibrium]:
+    """The zeros of v_s along a traced path, refined on the manifold, with dv_s/ds and their class.
+
+    Each sign change of v_s between two samples is refined by Brent's method on the
+    step length h from the earlier sample (a step of the tracer, so the point stays
+    on K(q) = x0); dv_s/ds is a central difference over ±``delta`` along the manifold.
+    """
+    man = _Manifold(task, path.x0, None if task.r == 1 else np.eye(task.r)[0], min_singular_value)
+    vs = phase_portrait(path, objective, lam)
+    lo, hi = task.robot.lower_limits, task.robot.upper_limits
+    out = []
+
+    def v_at(q0, t0, h):
+        q, t, _ = man.step(q0, h, None, t0) if h != 0 else (q0, t0, None)
+        return lam * float(t @ objective.gradient(q)), q, t
+
+    for k in range(len(path) - 1):
+        a, b = vs[k], vs[k + 1]
+        if a == 0.0 or a * b < 0.0:
+            q0, t0 = path.q[k], path.tangent[k]
+            h_max = path.s[k + 1] - path.s[k]
+            h = 0.0 if a == 0.0 else brentq(lambda h: v_at(q0, t0, h)[0], 0.0, h_max, xtol=1e-14, rtol=1e-14)
+            v, qe, te = v_at(q0, t0, h)
+            vp = v_at(qe, te, delta)[0]
+            vm = v_at(qe, te, -delta)[0]
+            slope = (vp - vm) / (2 * delta)
+            inside = bool(((qe >= lo - 1e-12) & (qe <= hi + 1e-12)).all())
+            out.append(Equilibrium(s=float(path.s[k] + h), q=qe, v_s=abs(v), slope=float(slope),
+                                   stable=bool(slope < 0), within_limits=inside))
+    return out
+
+
+def simulate_zero_dynamics(task, objective, lam: float, q_start, duration: float, *, rtol: float = 1e-10,
+                           atol: float = 1e-12, n_out: int = 201,
+                           min_singular_value: float = MIN_SINGULAR_VALUE) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate the zero dynamics q̇ = λ P_J ∇H(q) (eq. (51)) from q_start.
+
+    Returns:
+        (t (n_out,), q (n_out, n)). K(q) stays at K(q_start) since J P_J = 0.
+
+    Raises:
+        GainError: duration ≤ 0.
+        SingularJacobianError: J became singular on the way.
+    """
+    if not (np.isfinite(duration) and duration > 0):
+        raise GainError(f"duration must be a finite number > 0, got {duration}")
+    zero = np.zeros(task.n)
+
+    def f(_t, q):
+        J = task.evaluate(q, zero).J
+        Jp, _ = pseudo_inverse(J, min_singular_value)
+        g = objective.gradient(q)
+        return lam * (g - Jp @ (J @ g))  # eq. (51)
+
+    t_eval = np.linspace(0.0, duration, n_out)
+    sol = solve_ivp(f, (0.0, duration), np.asarray(q_start, dtype=float), method="RK45", t_eval=t_eval,
+                    rtol=rtol, atol=atol)
+    if not sol.success:
+        raise ManifoldProjectionError(f"integrating eq. (51) failed: {sol.message}")
+    return sol.t, sol.y.T
+
+
+def check_equilibrium_by_simulation(task, path: SelfMotionPath, eq: Equilibrium, objective, lam: float, *,
+                                    offset: float = 0.02, time_constants: float = 6.0,
+                                    max_duration: float = 60.0) -> dict:
+    """Simulate eq. (51) from both sides of an equilibrium (±offset in s) and classify it.
+
+    The run lasts ``time_constants`` / |dv_s/ds| (at most ``max_duration``). The point is
+    attractive if both runs end closer to it than they started, repelling if both end
+    farther away.
+
+    Returns:
+        ``{"duration", "start_distance", "end_distance": [minus side, plus side],
+        "stable": bool | None (None: the two sides disagree), "task_drift"}``.
+    """
+    T = min(max_duration, time_constants / max(abs(eq.slope), 1e-9))
+    man = _Manifold(task, path.x0, None if task.r == 1 else np.eye(task.r)[0], MIN_SINGULAR_VALUE)
+    k = int(np.argmin(np.abs(path.s - eq.s)))
+    t_e = path.tangent[k]
+    starts, ends, drift = [], [], 0.0
+    for sgn in (-1.0, 1.0):
+        qs, _, _ = man.step(eq.q, sgn * offset, None, t_e)
+        _, qt = simulate_zero_dynamics(task, objective, lam, qs, T)
+        starts.append(float(np.linalg.norm(qs - eq.q)))
+        ends.append(float(np.linalg.norm(qt[-1] - eq.q)))
+        drift = max(drift, float(np.linalg.norm(task.value(qt[-1]) - path.x0)))
+    closer = [e < s0 for e, s0 in zip(ends, starts)]
+    stable = True if all(closer) else False if not any(closer) else None
+    return {"duration": T, "offset": offset, "start_distance": starts, "end_distance": ends, "stable": stable,
+            "task_drift": drift}
