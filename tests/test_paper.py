@@ -1,4 +1,4 @@
-"""End to end: `rac reproduce` runs the section 6.6 experiment and writes metrics.json."""
+"""End to end: `rac reproduce --only adaptive` runs the section 6.6 experiment and writes metrics.json."""
 
 import json
 
@@ -19,14 +19,14 @@ ADAPTIVE_KEYS = {"e_max", "e_final", "e_rms_last_5s", "r1_final", "theta_hat_fin
 @pytest.fixture(scope="module")
 def reproduced(tmp_path_factory):
     out = tmp_path_factory.mktemp("paper")
-    assert main(["reproduce", "--out", str(out)]) == 0
+    assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--no-figures"]) == 0
     metrics = json.loads((out / "metrics.json").read_text())
     return metrics, SimulationResult.load(out / "adaptive.npz")
 
 
 def test_metrics_file_format(reproduced):
     m, _ = reproduced
-    assert m["format"] == "rac.metrics/1"
+    assert m["format"] == "rac.metrics/2"
     assert CONFIG_KEYS <= set(m["config"])
     ad = m["experiments"]["adaptive"]
     assert ADAPTIVE_KEYS <= set(ad)
@@ -70,8 +70,8 @@ def test_cli_reports_bad_input(capsys):
 
 def test_cli_options_reach_the_config(tmp_path):
     out = tmp_path / "short"
-    assert main(["reproduce", "--out", str(out), "--duration", "0.5", "--h-r1-center", "0.8", "--gamma", "4",
-                 "--sigma-width", "0.05"]) == 0
+    assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--duration", "0.5", "--h-r1-center", "0.8",
+                 "--gamma", "4", "--sigma-width", "0.05"]) == 0
     cfg = json.loads((out / "metrics.json").read_text())["config"]
     assert (cfg["duration"], cfg["h_r1_center"], cfg["gamma"], cfg["sigma_width"]) == (0.5, 0.8, 4.0, 0.05)
     res = SimulationResult.load(out / "adaptive.npz")
@@ -81,7 +81,7 @@ def test_cli_options_reach_the_config(tmp_path):
 def test_diverged_run_keeps_its_results(tmp_path, capsys):
     """Fixed RK4 at 1 ms diverges late in the paper's run: the CLI says so, and keeps the partial run."""
     out = tmp_path / "rk4"
-    assert main(["reproduce", "--out", str(out), "--method", "rk4"]) == 2
+    assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--method", "rk4"]) == 2
     err = capsys.readouterr().err
     assert "diverged at t =" in err and "partial result" in err
     ad = json.loads((out / "metrics.json").read_text())["experiments"]["adaptive"]

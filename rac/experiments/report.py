@@ -212,11 +212,12 @@ def _run_claims(c: _Claims, m: dict) -> None:
         z = m.get("zero_dynamics")
         if z:
             att = [e for e in z["equilibria"] if e["stable"]]
-            near = min(att, key=lambda e: abs(e["q"]["r1"] - ad["r1_final"])) if att else None
+            qf = np.asarray(ad["q_final_paper"])
+            near = min(att, key=lambda e: float(np.linalg.norm(np.array(list(e["q"].values())) - qf))) if att else None
             if near:
                 c.add("6.6", "r1 ≈ 0.6 is the stable equilibrium of the zero dynamics, verified by the simulation",
-                      f"closed loop ends at r1 = {ad['r1_final']:.3f}; nearest attractive point {near['label']} at "
-                      f"r1 = {near['q']['r1']:.3f}", AGREES if abs(near["q"]["r1"] - ad["r1_final"]) < 0.05
+                      f"closed loop ends at q = ({', '.join(f'{v:.3f}' for v in qf)}); nearest attractive point "
+                      f"{near['label']} at r1 = {near['q']['r1']:.3f}", AGREES if abs(near["q"]["r1"] - ad["r1_final"]) < 0.05
                       else DISAGREES, "the closed loop moves r1 as the circle is traced, around that equilibrium")
         V_ok = ad["lyapunov_increase_max"] <= 1e-7 * max(ad["lyapunov_initial"], 1e-12)
         c.add("Theorem 1", "V = ½ρᵀDρ + ½θ̃ᵀΓθ̃ never increases along our law",

@@ -90,7 +90,7 @@ def fig_zero_dynamics(zd_arrays: dict, zd_block: dict, path: Path) -> Path:
                 a1.annotate(e["label"], (e["s"], 0.0), textcoords="offset points", xytext=(2, 6), fontsize=7)
     a1.axhline(0.0, color="k", lw=0.6)
     a1.axvline(0.0, color="grey", lw=0.6, ls=":")
-    a1.set_ylabel(r"$v_s = \lambda N_J^T \nabla H$ (1/s)")
+    a1.set_ylabel(r"$v_s = \lambda N_J^T \nabla H$ = ds/dt")
     a1.legend(fontsize=7)
     a1.grid(alpha=0.3)
     for j in range(3):
@@ -183,7 +183,7 @@ def write_figures(out: str | Path, results: dict, zd_arrays: dict | None, metric
     p5, p200 = results.get("ns_p5"), results.get("ns_p200")
     if ad is not None:
         files.append(fig_strobe(ad, out / "fig02_arm_tracing_circle.png",
-                                "Fig. 2: the RPR arm tracing the circle (our law, first lap, every 0.25 s)"))
+                                "Fig. 2: the arm tracing the circle\n(our law, first lap, every 0.25 s)"))
     if zd_arrays is not None and "zero_dynamics" in metrics:
         files.append(fig_zero_dynamics(zd_arrays, metrics["zero_dynamics"], out / "fig03_zero_dynamics.png"))
     if na is not None:

@@ -1,0 +1,122 @@
+"""`rac reproduce`: all of section 6 on a short run (--quick), the figures, the report, metrics.json's blocks."""
+
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from rac.cli import main
+from rac.experiments import report as report_mod
+from rac.experiments.section6 import EXPERIMENTS
+
+RUN_KEYS = {"e_max", "e_final", "e_rms_last_5s", "r1_final", "q_final_paper", "theta_hat_final", "theta_true",
+            "theta_hat_norm_max", "tau_max", "lyapunov_initial", "lyapunov_final", "lyapunov_increase_max",
+            "joint_limit_violations", "wall_time_s", "integrator_steps"}
+FIGURES = ["fig02", "fig03", "fig04", "fig05", "fig06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12",
+           "fig13a", "fig13b", "fig13c", "fig14"]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("section6")
+    assert main(["reproduce", "--out", str(out), "--quick"]) == 0
+    return out, json.loads((out / "metrics.json").read_text())
+
+
+@pytest.mark.slow
+def test_every_experiment_has_its_block(quick):
+    out, m = quick
+    assert m["format"] == "rac.metrics/2" and m["quick"] is True
+    ex = m["experiments"]
+    for name in ("adaptive", "nonadaptive", "ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed"):
+        assert RUN_KEYS <= set(ex[name]), name
+        assert "gains" in ex[name]
+        assert (out / f"{name}.npz").is_file()
+    assert ex["ns_p5"]["gains"]["P"] == 5.0 and ex["ns_p200"]["gains"]["P"] == 200.0
+    assert ex["ns_p5_printed"]["gains"]["lambda_s"] == 50.0 and ex["ns_p5"]["gains"]["lambda_s"] == 5.0
+    assert ex["nonadaptive"]["gains"]["w_t"] == 1.0 and ex["nonadaptive"]["theta_hat_final"] == [1.0] * 5
+    # the printed sign of x_r diverges, and the divergence is a result with its time and reason
+    assert 0 < ex["ns_printed_sign"]["diverged"]["t"] < 3.0 and ex["ns_printed_sign"]["diverged"]["reason"]
+    z = m["zero_dynamics"]
+    assert z["h_center"] == 0.6 and set(z["by_h_center"]) == {"0.6", "0.8"}
+    for e in z["equilibria"]:
+        assert set(e["q"]) == {"r1", "phi1", "phi2"} and isinstance(e["stable"], bool)
+        assert e["v_s_abs"] < 1e-9 and e["simulated_stable"] is e["stable"]
+    assert z["residual_max"] < 1e-8
+    with np.load(out / "zero_dynamics.npz") as d:
+        assert d["s"].shape[0] == d["q"].shape[0] and d["q"].shape[1] == 3
+
+
+@pytest.mark.slow
+def test_tracking_error_ordering_and_nonadaptive_steady_error(quick):
+    """On a 2 s run already: ours < Niemeyer–Slotine P = 200I < P = 5I, and the non-adaptive error stays."""
+    _, m = quick
+    ex = m["experiments"]
+    last = {k: ex[k]["e_rms_per_s"][-1] for k in ("adaptive", "ns_p200", "ns_p5", "nonadaptive",
+                                                   "nonadaptive_true_theta")}
+    assert last["adaptive"] < last["ns_p200"] < last["ns_p5"]
+    assert last["nonadaptive"] > 1e-3                       # millimetres, not converging to zero
+    assert last["nonadaptive_true_theta"] < 0.1 * last["nonadaptive"]  # with the true θ it dies out
+
+
+@pytest.mark.slow
+def test_figures_are_valid_non_blank_pngs(quick):
+    import matplotlib.image as mpimg
+
+    out, m = quick
+    names = m["figures"]["files"]
+    for prefix in FIGURES:
+        match = [n for n in names if n.startswith(prefix + "_")]
+        assert len(match) == 1, prefix
+        f = out / match[0]
+        assert f.read_bytes()[:8] == PNG_MAGIC
+        img = mpimg.imread(f)
+        assert img.shape[0] > 100 and img.shape[1] > 100
+        assert img[..., :3].std() > 0.05  # not a blank canvas
+
+
+@pytest.mark.slow
+def test_report_has_a_row_for_every_claim(quick):
+    out, _ = quick
+    text = (out / "report.md").read_text()
+    claims = text.split("## Claims", 1)[1].split("\n## ", 1)[0]
+    rows = [ln for ln in claims.splitlines() if ln.startswith("| ") and ln[2].isdigit()]
+    assert len(rows) >= 25
+    joined = "\n".join(rows)
+    for needle in ("A1–A3", "r1 ≈ 0.6", "non-adaptive law (θ̂ = (1,1,1,1,1), w_t = 1): a steady-state",
+                   "P = 5I", "bounded and does not converge", "P = 200I", "converge to zero, slowly",
+                   "closer to their actual values", "tend to zero", "never reaches", "remain bounded",
+                   "almost immediately", "joint positions remain bounded", "ours < Niemeyer–Slotine",
+                   "much larger gains"):
+        assert needle in joined, needle
+    for row in rows:
+        assert any(f"**{v}**" in row for v in ("agrees", "partly", "disagrees", "not run")), row
+    assert "Quick run" in text
+    errata = text.split("## Errata", 1)[1]
+    assert errata.count("*Check:*") == len(report_mod.ERRATA) >= 9
+    for f in (out / "report.md").parent.glob("fig*.png"):
+        assert f"]({f.name})" in text
+
+
+def test_without_matplotlib_metrics_and_report_are_still_written(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.setitem(sys.modules, "rac.viz.figures", None)
+    out = tmp_path / "nompl"
+    assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--duration", "0.2"]) == 0
+    err = capsys.readouterr().err
+    assert "figures skipped" in err and "rac[plots]" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert "skipped" in m["figures"] and not list(out.glob("*.png"))
+    assert "Figures skipped" in (out / "report.md").read_text()
+
+
+def test_progress_lines_and_unknown_experiment(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path / "p"), "--only", "nonadaptive", "--duration", "0.2",
+                 "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    assert "[1/1] nonadaptive" in err and "done in" in err
+    assert main(["reproduce", "--out", str(tmp_path / "u"), "--only", "no_such_run"]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_run" in err and all(name in err for name in EXPERIMENTS)
