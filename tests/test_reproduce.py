@@ -120,3 +120,43 @@ def test_progress_lines_and_unknown_experiment(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path / "u"), "--only", "no_such_run"]) == 2
     err = capsys.readouterr().err
     assert "no_such_run" in err and all(name in err for name in EXPERIMENTS)
+
+
+@pytest.mark.slow
+def test_the_numbers_the_readme_publishes(tmp_path):
+    """README, 'Section 6 reproduced': the full-length baselines and the zero dynamics, with tolerances."""
+    from rac.experiments.section6 import reproduce_all
+
+    m = reproduce_all(tmp_path, only=["zero_dynamics", "nonadaptive", "nonadaptive_true_theta", "ns_p5", "ns_p200"],
+                      figures=False, report=False, save_results=False)
+    ex = m["experiments"]
+    assert ex["nonadaptive"]["e_rms_last_5s"] == pytest.approx(2.2e-3, rel=0.05)
+    assert ex["nonadaptive_true_theta"]["e_rms_last_5s"] < 1e-7
+    assert ex["ns_p5"]["e_rms_last_5s"] == pytest.approx(3.0e-3, rel=0.05)
+    assert ex["ns_p200"]["e_rms_last_5s"] == pytest.approx(0.52e-3, rel=0.05)
+    assert ex["ns_p5"]["theta_error_final"] == pytest.approx(6.3, abs=0.1)
+    assert ex["ns_p200"]["theta_error_final"] == pytest.approx(1.9, abs=0.1)
+    assert ex["ns_p5"]["tau_max"] == pytest.approx(215, rel=0.02)
+    assert ex["ns_p5"]["r1_min"] == pytest.approx(-0.15, abs=0.01)
+    z = m["zero_dynamics"]
+    att = sorted(round(e["q"]["r1"], 3) for e in z["equilibria"] if e["stable"])
+    rep = sorted(round(e["q"]["r1"], 3) for e in z["equilibria"] if not e["stable"])
+    assert att[0] == pytest.approx(0.572, abs=2e-3) and att[-1] == pytest.approx(0.671, abs=2e-3)
+    assert rep[0] == pytest.approx(0.252, abs=2e-3) and rep[-1] == pytest.approx(1.451, abs=2e-3)
+    assert z["flow_from_q0"]["q_final"]["r1"] == pytest.approx(0.572, abs=2e-3)
+    assert z["by_h_center"]["0.8"]["flow_from_q0"]["q_final"]["r1"] == pytest.approx(0.778, abs=2e-3)
+
+
+def test_committed_report_stands_on_its_own():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    assert "docs/reproduction.md" in readme and "../shared" not in readme
+    doc = (root / "docs" / "reproduction.md").read_text()
+    assert "Quick run" not in doc and "## Errata" in doc
+    links = [ln.split("](", 1)[1].rstrip(")") for ln in doc.splitlines() if ln.startswith("![")]
+    assert len(links) == len(FIGURES)
+    for link in links:
+        f = root / "docs" / link
+        assert f.is_file() and f.read_bytes()[:8] == PNG_MAGIC and f.stat().st_size < 100_000

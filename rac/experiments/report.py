@@ -297,6 +297,21 @@ ERRATA = [
 ]
 
 
+def _lambda_s_note(metrics: dict) -> str:
+    ex = metrics.get("experiments", {})
+    a, b = ex.get("ns_p5"), ex.get("ns_p5_printed")
+    if not (a and b):
+        return "* Niemeyer–Slotine: only the printed gains were run."
+    a2, b2 = ex.get("ns_p200", {}), ex.get("ns_p200_printed", {})
+    return (f"* Why λ_s = {a['gains']['lambda_s']:g} besides the printed {b['gains']['lambda_s']:g}: with the printed "
+            f"value the error and parameter claims hold (rows below) but the first torque is "
+            f"{b['tau_max']:.3g} N m with P = 5I and {b2.get('tau_max', float('nan')):.3g} N m with P = 200I "
+            f"(|K_D q̇_r(0)|, q̇(0) = 0), not the \"acceptable\" torques of Fig. 8; with λ_s = "
+            f"{a['gains']['lambda_s']:g} they are {a['tau_max']:.3g} and {a2.get('tau_max', float('nan')):.3g} N m and "
+            f"every other claim still holds. Figs. 6–10 show the λ_s = {a['gains']['lambda_s']:g} runs; both are in "
+            f"metrics.json (`ns_p5`, `ns_p200`, `ns_p5_printed`, `ns_p200_printed`).")
+
+
 def write_report(metrics: dict, path: str | Path, figure_prefix: str = "") -> Path:
     """Write report.md for a metrics dict; figures are linked as ``figure_prefix + name``. Returns the path."""
     path = Path(path)
@@ -309,7 +324,8 @@ def write_report(metrics: dict, path: str | Path, figure_prefix: str = "") -> Pa
         lines += [f"**Quick run** (`--quick`: every run {cfg.get('duration')} s): the verdicts about convergence "
                   "and steady state need the full 10 s runs and are not meaningful here.", ""]
     lines += [
-        "Produced by `rac reproduce`; every number comes from `metrics.json` of the same run "
+        "Produced by `rac reproduce --out DIR` (this page: `python -m rac.experiments.report DIR docs/`); "
+        "every number comes from `metrics.json` of the same run "
         f"(format `{metrics.get('format')}`). q = (r1, φ1, φ2) in the paper's order; SI units.",
         "",
         "## Settings", "",
@@ -321,6 +337,7 @@ def write_report(metrics: dict, path: str | Path, figure_prefix: str = "") -> Pa
         f"{cfg.get('ns_P_high')} I, λ_s = {cfg.get('ns_lambda_s')} (the printed {cfg.get('ns_lambda_s_printed')} "
         f"is run too), Λ = {cfg.get('ns_Lambda') or cfg.get('gamma')} I (not given), ẋ_r sign "
         f"\"{cfg.get('ns_error_sign')}\", f = ½qᵀq, â(0) = 0.",
+        _lambda_s_note(metrics),
         f"* zero dynamics (sections 5, 6.3): manifold traced over s ∈ [−{cfg.get('zd_s_span')}, "
         f"{cfg.get('zd_s_span')}] in steps of {cfg.get('zd_ds')}, λ = {cfg.get('lam')}, H centres "
         f"{tuple(cfg.get('zd_h_centers', ()))}.",
@@ -356,3 +373,30 @@ def write_report(metrics: dict, path: str | Path, figure_prefix: str = "") -> Pa
         lines += [f"{i}. **{title}.** {printed} {right} *Check:* {check}.", ""]
     path.write_text("\n".join(lines) + "\n")
     return path
+
+
+def publish(run_dir: str | Path, docs_dir: str | Path) -> Path:
+    """Copy a run's report and figures into the repository's docs: ``docs/reproduction.md`` + ``docs/figures/``.
+
+    Regenerate the committed report with::
+
+        rac reproduce --out out/ && python -m rac.experiments.report out/ docs/
+    """
+    import json
+    import shutil
+
+    run_dir, docs_dir = Path(run_dir), Path(docs_dir)
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    fig_dir = docs_dir / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    for name in metrics.get("figures", {}).get("files", []):
+        shutil.copyfile(run_dir / name, fig_dir / name)
+    return write_report(metrics, docs_dir / "reproduction.md", figure_prefix="figures/")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import sys
+
+    if len(sys.argv) != 3:
+        sys.exit("usage: python -m rac.experiments.report RUN_DIR DOCS_DIR")
+    print(publish(sys.argv[1], sys.argv[2]))

@@ -177,7 +177,8 @@ def write_figures(out: str | Path, results: dict, zd_arrays: dict | None, metric
 
     def gains(name):
         g = exps.get(name, {}).get("gains", {})
-        return ", ".join(f"{k} = {g[k]:g}" for k in ("P", "lambda_s", "K_D") if isinstance(g.get(k), (int, float)))
+        shown = {"P": "P", "lambda_s": "λ_s", "K_D": "K_D"}
+        return ", ".join(f"{label} = {g[k]:g}" for k, label in shown.items() if isinstance(g.get(k), (int, float)))
 
     ad, na = results.get("adaptive"), results.get("nonadaptive")
     p5, p200 = results.get("ns_p5"), results.get("ns_p200")
