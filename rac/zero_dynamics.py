@@ -22,10 +22,11 @@ What this module does:
   steps q ← q − J⁺(K(q) − x0) (drift correction; J⁺ moves q orthogonally to the
   manifold, so s is not disturbed to first order). For r = 1, N_J is the normalised
   generalised cross product of J's rows (eq. (56) on the RPR arm) and c = 1. For r > 1
-  the traced curve is one chosen direction c (unit, r components) in an orthonormal
-  basis that is carried along the path by orthogonal Procrustes (the basis nearest the
-  previous one), so the direction is continuous; the manifold itself is r-dimensional
-  and the curve is one path on it.
+  the manifold is r-dimensional and the traced curve is one path on it: it starts along
+  N_J c for a chosen unit c (r components) in the basis of
+  :func:`rac.redundancy.null_space_basis`, and its direction is carried from step to
+  step by projecting the previous tangent onto ker J (P_J t, eq. (3)): the direction in
+  the null space that turns least.
 * :func:`phase_portrait` gives v_s along a traced path; :func:`find_equilibria` finds its
   zeros (refined by root finding on the manifold) and their class;
   :func:`simulate_zero_dynamics` integrates eq. (51) from any q, to confirm a class from
@@ -63,6 +64,7 @@ class SelfMotionPath:
         residual_max: max ‖K(q) − x0‖ over the path after the drift correction.
         stop_reasons: why each branch ended, {"backward": ..., "forward": ...}.
         joint_names: model joint names.
+        direction: the traced direction c (r,) of the start's null basis.
     """
 
     s: np.ndarray
@@ -73,6 +75,7 @@ class SelfMotionPath:
     residual_max: float
     stop_reasons: dict = field(default_factory=dict)
     joint_names: list = field(default_factory=list)
+    direction: np.ndarray = field(default_factory=lambda: np.ones(1))
 
     def __len__(self) -> int:
         return len(self.s)
@@ -89,7 +92,7 @@ class SelfMotionPath:
 
 
 class _Manifold:
-    """K, J and the oriented null direction of one task at one x0."""
+    """K, J and the oriented tangent of the traced curve, for one task at one x0."""
 
     def __init__(self, task, x0, direction, min_singular_value):
         self.task = task
@@ -105,13 +108,24 @@ class _Manifold:
     def jacobian(self, q):
         return self.task.evaluate(q, self.zero).J
 
-    def tangent(self, q, prev_basis, prev_tangent):
-        """(unit tangent N_J c, basis) with the basis continuous from prev_basis and the tangent along prev_tangent."""
-        N = null_space_basis(self.jacobian(q), prev_basis)
-        t = N @ self.c
-        if prev_tangent is not None and float(t @ prev_tangent) < 0.0:
-            N, t = -N, -t
-        return t / np.linalg.norm(t), N
+    def tangent(self, q, prev):
+        """Unit tangent at q: N_J (r = 1) or the previous tangent projected onto ker J (r > 1), oriented along prev.
+
+        Without ``prev`` (the start) it is N_J c for the basis of :func:`rac.redundancy.null_space_basis`.
+        """
+        J = self.jacobian(q)
+        if self.r == 1 or prev is None:
+            t = null_space_basis(J) @ self.c
+        else:
+            Jp, _ = pseudo_inverse(J, self.msv)
+            t = prev - Jp @ (J @ prev)  # P_J prev (eq. (3))
+        nrm = np.linalg.norm(t)
+        if nrm < 1e-12:
+            raise SingularJacobianError("the traced direction left the null space of J")
+        t = t / nrm
+        if prev is not None and float(t @ prev) < 0.0:
+            t = -t
+        return t
 
     def project(self, q, tol=1e-13, max_iter=20):
         """q pulled back onto K(q) = x0 (Gauss–Newton with J⁺)."""
@@ -126,15 +140,14 @@ class _Manifold:
             return q
         raise ManifoldProjectionError(f"could not return to K(q) = x0: residual {res:.3g} after {max_iter} steps")
 
-    def step(self, q, h, basis, tangent):
-        """One RK4 step of dq/ds = N_J c of length h (signed), then the drift correction."""
-        k1, B = self.tangent(q, basis, tangent)
-        k2, _ = self.tangent(q + 0.5 * h * k1, B, k1)
-        k3, _ = self.tangent(q + 0.5 * h * k2, B, k1)
-        k4, _ = self.tangent(q + h * k3, B, k1)
+    def step(self, q, h, tangent):
+        """One RK4 step of dq/ds = (unit tangent) of signed length h, then the drift correction; (q, tangent)."""
+        k1 = self.tangent(q, tangent)
+        k2 = self.tangent(q + 0.5 * h * k1, k1)
+        k3 = self.tangent(q + 0.5 * h * k2, k1)
+        k4 = self.tangent(q + h * k3, k1)
         qn = self.project(q + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4))
-        tn, Bn = self.tangent(qn, B, k1)
-        return qn, tn, Bn
+        return qn, self.tangent(qn, k1)
 
 
 def trace_self_motion(task, q0, *, s_max: float = 6.0, s_min: float | None = None, ds: float = 0.01,
@@ -148,8 +161,8 @@ def trace_self_motion(task, q0, *, s_max: float = 6.0, s_min: float | None = Non
         s_max: arc length of the forward branch (joint-space units: m and rad mixed).
         s_min: end of the backward branch (≤ 0; default −s_max).
         ds: step in s.
-        direction: for r > 1, the traced direction c (r,) in the transported null basis
-            (default: the first basis vector). Ignored (must be None or shape (1,)) for r = 1.
+        direction: for r > 1, the starting direction c (r,) in the null basis at q0
+            (default: the first basis vector); see the module docstring. For r = 1, None.
         within_limits: stop a branch where a joint leaves its URDF range.
         min_singular_value: a branch stops where J becomes this close to singular.
 
@@ -170,17 +183,17 @@ def trace_self_motion(task, q0, *, s_max: float = 6.0, s_min: float | None = Non
         direction = np.eye(task.r)[0]
     man = _Manifold(task, task.value(q0), direction, min_singular_value)
     lo, hi = task.robot.lower_limits, task.robot.upper_limits
-    t0, B0 = man.tangent(q0, None, None)
+    t0 = man.tangent(q0, None)
     branches, reasons = {}, {}
     for name, sign, length in (("forward", 1.0, s_max), ("backward", -1.0, -s_min)):
         qs, ts, ss = [q0], [t0], [0.0]
-        q, t, B = q0, t0, B0
+        q, t = q0, t0
         n_steps = int(np.ceil(length / ds - 1e-9))
         reasons[name] = f"reached s = {sign * length:g}"
         for k in range(n_steps):
             h = min(ds, length - k * ds)
             try:
-                q, t, B = man.step(q, sign * h, B, t)
+                q, t = man.step(q, sign * h, t)
             except (SingularJacobianError, ManifoldProjectionError) as exc:
                 reasons[name] = f"stopped at s = {ss[-1]:.4g}: {exc}"
                 break
@@ -198,7 +211,7 @@ def trace_self_motion(task, q0, *, s_max: float = 6.0, s_min: float | None = Non
     tan = np.concatenate([tb[:0:-1], tf])  # both branches keep t0's orientation (towards +s)
     resid = max(float(np.linalg.norm(task.value(qi) - man.x0)) for qi in q)
     return SelfMotionPath(s=s, q=q, tangent=tan, x0=man.x0.copy(), q0=q0, residual_max=resid, stop_reasons=reasons,
-                          joint_names=list(task.robot.joint_names))
+                          joint_names=list(task.robot.joint_names), direction=man.c.copy())
 
 
 def phase_portrait(path: SelfMotionPath, objective, lam: float) -> np.ndarray:
@@ -233,13 +246,13 @@ def find_equilibria(task, path: SelfMotionPath, objective, lam: float, *, delta:
     step length h from the earlier sample (a step of the tracer, so the point stays
     on K(q) = x0); dv_s/ds is a central difference over ±``delta`` along the manifold.
     """
-    man = _Manifold(task, path.x0, None if task.r == 1 else np.eye(task.r)[0], min_singular_value)
+    man = _Manifold(task, path.x0, path.direction, min_singular_value)
     vs = phase_portrait(path, objective, lam)
     lo, hi = task.robot.lower_limits, task.robot.upper_limits
     out = []
 
     def v_at(q0, t0, h):
-        q, t, _ = man.step(q0, h, None, t0) if h != 0 else (q0, t0, None)
+        q, t = man.step(q0, h, t0) if h != 0 else (q0, t0)
         return lam * float(t @ objective.gradient(q)), q, t
 
     for k in range(len(path) - 1):
@@ -302,12 +315,12 @@ def check_equilibrium_by_simulation(task, path: SelfMotionPath, eq: Equilibrium,
         "stable": bool | None (None: the two sides disagree), "task_drift"}``.
     """
     T = min(max_duration, time_constants / max(abs(eq.slope), 1e-9))
-    man = _Manifold(task, path.x0, None if task.r == 1 else np.eye(task.r)[0], MIN_SINGULAR_VALUE)
+    man = _Manifold(task, path.x0, path.direction, MIN_SINGULAR_VALUE)
     k = int(np.argmin(np.abs(path.s - eq.s)))
     t_e = path.tangent[k]
     starts, ends, drift = [], [], 0.0
     for sgn in (-1.0, 1.0):
-        qs, _, _ = man.step(eq.q, sgn * offset, None, t_e)
+        qs, _ = man.step(eq.q, sgn * offset, t_e)
         _, qt = simulate_zero_dynamics(task, objective, lam, qs, T)
         starts.append(float(np.linalg.norm(qs - eq.q)))
         ends.append(float(np.linalg.norm(qt[-1] - eq.q)))

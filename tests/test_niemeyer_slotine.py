@@ -115,3 +115,23 @@ def test_lyapunov_derivative(rpr, rng):
 def test_bad_settings_are_refused(rpr, kw, word):
     with pytest.raises((GainError, ShapeError), match=word):
         _rpr_ctrl(rpr, **kw)
+
+
+def test_pose_task_is_refused(panda):
+    from rac.controllers.niemeyer_slotine import UnsupportedTaskError
+    from rac.tasks import Pose
+
+    with pytest.raises(UnsupportedTaskError, match="Pose"):
+        NiemeyerSlotineController(Pose(panda, "panda_hand_tcp"), None, PinocchioRegressor(panda), K_D=1.0, P=1.0,
+                                  Lambda=1.0, lambda_s=1.0)
+
+
+def test_sampled_loop_tracks(rpr):
+    """The scheme runs through the Controller interface's step() in a 1 kHz sampled loop too."""
+    from rac import simulate_sampled
+    from rac.rpr import from_paper
+
+    ctrl = _rpr_ctrl(rpr)
+    res = simulate_sampled(ctrl, PinocchioPlant(rpr), from_paper(np.array([0.3, 0.7, -0.7])), duration=1.0,
+                           period=1e-3)
+    assert np.linalg.norm(res.e, axis=1)[-100:].max() < 0.02 and ctrl.theta_hat.any()

@@ -160,3 +160,15 @@ def test_committed_report_stands_on_its_own():
     for link in links:
         f = root / "docs" / link
         assert f.is_file() and f.read_bytes()[:8] == PNG_MAGIC and f.stat().st_size < 100_000
+
+
+def test_live_progress_reports_simulated_time(tmp_path):
+    from rac.experiments.paper import PaperConfig
+    from rac.experiments.section6 import reproduce_all
+
+    lines = []
+    reproduce_all(tmp_path, PaperConfig(duration=2.0), only=["ns_p5"], figures=False, report=False,
+                  save_results=False, say=lines.append, live=True)
+    assert lines[0].startswith("[1/1] ns_p5")
+    ticks = [ln for ln in lines if "s simulated" in ln and "elapsed" in ln]
+    assert any("t = 1.0/2 s simulated" in ln for ln in ticks) and any("t = 2.0/2" in ln for ln in ticks)

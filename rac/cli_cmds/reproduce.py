@@ -29,6 +29,9 @@ def add_parser(sub) -> None:
                    help="lambda_s of the Niemeyer-Slotine runs ns_p5/ns_p200 (default 5; printed 50)")
     p.add_argument("--ns-Lambda", dest="ns_Lambda", type=float,
                    help="Lambda of the Niemeyer-Slotine scheme, 1/s (default gamma; not given in the paper)")
+    p.add_argument("--ns-error-sign", dest="ns_error_sign", choices=["usual", "printed"],
+                   help="sign of the error in x_r of the Niemeyer-Slotine runs (default usual; the paper prints the "
+                        "other, which diverges)")
     p.add_argument("--method", choices=list(METHODS) + ["dopri5"], help=f"integrator (default {DEFAULT_METHOD})")
     p.add_argument("--rtol", type=float, help="relative tolerance of the error-controlled integrators (default 1e-7)")
     p.add_argument("--substeps", type=int, help="rk4 steps per 1 ms output period (default 1)")

@@ -1,7 +1,7 @@
 """Niemeyer and Slotine's adaptive Cartesian controller for redundant arms, as the paper's section 6.5 states it.
 
-The comparison scheme of section 6.5 (Niemeyer & Slotine, ACC 1990, their section 3.2,
-eq. 4 and eq. 6), built from the same tasks, redundancy quantities, objectives and
+The comparison scheme of section 6.5 (Niemeyer & Slotine, ACC 1990: their section 3.2 and
+their equations 4 and 6, the paper's reference [19]), built from the same tasks, redundancy quantities, objectives and
 regressor as the paper's own law:
 
 .. math::
@@ -47,15 +47,19 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._checks import as_vector, gain_matrix
-from ..errors import GainError, ShapeError
+from ..errors import GainError, RacError, ShapeError
 from ..objectives import Quadratic, check_objective
 from ..redundancy import MIN_SINGULAR_VALUE, redundancy
 from ..robot import Robot
-from ..tasks import Task, TaskState
+from ..tasks import Pose, Task, TaskState
 from .base import Controller, ControllerOutput
 
 #: allowed values of ``error_sign``
 ERROR_SIGNS = ("usual", "printed")
+
+
+class UnsupportedTaskError(RacError, TypeError):
+    """The scheme is implemented for position tasks (x_d a vector), not for a Pose task."""
 
 
 @dataclass(kw_only=True)
@@ -99,11 +103,15 @@ class NiemeyerSlotineController(Controller):
     Raises:
         GainError: a gain that is not SPD, λ_s ≤ 0, or an unknown ``error_sign``.
         ShapeError: gains or â(0) of the wrong size, or a regressor that does not fit.
+        UnsupportedTaskError: a :class:`~rac.tasks.Pose` task.
     """
 
     def __init__(self, task: Task, trajectory, regressor, *, K_D, P, Lambda, lambda_s: float, objective=None,
                  error_sign: str = "usual", theta_hat0=None, adapt: bool = True,
                  min_singular_value: float = MIN_SINGULAR_VALUE):
+        if isinstance(task, Pose):
+            raise UnsupportedTaskError(f"task must be a position task (PlanarPosition or Position), got "
+                                       f"{type(task).__name__}")
         self.task = task
         self.robot: Robot = task.robot
         n = self.robot.nq

@@ -38,7 +38,7 @@ from typing import Callable
 import numpy as np
 
 from ..controllers import NiemeyerSlotineController
-from ..errors import GainError, SimulationDivergedError
+from ..errors import RacError, SimulationDivergedError
 from ..objectives import paper_objective
 from ..robot import load_robot
 from ..rpr import RPRRegressor, from_paper, to_paper
@@ -59,6 +59,10 @@ QUICK_ZD_DS = 0.02
 #: the printed-sign run only needs to show its divergence
 PRINTED_SIGN_DURATION = 3.0
 JOINTS_PAPER = ("r1", "phi1", "phi2")
+
+
+class UnknownExperimentError(RacError, ValueError):
+    """A name given to ``only`` (``--only``) is not one of :data:`EXPERIMENTS`."""
 
 
 @dataclass
@@ -285,7 +289,7 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
         says why there are none.
 
     Raises:
-        GainError: an unknown name in ``only``.
+        UnknownExperimentError: an unknown name in ``only``.
         SimulationDivergedError: the adaptive run diverged (after everything was written);
             a diverging baseline is recorded as a result instead.
     """
@@ -295,13 +299,18 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
     names = list(EXPERIMENTS) if not only else list(only)
     bad = [n for n in names if n not in EXPERIMENTS]
     if bad:
-        raise GainError(f"unknown experiment(s) {bad}; allowed: {', '.join(EXPERIMENTS)}")
+        raise UnknownExperimentError(f"unknown experiment(s) {', '.join(map(repr, bad))} in only; "
+                                     f"allowed: {', '.join(EXPERIMENTS)}")
     say = say or (lambda _msg: None)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     specs = run_specs(cfg)
     todo = [n for n in EXPERIMENTS if n in names and (n == "zero_dynamics" or n in specs)]
+    for n in names:
+        if n not in todo:
+            say(f"{n}: not run, its gains equal those of {n.replace('_printed', '')} (ns_lambda_s = "
+                f"ns_lambda_s_printed)")
     experiments, results, zd_block, zd_arrays = {}, {}, None, None
     adaptive_failure = None
     for k, name in enumerate(todo, 1):
