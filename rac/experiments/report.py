@@ -48,7 +48,10 @@ def _last_s(block) -> float | None:
 
 
 def _trend(block) -> float | None:
-    """RMS |e| over the last second divided by the RMS over the second half-way through the run."""
+    """RMS |e| over the last second divided by the RMS over the second half-way through the run.
+
+    For the 10 s runs (two laps of 5 s) the two seconds are at the same phase of the circle, one lap apart.
+    """
     per = block.get("e_rms_per_s") or []
     if len(per) < 2:
         return None
@@ -112,7 +115,7 @@ def _run_claims(c: _Claims, m: dict) -> None:
         rms, tr = na.get("e_rms_last_5s"), _trend(na)
         steady = rms is not None and rms > 1e-4 and "diverged" not in na and tr is not None and tr > 0.3
         c.add("6.4, Fig. 5", "non-adaptive law (θ̂ = (1,1,1,1,1), w_t = 1): a steady-state tracking error",
-              f"RMS |e| over the last 5 s {_mm(rms)}, last second / middle second {_g(tr, '.2f')}",
+              f"RMS |e| over the last 5 s {_mm(rms)}, last second / the same second a lap earlier {_g(tr, '.2f')}",
               AGREES if steady else DISAGREES,
               "the error stays of the same size lap after lap (criterion: RMS > 0.1 mm and ratio > 0.3)")
     else:
@@ -132,10 +135,11 @@ def _run_claims(c: _Claims, m: dict) -> None:
         bounded = "diverged" not in blk and blk["e_max"] < 0.1
         c.add("6.5 case 1, Fig. 6", f"Niemeyer–Slotine, P = 5I ({tag}): the tracking error remains bounded and "
               "does not converge",
-              f"max |e| {_mm(blk['e_max'])}, RMS last second {_mm(_last_s(blk))}, last/middle second "
+              f"max |e| {_mm(blk['e_max'])}, RMS last second {_mm(_last_s(blk))}, ratio to a lap earlier "
               f"{_g(tr, '.2f')}",
               AGREES if bounded and tr is not None and tr > 0.5 else DISAGREES,
-              "criterion: no divergence, |e| < 0.1 m, and the last second's RMS error at least half the middle one's")
+              "criterion: no divergence, |e| < 0.1 m, and the last second's RMS error at least half the one a lap "
+              "(5 s) earlier")
         th = blk.get("theta_error_final")
         c.add("6.5 case 1, Fig. 7", f"P = 5I ({tag}): the parameters do not appear to converge",
               f"‖â − a‖ at the end {_g(th)} (‖a‖ = {THETA_NORM:.2f}), â = "
@@ -165,9 +169,9 @@ def _run_claims(c: _Claims, m: dict) -> None:
         tr = _trend(blk)
         slow = tr is not None and tr < 0.8 and (ad is None or _last_s(blk) > 10 * _last_s(ad))
         c.add("6.5 case 2, Fig. 9", f"P = 200I ({tag}): the tracking error appears to converge to zero, slowly",
-              f"RMS per second: " + ", ".join(f"{1e3 * v:.2f}" for v in blk["e_rms_per_s"]) + " mm",
+              "RMS per second: " + ", ".join(f"{1e3 * v:.2f}" for v in blk["e_rms_per_s"]) + " mm",
               AGREES if slow else DISAGREES,
-              "criterion: last second's RMS below 0.8 of the middle one's, yet 10 times our law's")
+              "criterion: last second's RMS below 0.8 of the one a lap (5 s) earlier, yet 10 times our law's")
         low = p5 if "reproducing" in name else p5p
         if low:
             closer = blk["theta_error_final"] < low["theta_error_final"]
@@ -176,7 +180,7 @@ def _run_claims(c: _Claims, m: dict) -> None:
                   AGREES if closer else DISAGREES, "a smaller final parameter error than with P = 5I")
     if sgn:
         d = sgn.get("diverged")
-        c.add("6.5", "ẋ_r = ẋ_d − Λ(x_d − x) as printed (ERRATA 8)",
+        c.add("6.5", "ẋ_r = ẋ_d − Λ(x_d − x) as printed (erratum 8)",
               f"diverged at t = {d['t']:.3g} s: {d['reason']}" if d else f"max |e| {_mm(sgn.get('e_max'))}",
               DISAGREES if d or sgn.get("e_max", 0) > 0.1 else AGREES,
               "with the printed sign the task error obeys ė = +Λe on s = 0 and grows")
@@ -239,7 +243,8 @@ def _run_claims(c: _Claims, m: dict) -> None:
               "as Figs. 6, 9 and 12 show")
 
 
-#: the errata: (number, what the paper prints, what is right, the check)
+#: the errata: (title, what the paper prints, what is right, the check). Their order gives the numbers that the
+#: code's "ERRATA item N" references use (report.md, "Errata").
 ERRATA = [
     ("Joint order", "Section 6.1 writes q = (r1, φ1, φ2), but the chain (Fig. 2, x = r1(C1, S1) + r2(C12, S12)) "
      "is φ1 at the base, then the prismatic r1, then φ2.",

@@ -10,7 +10,7 @@ closed-loop run, ``zero_dynamics.npz``, the figures (if matplotlib is installed)
   the phase portrait v_s = λ N_Jᵀ∇H, its equilibria and their class, each class
   confirmed by simulating eq. (51) from beside the equilibrium, and the flow of eq. (51)
   from q0, for every H centre of ``zd_h_centers`` (the printed 0.8 and the 0.6 of
-  section 6.3, ERRATA 6 of the report).
+  section 6.3, erratum 6 of the report).
 * ``nonadaptive`` (section 6.4): our law with adaptation off, θ̂ = (1, 1, 1, 1, 1) and
   w_t = 1 (so the ẇ/w term of eq. (27) vanishes), as printed.
 * ``nonadaptive_true_theta``: the same with θ̂ = θ, to check section 6.4's "this steady
