@@ -1,5 +1,12 @@
-"""Named experiments: the paper's section 6 as configurations, metrics and reports."""
+"""Named experiments: the paper's section 6 as configurations, metrics and reports.
 
-from .paper import PaperConfig, build_adaptive, reproduce, run_adaptive, adaptive_metrics
+* :mod:`.paper`: the configuration (:class:`PaperConfig`) and the section 6.6 run.
+* :mod:`.section6`: every experiment of section 6 and :func:`reproduce_all` (``rac reproduce``).
+* :mod:`.report`: report.md, one row per claim, and the errata.
+"""
 
-__all__ = ["PaperConfig", "build_adaptive", "reproduce", "run_adaptive", "adaptive_metrics"]
+from .paper import PaperConfig, adaptive_metrics, build_adaptive, reproduce, run_adaptive
+from .section6 import EXPERIMENTS, reproduce_all, run_specs, self_motion_path, zero_dynamics_analysis
+
+__all__ = ["PaperConfig", "build_adaptive", "reproduce", "run_adaptive", "adaptive_metrics", "EXPERIMENTS",
+           "reproduce_all", "run_specs", "self_motion_path", "zero_dynamics_analysis"]

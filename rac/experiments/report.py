@@ -193,11 +193,15 @@ def _run_claims(c: _Claims, m: dict) -> None:
         tb = cfg.get("theta_bar", 7.0)
         below = ad["theta_hat_norm_max"] < tb
         ramp = cfg.get("sigma_width", 0.0) > 0
+        sig = ""
+        if ad.get("sigma_active_s") is not None:
+            sig = f"; σ > 0 for {ad['sigma_active_s']:.3g} s in all, first at t = {_g(ad.get('sigma_first_t'))} s"
         c.add("6.6, Fig. 13", f"‖θ̂‖ never reaches its maximum value θ̄ = {tb:g}",
-              f"max ‖θ̂‖ = {ad['theta_hat_norm_max']:.3f}",
+              f"max ‖θ̂‖ = {ad['theta_hat_norm_max']:.3f}{sig}",
               PARTLY if below and ramp else AGREES if below else DISAGREES,
-              "below θ̄ only because σ's lead-in ramp acts from 0.99 θ̄; with eq. (23)'s jump ‖θ̂‖ reaches θ̄ at "
-              "t = 0.025 s and slides on ‖θ̂‖ = θ̄" if ramp else "the jump of eq. (23) as printed")
+              "below θ̄ only because σ's lead-in ramp acts from 0.99 θ̄ = 6.93 (σ > 0 shows it acting); with eq. "
+              "(23)'s jump θ̂ reaches the sphere ‖θ̂‖ = θ̄ and slides on it, where the integrator's step collapses"
+              if ramp else "the jump of eq. (23) as printed")
         c.add("6.6, Fig. 13", "the parameter estimates remain bounded",
               "θ̂ at the end = " + ", ".join(f"{v:.2f}" for v in ad["theta_hat_final"]),
               AGREES if np.isfinite(ad["theta_hat_norm_max"]) and "diverged" not in ad else DISAGREES,
@@ -291,10 +295,11 @@ ERRATA = [
      "the self-motion manifold reaches r1 = 1.45 > l1, where the repelling equilibria lie. Runs report their "
      "joint-range excursions.", "claims table, joint-range rows; metrics `r1_min`, `joint_limit_violations`"),
     ("σ of eq. (23) and ‖θ̂‖ < 7 (section 6.6)", "The text says ‖θ̂‖ never reaches θ̄ = 7.",
-     "With eq. (23)'s jump as printed ‖θ̂‖ reaches 7 after 0.025 s and slides on the sphere ‖θ̂‖ = θ̄ "
+     "With eq. (23)'s jump as printed ‖θ̂‖ reaches 7 within the first 0.03 s and slides on the sphere ‖θ̂‖ = θ̄ "
      "(the integrator's step collapses); rac's default lets σ rise from 0.99 θ̄, which keeps ‖θ̂‖ below 7 and "
      "Theorem 1's bound (0.99 θ̄ = 6.93 > ‖θ‖ = 6.84).", "`tests/test_controller.py::test_sigma_ramp`; "
-     "claims table, ‖θ̂‖ row; `rac reproduce --only adaptive --sigma-width 0` shows the slide"),
+     "claims table, ‖θ̂‖ row; `rac reproduce --only adaptive --sigma-width 0` stops at t ≈ 0.015 s with "
+     "\"more than 500000 integration steps\" (a few minutes)"),
     ("Section 6.3's labels", "\"The motion of the joints will approach and stay at the point A1 (as A2 is "
      "the first attractive equilibrium point)\" names two different points for one.",
      "The flow from q(0) ends at the first attractive point in the direction of v_s(q0); this report labels "

@@ -142,6 +142,10 @@ def run_metrics(res: SimulationResult, cfg: PaperConfig) -> dict:
         w = (res.t > k) & (res.t <= k + 1)
         if w.any():
             per_s.append(float(np.sqrt(np.mean(en[w] ** 2))))
+    if "sigma" in res.signals:  # our law: how long σ of eq. (23) acted
+        sig = res.signals["sigma"] > 0
+        block["sigma_active_s"] = float(sig.sum() * cfg.output_period)
+        block["sigma_first_t"] = float(res.t[np.argmax(sig)]) if sig.any() else None
     near = np.abs(q_paper[:, 0] - cfg.h_r1_center) < 0.05
     block.update({
         "t_final": t_end,

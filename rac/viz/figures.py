@@ -174,6 +174,7 @@ def write_figures(out: str | Path, results: dict, zd_arrays: dict | None, metric
     out.mkdir(parents=True, exist_ok=True)
     files = []
     exps = metrics.get("experiments", {})
+    results = {k: r for k, r in results.items() if r is not None and len(r) > 1}
 
     def gains(name):
         g = exps.get(name, {}).get("gains", {})
