@@ -34,8 +34,15 @@ import numpy as np
 #: Table 1
 M1, M2, ML, L1, R2 = 0.5, 0.3, 5.0, 1.0, 0.6
 
+
+
+def theta_from_masses(m1: float = M1, m2: float = M2, mL: float = ML, l1: float = L1, r2: float = R2) -> np.ndarray:
+    """θ (5,) of section 6.1 (paper order) for the masses and lengths of Table 1, or others."""
+    return np.array([m1 + m2 + mL, (m2 / 2 + mL) * r2, (m2 / 3 + mL) * r2**2, m1 * l1, m1 * l1**2 / 3])
+
+
 #: θ of section 6.1 from Table 1 (paper order); the paper rounds it to (5.8, 3.09, 1.84, 0.5, 0.17)
-THETA_PAPER = np.array([M1 + M2 + ML, (M2 / 2 + ML) * R2, (M2 / 3 + ML) * R2**2, M1 * L1, M1 * L1**2 / 3])
+THETA_PAPER = theta_from_masses()
 
 #: paper index of each rac joint: to_paper(q) = q[PAPER_ORDER]
 PAPER_ORDER = np.array([1, 0, 2])
@@ -131,11 +138,6 @@ class RPRRegressor:
         if robot is None:
             return THETA_PAPER.copy()
         return theta_from_robot(robot)
-
-
-def theta_from_masses(m1: float = M1, m2: float = M2, mL: float = ML, l1: float = L1, r2: float = R2) -> np.ndarray:
-    """θ (5,) of section 6.1 for other masses or lengths."""
-    return np.array([m1 + m2 + mL, (m2 / 2 + mL) * r2, (m2 / 3 + mL) * r2**2, m1 * l1, m1 * l1**2 / 3])
 
 
 def theta_from_robot(robot) -> np.ndarray:

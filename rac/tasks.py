@@ -126,10 +126,6 @@ class Position(Task):
     _rows = slice(0, 3)
 
 
-def _skew(w: np.ndarray) -> np.ndarray:
-    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
-
-
 class Pose(Task):
     """Position and orientation of a frame, m = 6.
 

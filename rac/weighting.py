@@ -155,5 +155,3 @@ def safe_w_max(period: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarra
     lam_d = float(np.linalg.eigvalsh(D)[0])
     return margin / (period * math.sqrt(lam_y / lam_d))
 
-
-WEIGHTINGS = {"constant": Constant, "power": Power, "exponential": Exponential, "paper": PaperWeighting}

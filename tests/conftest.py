@@ -3,7 +3,7 @@ import pytest
 
 from rac.robot import load_robot
 
-PANDA_FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
+from helpers import PANDA_FINGERS
 
 
 @pytest.fixture(scope="session")
@@ -29,8 +29,3 @@ def ur5():
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
-
-
-def rpr_config(rng):
-    """A random RPR configuration away from r1 = 0 (the singular set of section 6.1)."""
-    return np.array([rng.uniform(-np.pi, np.pi), rng.uniform(0.2, 1.0), rng.uniform(-np.pi, np.pi)])

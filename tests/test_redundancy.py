@@ -5,7 +5,7 @@ from rac.errors import SingularJacobianError
 from rac.redundancy import null_space_basis, redundancy
 from rac.rpr import paper_null_vector
 from rac.tasks import PlanarPosition, Position, Pose
-from conftest import rpr_config
+from helpers import rpr_config
 
 
 def _check_identities(J, N):

@@ -3,7 +3,7 @@ import pytest
 
 from rac.regressor import PinocchioRegressor, base_parameters, standard_regressor
 from rac.rpr import THETA_PAPER, RPRRegressor, paper_transform
-from conftest import rpr_config
+from helpers import rpr_config
 
 
 def _reference_torque(robot, q, qd, v, a):

@@ -7,7 +7,7 @@ from rac.errors import (RobotFileNotFoundError, RobotLoadError, UnknownFrameErro
                         UnsupportedModelError)
 from rac.robot import builtin_urdf, load_robot
 from rac.rpr import THETA_PAPER, paper_inertia, paper_kinematics, theta_from_masses
-from conftest import rpr_config
+from helpers import rpr_config
 
 
 def test_rpr_structure(rpr):

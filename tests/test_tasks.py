@@ -4,7 +4,7 @@ import pytest
 
 from rac.errors import NotRedundantError, ShapeError, UnknownFrameError
 from rac.tasks import PlanarPosition, Pose, Position, make_task
-from conftest import rpr_config
+from helpers import rpr_config
 
 EPS = 1e-6
 

@@ -62,11 +62,11 @@ class PaperConfig:
     sigma0: float = 20.0
     sigma_width: float = 0.01
     theta_hat0: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
-    # weighting w_t^-1 = k_exp exp(-b t) + k_pow (t + 1)^-c (section 6.6)
-    b: float = 2.0
-    c: float = 1.1
-    k_exp: float = 0.1
-    k_pow: float = 0.02
+    # weighting w_t^-1 = k_exp exp(-b t) + k_pow (t + 1)^-c (section 6.6; values in rac.weighting.PaperWeighting)
+    b: float = PaperWeighting.b
+    c: float = PaperWeighting.c
+    k_exp: float = PaperWeighting.k_exp
+    k_pow: float = PaperWeighting.k_pow
     # objective H (section 6.1, ERRATA item 6)
     h_r1_center: float = 0.6
     h_r1_weight: float = 100.0

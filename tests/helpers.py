@@ -1,0 +1,38 @@
+"""Shared test helpers (imported by test modules; fixtures stay in conftest.py)."""
+
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+
+PANDA_FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
+PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+
+
+def rpr_config(rng):
+    """A random RPR configuration away from r1 = 0 (the singular set of section 6.1)."""
+    return np.array([rng.uniform(-np.pi, np.pi), rng.uniform(0.2, 1.0), rng.uniform(-np.pi, np.pi)])
+
+
+def concrete_subclasses(cls) -> list:
+    """Every concrete (non-abstract) subclass of ``cls`` defined so far, recursively."""
+    out, todo = [], list(cls.__subclasses__())
+    while todo:
+        c = todo.pop()
+        todo.extend(c.__subclasses__())
+        if not inspect.isabstract(c) and c not in out:
+            out.append(c)
+    return out
+
+
+def module_classes_with(module, method: str) -> list:
+    """Public classes defined in ``module`` that have a callable ``method``."""
+    return [obj for name, obj in vars(module).items()
+            if inspect.isclass(obj) and obj.__module__ == module.__name__ and not name.startswith("_")
+            and callable(getattr(obj, method, None))]
+
+
+def central_difference(f, t: float, eps: float = 1e-6):
+    """(f(t + eps) - f(t - eps)) / (2 eps) for array-valued f."""
+    return (np.asarray(f(t + eps)) - np.asarray(f(t - eps))) / (2 * eps)

@@ -1,0 +1,159 @@
+"""Contracts of the Controller and Plant interfaces, and that the drivers use nothing else.
+
+* Every controller: ``evaluate`` changes no state; ``step`` returns evaluate's τ and
+  advances θ̂ by exactly one Euler step dt θ̂̇; ``last_output`` is that evaluation.
+* A computed-torque controller written here in ~30 lines runs through ``simulate`` and
+  ``simulate_sampled`` unchanged, and so does a plant written here.
+* The simulators record what the controller returned (one evaluation per sample).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rac.controllers import AdaptiveController, Controller, ControllerOutput
+from rac.experiments.paper import PaperConfig, build_adaptive
+from rac.objectives import Quadratic
+from rac.redundancy import pseudo_inverse
+from rac.rpr import THETA_PAPER, RPRRegressor
+from rac.sim import PinocchioPlant, Plant, simulate, simulate_sampled
+from rac.tasks import PlanarPosition
+from rac.trajectories import Circle
+
+
+class ComputedTorque(Controller):
+    """τ = M(q) (J⁺(ẍ_d - J̇q̇ - K_d ė - K_p e) + P_J(-k q̇)) + C q̇ + g, no adaptation (p = 0)."""
+
+    def __init__(self, task, trajectory, kp=100.0, kd=20.0, k_null=5.0):
+        self.task, self.trajectory, self.robot = task, trajectory, task.robot
+        self.n, self.p = self.robot.nq, 0
+        self.theta_hat0 = self.theta_hat = np.zeros(0)
+        self.kp, self.kd, self.k_null = kp, kd, k_null
+
+    def evaluate(self, t, q, qd, theta_hat):
+        x_d, xd_d, xdd_d = self.trajectory.sample(t)
+        st = self.task.evaluate(q, qd)
+        e, ed = st.x - x_d, st.xdot - xd_d
+        Jp, _ = pseudo_inverse(st.J)
+        null = -self.k_null * qd
+        qdd = Jp @ (xdd_d - st.Jdot @ qd - self.kd * ed - self.kp * e) + null - Jp @ (st.J @ null)
+        r = self.robot
+        tau = r.mass_matrix(q) @ qdd + r.coriolis_matrix(q, qd) @ qd + r.gravity(q)
+        return ControllerOutput(tau=tau, theta_hat_dot=np.zeros(0), x=st.x, x_d=np.asarray(x_d), e=e,
+                                signals={"qdd_ref": qdd})
+
+
+class SemiImplicitEulerPlant(Plant):
+    """A test plant that steps itself (semi-implicit Euler on M q̈ = τ - C q̇ - g) in sampled loops."""
+
+    def __init__(self, robot, substeps=20):
+        self.robot, self.n, self.joint_names, self.substeps = robot, robot.nq, robot.joint_names, substeps
+        self.advanced = 0
+
+    def acceleration(self, t, q, qd, tau):
+        raise NotImplementedError("this plant only steps itself")
+
+    def mass_matrix(self, q):
+        return self.robot.mass_matrix(q)
+
+    def advance(self, t, q, qd, tau, dt):
+        h = dt / self.substeps
+        r = self.robot
+        for _ in range(self.substeps):
+            qdd = np.linalg.solve(r.mass_matrix(q), tau - r.coriolis_matrix(q, qd) @ qd - r.gravity(q))
+            qd = qd + h * qdd
+            q = q + h * qd
+        self.advanced += 1
+        return q, qd
+
+
+@pytest.fixture
+def computed_torque(rpr):
+    return ComputedTorque(PlanarPosition(rpr, "ee"), PaperConfig().circle())
+
+
+def _controllers(rpr, panda):
+    ctrl_paper, _, q_paper = build_adaptive(PaperConfig())
+    task = PlanarPosition(rpr, "ee")
+    ct = ComputedTorque(task, PaperConfig().circle())
+    return [("adaptive", ctrl_paper, q_paper), ("computed torque", ct, q_paper)]
+
+
+@pytest.mark.parametrize("which", ["adaptive", "computed torque"])
+def test_step_is_an_euler_step_of_evaluate(which, rpr, panda, rng):
+    name, ctrl, q0 = [c for c in _controllers(rpr, panda) if c[0] == which][0]
+    for k in range(3):
+        q = q0 + 0.05 * rng.standard_normal(ctrl.n)
+        qd = rng.standard_normal(ctrl.n)
+        t, dt = 0.3 + k, 1e-3
+        th_before = ctrl.theta_hat.copy()
+        out = ctrl.evaluate(t, q, qd, th_before)
+        np.testing.assert_array_equal(ctrl.theta_hat, th_before)  # evaluate changes no state
+        tau = ctrl.step(t, q, qd, dt)
+        np.testing.assert_allclose(tau, out.tau, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(ctrl.theta_hat, th_before + dt * out.theta_hat_dot, rtol=0, atol=1e-12)
+        assert ctrl.last_output is not None
+        np.testing.assert_allclose(ctrl.last_output.tau, tau, atol=0)
+    ctrl.reset()
+    np.testing.assert_array_equal(ctrl.theta_hat, ctrl.theta_hat0)
+    assert ctrl.last_output is None
+
+
+def test_computed_torque_runs_through_both_simulators(computed_torque, rpr):
+    q0 = PaperConfig().q0_paper
+    from rac.rpr import from_paper
+    q0 = from_paper(np.asarray(q0))
+    res = simulate(computed_torque, PinocchioPlant(rpr), q0, duration=1.0)
+    en = np.linalg.norm(res.e, axis=1)
+    assert en[-1] < 1e-5 and en[0] > 1e-3  # starts 3.3 mm off, converges
+    assert res.theta_hat.shape == (len(res.t), 0)
+    assert "V" not in res.signals and res.signals["qdd_ref"].shape == (len(res.t), 3)
+    sampled = simulate_sampled(computed_torque, PinocchioPlant(rpr), q0, duration=1.0, period=1e-3)
+    assert np.linalg.norm(sampled.e[-1]) < 1e-4
+    np.testing.assert_allclose(sampled.q[-1], res.q[-1], atol=1e-3)
+
+
+def test_a_plant_written_here_runs_through_simulate_sampled(rpr):
+    ctrl, aba, q0 = build_adaptive(PaperConfig(), adapt=False, theta_hat0=THETA_PAPER)
+    plant = SemiImplicitEulerPlant(rpr)
+    res = simulate_sampled(ctrl, plant, q0, duration=0.5, period=1e-3)
+    assert plant.advanced == len(res.t) - 1
+    # same loop on the ABA plant (RK4 inside each period): the two integrations agree
+    ref = simulate_sampled(ctrl, aba, q0, duration=0.5, period=1e-3)
+    assert np.abs(res.q - ref.q).max() < 5e-4
+    assert np.linalg.norm(res.e[-1]) < 0.6 * np.linalg.norm(res.e[0])
+    # the ODE driver needs the plant's forward dynamics and says so
+    with pytest.raises(NotImplementedError, match="steps itself"):
+        simulate(ctrl, plant, q0, duration=0.1)
+
+
+def test_simulators_record_what_the_controller_returned(rpr):
+    """Each recorded sample is one evaluation at the recorded state, not a later re-evaluation."""
+    ctrl, plant, q0 = build_adaptive(PaperConfig(duration=0.3))
+    seen = []
+    res = simulate(ctrl, plant, q0, duration=0.3, on_sample=lambda t, s: seen.append((t, s.output.tau.copy())))
+    assert len(seen) == len(res.t) and [t for t, _ in seen] == list(res.t)
+    np.testing.assert_array_equal(np.array([tau for _, tau in seen]), res.tau)
+    for i in (0, 100, 300):
+        out = ctrl.evaluate(res.t[i], res.q[i], res.qd[i], res.theta_hat[i])
+        np.testing.assert_allclose(res.tau[i], out.tau, atol=1e-9)
+        np.testing.assert_allclose(res.signals["v"][i], out.signals["v"], atol=1e-12)
+    # the sampled loop records step()'s own output and the estimate used for it
+    seen.clear()
+    res = simulate_sampled(ctrl, plant, q0, duration=0.05, period=1e-3, on_sample=lambda t, s: seen.append(s))
+    assert len(seen) == len(res.t)
+    for s in seen[:-1]:
+        out = ctrl.evaluate(s.t, s.q, s.qd, s.theta_hat)
+        np.testing.assert_allclose(s.output.tau, out.tau, atol=1e-12)
+
+
+def test_V_is_monitored_where_the_controller_provides_it(rpr):
+    ctrl, plant, q0 = build_adaptive(PaperConfig(duration=0.5))
+    res = simulate(ctrl, plant, q0, duration=0.5)
+    assert np.isfinite(res.V).all() and res.info["lyapunov_increase_max"] <= 1e-7 * res.V[0]
+    # a controller whose parameterisation the plant does not know: no V, no error
+    ctrl2 = AdaptiveController(PlanarPosition(rpr, "ee"), Circle.through((0.83, 0.19), 0.2, 5.0), RPRRegressor(),
+                               K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=Quadratic(q0, 1.0))
+    res2 = simulate(ctrl2, plant, q0, duration=0.1, theta_true=np.zeros(4))  # wrong size: ignored
+    assert "V" not in res2.signals
