@@ -144,3 +144,21 @@ def test_default_tolerance_is_accurate_on_the_paper_run():
     assert np.abs(a.q - b.q).max() < 1e-6
     assert np.abs(a.e - b.e).max() < 1e-7      # against errors of ~1e-6..4e-3 m
     assert np.abs(a.theta_hat - b.theta_hat).max() < 1e-4
+
+
+def test_format_1_files_still_load(tmp_path):
+    """A result file written by rac 0.1's format 1 (v, w, V as top-level arrays) loads into signals."""
+    import json
+
+    N, n, p = 4, 3, 5
+    arrays = {k: np.arange(N * n, dtype=float).reshape(N, n) for k in ("q", "qd", "tau", "v")}
+    arrays.update(t=np.linspace(0, 0.003, N), theta_hat=np.ones((N, p)), x=np.zeros((N, 2)), x_d=np.zeros((N, 2)),
+                  e=np.zeros((N, 2)), w=np.full(N, 8.3), V=np.array([3.0, 2.0, 1.0, 0.5]))
+    meta = {"format": "rac.SimulationResult/1", "joint_limit_violations": 0, "joint_limit_samples": 0,
+            "joint_names": ["phi1", "r1", "phi2"], "info": {"method": "dopri5"}}
+    path = tmp_path / "old.npz"
+    np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+    res = SimulationResult.load(path)
+    np.testing.assert_array_equal(res.V, [3.0, 2.0, 1.0, 0.5])
+    np.testing.assert_array_equal(res.signals["v"], arrays["v"])
+    assert res.w[0] == 8.3 and res.joint_names == ["phi1", "r1", "phi2"] and len(res) == N
