@@ -46,6 +46,7 @@ def test_non_adaptive_true_parameters_track_exactly():
     np.testing.assert_array_equal(res.theta_hat, np.tile(THETA_PAPER, (len(res.t), 1)))
 
 
+@pytest.mark.slow
 def test_non_adaptive_wrong_parameters_keep_an_error():
     """Section 6.4 with θ̂ = (1, 1, 1, 1, 1): a steady-state error remains."""
     cfg = PaperConfig(duration=10.0)
@@ -57,6 +58,7 @@ def test_non_adaptive_wrong_parameters_keep_an_error():
     assert en[last_lap].max() < 0.05  # bounded
 
 
+@pytest.mark.slow
 def test_fixed_rk4_at_1ms_diverges_on_the_paper_run():
     """The stiffness warning of the issue: RK4 at 1 ms leaves its stability region late in the run."""
     ctrl, plant, q0 = build_adaptive(PaperConfig())
@@ -136,6 +138,7 @@ def test_singular_jacobian_stops_the_run_with_time_and_place(rpr):
     assert err.partial is not None and 0 <= err.t - err.partial.t[-1] < 0.1
 
 
+@pytest.mark.slow
 def test_default_tolerance_is_accurate_on_the_paper_run():
     """The default rtol 1e-7 agrees with rtol 1e-10 over the first 2 s (the stiff transient)."""
     ctrl, plant, q0 = build_adaptive(PaperConfig())
