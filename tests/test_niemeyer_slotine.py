@@ -8,7 +8,7 @@ from rac.regressor import PinocchioRegressor
 from rac.tasks import PlanarPosition, Position
 from rac.trajectories import Circle
 
-from conftest import rpr_config
+from helpers import rpr_config
 
 
 def _rpr_ctrl(rpr, **kw):

@@ -24,6 +24,7 @@ def reproduced(tmp_path_factory):
     return metrics, SimulationResult.load(out / "adaptive.npz")
 
 
+@pytest.mark.slow
 def test_metrics_file_format(reproduced):
     m, _ = reproduced
     assert m["format"] == "rac.metrics/2"
@@ -34,6 +35,7 @@ def test_metrics_file_format(reproduced):
     assert m["config"]["circle_center"] == pytest.approx([0.63, 0.19])
 
 
+@pytest.mark.slow
 def test_paper_adaptive_run_tracks(reproduced):
     m, res = reproduced
     ad = m["experiments"]["adaptive"]
@@ -45,6 +47,7 @@ def test_paper_adaptive_run_tracks(reproduced):
     assert ad["e_max"] < 0.01              # the transient itself stays small
 
 
+@pytest.mark.slow
 def test_paper_adaptive_run_bounded(reproduced):
     m, res = reproduced
     ad = m["experiments"]["adaptive"]
@@ -56,6 +59,7 @@ def test_paper_adaptive_run_bounded(reproduced):
     assert np.isfinite(ad["wall_time_s"]) and ad["wall_time_s"] > 0
 
 
+@pytest.mark.slow
 def test_paper_run_lyapunov(reproduced):
     m, res = reproduced
     ad = m["experiments"]["adaptive"]
@@ -71,13 +75,14 @@ def test_cli_reports_bad_input(capsys):
 def test_cli_options_reach_the_config(tmp_path):
     out = tmp_path / "short"
     assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--duration", "0.5", "--h-r1-center", "0.8",
-                 "--gamma", "4", "--sigma-width", "0.05"]) == 0
+                 "--gamma", "4", "--sigma-width", "0.05", "--no-figures"]) == 0
     cfg = json.loads((out / "metrics.json").read_text())["config"]
     assert (cfg["duration"], cfg["h_r1_center"], cfg["gamma"], cfg["sigma_width"]) == (0.5, 0.8, 4.0, 0.05)
     res = SimulationResult.load(out / "adaptive.npz")
     assert res.t[-1] == pytest.approx(0.5)
 
 
+@pytest.mark.slow
 def test_diverged_run_keeps_its_results(tmp_path, capsys):
     """Fixed RK4 at 1 ms diverges late in the paper's run: the CLI says so, and keeps the partial run."""
     out = tmp_path / "rk4"

@@ -32,7 +32,7 @@ them as errata):
   error obeys ė = +Λe on the sliding surface s = 0 and grows. ``error_sign="usual"``
   (default) uses ẋ_d − Λ(x − x_d); ``error_sign="printed"`` uses the printed sign.
 * The printed regressor arguments Y(q, q̇, q̈, q̈_r) read Y(q, q̇, q̇_r, q̈_r) (the
-  sliding-mode form of eq. 4 of their paper); the regressor is n×p and â ∈ R^p (printed
+  sliding-mode form of their equation 4); the regressor is n×p and â ∈ R^p (printed
   n×n and Rⁿ).
 
 With the plant's true parameters a, V = ½ sᵀD s + ½ (â − a)ᵀP⁻¹(â − a) satisfies
