@@ -172,3 +172,23 @@ def test_live_progress_reports_simulated_time(tmp_path):
     assert lines[0].startswith("[1/1] ns_p5")
     ticks = [ln for ln in lines if "s simulated" in ln and "elapsed" in ln]
     assert any("t = 1.0/2 s simulated" in ln for ln in ticks) and any("t = 2.0/2" in ln for ln in ticks)
+
+
+def test_every_check_the_errata_cite_exists():
+    """The report's errata name tests as their checks: each named test must exist in that file."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cited = 0
+    for _, _, _, check in report_mod.ERRATA:
+        current = None
+        for m in re.finditer(r"`(tests/\w+\.py)::(\w+)`|`(test_\w+)`", check):
+            if m.group(1):
+                current = (root / m.group(1)).read_text()
+                name = m.group(2)
+            else:
+                name = m.group(3)
+            assert current is not None and f"def {name}(" in current, (check, name)
+            cited += 1
+    assert cited >= 10
