@@ -30,7 +30,8 @@ def test_every_experiment_has_its_block(quick):
     out, m = quick
     assert m["format"] == "rac.metrics/2" and m["quick"] is True
     ex = m["experiments"]
-    for name in ("adaptive", "nonadaptive", "ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed"):
+    for name in ("adaptive", "nonadaptive", "ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed",
+                 "adaptive_no_sigma"):
         assert RUN_KEYS <= set(ex[name]), name
         assert "gains" in ex[name]
         assert (out / f"{name}.npz").is_file()
@@ -89,7 +90,7 @@ def test_report_has_a_row_for_every_claim(quick):
                    "P = 5I", "bounded and does not converge", "P = 200I", "converge to zero, slowly",
                    "closer to their actual values", "tend to zero", "never reaches", "remain bounded",
                    "almost immediately", "joint positions remain bounded", "ours < Niemeyer–Slotine",
-                   "much larger gains"):
+                   "much larger gains", "without the σ term", "holds the prismatic joint"):
         assert needle in joined, needle
     for row in rows:
         assert any(f"**{v}**" in row for v in ("agrees", "partly", "disagrees", "not run")), row

@@ -7,6 +7,7 @@ from pathlib import Path
 import sys
 
 from ..errors import RacError
+from ..experiments.section6 import EXPERIMENTS
 from ..sim.integrate import DEFAULT_METHOD, METHODS
 
 
@@ -16,8 +17,7 @@ def add_parser(sub) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--quick", action="store_true", help="shorten every run (2 s) for a smoke test")
     p.add_argument("--only", nargs="+", metavar="NAME",
-                   help="run only these experiments (zero_dynamics, nonadaptive, nonadaptive_true_theta, ns_p5, "
-                        "ns_p200, ns_p5_printed, ns_p200_printed, ns_printed_sign, adaptive)")
+                   help="run only these experiments: " + ", ".join(EXPERIMENTS) + " (default: all)")
     p.add_argument("--no-figures", dest="no_figures", action="store_true", help="do not write the PNG figures")
     p.add_argument("--duration", type=float, help="simulated time of each run, s (default 10)")
     p.add_argument("--gamma", type=float, help="gamma of eq. (9), 1/s (default 10; not given in the paper)")

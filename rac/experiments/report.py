@@ -217,6 +217,12 @@ def _run_claims(c: _Claims, m: dict) -> None:
               f"r1 in [{ad['r1_min']:.3f}, {ad['r1_max']:.3f}] m, {ad['joint_limit_violations']} joint-range "
               f"excursions, max |τ| {ad['tau_max']:.3g} N m", AGREES if ok else DISAGREES,
               "inside the joint range all along; the torque peak is at t = 0 where v(0) is large")
+        rng_q = ad.get("q_range_after_2s_paper")
+        if rng_q:
+            ok = rng_q[0] < 0.05 and min(rng_q[1:]) > 0.3
+            c.add("6.6", "a control input holds the prismatic joint r1 while the revolute joints trace the circle",
+                  f"ranges after t = 2 s: r1 {rng_q[0]:.3f} m, φ1 {rng_q[1]:.2f} rad, φ2 {rng_q[2]:.2f} rad",
+                  AGREES if ok else DISAGREES, "criterion: r1 varies by less than 5 cm, each angle by more than 0.3 rad")
         z = m.get("zero_dynamics")
         if z:
             att = [e for e in z["equilibria"] if e["stable"]]
@@ -231,6 +237,14 @@ def _run_claims(c: _Claims, m: dict) -> None:
         c.add("Theorem 1", "V = ½ρᵀDρ + ½θ̃ᵀΓθ̃ never increases along our law",
               f"V {ad['lyapunov_initial']:.3g} → {ad['lyapunov_final']:.3g}, largest step increase "
               f"{ad['lyapunov_increase_max']:.2g}", AGREES if V_ok else DISAGREES, "V̇ = −ρᵀK_rρ − σθ̃ᵀθ̂ ≤ 0")
+    ns = ex.get("adaptive_no_sigma")
+    if ns:
+        ok = "diverged" not in ns and ns["e_rms_last_5s"] < 1e-5
+        c.add("6.6", "the controller works well without the σ term",
+              f"σ0 = 0: RMS |e| over the last 5 s {ns['e_rms_last_5s']:.2g} m, max ‖θ̂‖ "
+              f"{ns['theta_hat_norm_max']:.3g}, θ̂ at the end = " + ", ".join(f"{v:.2f}" for v in ns["theta_hat_final"]),
+              AGREES if ok else DISAGREES,
+              "the error converges as with σ (criterion: below 0.01 mm); ‖θ̂‖ then exceeds θ̄ during the transient")
     # comparison
     if ad and p5:
         ratio = p5["e_rms_last_5s"] / max(ad["e_rms_last_5s"], 1e-300)

@@ -23,7 +23,9 @@ closed-loop run, ``zero_dynamics.npz``, the figures (if matplotlib is installed)
   torques of the order of our law's. Both are run and reported; nothing is tuned
   silently. Λ, never given, is γ I (``ns_Lambda``); ẋ_r uses the usual error sign
   (``ns_error_sign``; ``ns_printed_sign`` runs the printed sign to show that it diverges).
-* ``adaptive`` (section 6.6): unchanged from :func:`rac.experiments.paper.run_adaptive`.
+* ``adaptive`` (section 6.6): unchanged from :func:`rac.experiments.paper.run_adaptive`;
+  ``adaptive_no_sigma``: the same with σ0 = 0 (the text: "the controller works well
+  without the σ term").
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from .paper import METRICS_FORMAT, PaperConfig, adaptive_metrics, build_adaptive
 
 #: closed-loop experiments in the order they run
 RUNS = ("nonadaptive", "nonadaptive_true_theta", "ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed",
-        "ns_printed_sign", "adaptive")
+        "ns_printed_sign", "adaptive", "adaptive_no_sigma")
 #: every experiment name accepted by ``only``
 EXPERIMENTS = ("zero_dynamics",) + RUNS
 #: durations of ``--quick`` (s simulated per run)
@@ -128,6 +130,10 @@ def run_specs(cfg: PaperConfig) -> dict[str, RunSpec]:
         {"K_r": cfg.K_r, "Gamma_inv": cfg.Gamma_inv, "gamma": cfg.gamma, "lam": cfg.lam,
          "theta_bar": cfg.theta_bar, "sigma0": cfg.sigma0, "sigma_width": cfg.sigma_width,
          "w_t": f"1 / ({cfg.k_exp:g} exp(-{cfg.b:g} t) + {cfg.k_pow:g} (t + 1)^-{cfg.c:g})"}, cfg.duration)
+    no_sigma = replace(cfg, sigma0=0.0)
+    specs["adaptive_no_sigma"] = RunSpec(
+        "adaptive_no_sigma", "our adaptive law without the σ term (section 6.6: \"works well without\")",
+        lambda: build_adaptive(no_sigma), dict(specs["adaptive"].gains, sigma0=0.0), cfg.duration)
     return specs
 
 
@@ -146,6 +152,9 @@ def run_metrics(res: SimulationResult, cfg: PaperConfig) -> dict:
         sig = res.signals["sigma"] > 0
         block["sigma_active_s"] = float(sig.sum() * cfg.output_period)
         block["sigma_first_t"] = float(res.t[np.argmax(sig)]) if sig.any() else None
+    late = res.t >= 2.0
+    if late.any():
+        block["q_range_after_2s_paper"] = (q_paper[late].max(axis=0) - q_paper[late].min(axis=0)).tolist()
     near = np.abs(q_paper[:, 0] - cfg.h_r1_center) < 0.05
     block.update({
         "t_final": t_end,
