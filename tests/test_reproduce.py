@@ -128,12 +128,19 @@ def test_the_numbers_the_readme_publishes(tmp_path):
     """README, 'Section 6 reproduced': the full-length baselines and the zero dynamics, with tolerances."""
     from rac.experiments.section6 import reproduce_all
 
-    m = reproduce_all(tmp_path, only=["zero_dynamics", "nonadaptive", "nonadaptive_true_theta", "ns_p5", "ns_p200"],
+    m = reproduce_all(tmp_path, only=["zero_dynamics", "nonadaptive", "nonadaptive_true_theta", "ns_p5", "ns_p200",
+                                      "ns_p5_printed", "ns_p200_printed", "ns_printed_sign"],
                       figures=False, report=False, save_results=False)
     ex = m["experiments"]
+    assert ex["ns_p5_printed"]["tau_max"] == pytest.approx(4.9e3, rel=0.02)
+    assert ex["ns_p200_printed"]["tau_max"] == pytest.approx(21e3, rel=0.03)
+    assert ex["ns_printed_sign"]["diverged"]["t"] == pytest.approx(1.1, abs=0.05)
+    assert max(ex[k]["r1_min"] for k in ("ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed")) < -0.14
     assert ex["nonadaptive"]["e_rms_last_5s"] == pytest.approx(2.2e-3, rel=0.05)
     assert ex["nonadaptive_true_theta"]["e_rms_last_5s"] < 1e-7
     assert ex["ns_p5"]["e_rms_last_5s"] == pytest.approx(3.0e-3, rel=0.05)
+    per = np.array(ex["ns_p5"]["e_rms_per_s"])
+    assert np.sqrt(np.mean(per[1:5] ** 2)) == pytest.approx(np.sqrt(np.mean(per[5:] ** 2)), rel=0.1)
     assert ex["ns_p200"]["e_rms_last_5s"] == pytest.approx(0.52e-3, rel=0.05)
     assert ex["ns_p5"]["theta_error_final"] == pytest.approx(6.3, abs=0.1)
     assert ex["ns_p200"]["theta_error_final"] == pytest.approx(1.9, abs=0.1)
