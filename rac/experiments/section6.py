@@ -179,7 +179,8 @@ def _progress_callback(name: str, duration: float, say: Callable[[str], None], e
     return on_sample
 
 
-def run_experiment(spec: RunSpec, cfg: PaperConfig, *, say=None, live: bool = False):
+def run_experiment(spec: RunSpec, cfg: PaperConfig, *, say: Callable[[str], None] | None = None,
+                   live: bool = False) -> tuple[SimulationResult | None, dict]:
     """Simulate one run. Returns (result or None, metrics block); a divergence is a result (``diverged``)."""
     ctrl, plant, q0 = spec.build()
     on_sample = _progress_callback(spec.name, spec.duration, say, 1.0) if (live and say) else None
