@@ -200,3 +200,14 @@ def test_every_check_the_errata_cite_exists():
             assert current is not None and f"def {name}(" in current, (check, name)
             cited += 1
     assert cited >= 10
+
+
+@pytest.mark.slow
+def test_publish_copies_the_report_and_figures_for_docs(quick, tmp_path):
+    out, m = quick
+    page = report_mod.publish(out, tmp_path / "docs")
+    assert page == tmp_path / "docs" / "reproduction.md"
+    text = page.read_text()
+    for name in m["figures"]["files"]:
+        assert f"](figures/{name})" in text
+        assert (tmp_path / "docs" / "figures" / name).read_bytes() == (out / name).read_bytes()
