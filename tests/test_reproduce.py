@@ -137,7 +137,7 @@ def test_the_numbers_the_readme_publishes(tmp_path):
     assert ex["ns_printed_sign"]["diverged"]["t"] == pytest.approx(1.1, abs=0.05)
     assert max(ex[k]["r1_min"] for k in ("ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed")) < -0.14
     assert ex["nonadaptive"]["e_rms_last_5s"] == pytest.approx(2.2e-3, rel=0.05)
-    assert ex["nonadaptive_true_theta"]["e_rms_last_5s"] < 1e-7
+    assert ex["nonadaptive_true_theta"]["e_rms_last_5s"] < 5e-8
     assert ex["ns_p5"]["e_rms_last_5s"] == pytest.approx(3.0e-3, rel=0.05)
     per = np.array(ex["ns_p5"]["e_rms_per_s"])
     assert np.sqrt(np.mean(per[1:5] ** 2)) == pytest.approx(np.sqrt(np.mean(per[5:] ** 2)), rel=0.1)

@@ -107,10 +107,15 @@ def run_specs(cfg: PaperConfig) -> dict[str, RunSpec]:
             {"K_r": cfg.K_r, "gamma": cfg.gamma, "lam": cfg.lam, "theta_hat": list(cfg.nonadaptive_theta_hat),
              "w_t": 1.0, "adapt": False}, cfg.duration),
     }
+    def true_theta_build():
+        ctrl, plant, q0 = build_adaptive(cfg, adapt=False, weighting=Constant())
+        ctrl.reset(plant.true_parameters(ctrl.regressor))  # the plant's θ (Table 1's unless payload_change)
+        return ctrl, plant, q0
+
     specs["nonadaptive_true_theta"] = RunSpec(
         "nonadaptive_true_theta", "non-adaptive law with the true θ (section 6.4's last sentence)",
-        lambda: build_adaptive(cfg, adapt=False, theta_hat0=RPRRegressor().parameters_of(), weighting=Constant()),
-        {"K_r": cfg.K_r, "gamma": cfg.gamma, "lam": cfg.lam, "theta_hat": RPRRegressor().parameters_of().tolist(),
+        true_theta_build,
+        {"K_r": cfg.K_r, "gamma": cfg.gamma, "lam": cfg.lam, "theta_hat": "the plant's true θ",
          "w_t": 1.0, "adapt": False}, cfg.duration)
     for P, key in ((cfg.ns_P_low, "ns_p5"), (cfg.ns_P_high, "ns_p200")):
         specs[key] = RunSpec(key, f"Niemeyer–Slotine, P = {P:g} I, λ_s = {cfg.ns_lambda_s:g}",
