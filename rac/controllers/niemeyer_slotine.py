@@ -148,7 +148,17 @@ class NiemeyerSlotineController(Controller):
             raise ShapeError(f"regressor returns Y of shape {Y0.shape}, expected ({n}, {p}) for {self.robot.name}")
 
     def reference(self, t: float, q: np.ndarray, qd: np.ndarray):
-        """(q̇_r, q̈_r, ẋ_r, ẍ_r, Ψ, state, e) at one state; q̈_r is the exact derivative of q̇_r."""
+        """The reference signals at one state; q̈_r is the exact time derivative of q̇_r.
+
+        Args:
+            t: time, s.  q, qd: joint state (n,), model order.
+
+        Returns:
+            (q̇_r (n,), q̈_r (n,), ẋ_r (m,), ẍ_r (m,), Ψ (n,), the task state, e = x − x_d (m,)).
+
+        Raises:
+            SingularJacobianError: J is near-singular at q.
+        """
         x_d, xd_dot, xd_ddot = self.trajectory.sample(t)
         state = self.task.evaluate(q, qd)
         e = self.task.error(state, x_d)  # x − x_d
@@ -178,9 +188,8 @@ class NiemeyerSlotineController(Controller):
         s = qd - qr_dot
         tau = Y @ theta_hat - self.K_D @ s
         thd = -(self.P @ (Y.T @ s)) if self.adapt else np.zeros(self.p)
-        x_d = self.trajectory.sample(t)[0]
         return NiemeyerSlotineOutput(
-            tau=tau, theta_hat_dot=thd, x=state.x, x_d=np.asarray(x_d, dtype=float), e=e,
+            tau=tau, theta_hat_dot=thd, x=state.x, x_d=state.x - e, e=e,
             signals={"qr_dot": qr_dot, "qr_ddot": qr_ddot, "s": s},
             qr_dot=qr_dot, qr_ddot=qr_ddot, s=s, xr_dot=xr_dot, xr_ddot=xr_ddot, psi=psi, state=state, Y=Y,
         )
