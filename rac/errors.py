@@ -49,6 +49,26 @@ class GainError(RacError, ValueError):
     """A gain is not valid (not symmetric positive definite, wrong sign...)."""
 
 
+class ArgumentError(RacError, ValueError):
+    """An argument has a value that is not allowed (the message names it, the value and what is allowed)."""
+
+
+class NonFiniteError(RacError, ArithmeticError):
+    """A computation produced NaN or inf (the message names the quantity and its cause)."""
+
+
+class ResultFileError(RacError, ValueError):
+    """A file is not a readable rac result (corrupt, truncated, or of another program); names the file."""
+
+
+class OutputPathError(RacError, OSError):
+    """An output path cannot be written (an existing file where a directory is needed, no permission...)."""
+
+
+class ResourceError(RacError, MemoryError):
+    """A request would need more memory than the machine has (the message gives the estimate)."""
+
+
 class SimulationDivergedError(RacError, ArithmeticError):
     """A simulation left the admissible region (non-finite state or a bound exceeded).
 
@@ -59,7 +79,26 @@ class SimulationDivergedError(RacError, ArithmeticError):
     """
 
     def __init__(self, t: float, reason: str, partial=None):
-        super().__init__(f"simulation diverged at t = {t:.6g} s: {reason}")
+        super().__init__(f"simulation {self._verb} at t = {t:.6g} s: {reason}")
         self.t = t
         self.reason = reason
         self.partial = partial
+
+    _verb = "diverged"
+
+
+class IntegratorStalledError(SimulationDivergedError):
+    """The integrator's step collapsed (stiff or discontinuous closed loop): the run would not finish.
+
+    Same attributes as :class:`SimulationDivergedError`.
+    """
+
+    _verb = "stopped"
+
+
+class RacWarning(UserWarning):
+    """Base class of rac's warnings."""
+
+
+class EffortLimitWarning(RacWarning, RuntimeWarning):
+    """A controller commanded a torque beyond the model's effort limit (it is not clamped)."""

@@ -17,18 +17,32 @@ zero θ̂̇. Writing one takes a constructor, :meth:`evaluate` and the attribute
 ``robot``, ``n``, ``p``, ``theta_hat0``; :class:`Controller` supplies ``step``,
 ``reset`` and the bookkeeping (see ``tests/test_controller_contract.py`` for a
 computed-torque controller in ~30 lines).
+
+**Checks every controller gets.** A subclass's ``evaluate`` is wrapped once, when
+the class is defined (:meth:`Controller.__init_subclass__`): its inputs are checked
+for shape ((n,), (n,), (p,)) and finiteness, and its output τ and θ̂̇ for
+finiteness, so NaN or inf never leaves a controller. Any failure is a
+:class:`~rac.errors.RacError` naming the argument or the quantity
+(:class:`~rac.errors.ShapeError`, :class:`~rac.errors.ArgumentError`,
+:class:`~rac.errors.NonFiniteError`). The checks are a few scalar tests and one
+dot product per vector (the README's "Performance" section gives their cost).
+:meth:`Controller.step` also refuses a dt that is not finite and > 0, never lets θ̂
+become non-finite, and warns (:class:`~rac.errors.EffortLimitWarning`) when τ
+exceeds the model's effort limits; it never clamps τ.
 """
 
 from __future__ import annotations
 
 import abc
+import functools
 import math
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import ShapeError
+from ..errors import ArgumentError, EffortLimitWarning, NonFiniteError, ShapeError
 
 
 @dataclass
@@ -72,6 +86,26 @@ class Controller(abc.ABC):
     theta_hat: np.ndarray
     #: output of the last :meth:`step` (None before the first one)
     last_output: ControllerOutput | None = None
+
+    def __init_subclass__(cls, **kwargs):
+        """Wrap the subclass's ``evaluate`` with the input and output checks (once per class)."""
+        super().__init_subclass__(**kwargs)
+        ev = cls.__dict__.get("evaluate")
+        if ev is None or getattr(ev, "__isabstractmethod__", False) or getattr(ev, "_rac_checked", False):
+            return
+
+        @functools.wraps(ev)
+        def evaluate(self, t, q, qd, theta_hat):
+            q, qd, theta_hat = self._check_inputs(t, q, qd, theta_hat)
+            try:
+                out = ev(self, t, q, qd, theta_hat)
+            except (OverflowError, ZeroDivisionError, FloatingPointError) as exc:
+                raise NonFiniteError(f"{type(self).__name__}.evaluate overflowed at t = {t:g}: {exc} "
+                                     "(an input or a gain is too large)") from exc
+            return self._check_output(t, q, qd, theta_hat, out)
+
+        evaluate._rac_checked = True
+        cls.evaluate = evaluate
 
     @abc.abstractmethod
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControllerOutput:
@@ -117,35 +151,101 @@ class Controller(abc.ABC):
         """One sample of a torque loop: τ (n,) for the measured state, θ̂ advanced by dt.
 
         θ̂ ← θ̂ + dt θ̂̇ (explicit Euler, consistent with τ held over the period). The
-        full output is :attr:`last_output` afterwards.
+        full output is :attr:`last_output` afterwards. A τ beyond the model's effort
+        limits is returned as computed (never clamped) with an
+        :class:`~rac.errors.EffortLimitWarning`.
 
         Raises:
             ShapeError: q or qd not of shape (n,).
-            ValueError: non-finite measurements, or dt not > 0.
-            ArithmeticError: the torque came out non-finite.
+            ArgumentError: non-finite measurements or t, or dt not a finite number > 0.
+            NonFiniteError: τ or the new θ̂ came out non-finite (θ̂ is then left unchanged).
         """
-        q, qd = self._check_measurement(t, q, qd, dt)
+        if not (dt > 0 and math.isfinite(dt)):  # also refuses NaN and non-numbers
+            raise ArgumentError(f"dt must be > 0 and finite (the sample period, s), got {dt!r}")
         out = self.evaluate(t, q, qd, self.theta_hat)
         self._accept(t, out, dt)
         return out.tau
 
-    # -- helpers for implementations ---------------------------------------------------
-    def _check_measurement(self, t, q, qd, dt):
+    # -- the checks (cheap: scalar tests and one dot product per vector) ----------------
+    def _check_inputs(self, t, q, qd, theta_hat):
+        """q, qd, θ̂ as float arrays of shapes (n,), (n,), (p,), all finite, t finite."""
         q = np.asarray(q, dtype=float)
         qd = np.asarray(qd, dtype=float)
-        if q.shape != (self.n,) or qd.shape != (self.n,):
-            raise ShapeError(f"q and qd must have shape ({self.n},), got {q.shape} and {qd.shape}")
-        if not dt > 0:
-            raise ValueError(f"dt must be > 0, got {dt}")
-        if not math.isfinite(q @ q + qd @ qd):  # one cheap test for NaN/inf in either
-            if not (np.isfinite(q).all() and np.isfinite(qd).all()):
-                raise ValueError(f"non-finite measurement at t = {t}: q = {q}, qd = {qd}")
-            raise ValueError(f"measurement too large at t = {t}: q = {q}, qd = {qd}")  # |q|² overflowed
-        return q, qd
+        theta_hat = np.asarray(theta_hat, dtype=float)
+        n = self.n
+        if q.shape != (n,) or qd.shape != (n,) or theta_hat.shape != (self.p,):
+            raise ShapeError(f"q and qd must have shape ({n},) and theta_hat ({self.p},), "
+                             f"got {q.shape}, {qd.shape} and {theta_hat.shape}")
+        try:
+            # NaN and inf propagate through a sum (inf - inf is NaN); sum of a list: ~0.15 µs per vector
+            ok = math.isfinite(t + sum(q.tolist()) + sum(qd.tolist()) + sum(theta_hat.tolist()))
+        except TypeError:
+            ok = False
+        if not ok:
+            self._bad_inputs(t, q, qd, theta_hat)
+        return q, qd, theta_hat
+
+    @staticmethod
+    def _bad_inputs(t, q, qd, theta_hat):
+        """Raise the ArgumentError that names the bad input (slow path of :meth:`_check_inputs`)."""
+        try:
+            t_ok = not isinstance(t, (bool, np.bool_)) and math.isfinite(t)
+        except TypeError:
+            raise ArgumentError(f"t must be a finite number (s), got {t!r}") from None
+        if not t_ok:
+            raise ArgumentError(f"t must be a finite number (s), got {t!r}")
+        for name, a in (("q", q), ("qd", qd), ("theta_hat", theta_hat)):
+            bad = np.flatnonzero(~np.isfinite(a))
+            if bad.size:
+                k = int(bad[0])
+                raise ArgumentError(f"non-finite measurement at t = {t:g}: {name}[{k}] = {a[k]} "
+                                    f"(q, qd and theta_hat must be finite)")
+        a = np.concatenate([q, qd, theta_hat])
+        raise ArgumentError(f"the inputs at t = {t:g} are too large: their sum overflows (largest |entry| "
+                            f"{np.abs(a).max():.3g}); q, qd and theta_hat must be finite and physical")
+
+    def _check_output(self, t, q, qd, theta_hat, out: ControllerOutput) -> ControllerOutput:
+        """``out`` if τ and θ̂̇ are finite, else NonFiniteError naming the first non-finite signal."""
+        tau, thd = np.asarray(out.tau), np.asarray(out.theta_hat_dot)
+        if math.isfinite(sum(tau.tolist()) + sum(thd.tolist())):
+            return out
+        what = "tau" if not np.isfinite(tau).all() else "theta_hat_dot"
+        causes = [k for k, v in out.signals.items()
+                  if not np.isfinite(np.asarray(v, dtype=float)).all()]
+        cause = (f"non-finite signal(s) {', '.join(causes)}" if causes else
+                 "overflow in the torque law (a gain, theta_hat or the state is too large)")
+        raise NonFiniteError(f"{type(self).__name__}: {what} is non-finite at t = {t:g} ({cause}) "
+                             f"with finite inputs q = {np.array2string(q, precision=4)}, "
+                             f"qd = {np.array2string(qd, precision=4)}")
+
+    def _effort_limits(self) -> np.ndarray:
+        """|τ_i| limits of the controller's model (n,) (inf where the URDF gives none), cached."""
+        lim = getattr(self, "_effort_cache", None)
+        if lim is None:
+            try:
+                e = np.array(self.robot.model.effortLimit, dtype=float)
+            except AttributeError:
+                e = np.full(self.n, np.inf)
+            lim = np.where(e > 0, e, np.inf) if e.shape == (self.n,) else np.full(self.n, np.inf)
+            self._effort_cache = lim
+            self._effort_min_sq = float(np.min(lim)) ** 2
+        return lim
 
     def _accept(self, t, out: ControllerOutput, dt: float) -> None:
-        if not math.isfinite(out.tau @ out.tau):
-            raise ArithmeticError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
+        tau = out.tau
+        tt = float(tau @ tau)
+        if not math.isfinite(tt):  # evaluate() already refuses this; a guard for unwrapped subclasses
+            raise NonFiniteError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
+        lim = self._effort_limits()
+        if tt > self._effort_min_sq and (np.abs(tau) > lim).any():
+            k = int(np.argmax(np.abs(tau) / lim))
+            warnings.warn(EffortLimitWarning(
+                f"tau[{k}] = {tau[k]:.4g} exceeds the effort limit {lim[k]:.4g} of joint {k} at t = {t:g} "
+                f"(|tau| / limit = {abs(tau[k]) / lim[k]:.3g}; rac does not clamp it)"), stacklevel=3)
         self.last_output = out
         if self.p:
-            self.theta_hat = self.theta_hat + dt * out.theta_hat_dot
+            new = self.theta_hat + dt * out.theta_hat_dot
+            if not math.isfinite(new @ new):
+                raise NonFiniteError(f"theta_hat would become non-finite at t = {t:g}: dt * theta_hat_dot "
+                                     f"overflowed (dt = {dt:g}); theta_hat is left unchanged")
+            self.theta_hat = new

@@ -21,13 +21,17 @@ errors: they are counted and reported in the result.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
 
+from .. import _checks as chk
 from ..controllers.base import Controller, ControllerOutput
-from ..errors import SimulationDivergedError, SingularJacobianError
+from ..errors import (ArgumentError, EffortLimitWarning, IntegratorStalledError, NonFiniteError, SimulationDivergedError,
+                      SingularJacobianError)
+from ._guards import check_memory, stall_monitor
 from .integrate import DEFAULT_METHOD, SCIPY_METHODS, canonical_method, rk4_steps, scipy_solver
 from .plant import Plant
 from .result import SimulationResult
@@ -119,22 +123,26 @@ class _Recorder:
 class _Checks:
     """Divergence checks on the closed-loop state y = (q, q̇, θ̂)."""
 
-    def __init__(self, n: int, qd_max: float, theta_max: float):
+    def __init__(self, n: int, qd_max: float, theta_max: float, hint: str = ""):
         self.n, self.qd_max, self.theta_max = n, qd_max, theta_max
+        self.hint = hint  # appended to a state blow-up's reason (what to do)
 
     def __call__(self, t: float, y: np.ndarray) -> None:
         n = self.n
         if not np.isfinite(y).all():
             bad = np.flatnonzero(~np.isfinite(y))
-            raise SimulationDivergedError(t, f"non-finite state component(s) {self._names(bad)}")
+            raise SimulationDivergedError(t, f"state blow-up: non-finite state component(s) {self._names(bad)}"
+                                          + self.hint)
         qd = y[n:2 * n]
         k = int(np.argmax(np.abs(qd)))
         if abs(qd[k]) > self.qd_max:
-            raise SimulationDivergedError(t, f"|qd[{k}]| = {abs(qd[k]):.3g} exceeds qd_max = {self.qd_max:.3g}")
+            raise SimulationDivergedError(t, f"state blow-up: |qd[{k}]| = {abs(qd[k]):.3g} exceeds qd_max = "
+                                          f"{self.qd_max:.3g}" + self.hint)
         th = y[2 * n:]
         if th.size and np.max(np.abs(th)) > self.theta_max:
             k = int(np.argmax(np.abs(th)))
-            raise SimulationDivergedError(t, f"|theta_hat[{k}]| = {abs(th[k]):.3g} exceeds theta_max = {self.theta_max:.3g}")
+            raise SimulationDivergedError(t, f"state blow-up: |theta_hat[{k}]| = {abs(th[k]):.3g} exceeds theta_max = "
+                                          f"{self.theta_max:.3g}" + self.hint)
 
     def _names(self, idx) -> str:
         n = self.n
@@ -146,11 +154,16 @@ def _singular(t: float, q: np.ndarray, exc: SingularJacobianError) -> Simulation
     return SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}")
 
 
-def _evaluate(controller: Controller, t: float, q, qd, th) -> ControllerOutput:
+def _evaluate(controller: Controller, t: float, q, qd, th, check=None, y=None) -> ControllerOutput:
+    """The controller's output; a failure is reported as a state blow-up first if the state is one."""
     try:
         return controller.evaluate(t, q, qd, th)
-    except SingularJacobianError as exc:
-        raise _singular(t, q, exc) from exc
+    except (SingularJacobianError, NonFiniteError, ArgumentError) as exc:
+        if check is not None:  # a blown-up state trips the Jacobian first: name the real fault
+            check(t, np.concatenate([q, qd, th]) if y is None else y)
+        if isinstance(exc, SingularJacobianError):
+            raise _singular(t, q, exc) from exc
+        raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
 
 
 def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: float, period: float):
@@ -158,12 +171,14 @@ def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: 
     n = controller.n
     q0 = controller.robot.check_q(q0, "q0").copy()
     qd0 = np.zeros(n) if qd0 is None else controller.robot.check_q(qd0, "qd0").copy()
-    if plant.n != n:
-        raise ValueError(f"plant has {plant.n} joints, controller {n}")
-    if not (np.isfinite(duration) and duration > 0):
-        raise ValueError(f"duration must be a finite number > 0, got {duration}")
-    if not (np.isfinite(period) and period > 0):
-        raise ValueError(f"the output/sample period must be a finite number > 0, got {period}")
+    if getattr(plant, "n", None) != n:
+        raise chk.bad("plant", plant, f"a Plant with the controller's n = {n} joints (it has "
+                      f"{getattr(plant, 'n', None)})")
+    duration = chk.positive(duration, "duration", what=" (s)")
+    period = chk.positive(period, "the output/sample period", what=" (s)")
+    if period > duration:
+        raise chk.bad("the output/sample period", period, f"<= duration = {duration:g} s")
+    check_memory(controller, duration, period)
     if theta_true is None:
         theta_true = plant.true_parameters(getattr(controller, "regressor", None))
     if theta_true is not None:
@@ -221,16 +236,23 @@ def simulate(
     """
     n = controller.n
     method = canonical_method(method)
+    substeps = chk.integer(substeps, "substeps", 1)
+    rtol, atol = chk.positive(rtol, "rtol"), chk.positive(atol, "atol")
+    max_step = chk.positive(max_step, "max_step", allow_inf=True)
+    qd_max, theta_max = chk.positive(qd_max, "qd_max", allow_inf=True), chk.positive(theta_max, "theta_max", allow_inf=True)
+    max_steps = chk.integer(max_steps, "max_steps", 1)
+    if on_sample is not None:
+        chk.callable_arg(on_sample, "on_sample", "(t, sample)")
     q0, qd0, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, output_period)
-    if method == "rk4" and (int(substeps) != substeps or substeps < 1):
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps}")
-    check = _Checks(n, qd_max, theta_max)
+    hint = (f" (fixed-step rk4 with h = {output_period / substeps:.3g} s is unstable here: raise substeps, or "
+            f"use an error-controlled method such as {DEFAULT_METHOD})") if method == "rk4" else ""
+    check = _Checks(n, qd_max, theta_max, hint)
     rec = _Recorder(controller, plant, times, theta_true, on_sample)
     stats = {"steps": 0, "nfev": 0}
 
     def rhs(t, y):
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
-        out = _evaluate(controller, t, q, qd, th)
+        out = _evaluate(controller, t, q, qd, th, check, y)
         stats["nfev"] += 1
         qdd = plant.acceleration(t, q, qd, out.tau)
         return np.concatenate([qd, qdd, out.theta_hat_dot])
@@ -238,18 +260,21 @@ def simulate(
     def sample(i, y):
         """Record sample i at state y; returns ẏ there (the controller's output reused)."""
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
-        out = _evaluate(controller, times[i], q, qd, th)
+        out = _evaluate(controller, times[i], q, qd, th, check, y)
         rec.record(times[i], q, qd, th, out)
         return np.concatenate([qd, plant.acceleration(times[i], q, qd, out.tau), out.theta_hat_dot])
 
     wall0 = time.perf_counter()
     y = np.concatenate([q0, qd0, controller.theta_hat0])
 
-    def info(complete: bool) -> dict:
-        return {"method": method, "rtol": rtol if method != "rk4" else None,
-                "atol": atol if method != "rk4" else None, "substeps": substeps if method == "rk4" else None,
-                "steps_accepted": stats["steps"], "rhs_evaluations": stats["nfev"],
-                "wall_time_s": time.perf_counter() - wall0, "complete": complete}
+    def info(complete: bool, reason: str | None = None) -> dict:
+        d = {"method": method, "rtol": rtol if method != "rk4" else None,
+             "atol": atol if method != "rk4" else None, "substeps": substeps if method == "rk4" else None,
+             "steps_accepted": stats["steps"], "rhs_evaluations": stats["nfev"],
+             "wall_time_s": time.perf_counter() - wall0, "complete": complete}
+        if reason is not None:
+            d["reason"] = reason
+        return d
 
     try:
         check(0.0, y)
@@ -262,7 +287,11 @@ def simulate(
         else:
             _scipy_loop(method, rhs, y, times, rtol, atol, max_step, max_steps, check, sample, stats)
     except SimulationDivergedError as err:
-        err.partial = rec.result(info(False))
+        err.partial = rec.result(info(False, str(err)))
+        raise
+    except KeyboardInterrupt as exc:  # keep what was computed; the caller decides what to write
+        t_last = float(times[rec.count - 1]) if rec.count else 0.0
+        exc.partial = rec.result(info(False, f"interrupted (KeyboardInterrupt) after t = {t_last:.6g} s"))
         raise
     return rec.result(info(True))
 
@@ -272,11 +301,13 @@ def _scipy_loop(method, rhs, y0, times, rtol, atol, max_step, max_steps, check, 
     first = min(times[1] - times[0], 1e-4) if len(times) > 1 else None
     solver = scipy_solver(method, rhs, times[0], y0, times[-1], rtol=rtol, atol=atol, max_step=max_step,
                           first_step=first)
+    stalled = stall_monitor(method, times[-1], max_steps)
     i = 1
     while i < len(times):
         t_old = solver.t
         msg = solver.step()
         stats["steps"] += 1
+        stalled(stats["steps"], solver)
         if solver.status == "failed":
             raise SimulationDivergedError(
                 t_old, f"the {method} integrator failed: {msg} (stiff or discontinuous dynamics; for eq. (23)'s "
@@ -324,16 +355,25 @@ def simulate_sampled(
             singular Jacobian, with the time and the partial result.
     """
     n = controller.n
+    qd_max, theta_max = chk.positive(qd_max, "qd_max", allow_inf=True), chk.positive(theta_max, "theta_max", allow_inf=True)
+    if on_sample is not None:
+        chk.callable_arg(on_sample, "on_sample", "(t, sample)")
     q, qd, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, period)
     check = _Checks(n, qd_max, theta_max)
     rec = _Recorder(controller, plant, times, theta_true, on_sample)
     controller.reset()
     wall0 = time.perf_counter()
 
-    def info(complete: bool) -> dict:
-        return {"method": f"sampled {period:g} s", "period": period, "plant_substeps": getattr(plant, "substeps", None),
-                "steps_accepted": len(times) - 1, "wall_time_s": time.perf_counter() - wall0, "complete": complete}
+    def info(complete: bool, reason: str | None = None) -> dict:
+        d = {"method": f"sampled {period:g} s", "period": period, "plant_substeps": getattr(plant, "substeps", None),
+             "steps_accepted": len(times) - 1, "wall_time_s": time.perf_counter() - wall0, "complete": complete}
+        if reason is not None:
+            d["reason"] = reason
+        return d
 
+    quiet = warnings.catch_warnings()  # effort excursions are reported in the result, not warned per step
+    quiet.__enter__()
+    warnings.simplefilter("ignore", EffortLimitWarning)
     try:
         for k, t in enumerate(times):
             check(t, np.concatenate([q, qd, controller.theta_hat]))
@@ -345,9 +385,17 @@ def simulate_sampled(
                 tau = controller.step(t, q, qd, period)
             except SingularJacobianError as exc:
                 raise _singular(t, q, exc) from exc
+            except NonFiniteError as exc:
+                raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
             rec.record(t, q, qd, th, controller.last_output)
             q, qd = plant.advance(t, q, qd, tau, period)
     except SimulationDivergedError as err:
-        err.partial = rec.result(info(False))
+        err.partial = rec.result(info(False, str(err)))
         raise
+    except KeyboardInterrupt as exc:
+        t_last = float(times[rec.count - 1]) if rec.count else 0.0
+        exc.partial = rec.result(info(False, f"interrupted (KeyboardInterrupt) after t = {t_last:.6g} s"))
+        raise
+    finally:
+        quiet.__exit__(None, None, None)
     return rec.result(info(True))

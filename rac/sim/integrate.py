@@ -30,10 +30,12 @@ DEFAULT_METHOD = "LSODA"
 
 
 def canonical_method(method: str) -> str:
-    """The canonical name of an integrator, or ValueError listing the choices."""
-    m = ALIASES.get(method, method)
+    """The canonical name of an integrator, or ArgumentError (a ValueError) listing the choices."""
+    from ..errors import ArgumentError
+
+    m = ALIASES.get(method, method) if isinstance(method, str) else method
     if m not in METHODS:
-        raise ValueError(f"unknown integration method {method!r}; choose one of {', '.join(METHODS)} "
+        raise ArgumentError(f"unknown integration method {method!r}; choose one of {', '.join(METHODS)} "
                          f"(or 'dopri5' for RK45)")
     return m
 

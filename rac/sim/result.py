@@ -11,10 +11,14 @@ still load.
 from __future__ import annotations
 
 import json
+import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from ..errors import ResultFileError
+from ..io import atomic_writer
 
 FORMAT = "rac.SimulationResult/2"
 _OLD_FORMATS = ("rac.SimulationResult/1",)
@@ -78,7 +82,7 @@ class SimulationResult:
         return self.signal("V")
 
     def save(self, path: str | Path) -> Path:
-        """Write a ``.npz`` file (arrays + JSON metadata); returns the path."""
+        """Write a ``.npz`` file (arrays + JSON metadata) atomically (temporary file, then rename); returns the path."""
         path = Path(path)
         if path.suffix != ".npz":
             path = path.with_suffix(".npz")
@@ -95,32 +99,63 @@ class SimulationResult:
         arrays.update({f"signal.{k}": np.asarray(v) for k, v in self.signals.items()})
         if self.theta_true is not None:
             arrays["theta_true"] = self.theta_true
-        np.savez_compressed(path, meta=np.array(json.dumps(meta, default=float)), **arrays)
+        with atomic_writer(path) as f:
+            np.savez_compressed(f, meta=np.array(json.dumps(meta, default=float)), **arrays)
         return path
 
     @classmethod
     def load(cls, path: str | Path) -> "SimulationResult":
-        """Read a file written by :meth:`save` (format 2, or the older format 1)."""
+        """Read a file written by :meth:`save` (format 2, or the older format 1).
+
+        Nothing is unpickled.
+
+        Raises:
+            FileNotFoundError: no such file (a :class:`~rac.errors.RacError` too).
+            ResultFileError: the file is truncated, corrupt, or not a rac result (named in the message).
+        """
+        from ..errors import RacError
+
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"no result file {path}")
-        with np.load(path, allow_pickle=False) as z:
-            if "meta" not in z:
-                raise ValueError(f"{path} is not a rac result file (no metadata)")
-            meta = json.loads(str(z["meta"]))
-            fmt = meta.get("format")
-            if fmt == FORMAT:
-                signals = {k: z[f"signal.{k}"] for k in meta["signals"]}
-            elif fmt in _OLD_FORMATS:
-                signals = {k: z[k] for k in ("v", "w", "V")}
-            else:
-                raise ValueError(f"{path}: unknown result format {fmt!r}")
-            kw = {k: z[k] for k in cls._ARRAYS}
-            theta_true = z["theta_true"] if "theta_true" in z else None
-        return cls(**kw, signals=signals, theta_true=theta_true,
-                   joint_limit_violations=meta["joint_limit_violations"],
-                   joint_limit_samples=meta["joint_limit_samples"], joint_names=meta["joint_names"],
-                   info=meta["info"])
+            raise _ResultFileNotFound(f"no result file {path}")
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                if not hasattr(z, "files"):
+                    raise ResultFileError(f"{path} is not a rac result file (a single .npy array, not an .npz archive)")
+                if "meta" not in z:
+                    raise ResultFileError(f"{path} is not a rac result file (no metadata)")
+                meta = json.loads(str(z["meta"]))
+                if not isinstance(meta, dict):
+                    raise ResultFileError(f"{path} is not a rac result file (its metadata is not an object)")
+                fmt = meta.get("format")
+                if fmt == FORMAT:
+                    signals = {k: z[f"signal.{k}"] for k in meta["signals"]}
+                elif fmt in _OLD_FORMATS:
+                    signals = {k: z[k] for k in ("v", "w", "V")}
+                else:
+                    raise ResultFileError(f"{path}: unknown result format {fmt!r} (this rac reads {FORMAT})")
+                kw = {k: z[k] for k in cls._ARRAYS}
+                theta_true = z["theta_true"] if "theta_true" in z else None
+            res = cls(**kw, signals=signals, theta_true=theta_true,
+                      joint_limit_violations=int(meta["joint_limit_violations"]),
+                      joint_limit_samples=int(meta["joint_limit_samples"]), joint_names=list(meta["joint_names"]),
+                      info=dict(meta["info"]))
+        except RacError:
+            raise
+        except (zipfile.BadZipFile, EOFError, OSError, KeyError, TypeError, ValueError, UnicodeDecodeError,
+                zipfile.LargeZipFile, NotImplementedError) as exc:
+            why = ("it is not an .npz archive of arrays (rac never loads pickled data)" if "pickle" in str(exc).lower()
+                   else f"{type(exc).__name__}: {exc}")
+            raise ResultFileError(f"{path} is not a readable rac result file (truncated, corrupt or of another "
+                                  f"program): {why}") from None
+        N = len(res.t)
+        if any(np.shape(getattr(res, k))[:1] != (N,) for k in cls._ARRAYS):
+            raise ResultFileError(f"{path}: the arrays of the result have inconsistent lengths")
+        return res
 
     def __len__(self) -> int:
         return len(self.t)
+
+
+class _ResultFileNotFound(ResultFileError, FileNotFoundError):
+    """No such result file."""

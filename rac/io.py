@@ -1,0 +1,173 @@
+"""Writing outputs safely: atomic files, output-path checks, and a run manifest.
+
+* :func:`atomic_writer` / :func:`atomic_write_text`: a file is written to a temporary
+  file in the same directory and renamed over the target only when complete, so a
+  reader (or an interrupted run) never sees a half-written file.
+* :func:`check_output_dir` / :func:`check_output_file`: validate an output path before
+  any work starts (an existing file where a directory is needed, a missing or
+  read-only parent), raising :class:`~rac.errors.OutputPathError` naming the path.
+* :class:`RunManifest`: ``run.json`` in an output directory lists the files of the
+  run that wrote it, whether the run completed and why not; the files a previous run
+  listed are removed when a new run starts, so old and new results never mix.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import IO, Iterator, Sequence
+
+from .errors import OutputPathError, ResultFileError
+
+MANIFEST = "run.json"
+MANIFEST_FORMAT = "rac.run/1"
+
+
+@contextlib.contextmanager
+def atomic_writer(path: str | Path, mode: str = "wb") -> Iterator[IO]:
+    """Open a temporary file next to ``path``; on success it replaces ``path`` atomically.
+
+    On any exception (including KeyboardInterrupt) the temporary file is removed and
+    ``path`` is left as it was.
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as f:
+            yield f
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` atomically; returns the path."""
+    with atomic_writer(path, "w") as f:
+        f.write(text)
+    return Path(path)
+
+
+def _existing_ancestor(path: Path) -> Path:
+    p = path.absolute()
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _writable_dir(d: Path, what: str, name: str, target: Path) -> None:
+    if not d.is_dir():
+        raise OutputPathError(f"{name} = {str(target)!r}: {what} {str(d)!r} is a file, not a directory")
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{name} = {str(target)!r}: no permission to write in {str(d)!r}")
+
+
+def check_output_dir(path: str | Path, name: str = "out") -> Path:
+    """``path`` as a Path if it is, or can be created as, a writable directory; else OutputPathError.
+
+    Nothing is created.
+    """
+    p = Path(path).expanduser()
+    if p.exists() and not p.is_dir():
+        raise OutputPathError(f"{name} must be a directory, got {str(p)!r}, which is an existing file")
+    _writable_dir(_existing_ancestor(p), "the existing path" if not p.exists() else "the directory", name, p)
+    return p
+
+
+def check_output_file(path: str | Path, name: str = "out", suffix: str | None = None) -> Path:
+    """``path`` (with ``suffix`` added if it has another) if a file can be written there; else OutputPathError.
+
+    Nothing is created.
+    """
+    p = Path(path).expanduser()
+    if suffix is not None and p.suffix != suffix:
+        p = p.with_suffix(suffix)
+    if p.is_dir():
+        raise OutputPathError(f"{name} must be a file name, got {str(p)!r}, which is a directory")
+    if p.exists() and not os.access(p, os.W_OK):
+        raise OutputPathError(f"{name} = {str(p)!r}: the file exists and is not writable")
+    _writable_dir(_existing_ancestor(p.parent), "the path", name, p)
+    return p
+
+
+class RunManifest:
+    """``run.json`` of an output directory: what this run wrote, and whether it finished.
+
+    Args:
+        directory: the output directory (created by :meth:`start`).
+        command: what ran (recorded as is, e.g. the command line).
+        known_outputs: file names the run may write; any of them left from an earlier run
+            is removed by :meth:`start`, as are the files the earlier manifest lists.
+
+    The manifest is written (atomically) at :meth:`start` with ``"complete": false``, on
+    each :meth:`add`, and at :meth:`finish`.
+    """
+
+    def __init__(self, directory: str | Path, command: str, known_outputs: Sequence[str] = ()):
+        self.dir = Path(directory)
+        self.command = command
+        self.known = list(known_outputs)
+        self.files: list[str] = []
+        self.data: dict = {}
+
+    def start(self) -> list[str]:
+        """Create the directory, remove the previous run's files; returns the names removed."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        old = set(self.known)
+        prev = self.dir / MANIFEST
+        if prev.is_file():
+            try:
+                old.update(str(f) for f in json.loads(prev.read_text()).get("files", []))
+            except (ValueError, OSError, AttributeError):
+                pass  # an unreadable manifest: remove the known names only
+        removed = []
+        for name in sorted(old):
+            f = self.dir / name
+            if Path(name).name == name and f.is_file():  # only plain names inside the directory
+                f.unlink()
+                removed.append(name)
+        self.data = {"format": MANIFEST_FORMAT, "command": self.command,
+                     "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                     "complete": False, "reason": "running (or stopped without a trace)", "files": []}
+        self._write()
+        return removed
+
+    def add(self, path: str | Path) -> None:
+        """Record a file (in the directory) as written by this run."""
+        name = Path(path).name
+        if name not in self.files:
+            self.files.append(name)
+        self.data["files"] = list(self.files)
+        self._write()
+
+    def finish(self, complete: bool, reason: str | None = None) -> None:
+        """Record the outcome: ``complete`` and, if not, why."""
+        self.data.update(complete=bool(complete), reason=reason,
+                         finished=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
+        if complete:
+            self.data.pop("reason", None)
+        self._write()
+
+    def _write(self) -> None:
+        atomic_write_text(self.dir / MANIFEST, json.dumps(self.data, indent=2) + "\n")
+
+
+def read_json(path: str | Path, what: str = "JSON file") -> dict:
+    """A JSON object from ``path``, or ResultFileError naming the file."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        raise ResultFileError(f"{p} is not a readable {what}: {exc}") from None
+    if not isinstance(data, dict):
+        raise ResultFileError(f"{p} is not a {what} (top level is {type(data).__name__})")
+    return data
