@@ -12,7 +12,7 @@ import operator
 
 import numpy as np
 
-from .errors import ArgumentError, GainError, ShapeError
+from .errors import ArgumentError, GainError, RacError, ShapeError  # noqa: F401 (re-exported for callers)
 
 
 def _show(value) -> str:

@@ -40,8 +40,8 @@ def _panda_controller():
     return robot, ctrl, q0
 
 
-def run(repeat: int = 2000, sim: bool = True) -> dict:
-    """Measure and print; returns the figures."""
+def run(repeat: int = 2000, sim: bool = True, progress=None) -> dict:
+    """Measure and print; returns the figures. ``progress``: a :class:`rac.progress.Progress` or None."""
     from .experiments.paper import PaperConfig, build_adaptive, run_adaptive
 
     rng = np.random.default_rng(0)
@@ -52,6 +52,8 @@ def run(repeat: int = 2000, sim: bool = True) -> dict:
     for name, ctrl, q in (("rpr (planar task, closed-form Y)", ctrl_rpr, q0),
                           ("panda (7 joints, 3-D position, base Y)", ctrl_panda, qp)):
         robot = ctrl.robot
+        if progress is not None:
+            progress.note(f"timing {name.split()[0]} evaluate, step and rnea ...")
         qd = 0.1 * rng.standard_normal(robot.nq)
         th = ctrl.theta_hat0.copy()
         t_eval = _time_us(lambda: ctrl.evaluate(0.1, q, qd, th), repeat)
@@ -67,7 +69,11 @@ def run(repeat: int = 2000, sim: bool = True) -> dict:
     if sim:
         cfg = PaperConfig()
         t0 = time.perf_counter()
-        res = run_adaptive(cfg)
+        if progress is not None:
+            progress.duration, progress.label = cfg.duration, "bench: paper run (section 6.6)"
+        res = run_adaptive(cfg, on_sample=progress)
+        if progress is not None:
+            progress.close()
         wall = time.perf_counter() - t0
         out["paper_run"] = {"simulated_s": cfg.duration, "wall_s": wall, "real_time_factor": cfg.duration / wall,
                             "steps": res.info["steps_accepted"], "rhs_evaluations": res.info["rhs_evaluations"]}

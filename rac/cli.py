@@ -2,34 +2,101 @@
 
 Each command lives in its own module of :mod:`rac.cli_cmds` with ``add_parser(sub)``
 (its options) and ``run(args) -> exit status``; this module builds the parser and
-turns rac's errors into one line on stderr.
+turns every user error into one line ``rac: error: ...`` on stderr (no traceback
+unless ``--debug``) and an exit status:
+
+====  =====================================================================
+0     success
+1     an unexpected internal error, or the system refused (disk full...)
+2     a usage error: a bad option, a bad input file or value, an unwritable output
+3     the run diverged or its integrator stalled (partial results are kept)
+130   interrupted (Ctrl-C); partial results are kept, marked incomplete
+====  =====================================================================
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
+import traceback
 
 from .cli_cmds import COMMANDS
-from .errors import RacError
+from .errors import RacError, SimulationDivergedError
+
+EXIT_OK = 0
+EXIT_FAILURE = 1
+EXIT_USAGE = 2
+EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
+
+
+class UsageError(Exception):
+    """A command-line usage error (raised by the parser instead of exiting)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (raised, so :func:`main` reports them)."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="rac", description="Adaptive control of kinematically redundant robots "
-                                 "(Luo, Ahmad & Zribi 1992) on Pinocchio models.")
-    sub = ap.add_subparsers(dest="cmd", required=True)
+    ap = _Parser(prog="rac", description="Adaptive control of kinematically redundant robots "
+                 "(Luo, Ahmad & Zribi 1992) on Pinocchio models.",
+                 epilog="exit status: 0 success, 1 internal or system error, 2 usage error, "
+                        "3 diverged or stalled run, 130 interrupted")
+    _common(ap, argparse.SUPPRESS)
+    sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
     for cmd in COMMANDS:
         cmd.add_parser(sub)
+    for p in sub.choices.values():
+        _common(p, argparse.SUPPRESS)
+    ap.set_defaults(debug=False, quiet=False)
     return ap
 
 
+def _common(p: argparse.ArgumentParser, default) -> None:
+    p.add_argument("--debug", action="store_true", default=default, help="show the traceback of an error")
+    p.add_argument("--quiet", action="store_true", default=default, help="no progress display")
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run ``rac`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+    except UsageError as exc:
+        print(f"rac: error: {_one_line(exc)}", file=sys.stderr)
+        return EXIT_USAGE
+    args.argv = argv
     try:
         return args.func(args)
+    except KeyboardInterrupt:
+        if debug:
+            traceback.print_exc()
+        print("rac: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except SimulationDivergedError as exc:
+        status, message = EXIT_DIVERGED, "rac: error: " + _one_line(exc)
     except RacError as exc:
-        print(f"rac: error: {exc}", file=sys.stderr)
-        return 2
+        status, message = EXIT_USAGE, "rac: error: " + _one_line(exc)
+    except OSError as exc:
+        status, message = EXIT_FAILURE, "rac: error: " + _one_line(exc)
+    except Exception as exc:  # a bug: say so in one line, the traceback with --debug
+        status = EXIT_FAILURE
+        message = (f"rac: internal error (please report it; --debug shows the traceback): "
+                   f"{type(exc).__name__}: {_one_line(exc)}")
+    if debug:
+        traceback.print_exc()
+    print(message, file=sys.stderr)
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover

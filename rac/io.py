@@ -67,6 +67,11 @@ def _writable_dir(d: Path, what: str, name: str, target: Path) -> None:
         raise OutputPathError(f"{name} = {str(target)!r}: {what} {str(d)!r} is a file, not a directory")
     if not os.access(d, os.W_OK | os.X_OK):
         raise OutputPathError(f"{name} = {str(target)!r}: no permission to write in {str(d)!r}")
+    try:  # a real probe: access() says yes to root on a read-only or virtual file system
+        with tempfile.TemporaryFile(dir=d):
+            pass
+    except OSError as exc:
+        raise OutputPathError(f"{name} = {str(target)!r}: cannot write in {str(d)!r} ({exc.strerror})") from None
 
 
 def check_output_dir(path: str | Path, name: str = "out") -> Path:
@@ -78,6 +83,16 @@ def check_output_dir(path: str | Path, name: str = "out") -> Path:
     if p.exists() and not p.is_dir():
         raise OutputPathError(f"{name} must be a directory, got {str(p)!r}, which is an existing file")
     _writable_dir(_existing_ancestor(p), "the existing path" if not p.exists() else "the directory", name, p)
+    return p
+
+
+def make_output_dir(path: str | Path, name: str = "out") -> Path:
+    """Check ``path`` as :func:`check_output_dir` does, then create it; OutputPathError if that fails."""
+    p = check_output_dir(path, name)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f"{name} = {str(p)!r}: cannot create the directory ({exc.strerror})") from None
     return p
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import _checks
 from ._checks import as_vector
 from .errors import GainError, ShapeError
 
@@ -31,11 +32,13 @@ class Quadratic:
     M: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self.center = np.asarray(self.center, dtype=float)
-        if self.center.ndim != 1:
-            raise ShapeError(f"center must be a vector, got shape {self.center.shape}")
+        self.center = _checks.check_finite(_checks._array(self.center, "center"), "center")
+        if self.center.ndim != 1 or self.center.size == 0:
+            raise ShapeError(f"center must be a non-empty vector, got shape {self.center.shape}")
         n = self.center.shape[0]
-        w = np.asarray(self.weights, dtype=float)
+        w = _checks._array(self.weights, "weights")
+        if not np.isfinite(w).all():
+            raise GainError(f"weights (M of H, eq. (52)) must be finite, got {w}")
         if w.ndim == 0:
             M = float(w) * np.eye(n)
         elif w.shape == (n,):
@@ -44,11 +47,7 @@ class Quadratic:
             M = w.copy()
         else:
             raise ShapeError(f"weights must be a scalar, ({n},) or ({n}, {n}), got {w.shape}")
-        if not np.allclose(M, M.T):
-            raise GainError("the weight matrix M of H must be symmetric")
-        if np.linalg.eigvalsh(M)[0] <= 0:
-            raise GainError("the weight matrix M of H must be positive definite (eq. (52))")
-        self.M = M
+        self.M = _checks.gain_matrix(M, n, "weights (M of H, eq. (52))")
 
     @property
     def n(self) -> int:

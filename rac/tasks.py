@@ -24,7 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from ._checks import as_vector
-from .errors import NotRedundantError, ShapeError
+from .errors import ArgumentError, NotRedundantError, ShapeError
 from .robot import Robot
 
 
@@ -64,6 +64,8 @@ class Task:
     _rows: slice = slice(0, 0)
 
     def __init__(self, robot: Robot, frame: str):
+        if not isinstance(robot, Robot):
+            raise ArgumentError(f"robot must be a rac.Robot (rac.load_robot), got {type(robot).__name__}")
         self.robot = robot
         self.frame = frame
         self.frame_id = robot.frame_id(frame)
@@ -191,6 +193,6 @@ def make_task(kind: str, robot: Robot, frame: str) -> Task:
     """Build a task by name: ``"planar"``, ``"position"`` or ``"pose"``."""
     try:
         cls = TASKS[kind]
-    except KeyError:
-        raise ValueError(f"unknown task {kind!r}; choose one of {', '.join(TASKS)}") from None
+    except (KeyError, TypeError):
+        raise ArgumentError(f"unknown task {kind!r}; choose one of {', '.join(TASKS)}") from None
     return cls(robot, frame)

@@ -12,6 +12,8 @@ import math
 
 import numpy as np
 
+from . import _checks as chk
+
 
 @dataclass(frozen=True)
 class Circle:
@@ -37,17 +39,25 @@ class Circle:
     plane: tuple | None = None
 
     def __post_init__(self):
-        if not self.radius > 0 or not self.period > 0:
-            raise ValueError("Circle needs radius > 0 and period > 0")
-        c = np.asarray(self.center, dtype=float)
+        object.__setattr__(self, "radius", chk.positive(self.radius, "Circle radius", what=" (m)"))
+        object.__setattr__(self, "period", chk.positive(self.period, "Circle period", what=" (s)"))
+        object.__setattr__(self, "phase", chk.finite(self.phase, "Circle phase"))
+        c = chk._array(self.center, "Circle center")
         if c.shape not in ((2,), (3,)):
-            raise ValueError(f"Circle center must have 2 or 3 entries, got shape {c.shape}")
+            raise chk.bad("Circle center", c, "a point with 2 or 3 coordinates", chk.ShapeError)
+        chk.check_finite(c, "Circle center")
         if self.plane is None:
             u, w = np.eye(c.shape[0])[:2]
         else:
-            u, w = (np.asarray(a, dtype=float) for a in self.plane)
-            if u.shape != c.shape or w.shape != c.shape or abs(u @ w) > 1e-9:
-                raise ValueError("Circle plane must be two orthogonal vectors of the centre's dimension")
+            try:
+                u, w = (chk.check_finite(chk._array(a, "Circle plane"), "Circle plane") for a in self.plane)
+            except (TypeError, ValueError) as exc:
+                if isinstance(exc, chk.RacError):
+                    raise
+                raise chk.bad("Circle plane", self.plane, "two vectors (u, w)") from None
+            if (u.shape != c.shape or w.shape != c.shape or not (np.linalg.norm(u) > 0 and np.linalg.norm(w) > 0)
+                    or abs(u @ w) > 1e-9 * np.linalg.norm(u) * np.linalg.norm(w)):
+                raise chk.bad("Circle plane", self.plane, "two non-zero orthogonal vectors of the centre's dimension")
             u, w = u / np.linalg.norm(u), w / np.linalg.norm(w)
         omega = (-1.0 if self.clockwise else 1.0) * 2 * math.pi / self.period
         object.__setattr__(self, "_c", c)
@@ -91,6 +101,13 @@ class Fixed:
 
     x: object
 
+    def __post_init__(self):
+        if not hasattr(self.x, "rotation"):
+            a = chk._array(self.x, "Fixed x")
+            if a.ndim != 1:
+                raise chk.bad("Fixed x", a, "a position vector or a pinocchio.SE3", chk.ShapeError)
+            chk.check_finite(a, "Fixed x")
+
     def sample(self, t: float):
         if hasattr(self.x, "rotation"):
             return self.x, np.zeros(6), np.zeros(6)
@@ -105,6 +122,14 @@ class MinimumJerk:
     start: tuple
     goal: tuple
     duration: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "duration", chk.positive(self.duration, "MinimumJerk duration", what=" (s)"))
+        p0 = chk.check_finite(chk._array(self.start, "MinimumJerk start"), "MinimumJerk start")
+        p1 = chk.check_finite(chk._array(self.goal, "MinimumJerk goal"), "MinimumJerk goal")
+        if p0.ndim != 1 or p0.shape != p1.shape:
+            raise chk.ShapeError(f"MinimumJerk start and goal must be vectors of one length, got shapes "
+                                 f"{p0.shape} and {p1.shape}")
 
     def sample(self, t: float):
         p0, p1 = np.asarray(self.start, float), np.asarray(self.goal, float)
@@ -122,6 +147,9 @@ class FromCallable:
     """Wrap a user function ``f(t) -> (x_d, ẋ_d, ẍ_d)``."""
 
     f: Callable
+
+    def __post_init__(self):
+        chk.callable_arg(self.f, "FromCallable f", "f(t) -> (x_d, xd_dot, xd_ddot)")
 
     def sample(self, t: float):
         return self.f(t)

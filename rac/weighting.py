@@ -30,6 +30,8 @@ import math
 
 import numpy as np
 
+from . import _checks as chk
+
 
 class Weighting:
     """Interface: value(t) = w_t > 0, ratio(t) = ẇ_t / w_t."""
@@ -52,8 +54,7 @@ class Constant(Weighting):
     c: float = 1.0
 
     def __post_init__(self):
-        if not self.c > 0:
-            raise ValueError(f"Constant weighting needs c > 0, got {self.c}")
+        object.__setattr__(self, "c", chk.positive(self.c, "Constant weighting c"))
 
     def value(self, t):
         return self.c
@@ -69,11 +70,13 @@ class Power(Weighting):
     alpha: float = 0.1
 
     def __post_init__(self):
-        if not self.alpha > 0:
-            raise ValueError(f"Power weighting needs alpha > 0 (eq. (25)), got {self.alpha}")
+        object.__setattr__(self, "alpha", chk.positive(self.alpha, "Power weighting alpha", what=" (eq. (25))"))
 
     def value(self, t):
-        return (t + 1.0) ** (1.0 + self.alpha)
+        try:
+            return (t + 1.0) ** (1.0 + self.alpha) if t > -1.0 else _before_start("Power", t)
+        except OverflowError:
+            return math.inf
 
     def ratio(self, t):
         return (1.0 + self.alpha) / (t + 1.0)
@@ -86,11 +89,13 @@ class Exponential(Weighting):
     b: float = 1.0
 
     def __post_init__(self):
-        if not self.b > 0:
-            raise ValueError(f"Exponential weighting needs b > 0, got {self.b}")
+        object.__setattr__(self, "b", chk.positive(self.b, "Exponential weighting b"))
 
     def value(self, t):
-        return math.exp(self.b * t)
+        try:
+            return math.exp(self.b * t)
+        except OverflowError:
+            return math.inf
 
     def ratio(self, t):
         return self.b
@@ -109,16 +114,25 @@ class PaperWeighting(Weighting):
     k_pow: float = 0.02
 
     def __post_init__(self):
-        if not (self.b > 0 and self.c > 0 and self.k_exp >= 0 and self.k_pow > 0):
-            raise ValueError("PaperWeighting needs b > 0, c > 0, k_exp >= 0, k_pow > 0")
+        for name, check in (("b", chk.positive), ("c", chk.positive), ("k_exp", chk.nonnegative),
+                            ("k_pow", chk.positive)):
+            object.__setattr__(self, name, check(getattr(self, name), f"PaperWeighting {name}"))
 
     def inverse(self, t):
-        return self.k_exp * math.exp(-self.b * t) + self.k_pow * (t + 1.0) ** (-self.c)
+        if not t > -1.0:
+            _before_start("PaperWeighting", t)
+        try:
+            return self.k_exp * math.exp(-self.b * t) + self.k_pow * (t + 1.0) ** (-self.c)
+        except OverflowError:
+            return math.inf
 
     def value(self, t):
-        return 1.0 / self.inverse(t)
+        inv = self.inverse(t)
+        return 1.0 / inv if inv > 0 else math.inf
 
     def ratio(self, t):
+        if not self.inverse(t) > 0:
+            return 0.0  # w_t has overflowed: its ratio tends to (1 + c) / t -> 0
         dinv = -self.b * self.k_exp * math.exp(-self.b * t) - self.c * self.k_pow * (t + 1.0) ** (-self.c - 1.0)
         return -dinv / self.inverse(t)
 
@@ -135,14 +149,19 @@ class Saturated(Weighting):
     w_max: float
 
     def __post_init__(self):
-        if not self.w_max > 0:
-            raise ValueError(f"w_max must be > 0, got {self.w_max}")
+        if not isinstance(self.base, Weighting):
+            raise chk.bad("Saturated base", self.base, "a Weighting")
+        object.__setattr__(self, "w_max", chk.positive(self.w_max, "w_max"))
 
     def value(self, t):
         return min(self.base.value(t), self.w_max)
 
     def ratio(self, t):
         return 0.0 if self.base.value(t) >= self.w_max else self.base.ratio(t)
+
+
+def _before_start(kind: str, t: float):
+    raise chk.bad("t", t, f"> -1 s for the {kind} weighting (it is defined for t >= 0)")
 
 
 def safe_w_max(period: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarray, margin: float = 0.5) -> float:

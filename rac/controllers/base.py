@@ -36,6 +36,7 @@ from __future__ import annotations
 import abc
 import functools
 import math
+import operator
 import warnings
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -66,6 +67,35 @@ class ControllerOutput:
     x_d: np.ndarray
     e: np.ndarray
     signals: Mapping[str, Any] = field(default_factory=dict)
+
+
+def check_parts(task=None, trajectory=None, regressor=None, objective=None, weighting=None) -> None:
+    """ArgumentError unless each given part has the methods a controller calls on it."""
+    from ..tasks import Task
+
+    if task is not None and not isinstance(task, Task):
+        raise ArgumentError(f"task must be a rac task (PlanarPosition, Position, Pose), got {type(task).__name__}")
+    need = (("trajectory", trajectory, ("sample",), "sample(t) -> (x_d, xd_dot, xd_ddot)"),
+            ("regressor", regressor, ("compute", "n_params"), "compute(q, qd, v, a) and n_params"),
+            ("objective", objective, ("gradient", "hessian"), "gradient(q) and hessian(q)"),
+            ("weighting", weighting, ("value", "ratio"), "value(t) and ratio(t)"))
+    for name, part, attrs, what in need:
+        if part is not None and not all(hasattr(part, a) for a in attrs):
+            raise ArgumentError(f"{name} must be an object with {what}, got {type(part).__name__}")
+    if regressor is not None:
+        try:
+            p = operator.index(regressor.n_params)
+        except TypeError:
+            p = -1
+        if p < 0:
+            raise ArgumentError(f"regressor.n_params must be an integer >= 0, got {regressor.n_params!r}")
+
+
+def numbers(**values) -> tuple:
+    """The given values as floats (NaN and inf pass), or ArgumentError naming the one that is not a number."""
+    from .._checks import as_float
+
+    return tuple(as_float(v, k) for k, v in values.items())
 
 
 class Controller(abc.ABC):

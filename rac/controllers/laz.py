@@ -37,7 +37,7 @@ from ..references import References, compute_references
 from ..robot import Robot
 from ..tasks import Task, TaskState
 from ..weighting import Constant, Weighting
-from .base import Controller, ControllerOutput
+from .base import Controller, ControllerOutput, check_parts, numbers
 from .lyapunov import lyapunov
 
 
@@ -120,6 +120,10 @@ class AdaptiveController(Controller):
         adapt: bool = True,
         min_singular_value: float = MIN_SINGULAR_VALUE,
     ):
+        check_parts(task, trajectory, regressor, objective, weighting)
+        gamma, lam, theta_bar, sigma0, sigma_width, min_singular_value = numbers(
+            gamma=gamma, lam=lam, theta_bar=theta_bar, sigma0=sigma0, sigma_width=sigma_width,
+            min_singular_value=min_singular_value)
         self.task = task
         self.robot: Robot = task.robot
         n = self.robot.nq
@@ -150,6 +154,8 @@ class AdaptiveController(Controller):
         check_objective(self.objective, n)
         self.weighting = weighting if weighting is not None else Constant()
         self.adapt = bool(adapt)
+        if not (0 < min_singular_value < np.inf):
+            raise GainError(f"min_singular_value must be a finite number > 0, got {min_singular_value}")
         self.min_singular_value = float(min_singular_value)
         self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
         self.theta_hat = self.theta_hat0.copy()

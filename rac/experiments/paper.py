@@ -33,6 +33,8 @@ from ..sim import PinocchioPlant
 from ..robot import load_robot
 from ..rpr import Q0_PAPER, RPRRegressor, from_paper, to_paper
 from ..errors import SimulationDivergedError
+from ..io import atomic_write_text, check_output_dir
+from ..sim.excursions import limit_excursions
 from ..sim import DEFAULT_METHOD, SimulationResult, simulate
 from ..tasks import PlanarPosition
 from ..trajectories import Circle
@@ -110,12 +112,12 @@ def build_adaptive(cfg: PaperConfig, adapt: bool = True, theta_hat0=None, weight
     return ctrl, plant, from_paper(np.asarray(cfg.q0_paper, dtype=float))
 
 
-def run_adaptive(cfg: PaperConfig | None = None) -> SimulationResult:
-    """Simulate the section 6.6 run."""
+def run_adaptive(cfg: PaperConfig | None = None, on_sample=None) -> SimulationResult:
+    """Simulate the section 6.6 run (``on_sample(t, sample)``: see :func:`rac.simulate`)."""
     cfg = cfg or PaperConfig()
     ctrl, plant, q0 = build_adaptive(cfg)
     return simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
-                    method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps)
+                    method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps, on_sample=on_sample)
 
 
 def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
@@ -144,23 +146,27 @@ def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
     }
 
 
-def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True) -> dict:
-    """Run the paper's experiments and write ``out/metrics.json`` (and ``out/adaptive.npz``).
+def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True, on_sample=None) -> dict:
+    """Run the paper's experiments and write ``out/metrics.json`` (and ``out/adaptive.npz``), atomically.
 
-    If the run diverges, the partial result and its metrics (with a ``diverged`` entry:
-    time and reason) are still written, then the SimulationDivergedError is raised.
+    If the run diverges or is interrupted (KeyboardInterrupt), the partial result and its
+    metrics (``"complete": false`` with the reason; ``diverged``: time and reason) are
+    still written, then the exception is raised again.
     """
     cfg = cfg or PaperConfig()
-    out = Path(out)
+    out = check_output_dir(out, "out")
+    _, plant, _ = build_adaptive(cfg)  # validates the configuration before anything is created
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     failure = None
     try:
-        res = run_adaptive(cfg)
-    except SimulationDivergedError as exc:
-        failure, res = exc, exc.partial
+        res = run_adaptive(cfg, on_sample=on_sample)
+    except (SimulationDivergedError, KeyboardInterrupt) as exc:
+        failure, res = exc, getattr(exc, "partial", None)
     block = adaptive_metrics(res) if res is not None and len(res) > 1 else {}
-    if failure is not None:
+    if res is not None:
+        block["limit_excursions"] = limit_excursions(res, plant)
+    if isinstance(failure, SimulationDivergedError):
         block["diverged"] = {"t": failure.t, "reason": failure.reason}
     if save_results and res is not None:
         res.save(out / "adaptive.npz")
@@ -170,8 +176,12 @@ def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: boo
         "config": cfg.to_dict(),
         "experiments": {"adaptive": block},
         "total_wall_time_s": time.perf_counter() - t0,
+        "complete": failure is None,
     }
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    if failure is not None:
+        metrics["reason"] = str(failure) if isinstance(failure, SimulationDivergedError) else \
+            (res.info.get("reason") if res is not None else None) or "interrupted (KeyboardInterrupt)"
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     if failure is not None:
         raise failure
     return metrics

@@ -124,6 +124,11 @@ def load_robot(
         UnsupportedModelError: a model with nq != nv (free-flyer or spherical joints, or
             continuous ones with ``continuous_as_revolute=False``).
     """
+    if not isinstance(source, (str, Path)) or not str(source):
+        raise RobotLoadError(f"source must be a robot name or a URDF path (a non-empty str or Path), got {source!r}")
+    if isinstance(locked_joints, (str, bytes)):  # a single name would be iterated letter by letter
+        raise RobotLoadError(f"locked_joints must be a list of joint names or a {{name: position}} mapping, "
+                             f"got the string {locked_joints!r}; write [{locked_joints!r}]")
     src = str(source)
     path: Path | None = None
     if src in BUILTIN_ROBOTS:

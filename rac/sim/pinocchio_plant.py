@@ -14,6 +14,7 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
+from .. import _checks as chk
 from .._checks import as_vector
 from ..robot import Robot
 from .plant import Plant
@@ -41,6 +42,11 @@ class PinocchioPlant(Plant):
         disturbance: Callable | None = None,
         substeps: int = 10,
     ):
+        if not isinstance(robot, Robot):
+            raise chk.bad("robot", robot, "a rac.Robot (rac.load_robot)")
+        payload_mass = chk.finite(payload_mass, "payload_mass")
+        if disturbance is not None:
+            chk.callable_arg(disturbance, "disturbance", "(t, q, qd) -> (n,) torque")
         model = robot.model.copy()
         if payload_mass:
             fname = payload_frame or robot.model.frames[len(robot.model.frames) - 1].name
@@ -50,18 +56,19 @@ class PinocchioPlant(Plant):
             added = frame.placement.act(pin.Inertia.FromSphere(float(payload_mass), 0.0))
             model.inertias[joint] = model.inertias[joint] + added
             if model.inertias[joint].mass <= 0:
-                raise ValueError(f"payload {payload_mass} kg leaves body {model.names[joint]} with non-positive mass")
+                raise chk.bad("payload_mass", payload_mass, f"> -{model.inertias[joint].mass - payload_mass:.4g} kg: "
+                              f"it leaves body {model.names[joint]} with non-positive mass")
         self.robot = Robot(model=model, data=model.createData(), name=robot.name + "-plant", source=robot.source,
                            urdf_path=robot.urdf_path, unbounded_joints=robot.unbounded_joints)
         n = robot.nq
-        f = np.asarray(friction, dtype=float)
+        f = np.asarray(friction, dtype=float) if np.ndim(friction) else np.float64(chk.finite(friction, "friction"))
         self.friction = np.full(n, float(f)) if f.ndim == 0 else as_vector(f, n, "friction")
+        if (self.friction < 0).any():
+            raise chk.bad("friction", friction, "finite and >= 0 (N m s/rad; a negative coefficient adds energy)")
         self.disturbance = disturbance
         self.n = n
         self.joint_names = self.robot.joint_names
-        if int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps}")
-        self.substeps = int(substeps)
+        self.substeps = chk.integer(substeps, "substeps", 1)
 
     @property
     def model(self) -> pin.Model:
