@@ -135,6 +135,8 @@ def gain_matrix(x, n: int, name: str) -> np.ndarray:
     """
     a = _array(x, name)
     if a.ndim == 0:
+        if not math.isfinite(float(a)):
+            raise GainError(f"{name} must be finite, got {float(a)}")
         a = float(a) * np.eye(n)
     elif a.shape == (n,):
         a = np.diag(a)

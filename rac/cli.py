@@ -84,17 +84,17 @@ def main(argv=None) -> int:
         print("rac: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except SimulationDivergedError as exc:
-        status, message = EXIT_DIVERGED, "rac: error: " + _one_line(exc)
+        error, status, message = exc, EXIT_DIVERGED, "rac: error: " + _one_line(exc)
     except RacError as exc:
-        status, message = EXIT_USAGE, "rac: error: " + _one_line(exc)
+        error, status, message = exc, EXIT_USAGE, "rac: error: " + _one_line(exc)
     except OSError as exc:
-        status, message = EXIT_FAILURE, "rac: error: " + _one_line(exc)
+        error, status, message = exc, EXIT_FAILURE, "rac: error: " + _one_line(exc)
     except Exception as exc:  # a bug: say so in one line, the traceback with --debug
-        status = EXIT_FAILURE
+        error, status = exc, EXIT_FAILURE
         message = (f"rac: internal error (please report it; --debug shows the traceback): "
                    f"{type(exc).__name__}: {_one_line(exc)}")
     if debug:
-        traceback.print_exc()
+        traceback.print_exception(type(error), error, error.__traceback__)
     print(message, file=sys.stderr)
     return status
 

@@ -102,7 +102,7 @@ def check_output_file(path: str | Path, name: str = "out", suffix: str | None = 
     Nothing is created.
     """
     p = Path(path).expanduser()
-    if suffix is not None and p.suffix != suffix:
+    if suffix is not None and p.suffix != suffix and not p.is_dir():
         p = p.with_suffix(suffix)
     if p.is_dir():
         raise OutputPathError(f"{name} must be a file name, got {str(p)!r}, which is a directory")

@@ -43,7 +43,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..errors import ArgumentError, EffortLimitWarning, NonFiniteError, ShapeError
+from ..errors import ArgumentError, EffortLimitWarning, NonFiniteError, RacError, ShapeError
 
 
 @dataclass
@@ -129,7 +129,9 @@ class Controller(abc.ABC):
             q, qd, theta_hat = self._check_inputs(t, q, qd, theta_hat)
             try:
                 out = ev(self, t, q, qd, theta_hat)
-            except (OverflowError, ZeroDivisionError, FloatingPointError) as exc:
+            except (OverflowError, ZeroDivisionError, FloatingPointError, ValueError) as exc:
+                if isinstance(exc, ValueError) and (isinstance(exc, RacError) or "math domain" not in str(exc)):
+                    raise  # a real error, not math.cos(inf) and the like
                 raise NonFiniteError(f"{type(self).__name__}.evaluate overflowed at t = {t:g}: {exc} "
                                      "(an input or a gain is too large)") from exc
             return self._check_output(t, q, qd, theta_hat, out)
@@ -190,7 +192,11 @@ class Controller(abc.ABC):
             ArgumentError: non-finite measurements or t, or dt not a finite number > 0.
             NonFiniteError: τ or the new θ̂ came out non-finite (θ̂ is then left unchanged).
         """
-        if not (dt > 0 and math.isfinite(dt)):  # also refuses NaN and non-numbers
+        try:
+            ok = dt > 0 and math.isfinite(dt)  # False for NaN
+        except (TypeError, ValueError):
+            ok = False
+        if not ok:
             raise ArgumentError(f"dt must be > 0 and finite (the sample period, s), got {dt!r}")
         out = self.evaluate(t, q, qd, self.theta_hat)
         self._accept(t, out, dt)
@@ -199,9 +205,13 @@ class Controller(abc.ABC):
     # -- the checks (cheap: scalar tests and one dot product per vector) ----------------
     def _check_inputs(self, t, q, qd, theta_hat):
         """q, qd, θ̂ as float arrays of shapes (n,), (n,), (p,), all finite, t finite."""
-        q = np.asarray(q, dtype=float)
-        qd = np.asarray(qd, dtype=float)
-        theta_hat = np.asarray(theta_hat, dtype=float)
+        try:
+            q = np.asarray(q, dtype=float)
+            qd = np.asarray(qd, dtype=float)
+            theta_hat = np.asarray(theta_hat, dtype=float)
+        except (TypeError, ValueError):
+            raise ShapeError(f"q, qd and theta_hat must be arrays of real numbers, got {type(q).__name__}, "
+                             f"{type(qd).__name__} and {type(theta_hat).__name__}") from None
         n = self.n
         if q.shape != (n,) or qd.shape != (n,) or theta_hat.shape != (self.p,):
             raise ShapeError(f"q and qd must have shape ({n},) and theta_hat ({self.p},), "

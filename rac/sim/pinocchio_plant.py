@@ -61,8 +61,8 @@ class PinocchioPlant(Plant):
         self.robot = Robot(model=model, data=model.createData(), name=robot.name + "-plant", source=robot.source,
                            urdf_path=robot.urdf_path, unbounded_joints=robot.unbounded_joints)
         n = robot.nq
-        f = np.asarray(friction, dtype=float) if np.ndim(friction) else np.float64(chk.finite(friction, "friction"))
-        self.friction = np.full(n, float(f)) if f.ndim == 0 else as_vector(f, n, "friction")
+        f = chk._array(friction, "friction")
+        self.friction = np.full(n, chk.finite(f, "friction")) if f.ndim == 0 else as_vector(f, n, "friction")
         if (self.friction < 0).any():
             raise chk.bad("friction", friction, "finite and >= 0 (N m s/rad; a negative coefficient adds energy)")
         self.disturbance = disturbance
