@@ -268,16 +268,15 @@ class Controller(abc.ABC):
                 e = np.full(self.n, np.inf)
             lim = np.where(e > 0, e, np.inf) if e.shape == (self.n,) else np.full(self.n, np.inf)
             self._effort_cache = lim
-            self._effort_min_sq = float(np.min(lim)) ** 2
+            self._effort_min = float(np.min(lim)) if lim.size else np.inf
         return lim
 
     def _accept(self, t, out: ControllerOutput, dt: float) -> None:
-        tau = out.tau
-        tt = float(tau @ tau)
-        if not math.isfinite(tt):  # evaluate() already refuses this; a guard for unwrapped subclasses
+        tau = np.asarray(out.tau)
+        if not math.isfinite(sum(tau.tolist())):  # evaluate() already refuses this; a guard for unwrapped subclasses
             raise NonFiniteError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
         lim = self._effort_limits()
-        if tt > self._effort_min_sq and (np.abs(tau) > lim).any():
+        if tau.size and max(map(abs, tau.tolist())) > self._effort_min and (np.abs(tau) > lim).any():
             k = int(np.argmax(np.abs(tau) / lim))
             warnings.warn(EffortLimitWarning(
                 f"tau[{k}] = {tau[k]:.4g} exceeds the effort limit {lim[k]:.4g} of joint {k} at t = {t:g} "
@@ -285,7 +284,7 @@ class Controller(abc.ABC):
         self.last_output = out
         if self.p:
             new = self.theta_hat + dt * out.theta_hat_dot
-            if not math.isfinite(new @ new):
+            if not math.isfinite(sum(new.tolist())):
                 raise NonFiniteError(f"theta_hat would become non-finite at t = {t:g}: dt * theta_hat_dot "
                                      f"overflowed (dt = {dt:g}); theta_hat is left unchanged")
             self.theta_hat = new
