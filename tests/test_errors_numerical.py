@@ -78,6 +78,7 @@ def test_cli_refuses_a_huge_duration(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning", "ignore:invalid value:RuntimeWarning")
 def test_huge_gain_overflow_is_an_error_not_nan(paper):
     ctrl, _, q0 = paper
     big = rac.AdaptiveController(ctrl.task, ctrl.trajectory, ctrl.regressor, K_r=1e300, Gamma_inv=1e300,
@@ -86,6 +87,7 @@ def test_huge_gain_overflow_is_an_error_not_nan(paper):
         big.evaluate(0.0, q0, np.array([1e10, 1e10, 1e10]), np.full(5, 1e300))
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
 def test_step_never_makes_theta_hat_infinite(paper):
     ctrl, _, q0 = paper
     ctrl.reset(np.ones(5))

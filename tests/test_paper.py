@@ -81,9 +81,9 @@ def test_cli_options_reach_the_config(tmp_path):
 def test_diverged_run_keeps_its_results(tmp_path, capsys):
     """Fixed RK4 at 1 ms diverges late in the paper's run: the CLI says so, and keeps the partial run."""
     out = tmp_path / "rk4"
-    assert main(["reproduce", "--out", str(out), "--method", "rk4"]) == 2
+    assert main(["reproduce", "--out", str(out), "--method", "rk4"]) == 3  # exit status of a diverged run
     err = capsys.readouterr().err
-    assert "diverged at t =" in err and "partial result" in err
+    assert "diverged at t =" in err and "complete\": false" in err
     ad = json.loads((out / "metrics.json").read_text())["experiments"]["adaptive"]
     assert 2.0 < ad["diverged"]["t"] < 10.0
     res = SimulationResult.load(out / "adaptive.npz")
