@@ -5,11 +5,13 @@ simulator's real-time factor on the paper's run. Prints figures; asserts nothing
 from __future__ import annotations
 
 import time
+import warnings
 
 import numpy as np
 import pinocchio as pin
 
 from .controllers import AdaptiveController
+from .errors import EffortLimitWarning
 from .objectives import Quadratic
 from .regressor import PinocchioRegressor
 from .robot import load_robot
@@ -47,6 +49,7 @@ def run(repeat: int = 2000, sim: bool = True, progress=None) -> dict:
     rng = np.random.default_rng(0)
     out = {}
     rows = []
+    checks = []
     ctrl_rpr, _, q0 = build_adaptive(PaperConfig())
     panda, ctrl_panda, qp = _panda_controller()
     for name, ctrl, q in (("rpr (planar task, closed-form Y)", ctrl_rpr, q0),
@@ -57,15 +60,24 @@ def run(repeat: int = 2000, sim: bool = True, progress=None) -> dict:
         qd = 0.1 * rng.standard_normal(robot.nq)
         th = ctrl.theta_hat0.copy()
         t_eval = _time_us(lambda: ctrl.evaluate(0.1, q, qd, th), repeat)
-        t_step = _time_us(lambda: ctrl.step(0.1, q, qd, 1e-3), repeat)
+        with warnings.catch_warnings():  # θ̂ drifts over thousands of steps at one state: not a loop
+            warnings.simplefilter("ignore", EffortLimitWarning)
+            t_step = _time_us(lambda: ctrl.step(0.1, q, qd, 1e-3), repeat)
         tau = np.zeros(robot.nq)
         t_rnea = _time_us(lambda: pin.rnea(robot.model, robot.data, q, qd, tau), repeat * 5)
         rows.append((name, t_eval, t_step, t_rnea))
+        o = ctrl.evaluate(0.1, q, qd, th)
+        t_in = _time_us(lambda: ctrl._check_inputs(0.1, q, qd, th), repeat)
+        t_out = _time_us(lambda: ctrl._check_output(0.1, q, qd, th, o), repeat)
+        checks.append((name, t_in, t_out))
         out[name.split()[0]] = {"evaluate_us": t_eval, "step_us": t_step, "rnea_us": t_rnea,
-                                "ratio_step_to_rnea": t_step / t_rnea}
+                                "ratio_step_to_rnea": t_step / t_rnea, "input_checks_us": t_in,
+                                "output_checks_us": t_out}
     print(f"{'controller':40s} {'evaluate':>10s} {'step':>10s} {'rnea':>8s} {'step/rnea':>10s}")
     for name, te, ts, tr in rows:
         print(f"{name:40s} {te:8.1f}us {ts:8.1f}us {tr:6.2f}us {ts / tr:10.1f}")
+    for name, ti, to in checks:
+        print(f"  of which argument checks, {name.split()[0]}: inputs {ti:.2f}us, outputs {to:.2f}us")
     if sim:
         cfg = PaperConfig()
         t0 = time.perf_counter()

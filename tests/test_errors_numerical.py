@@ -4,6 +4,7 @@ physically impossible torques reported."""
 
 import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,6 +17,8 @@ from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.sim import simulate
 from rac.sim._guards import check_memory, record_bytes
 from rac.sim.excursions import limit_excursions, summary
+
+README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +57,10 @@ def test_collapsing_step_stops_early_with_the_remedy():
     err = info.value
     assert err.t < 0.05
     assert "step has collapsed" in err.reason and "sigma_width > 0" in err.reason
-    assert err.partial is not None and err.partial.info["steps_accepted"] < 20_000
+    assert err.partial is not None and 2000 <= err.partial.info["steps_accepted"] <= 2600
+    assert err.t == pytest.approx(0.0147, abs=0.0005)
     assert isinstance(err, SimulationDivergedError)
+    assert "on the paper's run after 2 250 steps (t = 0.0147 s" in README
 
 
 def test_output_that_would_not_fit_is_refused_up_front(paper):
@@ -65,6 +70,8 @@ def test_output_that_would_not_fit_is_refused_up_front(paper):
     assert isinstance(info.value, MemoryError)
     # the estimate: 2 copies x 8 bytes x (3n + p + 3m + 3n + 3) floats per sample
     assert record_bytes(ctrl, 10) == 2 * 8 * (9 + 5 + 6 + 9 + 3) * 10
+    assert record_bytes(ctrl, 10**8 + 1) / 2**30 == pytest.approx(47.7, abs=0.05)
+    assert "1e8 samples, about 47.7 GiB" in README
     with pytest.raises(ResourceError, match="more than the"):
         check_memory(ctrl, 1.0, 1e-3, available=1000)
     check_memory(ctrl, 1.0, 1e-3, available=10**9)  # 1001 samples fit
@@ -115,6 +122,12 @@ def test_near_singular_start_warns_of_the_effort_limit(rpr):
     with pytest.warns(EffortLimitWarning, match=r"exceeds the effort limit 10 .*does not clamp"):
         tau = ctrl.step(0.0, q, np.zeros(3), 1e-3)
     assert np.abs(tau).max() > 10.0  # returned as computed
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", EffortLimitWarning)
+        ctrl.step(1e-3, q, np.zeros(3), 1e-3)  # warned once per controller, not per step
+    ctrl.reset()
+    with pytest.warns(EffortLimitWarning):
+        ctrl.step(0.0, q, np.zeros(3), 1e-3)  # again after reset()
     res = simulate(ctrl, rac.PinocchioPlant(robot), q, duration=0.01)
     rep = limit_excursions(res, rac.PinocchioPlant(robot))
     assert rep["effort"]["samples"] > 0 and rep["effort"]["max_ratio"] > 1.0
@@ -136,7 +149,9 @@ def test_cli_summary_reports_effort_excursions(capsys):
     line = [l for l in out.splitlines() if l.startswith("limits:")][0]
     assert "effort limit exceeded" in line and "shoulder_lift_joint" in line
     ratio = float(line.split("max ")[1].split("x")[0])
-    assert ratio > 10.0  # 12.5 kN m against 150 N m
+    samples = int(line.split("exceeded in ")[1].split()[0])
+    assert ratio == pytest.approx(44.8, rel=0.05) and samples == pytest.approx(169, abs=5)  # README's figures
+    assert "169 samples (shoulder_pan_joint, …, max 44.8x the limit)" in README
 
 
 def test_metrics_report_limit_excursions(tmp_path):

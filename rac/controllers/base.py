@@ -178,6 +178,7 @@ class Controller(abc.ABC):
             self.theta_hat0 = a.copy()
         self.theta_hat = np.array(self.theta_hat0, dtype=float)
         self.last_output = None
+        self._effort_warned = False
 
     def step(self, t: float, q, qd, dt: float) -> np.ndarray:
         """One sample of a torque loop: τ (n,) for the measured state, θ̂ advanced by dt.
@@ -276,11 +277,14 @@ class Controller(abc.ABC):
         if not math.isfinite(sum(tau.tolist())):  # evaluate() already refuses this; a guard for unwrapped subclasses
             raise NonFiniteError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
         lim = self._effort_limits()
-        if tau.size and max(map(abs, tau.tolist())) > self._effort_min and (np.abs(tau) > lim).any():
+        if (tau.size and max(map(abs, tau.tolist())) > self._effort_min and (np.abs(tau) > lim).any()
+                and not getattr(self, "_effort_warned", False)):
+            self._effort_warned = True  # once per controller until reset(): a loop must not flood stderr
             k = int(np.argmax(np.abs(tau) / lim))
             warnings.warn(EffortLimitWarning(
                 f"tau[{k}] = {tau[k]:.4g} exceeds the effort limit {lim[k]:.4g} of joint {k} at t = {t:g} "
-                f"(|tau| / limit = {abs(tau[k]) / lim[k]:.3g}; rac does not clamp it)"), stacklevel=3)
+                f"(|tau| / limit = {abs(tau[k]) / lim[k]:.3g}; rac does not clamp it; warned once until reset())"),
+                stacklevel=3)
         self.last_output = out
         if self.p:
             new = self.theta_hat + dt * out.theta_hat_dot
