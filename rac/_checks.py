@@ -12,7 +12,7 @@ import operator
 
 import numpy as np
 
-from .errors import ArgumentError, GainError, RacError, ShapeError  # noqa: F401 (re-exported for callers)
+from .errors import ArgumentError, GainError, ShapeError
 
 
 def _show(value) -> str:
@@ -91,7 +91,8 @@ def integer(x, name: str, minimum: int = 0) -> int:
     return v
 
 
-def _array(x, name: str) -> np.ndarray:
+def as_array(x, name: str) -> np.ndarray:
+    """``x`` as a float array of any shape, or ShapeError if it is not numeric."""
     try:
         return np.asarray(x, dtype=float)
     except (TypeError, ValueError, OverflowError):
@@ -110,7 +111,7 @@ def check_finite(a: np.ndarray, name: str) -> np.ndarray:
 
 def as_vector(x, n: int, name: str, *, finite: bool = True) -> np.ndarray:
     """``x`` as a float array of shape (n,) (finite unless ``finite=False``), or ShapeError/ArgumentError."""
-    a = _array(x, name)
+    a = as_array(x, name)
     if a.shape != (n,):
         raise ShapeError(f"{name} must have shape ({n},), got {a.shape}")
     return check_finite(a, name) if finite else a
@@ -118,7 +119,7 @@ def as_vector(x, n: int, name: str, *, finite: bool = True) -> np.ndarray:
 
 def as_matrix(x, shape: tuple[int, int], name: str) -> np.ndarray:
     """``x`` as a finite float array of the given 2-D shape, or raise ShapeError/ArgumentError."""
-    a = _array(x, name)
+    a = as_array(x, name)
     if a.shape != shape:
         raise ShapeError(f"{name} must have shape {shape}, got {a.shape}")
     return check_finite(a, name)
@@ -133,7 +134,7 @@ def gain_matrix(x, n: int, name: str) -> np.ndarray:
         ShapeError: wrong shape.
         GainError: not finite, not symmetric, or not positive definite.
     """
-    a = _array(x, name)
+    a = as_array(x, name)
     if a.ndim == 0:
         if not math.isfinite(float(a)):
             raise GainError(f"{name} must be finite, got {float(a)}")

@@ -66,6 +66,15 @@ def _one_line(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
+#: attribute a command sets on an exception to append where its partial results are
+NOTE = "rac_note"
+
+
+def _note(exc: BaseException) -> str:
+    note = getattr(exc, NOTE, None)
+    return f"; {' '.join(str(note).split())}" if note else ""
+
+
 def main(argv=None) -> int:
     """Run ``rac`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
@@ -78,10 +87,10 @@ def main(argv=None) -> int:
     args.argv = argv
     try:
         return args.func(args)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         if debug:
             traceback.print_exc()
-        print("rac: interrupted", file=sys.stderr)
+        print("rac: interrupted" + _note(exc), file=sys.stderr)
         return EXIT_INTERRUPTED
     except SimulationDivergedError as exc:
         error, status, message = exc, EXIT_DIVERGED, "rac: error: " + _one_line(exc)
@@ -95,7 +104,7 @@ def main(argv=None) -> int:
                    f"{type(exc).__name__}: {_one_line(exc)}")
     if debug:
         traceback.print_exception(type(error), error, error.__traceback__)
-    print(message, file=sys.stderr)
+    print(message + _note(error), file=sys.stderr)
     return status
 
 

@@ -32,11 +32,11 @@ class Quadratic:
     M: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        self.center = _checks.check_finite(_checks._array(self.center, "center"), "center")
+        self.center = _checks.check_finite(_checks.as_array(self.center, "center"), "center")
         if self.center.ndim != 1 or self.center.size == 0:
             raise ShapeError(f"center must be a non-empty vector, got shape {self.center.shape}")
         n = self.center.shape[0]
-        w = _checks._array(self.weights, "weights")
+        w = _checks.as_array(self.weights, "weights")
         if not np.isfinite(w).all():
             raise GainError(f"weights (M of H, eq. (52)) must be finite, got {w}")
         if w.ndim == 0:

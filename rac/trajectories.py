@@ -13,6 +13,7 @@ import math
 import numpy as np
 
 from . import _checks as chk
+from .errors import RacError, ShapeError
 
 
 @dataclass(frozen=True)
@@ -42,17 +43,17 @@ class Circle:
         object.__setattr__(self, "radius", chk.positive(self.radius, "Circle radius", what=" (m)"))
         object.__setattr__(self, "period", chk.positive(self.period, "Circle period", what=" (s)"))
         object.__setattr__(self, "phase", chk.finite(self.phase, "Circle phase"))
-        c = chk._array(self.center, "Circle center")
+        c = chk.as_array(self.center, "Circle center")
         if c.shape not in ((2,), (3,)):
-            raise chk.bad("Circle center", c, "a point with 2 or 3 coordinates", chk.ShapeError)
+            raise chk.bad("Circle center", c, "a point with 2 or 3 coordinates", ShapeError)
         chk.check_finite(c, "Circle center")
         if self.plane is None:
             u, w = np.eye(c.shape[0])[:2]
         else:
             try:
-                u, w = (chk.check_finite(chk._array(a, "Circle plane"), "Circle plane") for a in self.plane)
+                u, w = (chk.check_finite(chk.as_array(a, "Circle plane"), "Circle plane") for a in self.plane)
             except (TypeError, ValueError) as exc:
-                if isinstance(exc, chk.RacError):
+                if isinstance(exc, RacError):
                     raise
                 raise chk.bad("Circle plane", self.plane, "two vectors (u, w)") from None
             if (u.shape != c.shape or w.shape != c.shape or not (np.linalg.norm(u) > 0 and np.linalg.norm(w) > 0)
@@ -103,9 +104,9 @@ class Fixed:
 
     def __post_init__(self):
         if not hasattr(self.x, "rotation"):
-            a = chk._array(self.x, "Fixed x")
+            a = chk.as_array(self.x, "Fixed x")
             if a.ndim != 1:
-                raise chk.bad("Fixed x", a, "a position vector or a pinocchio.SE3", chk.ShapeError)
+                raise chk.bad("Fixed x", a, "a position vector or a pinocchio.SE3", ShapeError)
             chk.check_finite(a, "Fixed x")
 
     def sample(self, t: float):
@@ -125,10 +126,10 @@ class MinimumJerk:
 
     def __post_init__(self):
         object.__setattr__(self, "duration", chk.positive(self.duration, "MinimumJerk duration", what=" (s)"))
-        p0 = chk.check_finite(chk._array(self.start, "MinimumJerk start"), "MinimumJerk start")
-        p1 = chk.check_finite(chk._array(self.goal, "MinimumJerk goal"), "MinimumJerk goal")
+        p0 = chk.check_finite(chk.as_array(self.start, "MinimumJerk start"), "MinimumJerk start")
+        p1 = chk.check_finite(chk.as_array(self.goal, "MinimumJerk goal"), "MinimumJerk goal")
         if p0.ndim != 1 or p0.shape != p1.shape:
-            raise chk.ShapeError(f"MinimumJerk start and goal must be vectors of one length, got shapes "
+            raise ShapeError(f"MinimumJerk start and goal must be vectors of one length, got shapes "
                                  f"{p0.shape} and {p1.shape}")
 
     def sample(self, t: float):

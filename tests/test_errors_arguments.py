@@ -290,3 +290,13 @@ def test_valueerror_compatibility():
     assert issubclass(errors.NonFiniteError, ArithmeticError)
     assert issubclass(errors.IntegratorStalledError, errors.SimulationDivergedError)
     assert issubclass(RobotLoadError, ValueError)
+
+
+@FAST
+@given(frame=st.one_of(st.text(max_size=12), st.sampled_from(["ee", "load", "", "universe"]), st.integers(), st.none()),
+       kind=st.one_of(st.text(max_size=8), st.sampled_from(["planar", "position", "pose"]), st.none()))
+def test_property_tasks(rpr, frame, kind):
+    """make_task with any kind and frame: a task, or a RacError (unknown task/frame, not redundant)."""
+    task = _finite_or_rac(lambda: rac.make_task(kind, rpr, frame))
+    if task is not None:
+        assert task.dim < rpr.nq and np.isfinite(task.value(np.array([0.1, 0.5, 0.2]))).all()

@@ -46,7 +46,8 @@ def test_cli_ctrl_c_is_one_line_and_130(tmp_path, capsys, monkeypatch):
     out = tmp_path / "o"
     assert main(["reproduce", "--out", str(out), "--duration", "1"]) == 130
     err = capsys.readouterr().err
-    assert err.strip().splitlines()[-1] == "rac: interrupted" and "Traceback" not in err
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("rac: interrupted; what it computed is in") and "Traceback" not in err
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["complete"] is False and "interrupted" in metrics["reason"]
     assert SimulationResult.load(out / "adaptive.npz").info["complete"] is False
@@ -65,7 +66,8 @@ def test_sigint_to_reproduce_leaves_a_directory_marked_incomplete(tmp_path):
     p.send_signal(signal.SIGINT)
     stdout, stderr = p.communicate(timeout=120)
     assert p.returncode == 130, stderr
-    assert stderr.strip().splitlines()[-1] == "rac: interrupted" and "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1].startswith("rac: interrupted; what it computed is in")
+    assert "Traceback" not in stderr
     manifest = json.loads((out / "run.json").read_text())
     assert manifest["complete"] is False and "interrupted" in manifest["reason"]
     assert sorted(manifest["files"]) == ["adaptive.npz", "metrics.json"]
@@ -105,3 +107,28 @@ def test_progress_is_throttled():
     for k in range(1000):
         pr(k * 1e-3, None)
     assert s.getvalue().count("\r") == 1
+
+
+@pytest.mark.parametrize("fault, status", [("interrupt", 130), ("diverged", 3)])
+def test_cli_simulate_keeps_the_partial_run(tmp_path, capsys, monkeypatch, fault, status):
+    """`rac simulate --out` writes what a diverged or interrupted run computed, marked incomplete."""
+    import rac.sim
+    from rac.errors import SimulationDivergedError
+
+    real = rac.sim.simulate
+
+    def failing(ctrl, plant, q0, **kw):
+        if fault == "interrupt":
+            return real(ctrl, plant, q0, **{**kw, "on_sample": _interrupt_at(0.05)})
+        try:
+            real(ctrl, plant, q0, **{**kw, "on_sample": _interrupt_at(0.05)})
+        except KeyboardInterrupt as exc:
+            raise SimulationDivergedError(0.05, "a test divergence", partial=exc.partial) from None
+
+    monkeypatch.setattr(rac.sim, "simulate", failing)
+    out = tmp_path / "run.npz"
+    assert main(["simulate", "rpr", "--frame", "ee", "--task", "planar", "--out", str(out)]) == status
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and f"wrote what it computed to {out}" in lines[0]
+    res = SimulationResult.load(out)
+    assert res.info["complete"] is False and res.t[-1] == pytest.approx(0.05, abs=2e-3)

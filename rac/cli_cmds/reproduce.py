@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import sys
 from dataclasses import fields
 
 from ..errors import SimulationDivergedError
@@ -51,10 +50,8 @@ def run(a) -> int:
     manifest = RunManifest(out, "rac " + " ".join(getattr(a, "argv", [])), OUTPUTS)
     manifest.start()
     quiet = getattr(a, "quiet", False)
-    if not quiet:
-        print(f"running the paper's adaptive run (section 6.6), {cfg.duration:g} s simulated ...",
-              file=sys.stderr, flush=True)
     progress = Progress("paper run (section 6.6)", cfg.duration, enabled=False if quiet else None)
+    progress.note(f"starting, {cfg.duration:g} s to simulate ...")
     try:
         with progress:
             m = reproduce(out, cfg, on_sample=progress)
@@ -64,8 +61,7 @@ def run(a) -> int:
                 manifest.add(out / name)
         reason = str(exc) if isinstance(exc, SimulationDivergedError) else "interrupted (KeyboardInterrupt)"
         manifest.finish(False, reason)
-        print(f"rac: the run did not complete; what it computed is in {out} (marked \"complete\": false)",
-              file=sys.stderr)
+        exc.rac_note = f"what it computed is in {out} (marked \"complete\": false)"  # rac.cli appends it
         raise
     for name in OUTPUTS:
         manifest.add(out / name)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import sys
-
 from ._args import finite_float, nonnegative_float, nonzero_float, positive_float
 
 
@@ -76,8 +74,7 @@ def run(a) -> int:
             failure, res = exc, getattr(exc, "partial", None)
     if failure is not None:
         if out is not None and res is not None:
-            print(f"rac: the run did not complete; wrote what it computed to {res.save(out)} "
-                  f"(info \"complete\": false)", file=sys.stderr)
+            failure.rac_note = f"wrote what it computed to {res.save(out)} (info \"complete\": false)"
         raise failure
     en = np.linalg.norm(res.e, axis=1)
     print(f"{robot.name}: {a.task} task at {a.frame}, n = {robot.nq}, {reg.n_params} base parameters")

@@ -61,7 +61,7 @@ class PinocchioPlant(Plant):
         self.robot = Robot(model=model, data=model.createData(), name=robot.name + "-plant", source=robot.source,
                            urdf_path=robot.urdf_path, unbounded_joints=robot.unbounded_joints)
         n = robot.nq
-        f = chk._array(friction, "friction")
+        f = chk.as_array(friction, "friction")
         self.friction = np.full(n, chk.finite(f, "friction")) if f.ndim == 0 else as_vector(f, n, "friction")
         if (self.friction < 0).any():
             raise chk.bad("friction", friction, "finite and >= 0 (N m s/rad; a negative coefficient adds energy)")
