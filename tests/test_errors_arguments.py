@@ -124,6 +124,10 @@ def test_simulate_rejects_bad_arguments(paper, kw, name):
 
 
 def test_simulate_sampled_and_plant_mismatch(paper, panda):
+    with pytest.raises(ArgumentError, match="controller must be a rac.Controller"):
+        simulate("my controller", paper[1], paper[2], duration=0.01)
+    with pytest.raises(ArgumentError, match="controller must be a rac.Controller"):
+        simulate_sampled(None, paper[1], paper[2], duration=0.01)
     ctrl, plant, q0 = paper
     with pytest.raises(ArgumentError, match="period must be a finite number > 0"):
         simulate_sampled(ctrl, plant, q0, duration=0.1, period=0.0)

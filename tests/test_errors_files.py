@@ -70,6 +70,8 @@ def test_foreign_npz_files(tmp_path):
 
 
 def test_missing_file(tmp_path):
+    with pytest.raises(ResultFileError, match="path must be a file name"):
+        SimulationResult.load(42)
     with pytest.raises(FileNotFoundError, match="no result file") as info:
         SimulationResult.load(tmp_path / "nope.npz")
     assert isinstance(info.value, RacError)

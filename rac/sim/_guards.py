@@ -69,7 +69,7 @@ def stall_monitor(method: str, t_end: float, max_steps: int):
     """
     marks: dict[int, float] = {}
 
-    def __call__(steps: int, solver) -> None:
+    def monitor(steps: int, solver) -> None:
         if steps % CHECK_EVERY:
             return
         t = float(solver.t)
@@ -89,4 +89,4 @@ def stall_monitor(method: str, t_end: float, max_steps: int):
                 "discontinuous here; for eq. (23)'s jump in sigma set sigma_width > 0 (e.g. 0.01, "
                 "rac reproduce --sigma-width 0.01), or try method='Radau'")
 
-    return __call__
+    return monitor

@@ -166,9 +166,16 @@ def _evaluate(controller: Controller, t: float, q, qd, th, check=None, y=None) -
         raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
 
 
+def _joints(controller) -> int:
+    """n of a controller, or ArgumentError if it is not a rac.Controller."""
+    if not isinstance(controller, Controller):
+        raise chk.bad("controller", controller, "a rac.Controller (for example rac.AdaptiveController)")
+    return controller.n
+
+
 def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: float, period: float):
     """Validated initial state (copies), the plant's θ for V, and the output times."""
-    n = controller.n
+    n = _joints(controller)
     q0 = controller.robot.check_q(q0, "q0").copy()
     qd0 = np.zeros(n) if qd0 is None else controller.robot.check_q(qd0, "qd0").copy()
     if getattr(plant, "n", None) != n:
@@ -234,7 +241,7 @@ def simulate(
     Raises:
         SimulationDivergedError: see the module docstring (with ``partial`` results).
     """
-    n = controller.n
+    n = _joints(controller)
     method = canonical_method(method)
     substeps = chk.integer(substeps, "substeps", 1)
     rtol, atol = chk.positive(rtol, "rtol"), chk.positive(atol, "atol")
@@ -354,7 +361,7 @@ def simulate_sampled(
         SimulationDivergedError: non-finite state, |q̇| or |θ̂| above the bounds, or a
             singular Jacobian, with the time and the partial result.
     """
-    n = controller.n
+    n = _joints(controller)
     qd_max, theta_max = chk.positive(qd_max, "qd_max", allow_inf=True), chk.positive(theta_max, "theta_max", allow_inf=True)
     if on_sample is not None:
         chk.callable_arg(on_sample, "on_sample", "(t, sample)")

@@ -115,6 +115,8 @@ class SimulationResult:
         """
         from ..errors import RacError
 
+        if not isinstance(path, (str, Path)):
+            raise ResultFileError(f"path must be a file name (str or Path), got {path!r}")
         path = Path(path)
         if not path.is_file():
             raise _ResultFileNotFound(f"no result file {path}")
