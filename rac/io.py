@@ -118,8 +118,10 @@ class RunManifest:
     Args:
         directory: the output directory (created by :meth:`start`).
         command: what ran (recorded as is, e.g. the command line).
-        known_outputs: file names the run may write; any of them left from an earlier run
-            is removed by :meth:`start`, as are the files the earlier manifest lists.
+        known_outputs: file names the run may write. :meth:`start` removes the files an
+            earlier manifest lists, and any of these names that is a rac file (a JSON or
+            ``.npz`` whose ``format`` starts with ``rac.``); a file of the same name that is
+            not rac's is left alone (the new run replaces it only when it writes its own).
 
     The manifest is written (atomically) at :meth:`start` with ``"complete": false``, on
     each :meth:`add`, and at :meth:`finish`.
@@ -135,17 +137,19 @@ class RunManifest:
     def start(self) -> list[str]:
         """Create the directory, remove the previous run's files; returns the names removed."""
         self.dir.mkdir(parents=True, exist_ok=True)
-        old = set(self.known)
+        listed: set[str] = set()
         prev = self.dir / MANIFEST
         if prev.is_file():
             try:
-                old.update(str(f) for f in json.loads(prev.read_text()).get("files", []))
-            except (ValueError, OSError, AttributeError):
-                pass  # an unreadable manifest: remove the known names only
+                listed.update(str(f) for f in json.loads(prev.read_text()).get("files", []))
+            except (ValueError, OSError, AttributeError, TypeError):
+                pass  # an unreadable manifest: remove recognisable rac files only
         removed = []
-        for name in sorted(old):
+        for name in sorted(listed | set(self.known)):
             f = self.dir / name
-            if Path(name).name == name and f.is_file():  # only plain names inside the directory
+            if Path(name).name != name or not f.is_file():  # only plain names inside the directory
+                continue
+            if name in listed or is_rac_file(f):
                 f.unlink()
                 removed.append(name)
         self.data = {"format": MANIFEST_FORMAT, "command": self.command,
@@ -172,6 +176,23 @@ class RunManifest:
 
     def _write(self) -> None:
         atomic_write_text(self.dir / MANIFEST, json.dumps(self.data, indent=2) + "\n")
+
+
+def is_rac_file(path: Path) -> bool:
+    """True if ``path`` is a JSON or ``.npz`` file written by rac (its ``format`` starts with ``rac.``)."""
+    try:
+        if path.suffix == ".json":
+            fmt = json.loads(path.read_text()).get("format", "")
+        elif path.suffix == ".npz":
+            import numpy as np
+
+            with np.load(path, allow_pickle=False) as z:
+                fmt = json.loads(str(z["meta"])).get("format", "")
+        else:
+            return False
+    except Exception:  # unreadable or foreign: not recognisably rac's
+        return False
+    return isinstance(fmt, str) and fmt.startswith("rac.")
 
 
 def read_json(path: str | Path, what: str = "JSON file") -> dict:

@@ -132,14 +132,15 @@ def test_read_json_names_the_file(tmp_path):
 def test_manifest_clears_the_previous_run(tmp_path):
     d = tmp_path / "out"
     d.mkdir()
-    (d / "metrics.json").write_text("old")
+    (d / "metrics.json").write_text('{"format": "rac.metrics/1"}')
+    (d / "adaptive.npz").write_text("someone else's file of the same name: kept")
     (d / "extra.npz").write_text("old, listed by the old manifest")
     (d / "mine.txt").write_text("the user's own file")
     (d / "run.json").write_text(json.dumps({"files": ["extra.npz", "../outside"]}))
     (tmp_path / "outside").write_text("never touched")
     m = RunManifest(d, "test", ["metrics.json", "adaptive.npz"])
     assert m.start() == ["extra.npz", "metrics.json"]
-    assert sorted(p.name for p in d.iterdir()) == ["mine.txt", "run.json"]
+    assert sorted(p.name for p in d.iterdir()) == ["adaptive.npz", "mine.txt", "run.json"]
     assert (tmp_path / "outside").exists()
     data = json.loads((d / "run.json").read_text())
     assert data["complete"] is False and data["files"] == []
