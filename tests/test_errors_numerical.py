@@ -171,3 +171,54 @@ def test_substeps_zero_no_longer_freezes_the_arm(tmp_path, capsys):
     with pytest.raises(rac.RacError, match="substeps"):
         ctrl, plant, q0 = build_adaptive(PaperConfig())
         simulate(ctrl, plant, q0, duration=0.2, method="rk4", substeps=0)
+
+
+class _Lean(rac.Controller):
+    """A controller with its own lean ``rates`` and ``step`` (as a fast path would have)."""
+
+    def __init__(self, robot, bad=None):
+        self.robot, self.n, self.p = robot, robot.nq, 2
+        self.theta_hat0 = np.zeros(2)
+        self.bad = bad
+        self.reset()
+
+    def evaluate(self, t, q, qd, theta_hat):
+        tau = -qd + (self.bad if self.bad is not None else 0.0)
+        z = np.zeros(3)
+        return rac.ControllerOutput(tau=tau, theta_hat_dot=np.ones(2), x=z, x_d=z, e=z, signals={"k": tau})
+
+    def rates(self, t, q, qd, theta_hat):
+        return -qd + (self.bad if self.bad is not None else 0.0), np.ones(2)
+
+    def step(self, t, q, qd, dt):
+        q, qd = self._check_measurement(t, q, qd, dt)
+        tau, thd = self.rates(t, q, qd, self.theta_hat)
+        self.theta_hat = self._finish_step(t, tau, thd, dt)
+        return tau
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")
+def test_lean_paths_get_the_same_checks(rpr):
+    """A subclass's own ``rates`` is wrapped like ``evaluate``; a ``step`` that bypasses evaluate uses
+    ``_check_measurement`` and ``_finish_step`` and so refuses the same inputs and outputs."""
+    good = _Lean(rpr)
+    q = np.array([0.1, 0.5, 0.2])
+    tau, thd = good.rates(0.0, q, np.ones(3), np.zeros(2))
+    np.testing.assert_array_equal(tau, -np.ones(3))
+    with pytest.raises(rac.errors.ArgumentError, match=r"qd\[1\] = nan"):
+        good.rates(0.0, q, np.array([0, np.nan, 0]), np.zeros(2))
+    with pytest.raises(rac.errors.ArgumentError, match="dt must be > 0"):
+        good.step(0.0, q, np.zeros(3), np.inf)
+    with pytest.raises(rac.errors.ArgumentError, match=r"q\[0\] = inf"):
+        good.step(0.0, np.array([np.inf, 0.5, 0.2]), np.zeros(3), 1e-3)
+    good.step(0.0, q, np.zeros(3), 1e-3)
+    np.testing.assert_allclose(good.theta_hat, 1e-3 * np.ones(2))
+    good.theta_hat = np.array([1.5e308, 0.0])
+    with pytest.raises(NonFiniteError, match="theta_hat would become non-finite"):
+        good.step(0.0, q, np.zeros(3), 1e308)  # 1.5e308 + 1e308 overflows
+    np.testing.assert_array_equal(good.theta_hat, [1.5e308, 0.0])
+    bad = _Lean(rpr, bad=np.array([0.0, np.nan, 0.0]))
+    with pytest.raises(NonFiniteError, match="non-finite signal"):
+        bad.rates(0.0, q, np.zeros(3), np.zeros(2))  # named through evaluate's signals
+    with pytest.raises(NonFiniteError):
+        bad.step(0.0, q, np.zeros(3), 1e-3)

@@ -98,6 +98,31 @@ def numbers(**values) -> tuple:
     return tuple(as_float(v, k) for k, v in values.items())
 
 
+def _checked(f, name: str):
+    """``f`` (a controller's ``evaluate`` or ``rates``) with the input and output checks around it."""
+
+    @functools.wraps(f)
+    def wrapper(self, t, q, qd, theta_hat):
+        q, qd, theta_hat = self._check_inputs(t, q, qd, theta_hat)
+        try:
+            out = f(self, t, q, qd, theta_hat)
+        except (OverflowError, ZeroDivisionError, FloatingPointError, ValueError) as exc:
+            if isinstance(exc, ValueError) and (isinstance(exc, RacError) or "math domain" not in str(exc)):
+                raise  # a real error, not math.cos(inf) and the like
+            raise NonFiniteError(f"{type(self).__name__}.{name} overflowed at t = {t:g}: {exc} "
+                                 "(an input or a gain is too large)") from exc
+        if name == "evaluate":
+            return self._check_output(t, q, qd, theta_hat, out)
+        tau, thd = out
+        if not math.isfinite(sum(np.asarray(tau).tolist()) + sum(np.asarray(thd).tolist())):
+            self.evaluate(t, q, qd, theta_hat)  # the full output names the non-finite signal
+            raise NonFiniteError(f"{type(self).__name__}.rates: non-finite tau or theta_hat_dot at t = {t:g}")
+        return out
+
+    wrapper._rac_checked = True
+    return wrapper
+
+
 class Controller(abc.ABC):
     """Interface of a joint-torque controller for a fixed-base arm.
 
@@ -118,26 +143,13 @@ class Controller(abc.ABC):
     last_output: ControllerOutput | None = None
 
     def __init_subclass__(cls, **kwargs):
-        """Wrap the subclass's ``evaluate`` with the input and output checks (once per class)."""
+        """Wrap the subclass's ``evaluate`` (and ``rates``, if it has its own) with the input and
+        output checks, once per class."""
         super().__init_subclass__(**kwargs)
-        ev = cls.__dict__.get("evaluate")
-        if ev is None or getattr(ev, "__isabstractmethod__", False) or getattr(ev, "_rac_checked", False):
-            return
-
-        @functools.wraps(ev)
-        def evaluate(self, t, q, qd, theta_hat):
-            q, qd, theta_hat = self._check_inputs(t, q, qd, theta_hat)
-            try:
-                out = ev(self, t, q, qd, theta_hat)
-            except (OverflowError, ZeroDivisionError, FloatingPointError, ValueError) as exc:
-                if isinstance(exc, ValueError) and (isinstance(exc, RacError) or "math domain" not in str(exc)):
-                    raise  # a real error, not math.cos(inf) and the like
-                raise NonFiniteError(f"{type(self).__name__}.evaluate overflowed at t = {t:g}: {exc} "
-                                     "(an input or a gain is too large)") from exc
-            return self._check_output(t, q, qd, theta_hat, out)
-
-        evaluate._rac_checked = True
-        cls.evaluate = evaluate
+        for name in ("evaluate", "rates"):
+            f = cls.__dict__.get(name)
+            if f is not None and not getattr(f, "__isabstractmethod__", False) and not getattr(f, "_rac_checked", False):
+                setattr(cls, name, _checked(f, name))
 
     @abc.abstractmethod
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControllerOutput:
@@ -193,17 +205,34 @@ class Controller(abc.ABC):
             ArgumentError: non-finite measurements or t, or dt not a finite number > 0.
             NonFiniteError: τ or the new θ̂ came out non-finite (θ̂ is then left unchanged).
         """
+        self._check_dt(dt)
+        out = self.evaluate(t, q, qd, self.theta_hat)
+        self._accept(t, out, dt)
+        return out.tau
+
+    # -- the checks (cheap: scalar tests and one sum per vector) ----------------------
+    def _check_measurement(self, t, q, qd, dt):
+        """For a ``step`` that does not go through :meth:`evaluate`: dt, then q, q̇ (and θ̂) as
+        :meth:`_check_inputs` checks them; returns (q, q̇) as float arrays."""
+        self._check_dt(dt)
+        q, qd, _ = self._check_inputs(t, q, qd, self.theta_hat)
+        return q, qd
+
+    def _finish_step(self, t, tau, theta_hat_dot, dt) -> np.ndarray:
+        """For a ``step`` that does not go through :meth:`evaluate`: check τ (finite, effort
+        warning) and return the new θ̂ = θ̂ + dt θ̂̇, refusing a non-finite one."""
+        self._accept(t, ControllerOutput(tau, theta_hat_dot, None, None, None), dt, record=False)
+        return self.theta_hat
+
+    @staticmethod
+    def _check_dt(dt) -> None:
         try:
             ok = dt > 0 and math.isfinite(dt)  # False for NaN
         except (TypeError, ValueError):
             ok = False
         if not ok:
             raise ArgumentError(f"dt must be > 0 and finite (the sample period, s), got {dt!r}")
-        out = self.evaluate(t, q, qd, self.theta_hat)
-        self._accept(t, out, dt)
-        return out.tau
 
-    # -- the checks (cheap: scalar tests and one dot product per vector) ----------------
     def _check_inputs(self, t, q, qd, theta_hat):
         """q, qd, θ̂ as float arrays of shapes (n,), (n,), (p,), all finite, t finite."""
         try:
@@ -272,7 +301,7 @@ class Controller(abc.ABC):
             self._effort_min = float(np.min(lim)) if lim.size else np.inf
         return lim
 
-    def _accept(self, t, out: ControllerOutput, dt: float) -> None:
+    def _accept(self, t, out: ControllerOutput, dt: float, record: bool = True) -> None:
         tau = np.asarray(out.tau)
         if not math.isfinite(sum(tau.tolist())):  # evaluate() already refuses this; a guard for unwrapped subclasses
             raise NonFiniteError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
@@ -285,10 +314,12 @@ class Controller(abc.ABC):
                 f"tau[{k}] = {tau[k]:.4g} exceeds the effort limit {lim[k]:.4g} of joint {k} at t = {t:g} "
                 f"(|tau| / limit = {abs(tau[k]) / lim[k]:.3g}; rac does not clamp it; warned once until reset())"),
                 stacklevel=3)
-        self.last_output = out
+        if record:
+            self.last_output = out
         if self.p:
             new = self.theta_hat + dt * out.theta_hat_dot
             if not math.isfinite(sum(new.tolist())):
-                raise NonFiniteError(f"theta_hat would become non-finite at t = {t:g}: dt * theta_hat_dot "
-                                     f"overflowed (dt = {dt:g}); theta_hat is left unchanged")
+                raise NonFiniteError(f"theta_hat would become non-finite at t = {t:g}: theta_hat + dt * theta_hat_dot "
+                                     f"with dt = {dt:g} (max |theta_hat_dot| = {np.abs(out.theta_hat_dot).max():.3g}); "
+                                     "theta_hat is left unchanged")
             self.theta_hat = new
