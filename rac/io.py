@@ -8,7 +8,8 @@
   read-only parent), raising :class:`~rac.errors.OutputPathError` naming the path.
 * :class:`RunManifest`: ``run.json`` in an output directory lists the files of the
   run that wrote it, whether the run completed and why not; the files a previous run
-  listed are removed when a new run starts, so old and new results never mix.
+  listed (and recognisable rac files of known names) are removed when a new run
+  starts, so old and new results never mix.
 """
 
 from __future__ import annotations
@@ -123,8 +124,9 @@ class RunManifest:
             ``.npz`` whose ``format`` starts with ``rac.``); a file of the same name that is
             not rac's is left alone (the new run replaces it only when it writes its own).
 
-    The manifest is written (atomically) at :meth:`start` with ``"complete": false``, on
-    each :meth:`add`, and at :meth:`finish`.
+    The manifest is written (atomically) at :meth:`start` with ``"complete": false`` and
+    again at :meth:`finish`, which lists every file under the directory written since
+    :meth:`start` (and those given to :meth:`add`), as paths relative to it.
     """
 
     def __init__(self, directory: str | Path, command: str, known_outputs: Sequence[str] = ()):
@@ -133,6 +135,13 @@ class RunManifest:
         self.known = list(known_outputs)
         self.files: list[str] = []
         self.data: dict = {}
+        self.t0 = 0.0
+
+    def _inside(self, name: str) -> Path | None:
+        p = Path(name)
+        if p.is_absolute() or ".." in p.parts or name in ("", MANIFEST):
+            return None
+        return self.dir / p
 
     def start(self) -> list[str]:
         """Create the directory, remove the previous run's files; returns the names removed."""
@@ -146,8 +155,8 @@ class RunManifest:
                 pass  # an unreadable manifest: remove recognisable rac files only
         removed = []
         for name in sorted(listed | set(self.known)):
-            f = self.dir / name
-            if Path(name).name != name or not f.is_file():  # only plain names inside the directory
+            f = self._inside(name)
+            if f is None or not f.is_file():  # only files inside the directory
                 continue
             if name in listed or is_rac_file(f):
                 f.unlink()
@@ -156,19 +165,33 @@ class RunManifest:
                      "started": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
                      "complete": False, "reason": "running (or stopped without a trace)", "files": []}
         self._write()
+        # the file system's clock (coarser than time.time()) dates the start
+        self.t0 = (self.dir / MANIFEST).stat().st_mtime
         return removed
 
     def add(self, path: str | Path) -> None:
-        """Record a file (in the directory) as written by this run."""
-        name = Path(path).name
+        """Record a file (under the directory) as written by this run."""
+        p = Path(path)
+        name = str(p.relative_to(self.dir)) if p.is_absolute() or p.parts[:len(self.dir.parts)] == self.dir.parts \
+            else str(p)
         if name not in self.files:
             self.files.append(name)
-        self.data["files"] = list(self.files)
-        self._write()
+
+    def written(self) -> list[str]:
+        """Files under the directory modified since :meth:`start` (relative paths), and those added."""
+        found = set(self.files)
+        for f in self.dir.rglob("*"):
+            if f.is_file() and f.name != MANIFEST and not f.name.endswith(".tmp"):
+                try:
+                    if f.stat().st_mtime >= self.t0:
+                        found.add(str(f.relative_to(self.dir)))
+                except OSError:
+                    pass
+        return sorted(found)
 
     def finish(self, complete: bool, reason: str | None = None) -> None:
-        """Record the outcome: ``complete`` and, if not, why."""
-        self.data.update(complete=bool(complete), reason=reason,
+        """Record the outcome: ``complete``, why not, and the files this run wrote."""
+        self.data.update(complete=bool(complete), reason=reason, files=self.written(),
                          finished=_dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"))
         if complete:
             self.data.pop("reason", None)

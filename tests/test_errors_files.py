@@ -3,6 +3,7 @@ output paths checked before work, and a reused output directory never mixing two
 
 import json
 import os
+import time
 
 import numpy as np
 import pytest
@@ -138,6 +139,7 @@ def test_manifest_clears_the_previous_run(tmp_path):
     (d / "mine.txt").write_text("the user's own file")
     (d / "run.json").write_text(json.dumps({"files": ["extra.npz", "../outside"]}))
     (tmp_path / "outside").write_text("never touched")
+    time.sleep(0.05)  # older than the run by more than the file system's clock tick
     m = RunManifest(d, "test", ["metrics.json", "adaptive.npz"])
     assert m.start() == ["extra.npz", "metrics.json"]
     assert sorted(p.name for p in d.iterdir()) == ["adaptive.npz", "mine.txt", "run.json"]
@@ -145,10 +147,14 @@ def test_manifest_clears_the_previous_run(tmp_path):
     data = json.loads((d / "run.json").read_text())
     assert data["complete"] is False and data["files"] == []
     (d / "metrics.json").write_text("new")
-    m.add(d / "metrics.json")
+    (d / "figs").mkdir()
+    (d / "figs" / "a.png").write_text("new figure")
     m.finish(True)
     data = json.loads((d / "run.json").read_text())
-    assert data["complete"] is True and data["files"] == ["metrics.json"] and "reason" not in data
+    assert data["complete"] is True and data["files"] == ["figs/a.png", "metrics.json"] and "reason" not in data
+    m2 = RunManifest(d, "test again", [])
+    assert m2.start() == ["figs/a.png", "metrics.json"]  # what the manifest listed, in subfolders too
+    assert not (d / "figs" / "a.png").exists() and (d / "mine.txt").exists()
 
 
 def test_reproduce_reusing_a_directory_never_mixes_runs(tmp_path, monkeypatch, capsys):

@@ -56,15 +56,10 @@ def run(a) -> int:
         with progress:
             m = reproduce(out, cfg, on_sample=progress)
     except (SimulationDivergedError, KeyboardInterrupt) as exc:
-        for name in OUTPUTS:
-            if (out / name).is_file():
-                manifest.add(out / name)
         reason = str(exc) if isinstance(exc, SimulationDivergedError) else "interrupted (KeyboardInterrupt)"
         manifest.finish(False, reason)
         exc.rac_note = f"what it computed is in {out} (marked \"complete\": false)"  # rac.cli appends it
         raise
-    for name in OUTPUTS:
-        manifest.add(out / name)
     manifest.finish(True)
     ad = m["experiments"]["adaptive"]
     print(json.dumps(ad, indent=2))
