@@ -12,7 +12,7 @@ import operator
 
 import numpy as np
 
-from .errors import ArgumentError, GainError, ShapeError
+from .errors import ArgumentError, GainError, ShapeError  # noqa: F401 (ShapeError: for callers' bad())
 
 
 def _show(value) -> str:

@@ -170,7 +170,16 @@ def safe_w_max(period: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarra
     ``Y`` (n, p) should be the largest regressor expected along the task, ``D`` (n, n) the
     inertia matrix there.
     """
+    period, margin = chk.positive(period, "period", what=" (s)"), chk.positive(margin, "margin")
+    Y = chk.check_finite(chk.as_array(Y, "Y"), "Y")
+    if Y.ndim != 2:
+        raise chk.ShapeError(f"Y must be a matrix (n, p), got shape {Y.shape}")
+    n, p = Y.shape
+    Gamma_inv = chk.gain_matrix(Gamma_inv, p, "Gamma_inv")
+    D = chk.gain_matrix(D, n, "D")
     lam_y = float(np.linalg.eigvalsh(Y @ Gamma_inv @ Y.T)[-1])
     lam_d = float(np.linalg.eigvalsh(D)[0])
+    if not lam_y > 0:
+        raise chk.bad("Y", Y, "a regressor with Y Gamma^-1 Y^T != 0 (here it is zero: no w_max bound)")
     return margin / (period * math.sqrt(lam_y / lam_d))
 

@@ -232,6 +232,14 @@ def test_property_trajectories_and_weightings(a, b, c):
 
 
 @FAST
+@given(period=VALUES, Y=VALUES, G=VALUES, D=VALUES, margin=VALUES)
+def test_property_safe_w_max(period, Y, G, D, margin):
+    w = _finite_or_rac(lambda: rac.safe_w_max(period, Y, G, D, margin))
+    if w is not None:
+        assert w > 0
+
+
+@FAST
 @given(center=VALUES, weights=VALUES)
 def test_property_objective(center, weights):
     obj = _finite_or_rac(lambda: rac.Quadratic(center, weights))
