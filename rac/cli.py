@@ -17,6 +17,7 @@ unless ``--debug``) and an exit status:
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import traceback
 
@@ -87,6 +88,10 @@ def main(argv=None) -> int:
     args.argv = argv
     try:
         return args.func(args)
+    except BrokenPipeError:  # `rac ... | head`: the reader left; stop quietly (as Python's docs advise)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return EXIT_FAILURE
     except KeyboardInterrupt as exc:
         if debug:
             traceback.print_exc()
