@@ -21,9 +21,11 @@ def add_parser(sub) -> None:
     p.add_argument("--h-r1-center", dest="h_r1_center", type=nonnegative_float,
                    help="r1 centre of H (default 0.6; the paper prints 0.8, ERRATA item 6)")
     p.add_argument("--sigma-width", dest="sigma_width", type=fraction,
-                   help="ramp width of sigma as a fraction of theta_bar, in [0, 1) (0 = eq. (23) exactly; default 0.01)")
+                   help="ramp width of sigma as a fraction of theta_bar, in [0, 1) "
+                        "(0 = eq. (23) exactly; default 0.01)")
     p.add_argument("--method", choices=list(METHODS) + ["dopri5"], help=f"integrator (default {DEFAULT_METHOD})")
-    p.add_argument("--rtol", type=positive_float, help="relative tolerance of the error-controlled integrators (default 1e-7)")
+    p.add_argument("--rtol", type=positive_float,
+                   help="relative tolerance of the error-controlled integrators (default 1e-7)")
     p.add_argument("--substeps", type=positive_int, help="rk4 steps per 1 ms output period (default 1)")
     p.add_argument("--payload-change", dest="payload_change", type=finite_float, help="extra load in the plant, kg")
     p.add_argument("--friction", type=nonnegative_float, help="plant joint viscous friction, N m s/rad")

@@ -16,7 +16,8 @@ def add_parser(sub) -> None:
     p.add_argument("--period", type=positive_float, default=4.0, help="circle period, s (default 4)")
     p.add_argument("--duration", type=positive_float, default=2.0, help="simulated time, s (default 2)")
     p.add_argument("--kr", type=positive_float, default=100.0, help="K_r = kr * M(q0), 1/s (default 100)")
-    p.add_argument("--gamma-inv", dest="gamma_inv", type=positive_float, default=0.02, help="Gamma^-1 (scalar, default 0.02)")
+    p.add_argument("--gamma-inv", dest="gamma_inv", type=positive_float, default=0.02,
+                   help="Gamma^-1 (scalar, default 0.02)")
     p.add_argument("--gamma", type=positive_float, default=10.0, help="gamma of eq. (9), 1/s (default 10)")
     p.add_argument("--lam", type=nonzero_float, default=-1.0, help="lambda of eq. (9) (default -1)")
     p.add_argument("--theta-scale", dest="theta_scale", type=finite_float, default=0.8,

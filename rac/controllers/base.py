@@ -148,8 +148,9 @@ class Controller(abc.ABC):
         super().__init_subclass__(**kwargs)
         for name in ("evaluate", "rates"):
             f = cls.__dict__.get(name)
-            if f is not None and not getattr(f, "__isabstractmethod__", False) and not getattr(f, "_rac_checked", False):
-                setattr(cls, name, _checked(f, name))
+            if f is None or getattr(f, "__isabstractmethod__", False) or getattr(f, "_rac_checked", False):
+                continue
+            setattr(cls, name, _checked(f, name))
 
     @abc.abstractmethod
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControllerOutput:

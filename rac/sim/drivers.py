@@ -29,7 +29,7 @@ import numpy as np
 
 from .. import _checks as chk
 from ..controllers.base import Controller, ControllerOutput
-from ..errors import (ArgumentError, EffortLimitWarning, IntegratorStalledError, NonFiniteError, SimulationDivergedError,
+from ..errors import (ArgumentError, EffortLimitWarning, NonFiniteError, SimulationDivergedError,
                       SingularJacobianError)
 from ._guards import check_memory, stall_monitor
 from .integrate import DEFAULT_METHOD, SCIPY_METHODS, canonical_method, rk4_steps, scipy_solver
@@ -246,7 +246,8 @@ def simulate(
     substeps = chk.integer(substeps, "substeps", 1)
     rtol, atol = chk.positive(rtol, "rtol"), chk.positive(atol, "atol")
     max_step = chk.positive(max_step, "max_step", allow_inf=True)
-    qd_max, theta_max = chk.positive(qd_max, "qd_max", allow_inf=True), chk.positive(theta_max, "theta_max", allow_inf=True)
+    qd_max = chk.positive(qd_max, "qd_max", allow_inf=True)
+    theta_max = chk.positive(theta_max, "theta_max", allow_inf=True)
     max_steps = chk.integer(max_steps, "max_steps", 1)
     if on_sample is not None:
         chk.callable_arg(on_sample, "on_sample", "(t, sample)")
@@ -362,7 +363,8 @@ def simulate_sampled(
             singular Jacobian, with the time and the partial result.
     """
     n = _joints(controller)
-    qd_max, theta_max = chk.positive(qd_max, "qd_max", allow_inf=True), chk.positive(theta_max, "theta_max", allow_inf=True)
+    qd_max = chk.positive(qd_max, "qd_max", allow_inf=True)
+    theta_max = chk.positive(theta_max, "theta_max", allow_inf=True)
     if on_sample is not None:
         chk.callable_arg(on_sample, "on_sample", "(t, sample)")
     q, qd, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, period)
