@@ -143,3 +143,30 @@ def test_from_functions_checks(panda):
         bad.gradient(np.zeros(7))
     with pytest.raises(ShapeError, match="7 joints"):
         FromFunctions(7, _rosen_grad).check(3)
+
+
+def _limits_run(panda, objective):
+    from rac import AdaptiveController, MinimumJerk, PinocchioPlant, PinocchioRegressor, simulate
+
+    task = Position(panda, "panda_hand_tcp")
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 0.25, 0.8])  # joint 6 at 0.27 rad from its lower limit
+    x0 = task.value(q0)
+    reg = PinocchioRegressor(panda)
+    ctrl = AdaptiveController(task, MinimumJerk(tuple(x0), tuple(x0 + [0.0, 0.0, 0.15]), 2.0), reg,
+                              K_r=100 * panda.mass_matrix(q0), Gamma_inv=0.02, gamma=10.0, lam=-1.0,
+                              objective=objective(q0), theta_hat0=reg.parameters_of(panda), adapt=False)
+    return simulate(ctrl, PinocchioPlant(panda), q0, duration=3.0, output_period=1e-2)
+
+
+def test_joint_limit_avoidance_keeps_panda_inside_its_limits(panda):
+    """Raising the hand 0.15 m from a pose near joint 6's lower limit: the quadratic H centred
+    at q0 lets joint 6 leave its range (it only pulls towards q0), JointLimits does not."""
+    lo, hi = panda.lower_limits, panda.upper_limits
+    quad = _limits_run(panda, lambda q0: Quadratic(q0, 1.0))
+    jl = _limits_run(panda, lambda q0: JointLimits.of(panda, 5.0))
+    for res in (quad, jl):
+        assert np.linalg.norm(res.e, axis=1).max() < 1e-3  # both track the line
+    assert quad.joint_limit_samples > 0.3 * len(quad.t)
+    assert (quad.q[:, 5] < lo[5] - 0.1).any()
+    assert jl.joint_limit_samples == 0
+    assert np.minimum(jl.q - lo, hi - jl.q).min() > 0.2
