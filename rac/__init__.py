@@ -6,15 +6,15 @@ robots" (Purdue TR-EE 92-22, 1992) on Pinocchio models.
 
 from .controllers import AdaptiveController, ControlOutput, Controller, ControllerOutput
 from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundError, RobotLoadError, ShapeError,
-                     SimulationDivergedError, SingularJacobianError, UnknownFrameError, UnknownRobotError,
+                     SimulationDivergedError, SingularJacobianError, TrajectoryError, UnknownFrameError, UnknownRobotError,
                      UnsupportedModelError)
-from .objectives import Quadratic, paper_objective
+from .objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
 from .regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
 from .robot import Robot, load_robot
 from .rpr import RPRRegressor
 from .sim import PinocchioPlant, Plant, Sample, SimulationResult, simulate, simulate_sampled
 from .tasks import PlanarPosition, Pose, Position, make_task
-from .trajectories import Circle, Fixed, FromCallable, MinimumJerk
+from .trajectories import Circle, Fixed, FromCallable, Line, MinimumJerk, PosePath
 from .weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
 
 __version__ = "0.1.0"
@@ -26,5 +26,6 @@ __all__ = [
     "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "simulate", "simulate_sampled", "SimulationResult",
     "RacError", "GainError", "NotRedundantError", "RobotFileNotFoundError", "RobotLoadError", "ShapeError",
     "SimulationDivergedError", "SingularJacobianError", "UnknownFrameError", "UnknownRobotError",
-    "UnsupportedModelError",
+    "UnsupportedModelError", "TrajectoryError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",
+    "PosePath",
 ]

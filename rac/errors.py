@@ -45,6 +45,10 @@ class SingularJacobianError(RacError, ArithmeticError):
     """J J^T is (numerically) singular, so J^+ = J^T (J J^T)^-1 does not exist."""
 
 
+class TrajectoryError(RacError, ValueError):
+    """A desired path is ill-defined (non-positive duration or radius, mismatched shapes...)."""
+
+
 class GainError(RacError, ValueError):
     """A gain is not valid (not symmetric positive definite, wrong sign...)."""
 

@@ -1,7 +1,15 @@
 """Desired end-effector paths x_d(t) with ẋ_d(t) and ẍ_d(t).
 
 A trajectory is any object with ``sample(t) -> (x_d, ẋ_d, ẍ_d)``; position tasks
-use arrays (m,), the Pose task an SE3 and two twists (6,).
+use arrays (m,), the Pose task an SE3 and two twists (6,): the world twist
+(ṗ_d, ω_d) and its derivative (p̈_d, ω̇_d) (the convention of :class:`rac.tasks.Pose`).
+
+Provided: :class:`Circle`, :class:`Line` (constant speed), :class:`MinimumJerk`
+(rest to rest on a straight line), :class:`Fixed`, :class:`PosePath` (any 3-D
+position path with a fixed or slerped orientation, for the Pose task) and
+:class:`FromCallable` (a user's function). Every class goes through the
+finite-difference harness of ``tests/test_derivatives.py`` (ẋ_d, ẍ_d and, for SE3
+targets, ω_d and ω̇_d).
 """
 
 from __future__ import annotations
@@ -11,6 +19,29 @@ from typing import Callable
 import math
 
 import numpy as np
+import pinocchio as pin
+
+from .errors import TrajectoryError
+
+
+def _positive(value: float, name: str, cls: str) -> float:
+    if not (np.isfinite(value) and value > 0):
+        raise TrajectoryError(f"{cls} needs {name} > 0 (finite), got {value}")
+    return float(value)
+
+
+def minimum_jerk_law(t: float, duration: float) -> tuple[float, float, float]:
+    """s(t) = 10τ³ - 15τ⁴ + 6τ⁵, τ = t / duration clipped to [0, 1], with ṡ and s̈ (1/s, 1/s²).
+
+    s goes from 0 to 1 with zero velocity and acceleration at both ends (C² in t).
+    """
+    if not 0.0 < t < duration:
+        return (0.0 if t <= 0.0 else 1.0), 0.0, 0.0
+    s = t / duration
+    f = s**3 * (10 - 15 * s + 6 * s**2)
+    fd = 30 * s**2 * (1 - s) ** 2 / duration
+    fdd = 60 * s * (1 - s) * (1 - 2 * s) / duration**2
+    return f, fd, fdd
 
 
 @dataclass(frozen=True)
@@ -38,16 +69,16 @@ class Circle:
 
     def __post_init__(self):
         if not self.radius > 0 or not self.period > 0:
-            raise ValueError("Circle needs radius > 0 and period > 0")
+            raise TrajectoryError(f"Circle needs radius > 0 and period > 0, got {self.radius} and {self.period}")
         c = np.asarray(self.center, dtype=float)
         if c.shape not in ((2,), (3,)):
-            raise ValueError(f"Circle center must have 2 or 3 entries, got shape {c.shape}")
+            raise TrajectoryError(f"Circle center must have 2 or 3 entries, got shape {c.shape}")
         if self.plane is None:
             u, w = np.eye(c.shape[0])[:2]
         else:
             u, w = (np.asarray(a, dtype=float) for a in self.plane)
             if u.shape != c.shape or w.shape != c.shape or abs(u @ w) > 1e-9:
-                raise ValueError("Circle plane must be two orthogonal vectors of the centre's dimension")
+                raise TrajectoryError("Circle plane must be two orthogonal vectors of the centre's dimension")
             u, w = u / np.linalg.norm(u), w / np.linalg.norm(w)
         omega = (-1.0 if self.clockwise else 1.0) * 2 * math.pi / self.period
         object.__setattr__(self, "_c", c)
@@ -98,28 +129,138 @@ class Fixed:
         return x, np.zeros_like(x), np.zeros_like(x)
 
 
+def _endpoints(start, goal, cls: str) -> tuple[np.ndarray, np.ndarray]:
+    p0, p1 = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    if p0.ndim != 1 or p0.shape != p1.shape:
+        raise TrajectoryError(f"{cls} start and goal must be vectors of one length, got shapes {p0.shape}, {p1.shape}")
+    return p0, p1
+
+
 @dataclass(frozen=True)
-class MinimumJerk:
-    """Straight line from ``start`` to ``goal`` with a minimum-jerk time law over ``duration`` s."""
+class Line:
+    """A straight segment at constant speed: x_d(t) = start + (goal - start) clip(t / duration, 0, 1).
+
+    ẋ_d = (goal - start) / duration on 0 ≤ t < duration and 0 after; ẍ_d = 0. The
+    velocity jumps at both ends (the controller's v jumps with it, eq. (28)); use
+    :class:`MinimumJerk` for a rest-to-rest motion. Units: m, s.
+    """
 
     start: tuple
     goal: tuple
     duration: float
 
+    def __post_init__(self):
+        p0, p1 = _endpoints(self.start, self.goal, "Line")
+        T = _positive(self.duration, "duration", "Line")
+        object.__setattr__(self, "_p0", p0)
+        object.__setattr__(self, "_d", p1 - p0)
+        object.__setattr__(self, "_T", T)
+
     def sample(self, t: float):
-        p0, p1 = np.asarray(self.start, float), np.asarray(self.goal, float)
-        s = min(max(t / self.duration, 0.0), 1.0)
-        inside = 0.0 < t < self.duration
-        f = 10 * s**3 - 15 * s**4 + 6 * s**5
-        fd = (30 * s**2 - 60 * s**3 + 30 * s**4) / self.duration if inside else 0.0
-        fdd = (60 * s - 180 * s**2 + 120 * s**3) / self.duration**2 if inside else 0.0
-        d = p1 - p0
-        return p0 + f * d, fd * d, fdd * d
+        T, d = self._T, self._d
+        s = min(max(t / T, 0.0), 1.0)
+        rate = 1.0 / T if 0.0 <= t < T else 0.0
+        return self._p0 + s * d, rate * d, np.zeros_like(d)
+
+
+@dataclass(frozen=True)
+class MinimumJerk:
+    """Straight line from ``start`` to ``goal`` with a minimum-jerk time law over ``duration`` s.
+
+    x_d(t) = start + s(t) (goal - start), s from :func:`minimum_jerk_law` (rest at both
+    ends, C² in t); x_d = goal after ``duration``.
+    """
+
+    start: tuple
+    goal: tuple
+    duration: float
+
+    def __post_init__(self):
+        p0, p1 = _endpoints(self.start, self.goal, "MinimumJerk")
+        _positive(self.duration, "duration", "MinimumJerk")
+        object.__setattr__(self, "_p0", p0)
+        object.__setattr__(self, "_d", p1 - p0)
+
+    def sample(self, t: float):
+        f, fd, fdd = minimum_jerk_law(t, self.duration)
+        d = self._d
+        return self._p0 + f * d, fd * d, fdd * d
+
+
+def _rotation(R, name: str) -> np.ndarray:
+    if isinstance(R, pin.SE3):
+        R = R.rotation
+    R = np.asarray(R, dtype=float)
+    if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+        raise TrajectoryError(f"{name} must be a rotation matrix (3, 3) or an SE3, got {R!r}")
+    return R
+
+
+@dataclass(frozen=True)
+class PosePath:
+    """A Pose target (:class:`rac.tasks.Pose`): a 3-D position path and an orientation.
+
+    The orientation is ``rotation`` held fixed, or, with ``goal_rotation``, slerped
+    from ``rotation`` (R₀) to ``goal_rotation`` (R₁) about one world axis:
+
+        R_d(t) = exp(s(t) φ) R₀,  φ = log(R₁ R₀ᵀ) (rotation vector, world axes),
+
+    s(t) the minimum-jerk law over ``rotation_duration`` s (:func:`minimum_jerk_law`), so
+    ω_d = ṡ φ and ω̇_d = s̈ φ (world axes; exact, since φ is constant).
+
+    ``sample(t)`` returns (SE3(R_d, p_d), (ṗ_d, ω_d) (6,), (p̈_d, ω̇_d) (6,)).
+
+    Args:
+        position: any trajectory with 3-D samples (:class:`Circle` with a 3-D centre,
+            :class:`Line`, :class:`MinimumJerk`, :class:`FromCallable`...).
+        rotation: R₀ (3, 3) or an SE3 (its rotation is used).
+        goal_rotation: R₁, or None for a fixed orientation.
+        rotation_duration: s (needed with ``goal_rotation``). |φ| must be below π (the
+            slerp axis is ambiguous at a half turn).
+    """
+
+    position: object
+    rotation: object
+    goal_rotation: object | None = None
+    rotation_duration: float | None = None
+
+    def __post_init__(self):
+        R0 = _rotation(self.rotation, "rotation")
+        p, pd, pdd = (np.asarray(a, dtype=float) for a in self.position.sample(0.0))
+        if p.shape != (3,) or pd.shape != (3,) or pdd.shape != (3,):
+            raise TrajectoryError(f"PosePath needs a 3-D position path, got samples of shape {p.shape}")
+        phi = np.zeros(3)
+        if self.goal_rotation is not None:
+            R1 = _rotation(self.goal_rotation, "goal_rotation")
+            if self.rotation_duration is None:
+                raise TrajectoryError("PosePath with a goal_rotation needs rotation_duration (s)")
+            _positive(self.rotation_duration, "rotation_duration", "PosePath")
+            phi = pin.log3(R1 @ R0.T)
+            if np.linalg.norm(phi) > math.pi - 1e-6:
+                raise TrajectoryError("PosePath: goal_rotation is a half turn from rotation; the slerp axis is undefined")
+        object.__setattr__(self, "_R0", R0)
+        object.__setattr__(self, "_phi", phi)
+
+    @classmethod
+    def hold(cls, position, pose) -> "PosePath":
+        """The position path with the orientation of ``pose`` (an SE3 or a rotation) held fixed."""
+        return cls(position, pose)
+
+    def sample(self, t: float):
+        p, pd, pdd = (np.asarray(a, dtype=float) for a in self.position.sample(t))
+        if self.goal_rotation is None:
+            z = np.zeros(3)
+            return pin.SE3(self._R0, p), np.concatenate([pd, z]), np.concatenate([pdd, z])
+        s, sd, sdd = minimum_jerk_law(t, self.rotation_duration)
+        phi = self._phi
+        R = pin.exp3(s * phi) @ self._R0
+        return pin.SE3(R, p), np.concatenate([pd, sd * phi]), np.concatenate([pdd, sdd * phi])
 
 
 @dataclass(frozen=True)
 class FromCallable:
-    """Wrap a user function ``f(t) -> (x_d, ẋ_d, ẍ_d)``."""
+    """Wrap a user function ``f(t) -> (x_d, ẋ_d, ẍ_d)`` (arrays (m,), or for the Pose task
+    an SE3 and two world twists (6,)); the controller checks its shapes once at t = 0."""
 
     f: Callable
 

@@ -45,6 +45,12 @@ def trajectory_examples() -> dict:
                    T.Circle((0.1, 0.2, 0.3), 0.1, 2.0, plane=((1, 0, 0), (0, 0, 1)))],
         T.Fixed: [T.Fixed((0.3, 0.2)), T.Fixed(_se3((0.1, -0.2, 0.3), (0.4, 0.0, 0.5)))],
         T.MinimumJerk: [T.MinimumJerk((0.0, 0.0, 0.0), (0.2, -0.1, 0.3), 2.0)],
+        T.Line: [T.Line((0.1, 0.2), (0.4, -0.1), 2.5), T.Line((0.0, 0.1, 0.2), (0.3, 0.1, -0.2), 0.05)],
+        T.PosePath: [T.PosePath(T.Circle((0.3, 0.0, 0.5), 0.1, 2.0), _se3((0.1, -0.2, 0.3), (0, 0, 0))),
+                     T.PosePath(T.MinimumJerk((0.3, 0.0, 0.5), (0.5, 0.1, 0.3), 2.0), _se3((0.1, -0.2, 0.3), (0, 0, 0)),
+                                goal_rotation=_se3((1.0, 0.5, -0.8), (0, 0, 0)), rotation_duration=2.0),
+                     T.PosePath(T.Line((0.3, 0.0, 0.5), (0.5, 0.1, 0.3), 3.0), np.eye(3),
+                                goal_rotation=pin.exp3(np.array([0.0, 0.0, 3.0])), rotation_duration=1.5)],
         T.FromCallable: [T.FromCallable(lambda t: (np.array([np.sin(t), t**2]), np.array([np.cos(t), 2 * t]),
                                                    np.array([-np.sin(t), 2.0])))],
     }
