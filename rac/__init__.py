@@ -9,6 +9,7 @@ from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundEr
                      SimulationDivergedError, SingularJacobianError, TrajectoryError, UnknownFrameError, UnknownRobotError,
                      UnsupportedModelError)
 from .objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
+from .redundancy import Damping
 from .regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
 from .robot import Robot, load_robot
 from .rpr import RPRRegressor
@@ -27,5 +28,5 @@ __all__ = [
     "RacError", "GainError", "NotRedundantError", "RobotFileNotFoundError", "RobotLoadError", "ShapeError",
     "SimulationDivergedError", "SingularJacobianError", "UnknownFrameError", "UnknownRobotError",
     "UnsupportedModelError", "TrajectoryError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",
-    "PosePath",
+    "PosePath", "Damping",
 ]

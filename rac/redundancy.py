@@ -15,6 +15,30 @@ regularise silently: :func:`pseudo_inverse` raises
 is (up to a factor √m) below ``min_singular_value``. The test used is
 trace((J Jᵀ)⁻¹) > 1/σ², which costs nothing beyond the inverse itself and
 bounds 1/σ_min² within a factor m.
+
+**Damped mode** (opt-in, :class:`Damping`, :func:`damped_pseudo_inverse`): the damped
+least-squares inverse (Nakamura & Hanafusa 1986, Wampler 1986)
+
+    J# = Jᵀ (J Jᵀ + λ² I)⁻¹,
+
+with λ² scheduled on the smallest singular value σ of J (threshold ε, largest
+damping λ_max; Maciejewski & Klein's schedule, squared so it is C¹):
+
+    λ² = 0                          for σ ≥ ε   (J# = J⁺ exactly: the paper's law)
+    λ² = λ_max² (1 - σ²/ε²)²        for σ < ε   (λ² = λ_max² at σ = 0).
+
+λ² is a polynomial in σ² = μ_min(J Jᵀ), continuous with its first derivative at
+σ = ε, and J Jᵀ + λ² I ≥ λ_max² I > 0, so J# is finite everywhere (never NaN). Its
+time derivative, needed by eq. (29), is
+
+    d(J#)/dt = J̇ᵀ B - J# (J̇ Jᵀ + J J̇ᵀ + (dλ²/dt) I) B,   B = (J Jᵀ + λ² I)⁻¹,
+    dλ²/dt = (dλ²/dμ) μ̇,  μ̇ = 2 uᵀ J̇ Jᵀ u   (u the unit eigenvector of μ_min),
+
+exact where μ_min is a simple eigenvalue (rac.references uses it; the tests check
+v̇ against a finite difference of v through the damped region). The price: inside
+the region J J# = A (A + λ² I)⁻¹ ≠ I, so the task is tracked only approximately
+there (the usual trade-off of damped least squares) and P = I - J# J is no longer an
+exact projector.
 """
 
 from __future__ import annotations
@@ -24,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SingularJacobianError
+from .errors import GainError, SingularJacobianError
 
 #: default threshold on the smallest singular value of J
 MIN_SINGULAR_VALUE = 1e-4
@@ -96,6 +120,81 @@ def pseudo_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE
             f"task Jacobian is near-singular: smallest singular value {smin:.3g} < {min_singular_value:.3g}"
         )
     return J.T @ A, A
+
+
+@dataclass(frozen=True)
+class Damping:
+    """The damping schedule of the damped mode (see the module docstring).
+
+    Args:
+        threshold: ε > 0, the smallest singular value of J below which damping starts
+            (units of J: m/rad for position rows, 1 for rotation rows).
+        max_damping: λ_max > 0, the damping factor at σ_min = 0 (same units).
+    """
+
+    threshold: float = 0.02
+    max_damping: float = 0.02
+
+    def __post_init__(self):
+        for name in ("threshold", "max_damping"):
+            v = getattr(self, name)
+            if not (np.isfinite(v) and v > 0):
+                raise GainError(f"Damping {name} must be a finite number > 0, got {v}")
+
+    def schedule(self, mu: float) -> tuple[float, float]:
+        """(λ², dλ²/dμ) at μ = σ_min² (m²/rad² for position rows)."""
+        eps2 = self.threshold**2
+        if mu >= eps2:
+            return 0.0, 0.0
+        c = 1.0 - max(mu, 0.0) / eps2
+        l2 = self.max_damping**2
+        return l2 * c * c, -2.0 * l2 * c / eps2
+
+
+@dataclass
+class DampedInverse:
+    """Result of :func:`damped_pseudo_inverse`.
+
+    Attributes:
+        J_pinv: J# (n, m) (= J⁺ when undamped).
+        B: (J Jᵀ + λ² I)⁻¹ (m, m).
+        damping: λ² (0 outside the damped region).
+        damping_rate: dλ²/dt along J̇ (0 outside).
+        sigma_min: σ_min(J), or None where the cheap test showed σ_min ≥ ε without computing it.
+    """
+
+    J_pinv: np.ndarray
+    B: np.ndarray
+    damping: float
+    damping_rate: float
+    sigma_min: float | None
+
+
+def damped_pseudo_inverse(J: np.ndarray, Jdot: np.ndarray | None, damping: Damping) -> DampedInverse:
+    """J# = Jᵀ (J Jᵀ + λ² I)⁻¹ with λ² from ``damping`` and dλ²/dt (module docstring).
+
+    Where σ_min ≥ ε (the common case, decided by the trace test of :func:`pseudo_inverse`
+    at no extra cost) this is J⁺ exactly with λ² = dλ²/dt = 0. Otherwise J Jᵀ is
+    eigen-decomposed (m × m). Never raises on rank loss and never returns NaN.
+
+    Args:
+        J: (m, n), m < n.   Jdot: J̇ (m, n) for dλ²/dt, or None (rate 0).
+    """
+    try:
+        Jp, A = pseudo_inverse(J, damping.threshold)
+        return DampedInverse(Jp, A, 0.0, 0.0, None)
+    except SingularJacobianError:
+        pass
+    A = J @ J.T
+    mu, U = np.linalg.eigh(A)
+    mu0 = max(float(mu[0]), 0.0)
+    l2, dl2 = damping.schedule(mu0)
+    B = (U / (np.maximum(mu, 0.0) + l2)) @ U.T if l2 > 0 else (U / mu) @ U.T
+    rate = 0.0
+    if Jdot is not None and dl2 != 0.0:
+        u = U[:, 0]
+        rate = dl2 * 2.0 * float(u @ (Jdot @ (J.T @ u)))  # dλ²/dμ · μ̇
+    return DampedInverse(J.T @ B, B, l2, rate, float(np.sqrt(mu0)))
 
 
 def null_projector(J: np.ndarray, J_pinv: np.ndarray) -> np.ndarray:

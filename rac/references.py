@@ -16,6 +16,14 @@ z = J̇ᵀ (J Jᵀ)⁻¹ y + λ h, the formulas of section 4.2 for d(J⁺)/dt an
 
 which needs only matrix-vector products (no n×n matrix is formed). The test suite
 checks v̇ against a finite difference of v along trajectories.
+
+Damped mode (``damping=`` a :class:`rac.redundancy.Damping`): J⁺ becomes
+J# = Jᵀ B, B = (J Jᵀ + λ² I)⁻¹, and (J Jᵀ)⁻¹ becomes B in the formulas above; the
+derivative of λ² adds one term (with b = B y):
+
+    v̇ = z + J# (u̇ - J̇ v - J z - (dλ²/dt) b).
+
+Outside the damped region λ² = dλ²/dt = 0 and both modes agree exactly.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .redundancy import MIN_SINGULAR_VALUE, pseudo_inverse
+from .redundancy import MIN_SINGULAR_VALUE, Damping, damped_pseudo_inverse, pseudo_inverse
 from .tasks import TaskState
 
 
@@ -40,6 +48,7 @@ class References:
         edot: its time derivative (m,).
         J_pinv: J⁺ (n, m).
         grad: ∇H (n,).
+        damping: λ² of the damped mode (0 when undamped or in the raising mode).
     """
 
     v: np.ndarray
@@ -49,14 +58,15 @@ class References:
     edot: np.ndarray
     J_pinv: np.ndarray
     grad: np.ndarray
+    damping: float = 0.0
 
 
 def reference_velocity(
     J: np.ndarray, e: np.ndarray, xd_dot: np.ndarray, grad: np.ndarray, gamma: float, lam: float,
-    min_singular_value: float = MIN_SINGULAR_VALUE,
+    min_singular_value: float = MIN_SINGULAR_VALUE, damping: Damping | None = None,
 ) -> np.ndarray:
-    """v = J⁺(ẋ_d - γ e) + λ P_J ∇H (eq. (28)), shape (n,)."""
-    Jp, _ = pseudo_inverse(J, min_singular_value)
+    """v = J⁺(ẋ_d - γ e) + λ P_J ∇H (eq. (28)), shape (n,) (J# for J⁺ with ``damping``)."""
+    Jp = pseudo_inverse(J, min_singular_value)[0] if damping is None else damped_pseudo_inverse(J, None, damping).J_pinv
     return Jp @ (xd_dot - gamma * e) + lam * (grad - Jp @ (J @ grad))
 
 
@@ -73,6 +83,7 @@ def compute_references(
     lam: float,
     w_ratio: float,
     min_singular_value: float = MIN_SINGULAR_VALUE,
+    damping: Damping | None = None,
 ) -> References:
     """v (eq. (28)), v̇ and a (eq. (27), eq. (29)) from the task kinematics at one state.
 
@@ -85,19 +96,29 @@ def compute_references(
         gamma: γ > 0 of eq. (9), 1/s.
         lam: λ ≠ 0 of eq. (9).
         w_ratio: ẇ_t / w_t (1/s) of the weighting function (0 for w_t = 1).
+        min_singular_value: raise below this σ_min(J) (raising mode).
+        damping: None (raising mode) or the schedule of the damped mode (module docstring).
 
     Raises:
-        SingularJacobianError: J is near-singular (see rac.redundancy).
+        SingularJacobianError: J is near-singular (raising mode only; see rac.redundancy).
     """
     J, Jdot = state.J, state.Jdot
-    Jp, A = pseudo_inverse(J, min_singular_value)
+    if damping is None:
+        Jp, A = pseudo_inverse(J, min_singular_value)
+        lam2 = lam2_dot = 0.0
+    else:  # damped mode: A is (J Jᵀ + λ² I)⁻¹
+        d = damped_pseudo_inverse(J, Jdot, damping)
+        Jp, A, lam2, lam2_dot = d.J_pinv, d.B, d.damping, d.damping_rate
     lg = lam * grad
     u = xd_dot - gamma * e
     y = u - J @ lg
     Jpy = Jp @ y
     v = lg + Jpy  # eq. (28): J⁺u + λ P_J ∇H = λ∇H + J⁺(u - λ J ∇H)
-    z = Jdot.T @ (A @ y) + hess @ (lam * qd)
+    b = A @ y
+    z = Jdot.T @ b + hess @ (lam * qd)
     w = xd_ddot - gamma * edot - Jdot @ v - J @ z
+    if lam2_dot:
+        w -= lam2_dot * b  # damped mode: the derivative of λ²
     vdot = z + Jp @ w  # eq. (29), first four terms
     a = vdot - (qd - v) * w_ratio  # eq. (27): the last term of eq. (29)
-    return References(v=v, vdot=vdot, a=a, e=e, edot=edot, J_pinv=Jp, grad=grad)
+    return References(v=v, vdot=vdot, a=a, e=e, edot=edot, J_pinv=Jp, grad=grad, damping=lam2)

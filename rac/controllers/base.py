@@ -43,7 +43,7 @@ class ControllerOutput:
         e: task error (m,) (eq. (8) for the adaptive law).
         signals: further named signals, scalars or arrays of fixed shape, recorded by
             the simulators under these names (for the adaptive law: ``v``, ``a``,
-            ``rho``, ``w``, ``sigma``).
+            ``rho``, ``w``, ``sigma``, ``damping``).
     """
 
     tau: np.ndarray

@@ -32,7 +32,7 @@ import numpy as np
 from .._checks import as_vector, gain_matrix
 from ..errors import GainError, ShapeError
 from ..objectives import Zero, check_objective
-from ..redundancy import MIN_SINGULAR_VALUE
+from ..redundancy import MIN_SINGULAR_VALUE, Damping
 from ..references import References, compute_references
 from ..robot import Robot
 from ..tasks import Task, TaskState
@@ -46,7 +46,7 @@ class ControlOutput(ControllerOutput):
     """Everything one evaluation of the adaptive law computed.
 
     Besides :class:`~rac.controllers.ControllerOutput`'s τ (eq. (18)), θ̂̇ (eq. (22); zeros
-    when adaptation is off), x, x_d, e and ``signals`` (v, a, rho, w, sigma):
+    when adaptation is off), x, x_d, e and ``signals`` (v, a, rho, w, sigma, damping):
 
     Attributes:
         refs: v, v̇, a, e, ė (:class:`rac.references.References`).
@@ -94,7 +94,12 @@ class AdaptiveController(Controller):
             ‖θ̂‖ > ‖θ‖.
         theta_hat0: initial estimate (p,) (default zeros).
         adapt: False freezes θ̂ (the non-adaptive variant, section 6.4).
-        min_singular_value: below this σ_min(J) the controller raises SingularJacobianError.
+        min_singular_value: below this σ_min(J) the controller raises SingularJacobianError
+            (the default, raising mode: the paper's law, never regularised).
+        damping: a :class:`rac.redundancy.Damping` schedule selects the damped mode instead:
+            near singularities J⁺ becomes the damped inverse Jᵀ(J Jᵀ + λ² I)⁻¹ (with a
+            consistent a, eq. (29)), never raising and never NaN. λ² is recorded as the signal
+            ``damping`` (0 wherever the law is the paper's; always 0 in the raising mode).
 
     Raises:
         GainError: a gain that is not SPD, γ ≤ 0, λ = 0, θ̄ ≤ 0 or σ0 < 0.
@@ -119,6 +124,7 @@ class AdaptiveController(Controller):
         theta_hat0=None,
         adapt: bool = True,
         min_singular_value: float = MIN_SINGULAR_VALUE,
+        damping: Damping | None = None,
     ):
         self.task = task
         self.robot: Robot = task.robot
@@ -151,6 +157,9 @@ class AdaptiveController(Controller):
         self.weighting = weighting if weighting is not None else Constant()
         self.adapt = bool(adapt)
         self.min_singular_value = float(min_singular_value)
+        if damping is not None and not isinstance(damping, Damping):
+            raise GainError(f"damping must be None (raise at singularities) or a rac.Damping, got {damping!r}")
+        self.damping = damping
         self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
         self.theta_hat = self.theta_hat0.copy()
         self.last_output = None
@@ -199,7 +208,7 @@ class AdaptiveController(Controller):
         w_ratio = self.weighting.ratio(t)
         refs = compute_references(
             state, e, edot, xd_dot, xd_ddot, qd, obj.gradient(q), obj.hessian(q),
-            self.gamma, self.lam, w_ratio, self.min_singular_value,
+            self.gamma, self.lam, w_ratio, self.min_singular_value, self.damping,
         )
         Y = self.regressor.compute(q, qd, refs.v, refs.a)
         s = qd - refs.v
@@ -218,7 +227,7 @@ class AdaptiveController(Controller):
         xd_pos = np.asarray(x_d.translation) if state.rotation is not None else x_d
         return ControlOutput(
             tau=tau, theta_hat_dot=thd, x=x_pos, x_d=xd_pos, e=e,
-            signals={"v": refs.v, "a": refs.a, "rho": rho, "w": w, "sigma": sigma},
+            signals={"v": refs.v, "a": refs.a, "rho": rho, "w": w, "sigma": sigma, "damping": refs.damping},
             refs=refs, state=state, Y=Y, w=w, w_ratio=w_ratio, rho=rho, sigma=sigma, target=x_d,
         )
 
