@@ -37,6 +37,7 @@ from ..references import References, compute_references
 from ..robot import Robot
 from ..tasks import Task, TaskState
 from ..weighting import Constant, Weighting
+from .adaptation import check_update, implicit_step
 from .base import Controller, ControllerOutput
 from .lyapunov import lyapunov
 
@@ -100,6 +101,14 @@ class AdaptiveController(Controller):
             near singularities J⁺ becomes the damped inverse Jᵀ(J Jᵀ + λ² I)⁻¹ (with a
             consistent a, eq. (29)), never raising and never NaN. λ² is recorded as the signal
             ``damping`` (0 wherever the law is the paper's; always 0 in the raising mode).
+        update: how :meth:`step` advances θ̂ in a sampled loop: ``"explicit"`` (θ̂ += T θ̂̇,
+            the default) or ``"implicit"`` (:mod:`rac.controllers.adaptation`: stable at any
+            w_t, no cap needed; τ of the sample uses the updated θ̂). :meth:`evaluate` and the
+            continuous simulator are unaffected.
+        inertia_scale: c in (0, 1] of the implicit update, or ``"auto"`` (default): c =
+            min(1, 2 - κ) with κ = T λ_max(D̂⁻¹ K_r), half its stability bound, per sample.
+        inertia: function q -> D̂ (n, n) for the implicit update (default: the controller
+            model's M(q)).
 
     Raises:
         GainError: a gain that is not SPD, γ ≤ 0, λ = 0, θ̄ ≤ 0 or σ0 < 0.
@@ -125,6 +134,9 @@ class AdaptiveController(Controller):
         adapt: bool = True,
         min_singular_value: float = MIN_SINGULAR_VALUE,
         damping: Damping | None = None,
+        update: str = "explicit",
+        inertia_scale: float | str = "auto",
+        inertia=None,
     ):
         self.task = task
         self.robot: Robot = task.robot
@@ -160,6 +172,8 @@ class AdaptiveController(Controller):
         if damping is not None and not isinstance(damping, Damping):
             raise GainError(f"damping must be None (raise at singularities) or a rac.Damping, got {damping!r}")
         self.damping = damping
+        check_update(update, inertia_scale)
+        self.update, self.inertia_scale, self.inertia = update, inertia_scale, inertia
         self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
         self.theta_hat = self.theta_hat0.copy()
         self.last_output = None
@@ -230,6 +244,16 @@ class AdaptiveController(Controller):
             signals={"v": refs.v, "a": refs.a, "rho": rho, "w": w, "sigma": sigma, "damping": refs.damping},
             refs=refs, state=state, Y=Y, w=w, w_ratio=w_ratio, rho=rho, sigma=sigma, target=x_d,
         )
+
+    def step(self, t: float, q, qd, dt: float) -> np.ndarray:
+        """One sample: τ (n,) for the measured state, θ̂ advanced by the chosen ``update``
+        (explicit: :meth:`Controller.step`; implicit: :func:`rac.controllers.adaptation.implicit_step`)."""
+        if self.update == "explicit":
+            return super().step(t, q, qd, dt)
+        q, qd = self._check_measurement(t, q, qd, dt)
+        out = implicit_step(self, t, q, qd, dt, self.inertia)
+        self._accept(t, out, dt)
+        return out.tau
 
     def lyapunov(self, output: ControlOutput, D: np.ndarray, theta_hat: np.ndarray,
                  theta_true: np.ndarray) -> float:

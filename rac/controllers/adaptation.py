@@ -1,0 +1,142 @@
+"""Discrete-time updates of θ̂ for a sampled loop: the explicit Euler step of eq. (22) and an
+implicit one that stays stable however large w_t grows.
+
+The continuous law is θ̂̇ = -Γ⁻¹ Yᵀ w_t² s - σ Γ⁻¹ θ̂ with s = q̇ - v (eq. (20), eq. (22)),
+and τ = Y θ̂ - K_r s (eq. (18)). A sampled loop measures (q, q̇) every T seconds and holds
+τ over the period.
+
+**Explicit update** (``update="explicit"``, :meth:`Controller.step`'s default):
+τ_k = Y_k θ̂_k - K_r s_k, then θ̂_{k+1} = θ̂_k + T θ̂̇_k.
+
+**Implicit update** (``update="implicit"``): θ̂ enters τ linearly, so the change of θ̂
+over one period changes the torque by Y Δθ̂ and, through the arm's inertia D, the next
+velocity error by T D⁻¹ Y Δθ̂. Treating this linear-in-θ̂ part implicitly (an implicit
+Euler step of eq. (22) in which s_{k+1} is predicted as s_k + T D̂⁻¹ Y Δθ̂),
+
+    Δθ̂ = -T w² Γ⁻¹ Yᵀ (s_k + (T/c) D̂⁻¹ Y Δθ̂) - T σ Γ⁻¹ θ̂_k
+
+whose solution, by the push-through identity (I + A B)⁻¹ A = A (I + B A)⁻¹, needs one
+n × n solve:
+
+    Δθ̂ = -T w² Γ⁻¹ Yᵀ (c D̂ + T² w² Y Γ⁻¹ Yᵀ)⁻¹ c D̂ s_k - T σ Γ⁻¹ θ̂_k,     (1)
+
+and the torque of the same sample uses the new estimate: τ_k = Y_k θ̂_{k+1} - K_r s_k.
+D̂ is the controller model's inertia M(q) at the sample (``inertia`` may replace it by a
+user function) and c ∈ (0, 1] (``inertia_scale``) shrinks it for margin. For T w → 0
+(1) is T θ̂̇ of eq. (22) up to O(T³ w⁴): a consistent discretisation of the paper's law.
+For w → ∞ the update tends to Y Δθ̂ → -c D̂ s_k / T: the torque correction that would
+cancel a fraction c of the velocity error in one period, which is bounded whatever w.
+
+**Why it is stable.** Freeze Y, D over a few periods (they change with q at the arm's
+pace; the fast mode is the velocity error / parameter error pair) and write
+z = Y θ̃ (torque error, θ̃ = θ̂ - θ), K_r = k D (the gain shape of :mod:`rac.gains`),
+κ = T k. In the coordinates of D^(-1/2) Y Γ⁻¹ Yᵀ D^(-1/2) = Q diag(g_i) Qᵀ the loop
+splits into scalar modes with α_i = T² w² g_i ≥ 0 (the square of "ω_f T" in
+:mod:`rac.weighting`). With ζ = T D^(-1/2) z, s̄ = D^(1/2) s (one mode, τ held):
+
+    explicit:  ζ⁺ = ζ - α s̄,  s̄⁺ = s̄ + ζ - κ s̄
+               → stable iff 0 < κ < 2 and α < κ            (bounded w only)
+    implicit:  ζ⁺ = ζ - β s̄,  s̄⁺ = s̄ + ζ⁺ - κ s̄,   β = r α / (1 + α r/c) / r... see below
+
+With D̂ = D (r = 1): β = α / (1 + α / c) ∈ [0, c) for every w. The characteristic
+polynomial λ² - (2 - β - κ) λ + (1 - κ) satisfies Jury's conditions iff
+
+    0 < κ < 2  and  β < 4 - 2κ,
+
+which holds for **every** w whenever c ≤ 4 - 2κ: with the gains rule κ = T k ≤ 1 of
+:mod:`rac.gains` any c ≤ 1 does, with no cap on w_t. A wrong model inertia D̂ = D / r
+scales β by 1/r (β < c/r): the update stays stable while c/r < 4 - 2κ, i.e. for a model
+up to (4 - 2κ)/c times heavier than the arm in every direction (2× at κ = 1, c = 1);
+a lighter model is always safe. The explicit update, by contrast, needs α < κ, i.e.
+w_t² < k / (T g_max): a cap that every growing w_t eventually crosses.
+
+Outside this frozen-coefficient argument (time-varying Y, the slow adaptation mode,
+the σ-term, which is a contraction for T σ λ_max(Γ⁻¹) < 2) the claim is checked by
+simulation: the README table and ``tests/test_adaptation.py`` run the paper's unbounded
+w_t at 1 kHz on the RPR arm and on Panda.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..errors import GainError
+
+UPDATES = ("explicit", "implicit")
+
+
+#: floor of the automatic c where κ ≥ 1.9 (the velocity loop itself is then at its limit)
+C_MIN = 0.05
+
+
+def check_update(update: str, inertia_scale) -> None:
+    """Validate the ``update`` and ``inertia_scale`` arguments of the controller."""
+    if update not in UPDATES:
+        raise GainError(f"update must be one of {', '.join(UPDATES)}, got {update!r}")
+    if isinstance(inertia_scale, str):
+        if inertia_scale != "auto":
+            raise GainError(f"inertia_scale must be 'auto' or a number in (0, 1], got {inertia_scale!r}")
+    elif not (np.isfinite(inertia_scale) and 0 < inertia_scale <= 1):
+        raise GainError(f"inertia_scale (c of the implicit update) must be 'auto' or in (0, 1], got {inertia_scale}")
+
+
+def velocity_loop_number(K_r: np.ndarray, D: np.ndarray, period: float) -> float:
+    """κ = T λ_max(D⁻¹ K_r): the sampled velocity loop needs κ < 2 (module docstring)."""
+    L = np.linalg.cholesky(D)
+    Li = np.linalg.inv(L)
+    return float(period * np.linalg.eigvalsh(Li @ K_r @ Li.T)[-1])
+
+
+def auto_inertia_scale(K_r: np.ndarray, D_hat: np.ndarray, period: float) -> float:
+    """c = min(1, (4 - 2κ)/2), half the stability bound c < 4 - 2κ, floored at C_MIN."""
+    kappa = velocity_loop_number(K_r, D_hat, period)
+    return float(min(1.0, max(2.0 - kappa, C_MIN)))
+
+
+def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.ndarray, D_hat: np.ndarray,
+                       period: float, sigma: float, theta_hat: np.ndarray, inertia_scale: float = 1.0) -> np.ndarray:
+    """Δθ̂ (p,) of the implicit update, equation (1) of the module docstring.
+
+    Args:
+        Y: regressor (n, p) at the sample.
+        s: q̇ - v (n,).
+        w: w_t.
+        Gamma_inv: Γ⁻¹ (p, p).
+        D_hat: model inertia D̂ (n, n), SPD.
+        period: T (s).
+        sigma: σ of eq. (23) at θ̂_k.
+        theta_hat: θ̂_k (p,).
+        inertia_scale: c in (0, 1].
+    """
+    PYt = Gamma_inv @ Y.T  # (p, n)
+    cD = inertia_scale * D_hat
+    Tw2 = period * w * w
+    S = cD + (period * Tw2) * (Y @ PYt)  # c D̂ + T² w² Y Γ⁻¹ Yᵀ, SPD
+    d = -Tw2 * (PYt @ np.linalg.solve(S, cD @ s))
+    if sigma:
+        d -= (period * sigma) * (Gamma_inv @ theta_hat)
+    return d
+
+
+def implicit_step(ctrl, t: float, q: np.ndarray, qd: np.ndarray, dt: float,
+                  inertia: Callable[[np.ndarray], np.ndarray] | None = None):
+    """One sample with the implicit update: evaluate at θ̂_k, solve (1), apply τ with θ̂_{k+1}.
+
+    Returns the controller's output with ``tau`` = Y θ̂_{k+1} - K_r s and ``theta_hat_dot``
+    = Δθ̂ / T (the rate actually applied over the period). The caller stores it and
+    advances θ̂.
+    """
+    out = ctrl.evaluate(t, q, qd, ctrl.theta_hat)
+    if not ctrl.adapt:
+        return out
+    D_hat = inertia(q) if inertia is not None else ctrl.robot.mass_matrix(q)
+    s = qd - out.refs.v
+    c = ctrl.inertia_scale
+    if c == "auto":
+        c = auto_inertia_scale(ctrl.K_r, D_hat, dt)
+    d = implicit_increment(out.Y, s, out.w, ctrl.Gamma_inv, D_hat, dt, out.sigma, ctrl.theta_hat, c)
+    out.tau = out.tau + out.Y @ d
+    out.theta_hat_dot = d / dt
+    return out
