@@ -8,6 +8,7 @@ from .controllers import AdaptiveController, ControlOutput, Controller, Controll
 from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundError, RobotLoadError, ShapeError,
                      SimulationDivergedError, SingularJacobianError, TrajectoryError, UnknownFrameError, UnknownRobotError,
                      UnsupportedModelError)
+from .gains import Gains, shaped_gains
 from .objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
 from .redundancy import Damping
 from .regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
@@ -28,5 +29,5 @@ __all__ = [
     "RacError", "GainError", "NotRedundantError", "RobotFileNotFoundError", "RobotLoadError", "ShapeError",
     "SimulationDivergedError", "SingularJacobianError", "UnknownFrameError", "UnknownRobotError",
     "UnsupportedModelError", "TrajectoryError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",
-    "PosePath", "Damping",
+    "PosePath", "Damping", "Gains", "shaped_gains",
 ]

@@ -13,10 +13,10 @@ over one period changes the torque by Y Δθ̂ and, through the arm's inertia D,
 velocity error by T D⁻¹ Y Δθ̂. Treating this linear-in-θ̂ part implicitly (an implicit
 Euler step of eq. (22) in which s_{k+1} is predicted as s_k + T D̂⁻¹ Y Δθ̂),
 
-    Δθ̂ = -T w² Γ⁻¹ Yᵀ (s_k + (T/c) D̂⁻¹ Y Δθ̂) - T σ Γ⁻¹ θ̂_k
+    Δθ̂_ρ = -T w² Γ⁻¹ Yᵀ (s_k + (T/c) D̂⁻¹ Y Δθ̂_ρ),
 
 whose solution, by the push-through identity (I + A B)⁻¹ A = A (I + B A)⁻¹, needs one
-n × n solve:
+n × n solve; the σ-term of eq. (23) stays explicit:
 
     Δθ̂ = -T w² Γ⁻¹ Yᵀ (c D̂ + T² w² Y Γ⁻¹ Yᵀ)⁻¹ c D̂ s_k - T σ Γ⁻¹ θ̂_k,     (1)
 
@@ -27,33 +27,36 @@ user function) and c ∈ (0, 1] (``inertia_scale``) shrinks it for margin. For T
 For w → ∞ the update tends to Y Δθ̂ → -c D̂ s_k / T: the torque correction that would
 cancel a fraction c of the velocity error in one period, which is bounded whatever w.
 
-**Why it is stable.** Freeze Y, D over a few periods (they change with q at the arm's
-pace; the fast mode is the velocity error / parameter error pair) and write
-z = Y θ̃ (torque error, θ̃ = θ̂ - θ), K_r = k D (the gain shape of :mod:`rac.gains`),
-κ = T k. In the coordinates of D^(-1/2) Y Γ⁻¹ Yᵀ D^(-1/2) = Q diag(g_i) Qᵀ the loop
-splits into scalar modes with α_i = T² w² g_i ≥ 0 (the square of "ω_f T" in
-:mod:`rac.weighting`). With ζ = T D^(-1/2) z, s̄ = D^(1/2) s (one mode, τ held):
+**Why it is stable.** Freeze Y and D over a few periods (they change with q at the
+arm's pace; the fast mode is the velocity error / parameter error pair), neglect the
+Coriolis coupling, and let K_r = k D (the gain shape of :mod:`rac.gains`), κ = T k. With
+z = Y θ̃ the torque error (θ̃ = θ̂ - θ) and τ held over the period, D(s_{k+1} - s_k) =
+T (z_applied - K_r s_k). In the eigen-coordinates of D^(-1/2) Y Γ⁻¹ Yᵀ D^(-1/2) (eigenvalues
+g_i) the loop splits into scalar modes with α_i = T² w² g_i ≥ 0 (α = (ω_f T)² of
+:mod:`rac.weighting`). Per mode, with ζ = T D^(-1/2) z and s̄ = D^(1/2) s:
 
-    explicit:  ζ⁺ = ζ - α s̄,  s̄⁺ = s̄ + ζ - κ s̄
-               → stable iff 0 < κ < 2 and α < κ            (bounded w only)
-    implicit:  ζ⁺ = ζ - β s̄,  s̄⁺ = s̄ + ζ⁺ - κ s̄,   β = r α / (1 + α r/c) / r... see below
+* explicit: ζ⁺ = ζ - α s̄, s̄⁺ = s̄ + ζ - κ s̄. The characteristic polynomial
+  λ² - (2 - κ) λ + (1 - κ + α) is Schur-stable iff 0 < κ < 2 and α < κ: w_t must stay
+  below √(k / (T g_max)), a cap that every growing w_t eventually crosses.
+* implicit (D̂ = D): ζ⁺ = ζ - β s̄, s̄⁺ = s̄ + ζ⁺ - κ s̄ with β = α / (1 + α / c) ∈ [0, c)
+  for **every** w. The polynomial λ² - (2 - β - κ) λ + (1 - κ) is Schur-stable iff
+  0 < κ < 2 and β < 4 - 2κ (Jury), which holds at every w_t as soon as c ≤ 4 - 2κ.
 
-With D̂ = D (r = 1): β = α / (1 + α / c) ∈ [0, c) for every w. The characteristic
-polynomial λ² - (2 - β - κ) λ + (1 - κ) satisfies Jury's conditions iff
+So the implicit update needs no cap on w_t, only a sampled velocity loop (κ < 2) and
+c ≤ 4 - 2κ. ``inertia_scale="auto"`` (the default) takes c = min(1, 2 - κ), half that bound,
+from κ = T λ_max(D̂⁻¹ K_r) at each sample (floored at :data:`C_MIN`): c = 1 for gains that
+follow the rule κ ≤ 1 of :mod:`rac.gains`, c = 0.21 for the paper's RPR gains at 1 kHz
+(κ = 1.79). A model inertia that is wrong by D̂ = D / r scales β by 1/r (β < c / r): the
+update stays stable for a model up to (4 - 2κ)/c times heavier than the arm (2× at
+κ = 1, c = 1); a model lighter than the arm is always on the safe side. The σ-term of
+eq. (23) is applied explicitly; it is a contraction for T σ λ_max(Γ⁻¹) < 2.
 
-    0 < κ < 2  and  β < 4 - 2κ,
-
-which holds for **every** w whenever c ≤ 4 - 2κ: with the gains rule κ = T k ≤ 1 of
-:mod:`rac.gains` any c ≤ 1 does, with no cap on w_t. A wrong model inertia D̂ = D / r
-scales β by 1/r (β < c/r): the update stays stable while c/r < 4 - 2κ, i.e. for a model
-up to (4 - 2κ)/c times heavier than the arm in every direction (2× at κ = 1, c = 1);
-a lighter model is always safe. The explicit update, by contrast, needs α < κ, i.e.
-w_t² < k / (T g_max): a cap that every growing w_t eventually crosses.
-
-Outside this frozen-coefficient argument (time-varying Y, the slow adaptation mode,
-the σ-term, which is a contraction for T σ λ_max(Γ⁻¹) < 2) the claim is checked by
-simulation: the README table and ``tests/test_adaptation.py`` run the paper's unbounded
-w_t at 1 kHz on the RPR arm and on Panda.
+Beyond this frozen-coefficient argument (time-varying Y, the Coriolis terms, the slow
+adaptation mode) the claim is checked by simulation: the README table and
+``tests/test_adaptation.py`` run the paper's unbounded w_t at 1 kHz on the RPR arm and on
+Panda with a payload the model does not have. As w_t grows, Y Δθ̂ tends to the discrete
+integral action -c D̂ s_k / T: the loop behaves like a stiff velocity-error integrator, so
+measurement noise on q̇ passes into τ with that gain (filter q̇ on a real arm).
 """
 
 from __future__ import annotations

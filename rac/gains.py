@@ -1,0 +1,121 @@
+"""Gains for a real arm sampled at period T: K_r shaped by the inertia, Γ⁻¹ and T.
+
+The rules come from the sampled loop's fast mode (see :mod:`rac.controllers.adaptation`
+for the derivation). With τ held over a period, the velocity error s = q̇ - v obeys
+M (s_{k+1} - s_k) ≈ -T K_r s_k + (torque error), so per eigen-direction of M⁻¹K_r it is
+multiplied by 1 - T μ, μ an eigenvalue of M⁻¹K_r. Define the **velocity-loop number**
+
+    κ = T λ_max(M⁻¹ K_r)        (dimensionless).
+
+Rules (what :func:`shaped_gains` applies):
+
+1. **K_r = k M(q0)**, k = κ / T (1/s): the velocity loop then has one time constant 1/k
+   in every direction, however light a joint is (the wrist of Panda, M₇₇ ≈ 0.0067 kg m²
+   at the README's q0, would otherwise set the limit). Stability needs κ < 2; the
+   default κ = 0.1 (k = 100 1/s at 1 kHz) leaves a factor 20 for the change of M(q) along
+   the path, unmodelled actuator dynamics and delay, and it keeps c = 1 in the implicit
+   adaptation update (which needs κ ≤ 1 for that). A diagonal or scalar K_r is limited by
+   the lightest direction: K_r = 50 I on Panda at 1 ms has κ = 8.1 and diverges.
+2. **Sample period**: given K_r, T ≤ κ / λ_max(M⁻¹ K_r) (:func:`max_period`).
+3. **Γ⁻¹ = g I** with g such that the continuous fast mode of the adaptation at the
+   initial weight w₀ is critically damped: the pair (s, Y θ̃) obeys
+   s̈ + k ṡ + ω_f² s = 0 with ω_f² = w₀² g λ_max(M⁻¹ Y Yᵀ), so g = (k / (2 w₀))² /
+   λ_max(M⁻¹ Y Yᵀ) for a regressor Y at a representative state. A larger g adapts
+   faster but oscillates; with the explicit update it also needs the cap of
+   :mod:`rac.weighting` sooner. The implicit update tolerates any g and any growth of w_t.
+
+These are starting points computed from the model at q0, not guarantees along the path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controllers.adaptation import velocity_loop_number
+from .errors import GainError, ShapeError
+
+#: default velocity-loop number κ = T λ_max(M⁻¹K_r)
+KAPPA = 0.1
+
+
+def _check_positive(x: float, name: str) -> float:
+    if not (np.isfinite(x) and x > 0):
+        raise GainError(f"{name} must be a finite number > 0, got {x}")
+    return float(x)
+
+
+def velocity_gain(M: np.ndarray, period: float, kappa: float = KAPPA) -> np.ndarray:
+    """K_r = (κ / T) M (n, n), N m s/rad: rule 1 of the module docstring.
+
+    Raises:
+        GainError: κ not in (0, 2) (κ ≥ 2 is unstable when sampled) or T ≤ 0.
+    """
+    _check_positive(period, "period")
+    if not (np.isfinite(kappa) and 0 < kappa < 2):
+        raise GainError(f"kappa must be in (0, 2) (a sampled velocity loop is unstable at κ >= 2), got {kappa}")
+    M = np.asarray(M, dtype=float)
+    if M.ndim != 2 or M.shape[0] != M.shape[1]:
+        raise ShapeError(f"M must be a square matrix, got shape {M.shape}")
+    return (kappa / period) * 0.5 * (M + M.T)
+
+
+def max_period(K_r: np.ndarray, M: np.ndarray, kappa: float = KAPPA) -> float:
+    """The largest T (s) with T λ_max(M⁻¹ K_r) ≤ κ: rule 2."""
+    return kappa / velocity_loop_number(np.asarray(K_r, dtype=float), np.asarray(M, dtype=float), 1.0)
+
+
+def adaptation_gain(Y: np.ndarray, M: np.ndarray, k: float, w0: float = 1.0) -> float:
+    """g of Γ⁻¹ = g I making the fast adaptation mode critically damped at w₀: rule 3.
+
+    Args:
+        Y: regressor (n, p) at a representative state.
+        M: inertia (n, n) there.
+        k: the velocity-loop rate of K_r = k M (1/s).
+        w0: w_t at the start (8.33 for the paper's weighting).
+    """
+    _check_positive(k, "k")
+    _check_positive(w0, "w0")
+    L = np.linalg.cholesky(np.asarray(M, dtype=float))
+    Z = np.linalg.solve(L, np.asarray(Y, dtype=float))  # L⁻¹ Y
+    lam = float(np.linalg.eigvalsh(Z @ Z.T)[-1])  # λ_max(M⁻¹ Y Yᵀ)
+    if not lam > 0:
+        raise GainError("the probe regressor Y is zero: pick a state with motion or gravity")
+    return (k / (2.0 * w0)) ** 2 / lam
+
+
+@dataclass(frozen=True)
+class Gains:
+    """Gains from :func:`shaped_gains`.
+
+    Attributes:
+        K_r: (n, n), N m s/rad.   k: its rate κ / T (1/s).   kappa: κ.   period: T (s).
+        Gamma_inv: g of Γ⁻¹ = g I, or None when no probe regressor was given.
+    """
+
+    K_r: np.ndarray
+    k: float
+    kappa: float
+    period: float
+    Gamma_inv: float | None
+
+
+def shaped_gains(robot, q0, period: float, *, kappa: float = KAPPA, Y: np.ndarray | None = None,
+                 w0: float = 1.0) -> Gains:
+    """K_r = (κ/T) M(q0) and, given a probe regressor ``Y``, the Γ⁻¹ of rule 3.
+
+    Args:
+        robot: the controller's model (:class:`rac.robot.Robot`).
+        q0: the configuration the inertia is taken at (n,).
+        period: sample period T (s).
+        kappa: κ in (0, 2).
+        Y: regressor (n, p) at a representative state, e.g. ``ctrl.evaluate(0, q0, 0, θ̂).Y``.
+        w0: w_t at t = 0.
+    """
+    q0 = robot.check_q(q0, "q0")
+    M = robot.mass_matrix(q0)
+    K_r = velocity_gain(M, period, kappa)
+    k = kappa / period
+    g = None if Y is None else adaptation_gain(Y, M, k, w0)
+    return Gains(K_r=K_r, k=k, kappa=float(kappa), period=float(period), Gamma_inv=g)

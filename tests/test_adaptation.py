@@ -1,0 +1,144 @@
+"""The implicit adaptation update (rac.controllers.adaptation): its algebra, the stability
+argument of its docstring, and the README's comparison with the explicit update at 1 kHz."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rac.controllers.adaptation import (C_MIN, auto_inertia_scale, implicit_increment, velocity_loop_number)
+from rac.errors import GainError
+from rac.experiments.paper import PaperConfig, build_adaptive
+
+ROOT = Path(__file__).resolve().parent.parent
+README = (ROOT / "README.md").read_text()
+
+
+def _random_problem(rng, n=4, p=9):
+    Y = rng.standard_normal((n, p))
+    A = rng.standard_normal((p, p))
+    P = A @ A.T + 0.1 * np.eye(p)
+    B = rng.standard_normal((n, n))
+    D = B @ B.T + 0.5 * np.eye(n)
+    return Y, P, D, rng.standard_normal(n), rng.standard_normal(p)
+
+
+def test_increment_solves_the_implicit_equation(rng):
+    """Δθ̂_ρ = -T w² Γ⁻¹ Yᵀ (s + (T/c) D̂⁻¹ Y Δθ̂_ρ) (the p × p form), from the n × n solve,
+    plus the explicit σ-term -T σ Γ⁻¹ θ̂."""
+    for T, w, c, sigma in ((1e-3, 8.0, 1.0, 0.0), (1e-3, 700.0, 0.3, 2.0), (1e-2, 50.0, 0.7, 0.5)):
+        Y, P, D, s, th = _random_problem(rng)
+        d = implicit_increment(Y, s, w, P, D, T, sigma, th, c) + T * sigma * P @ th  # Δθ̂_ρ
+        rhs = -T * w**2 * P @ Y.T @ (s + (T / c) * np.linalg.solve(D, Y @ d))
+        np.testing.assert_allclose(d, rhs, rtol=1e-9, atol=1e-12 * np.abs(d).max())
+
+
+def test_small_steps_give_eq22(rng):
+    """For T w → 0 the increment is T θ̂̇ of eq. (22), with relative error O(T² w² |YΓ⁻¹Yᵀ D⁻¹|)."""
+    Y, P, D, s, th = _random_problem(rng)
+    T, w, sigma = 1e-7, 3.0, 0.4
+    eq22 = -P @ (Y.T @ (w * w * s) + sigma * th)
+    np.testing.assert_allclose(implicit_increment(Y, s, w, P, D, T, sigma, th) / T, eq22, rtol=1e-8)
+
+
+def test_large_w_tends_to_a_bounded_correction(rng):
+    """w → ∞: Y Δθ̂ → -c D̂ s / T, the torque change cancelling a fraction c of s in one period."""
+    Y, P, D, s, th = _random_problem(rng)
+    T, c = 1e-3, 0.5
+    for w in (1e4, 1e6):
+        d = implicit_increment(Y, s, w, P, D, T, 0.0, th, c)
+        assert np.isfinite(d).all()
+    np.testing.assert_allclose(Y @ d, -c * D @ s / T, rtol=1e-6)
+
+
+def _spectral_radius(A):
+    return float(np.abs(np.linalg.eigvals(A)).max())
+
+
+def test_modal_stability_conditions_of_the_docstring():
+    """The scalar modes of the docstring: explicit stable iff α < κ (< 2); implicit iff
+    β = α / (1 + α/c) < 4 - 2κ (κ < 2), so with c = min(1, 2 - κ) at every α."""
+    for kappa in (0.05, 0.1, 0.5, 1.0, 1.5, 1.79, 1.95):
+        for alpha in np.geomspace(1e-4, 1e8, 60):
+            explicit = np.array([[1.0, -alpha], [1.0, 1.0 - kappa]])
+            rho = _spectral_radius(explicit)
+            if abs(alpha - kappa) > 1e-6:
+                assert (rho < 1) == (alpha < kappa), (kappa, alpha)
+            for c in (1.0, 0.5, 0.2, min(1.0, max(2.0 - kappa, C_MIN))):
+                beta = alpha / (1 + alpha / c)
+                implicit = np.array([[1.0, -beta], [1.0, 1.0 - beta - kappa]])
+                rho = _spectral_radius(implicit)
+                if abs(beta - (4 - 2 * kappa)) > 1e-6:
+                    assert (rho < 1) == (beta < 4 - 2 * kappa), (kappa, alpha, c)
+            c = min(1.0, max(2.0 - kappa, C_MIN))  # "auto": stable for every α
+            beta = alpha / (1 + alpha / c)
+            assert _spectral_radius(np.array([[1.0, -beta], [1.0, 1.0 - beta - kappa]])) < 1
+
+
+def test_auto_scale_from_the_velocity_loop_number(rpr):
+    ctrl, plant, q0 = build_adaptive(PaperConfig())
+    D = rpr.mass_matrix(q0)
+    kappa = velocity_loop_number(ctrl.K_r, D, 1e-3)
+    assert kappa == pytest.approx(1e-3 * 50.0 / np.linalg.eigvalsh(D)[0], rel=1e-12)  # K_r = 50 I
+    assert 1.5 < kappa < 2.0  # the paper's K_r at 1 kHz is near the sampled velocity loop's limit
+    assert auto_inertia_scale(ctrl.K_r, D, 1e-3) == pytest.approx(2.0 - kappa)
+    assert auto_inertia_scale(ctrl.K_r, D, 1e-4) == 1.0
+
+
+def test_implicit_step_applies_the_updated_estimate(rpr, rng):
+    ctrl, plant, q0 = build_adaptive(PaperConfig())
+    ctrl.update = "implicit"
+    q, qd, t, T = q0 + 0.01 * rng.standard_normal(3), rng.standard_normal(3), 0.4, 1e-3
+    th0 = ctrl.theta_hat.copy()
+    ref = ctrl.evaluate(t, q, qd, th0)
+    tau = ctrl.step(t, q, qd, T)
+    th1 = ctrl.theta_hat
+    s = qd - ref.refs.v
+    np.testing.assert_allclose(tau, ref.Y @ th1 - ctrl.K_r @ s, atol=1e-9)  # τ_k = Y θ̂_{k+1} - K_r s_k
+    c = auto_inertia_scale(ctrl.K_r, rpr.mass_matrix(q), T)
+    np.testing.assert_allclose(th1 - th0, implicit_increment(ref.Y, s, ref.w, ctrl.Gamma_inv, rpr.mass_matrix(q), T,
+                                                             ref.sigma, th0, c), rtol=1e-12)
+    assert not np.allclose(th1 - th0, T * ref.theta_hat_dot)  # w = 8.3 here: not the explicit step
+
+
+def test_update_options_are_validated(rpr):
+    from rac.controllers import AdaptiveController
+    from rac.rpr import RPRRegressor
+    from rac.tasks import PlanarPosition
+    from rac.trajectories import Circle
+
+    def make(**kw):
+        return AdaptiveController(PlanarPosition(rpr, "ee"), Circle.through((0.83, 0.19), 0.2, 5.0), RPRRegressor(),
+                                  K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, **kw)
+
+    assert make().update == "explicit"  # today's update stays the default
+    with pytest.raises(GainError, match="update must be one of explicit, implicit"):
+        make(update="euler")
+    for bad in (0.0, 1.5, "half"):
+        with pytest.raises(GainError, match="inertia_scale"):
+            make(update="implicit", inertia_scale=bad)
+
+
+# -- the README's comparison (slow: 11 sampled runs of 10 s) ---------------------------------------
+def _script():
+    spec = importlib.util.spec_from_file_location("sampled_adaptation", ROOT / "scripts" / "sampled_adaptation.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _in_readme(text: str) -> None:
+    assert text in README, f"README.md no longer prints {text!r}: update the README or this test"
+
+
+@pytest.fixture(scope="module")
+def rpr_table():
+    return _script().rpr_cases()
+
+
+@pytest.fixture(scope="module")
+def panda_table():
+    return _script().panda_cases()
