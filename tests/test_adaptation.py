@@ -142,3 +142,44 @@ def rpr_table():
 @pytest.fixture(scope="module")
 def panda_table():
     return _script().panda_cases()
+
+
+def _rms_max(row):
+    assert row["diverged_at"] is None
+    return row["e_rms_late"], row["e_max_late"]
+
+
+@pytest.mark.slow
+def test_readme_table_rpr(rpr_table):
+    t = rpr_table
+    assert t["explicit"]["diverged_at"] == pytest.approx(0.20, abs=0.01)
+    assert t["w_max"] == pytest.approx(2.06, abs=0.01)
+    rms, mx = _rms_max(t["explicit, capped"])
+    assert rms == pytest.approx(1.16e-3, rel=0.02) and mx == pytest.approx(1.89e-3, rel=0.02)
+    rms, mx = _rms_max(t["implicit"])
+    assert rms == pytest.approx(0.86e-6, rel=0.1) and mx == pytest.approx(4.6e-6, rel=0.1)
+    assert t["implicit"]["tau_max"] < 150.0  # the continuous run's 120 N m plus the sampled start
+    assert t["implicit"]["theta_hat_norm_max"] < 7.5  # σ-modification still bounds θ̂ (θ̄ = 7)
+    _in_readme("| RPR, the paper's run (θ̂(0) = 0) | diverges at t = 0.20 s | w_max = 2.1: 1.16 / 1.89 mm | "
+               "0.86 / 4.6 µm | |")
+
+
+@pytest.mark.slow
+def test_readme_table_panda(panda_table):
+    t = panda_table
+    assert t["w_max"] == pytest.approx(6.8, abs=0.05)
+    for start, t_div in (("nominal", 2.34), ("zero", 2.29)):
+        assert t[f"{start}, explicit"]["diverged_at"] == pytest.approx(t_div, abs=0.02)
+    expected = {"nominal, explicit, capped": (0.109e-3, 0.172e-3), "nominal, implicit": (0.25e-6, 0.71e-6),
+                "nominal, non-adaptive": (2.76e-3, 3.52e-3), "zero, explicit, capped": (1.35e-3, 1.98e-3),
+                "zero, implicit": (1.2e-6, 3.3e-6), "zero, non-adaptive": (92e-3, 124e-3)}
+    for key, (rms, mx) in expected.items():
+        got = _rms_max(t[key])
+        tol = 0.1 if "implicit" in key else 0.02  # µm-level figures move more with round-off
+        assert got[0] == pytest.approx(rms, rel=tol) and got[1] == pytest.approx(mx, rel=tol), key
+    # the implicit update beats today's cap by two orders of magnitude from either start
+    for start in ("nominal", "zero"):
+        assert t[f"{start}, implicit"]["e_rms_late"] < 0.01 * t[f"{start}, explicit, capped"]["e_rms_late"]
+    _in_readme("| Panda, 1 kg payload the model lacks, θ̂(0) = URDF | diverges at t = 2.34 s | "
+               "w_max = 6.8: 0.109 / 0.172 mm | 0.25 / 0.71 µm | 2.76 / 3.52 mm |")
+    _in_readme("| Panda, same, θ̂(0) = 0 | diverges at t = 2.29 s | 1.35 / 1.98 mm | 1.2 / 3.3 µm | 92 / 124 mm |")

@@ -65,3 +65,17 @@ def test_scalar_gain_50_is_unstable_on_panda_at_1ms_and_the_shaped_gain_is_not(p
     shaped = _non_adaptive_run(panda, shaped_gains(panda, Q0, 1e-3).K_r, 1e-3)
     assert np.abs(shaped.qd).max() < 2.0
     assert np.linalg.norm(shaped.e, axis=1)[-1] < 5e-3  # an unknown 0.5 kg payload, no adaptation
+
+
+def test_readme_gain_figures(panda):
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+    M = panda.mass_matrix(Q0)
+    assert M[6, 6] == pytest.approx(0.0067, abs=0.00005)
+    assert np.linalg.eigvalsh(M)[0] == pytest.approx(0.0062, abs=0.00005)
+    assert velocity_loop_number(50.0 * np.eye(7), M, 1e-3) == pytest.approx(8.1, abs=0.05)
+    assert velocity_loop_number(50.0 * np.eye(7), M, 1e-4) == pytest.approx(0.81, abs=0.005)
+    text = ("(M₇₇ = 0.0067 kg m² at the q0 above, λ_min(M) = 0.0062), so a scalar K_r = 50 I has\n"
+            "κ = 8.1 at 1 ms and diverges (it runs at 0.1 ms, κ = 0.81)")
+    assert text in readme
