@@ -183,3 +183,20 @@ def test_readme_table_panda(panda_table):
     _in_readme("| Panda, 1 kg payload the model lacks, θ̂(0) = URDF | diverges at t = 2.34 s | "
                "w_max = 6.8: 0.109 / 0.172 mm | 0.25 / 0.71 µm | 2.76 / 3.52 mm |")
     _in_readme("| Panda, same, θ̂(0) = 0 | diverges at t = 2.29 s | 1.35 / 1.98 mm | 1.2 / 3.3 µm | 92 / 124 mm |")
+
+
+@pytest.mark.slow
+def test_readme_noise_figures():
+    """Measurement noise: the implicit update beats the cap at 0.001 rad/s, drifts and diverges
+    at 0.01 rad/s with the unbounded w_t, and the σ-modification of eq. (23) prevents that."""
+    script = _script()
+    low = script.noisy_panda_cases(1e-3)
+    assert low["implicit"]["e_rms_late"] == pytest.approx(0.0067e-3, rel=0.1)
+    assert low["explicit, capped"]["e_rms_late"] == pytest.approx(0.109e-3, rel=0.03)
+    high = script.noisy_panda_cases(1e-2)
+    assert high["implicit"]["diverged_at"] == pytest.approx(4.04, abs=0.1)
+    assert high["implicit, sigma"]["e_rms_late"] == pytest.approx(0.104e-3, rel=0.05)
+    assert high["explicit, capped"]["e_rms_late"] == pytest.approx(0.126e-3, rel=0.05)
+    _in_readme("implicit update tracks Panda to 0.0067 mm RMS (the cap: 0.109 mm); at 0.01 rad/s it\n"
+               "diverges at t = 4.04 s")
+    _in_readme("(θ̄ = 1.2 ‖θ̂(0)‖, σ0 = 1e4: 0.104 mm RMS; the cap: 0.126 mm)")
