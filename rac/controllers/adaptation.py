@@ -56,7 +56,11 @@ adaptation mode) the claim is checked by simulation: the README table and
 ``tests/test_adaptation.py`` run the paper's unbounded w_t at 1 kHz on the RPR arm and on
 Panda with a payload the model does not have. As w_t grows, Y Δθ̂ tends to the discrete
 integral action -c D̂ s_k / T: the loop behaves like a stiff velocity-error integrator, so
-measurement noise on q̇ passes into τ with that gain (filter q̇ on a real arm).
+measurement noise on q̇ passes into τ with that gain and makes θ̂ drift along the
+directions Y excites only briefly. Stability with respect to sampling is not robustness
+to noise: with noisy measurements keep θ̂ bounded (eq. (23)'s σ-modification with a σ0
+that matters against w_t², or a cap on w_t as a noise/accuracy trade-off); the README
+gives measured figures.
 """
 
 from __future__ import annotations
@@ -129,7 +133,8 @@ def implicit_step(ctrl, t: float, q: np.ndarray, qd: np.ndarray, dt: float,
 
     Returns the controller's output with ``tau`` = Y θ̂_{k+1} - K_r s and ``theta_hat_dot``
     = Δθ̂ / T (the rate actually applied over the period). The caller stores it and
-    advances θ̂.
+    advances θ̂. (:func:`rac.simulate_sampled` records θ̂_k, the estimate before the step,
+    next to this τ_k.)
     """
     out = ctrl.evaluate(t, q, qd, ctrl.theta_hat)
     if not ctrl.adapt:
