@@ -46,6 +46,7 @@ def test_non_adaptive_true_parameters_track_exactly():
     np.testing.assert_array_equal(res.theta_hat, np.tile(THETA_PAPER, (len(res.t), 1)))
 
 
+@pytest.mark.slow
 def test_non_adaptive_wrong_parameters_keep_an_error():
     """Section 6.4 with θ̂ = (1, 1, 1, 1, 1): a steady-state error remains."""
     cfg = PaperConfig(duration=10.0)
@@ -57,6 +58,7 @@ def test_non_adaptive_wrong_parameters_keep_an_error():
     assert en[last_lap].max() < 0.05  # bounded
 
 
+@pytest.mark.slow
 def test_fixed_rk4_at_1ms_diverges_on_the_paper_run():
     """The stiffness warning of the issue: RK4 at 1 ms leaves its stability region late in the run."""
     ctrl, plant, q0 = build_adaptive(PaperConfig())
@@ -136,6 +138,7 @@ def test_singular_jacobian_stops_the_run_with_time_and_place(rpr):
     assert err.partial is not None and 0 <= err.t - err.partial.t[-1] < 0.1
 
 
+@pytest.mark.slow
 def test_default_tolerance_is_accurate_on_the_paper_run():
     """The default rtol 1e-7 agrees with rtol 1e-10 over the first 2 s (the stiff transient)."""
     ctrl, plant, q0 = build_adaptive(PaperConfig())
@@ -144,3 +147,21 @@ def test_default_tolerance_is_accurate_on_the_paper_run():
     assert np.abs(a.q - b.q).max() < 1e-6
     assert np.abs(a.e - b.e).max() < 1e-7      # against errors of ~1e-6..4e-3 m
     assert np.abs(a.theta_hat - b.theta_hat).max() < 1e-4
+
+
+def test_format_1_files_still_load(tmp_path):
+    """A result file written by rac 0.1's format 1 (v, w, V as top-level arrays) loads into signals."""
+    import json
+
+    N, n, p = 4, 3, 5
+    arrays = {k: np.arange(N * n, dtype=float).reshape(N, n) for k in ("q", "qd", "tau", "v")}
+    arrays.update(t=np.linspace(0, 0.003, N), theta_hat=np.ones((N, p)), x=np.zeros((N, 2)), x_d=np.zeros((N, 2)),
+                  e=np.zeros((N, 2)), w=np.full(N, 8.3), V=np.array([3.0, 2.0, 1.0, 0.5]))
+    meta = {"format": "rac.SimulationResult/1", "joint_limit_violations": 0, "joint_limit_samples": 0,
+            "joint_names": ["phi1", "r1", "phi2"], "info": {"method": "dopri5"}}
+    path = tmp_path / "old.npz"
+    np.savez_compressed(path, meta=np.array(json.dumps(meta)), **arrays)
+    res = SimulationResult.load(path)
+    np.testing.assert_array_equal(res.V, [3.0, 2.0, 1.0, 0.5])
+    np.testing.assert_array_equal(res.signals["v"], arrays["v"])
+    assert res.w[0] == 8.3 and res.joint_names == ["phi1", "r1", "phi2"] and len(res) == N
