@@ -18,12 +18,12 @@ Euler step of eq. (22) in which s_{k+1} is predicted as s_k + T D̂⁻¹ Y Δθ�
 whose solution, by the push-through identity (I + A B)⁻¹ A = A (I + B A)⁻¹, needs one
 n × n solve; the σ-term of eq. (23) stays explicit:
 
-    Δθ̂ = -T w² Γ⁻¹ Yᵀ (c D̂ + T² w² Y Γ⁻¹ Yᵀ)⁻¹ c D̂ s_k - T σ Γ⁻¹ θ̂_k,     (1)
+    Δθ̂ = -T w² Γ⁻¹ Yᵀ (c D̂ + T² w² Y Γ⁻¹ Yᵀ)⁻¹ c D̂ s_k - T σ Γ⁻¹ θ̂_k,     (I)
 
 and the torque of the same sample uses the new estimate: τ_k = Y_k θ̂_{k+1} - K_r s_k.
 D̂ is the controller model's inertia M(q) at the sample (``inertia`` may replace it by a
 user function) and c ∈ (0, 1] (``inertia_scale``) shrinks it for margin. For T w → 0
-(1) is T θ̂̇ of eq. (22) up to O(T³ w⁴): a consistent discretisation of the paper's law.
+(I) is T θ̂̇ of eq. (22) up to O(T³ w⁴): a consistent discretisation of the paper's law.
 For w → ∞ the update tends to Y Δθ̂ → -c D̂ s_k / T: the torque correction that would
 cancel a fraction c of the velocity error in one period, which is bounded whatever w.
 
@@ -104,7 +104,7 @@ def auto_inertia_scale(K_r: np.ndarray, D_hat: np.ndarray, period: float) -> flo
 
 def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.ndarray, D_hat: np.ndarray,
                        period: float, sigma: float, theta_hat: np.ndarray, inertia_scale: float = 1.0) -> np.ndarray:
-    """Δθ̂ (p,) of the implicit update, equation (1) of the module docstring.
+    """Δθ̂ (p,) of the implicit update, update (I) of the module docstring.
 
     Args:
         Y: regressor (n, p) at the sample.
@@ -129,7 +129,7 @@ def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.nda
 
 def implicit_step(ctrl, t: float, q: np.ndarray, qd: np.ndarray, dt: float,
                   inertia: Callable[[np.ndarray], np.ndarray] | None = None):
-    """One sample with the implicit update: evaluate at θ̂_k, solve (1), apply τ with θ̂_{k+1}.
+    """One sample with the implicit update: evaluate at θ̂_k, solve (I), apply τ with θ̂_{k+1}.
 
     Returns the controller's output with ``tau`` = Y θ̂_{k+1} - K_r s and ``theta_hat_dot``
     = Δθ̂ / T (the rate actually applied over the period). The caller stores it and
