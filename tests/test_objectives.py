@@ -170,3 +170,28 @@ def test_joint_limit_avoidance_keeps_panda_inside_its_limits(panda):
     assert (quad.q[:, 5] < lo[5] - 0.1).any()
     assert jl.joint_limit_samples == 0
     assert np.minimum(jl.q - lo, hi - jl.q).min() > 0.2
+
+
+def test_manipulability_objective_raises_manipulability_in_self_motion(panda):
+    """With λ < 0 the null-space motion descends H = -w: at a fixed hand position the arm
+    moves along its self-motion manifold, w = √det(J Jᵀ) grows monotonically to a local
+    maximum there (P_J ∇H → 0), and the hand stays put."""
+    from rac import AdaptiveController, Fixed, PinocchioPlant, PinocchioRegressor, simulate
+
+    task = Position(panda, "panda_hand_tcp")
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    obj = Manipulability(task, 50.0)
+    reg = PinocchioRegressor(panda)
+    ctrl = AdaptiveController(task, Fixed(task.value(q0)), reg, K_r=100 * panda.mass_matrix(q0), Gamma_inv=0.02,
+                              gamma=10.0, lam=-1.0, objective=obj, theta_hat0=reg.parameters_of(panda), adapt=False)
+    res = simulate(ctrl, PinocchioPlant(panda), q0, duration=1.0, output_period=0.05)
+    w = np.array([obj.manipulability(q) for q in res.q])
+    assert w[-1] > 1.03 * w[0]
+    assert np.diff(w).min() > -1e-6 * w[0]
+
+    def projected_gradient(q):  # P_J ∇H: zero at a local optimum of w on the self-motion manifold
+        J = task.evaluate(q, np.zeros(7)).J
+        return (np.eye(7) - np.linalg.pinv(J) @ J) @ obj.gradient(q)
+
+    assert np.linalg.norm(projected_gradient(res.q[-1])) < 0.1 * np.linalg.norm(projected_gradient(q0))  # 16x smaller after 1 s
+    assert np.linalg.norm(res.e, axis=1).max() < 1e-4
