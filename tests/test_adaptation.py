@@ -83,8 +83,8 @@ def test_auto_scale_from_the_velocity_loop_number(rpr):
     D = rpr.mass_matrix(q0)
     kappa = velocity_loop_number(ctrl.K_r, D, 1e-3)
     assert kappa == pytest.approx(1e-3 * 50.0 / np.linalg.eigvalsh(D)[0], rel=1e-12)  # K_r = 50 I
-    assert 1.5 < kappa < 2.0  # the paper's K_r at 1 kHz is near the sampled velocity loop's limit
-    assert auto_inertia_scale(ctrl.K_r, D, 1e-3) == pytest.approx(2.0 - kappa)
+    assert kappa == pytest.approx(1.81, abs=0.005)  # the paper's K_r at 1 kHz: near the limit κ = 2
+    assert auto_inertia_scale(ctrl.K_r, D, 1e-3) == pytest.approx(0.19, abs=0.005)  # c = 2 - κ (docstring)
     assert auto_inertia_scale(ctrl.K_r, D, 1e-4) == 1.0
 
 
