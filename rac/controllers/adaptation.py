@@ -44,7 +44,8 @@ g_i) the loop splits into scalar modes with α_i = T² w² g_i ≥ 0 (α = (ω_f
 
 So the implicit update needs no cap on w_t, only a sampled velocity loop (κ < 2) and
 c ≤ 4 - 2κ. ``inertia_scale="auto"`` (the default) takes c = min(1, 2 - κ), half that bound,
-from κ = T λ_max(D̂⁻¹ K_r) at each sample (floored at :data:`C_MIN`): c = 1 for gains that
+from κ = T λ_max(D̂⁻¹ K_r), recomputed every :data:`AUTO_REFRESH` samples (floored at
+:data:`C_MIN`): c = 1 for gains that
 follow the rule κ ≤ 1 of :mod:`rac.gains`, c = 0.19 for the paper's RPR gains at q0 and
 1 kHz (K_r = 50 I, λ_min(D) = 0.0276 kg m², κ = 1.81). A model inertia that is wrong by D̂ = D / r scales β by 1/r (β < c / r): the
 update stays stable for a model up to (4 - 2κ)/c times heavier than the arm (2× at
@@ -74,8 +75,10 @@ from ..errors import GainError
 UPDATES = ("explicit", "implicit")
 
 
-#: floor of the automatic c where κ ≥ 1.9 (the velocity loop itself is then at its limit)
+#: floor of the automatic c where κ ≥ 1.95 (the velocity loop itself is then at its limit)
 C_MIN = 0.05
+#: the automatic c is recomputed every this many samples (κ needs an n × n eigenproblem)
+AUTO_REFRESH = 20
 
 
 def check_update(update: str, inertia_scale) -> None:
@@ -142,8 +145,12 @@ def implicit_step(ctrl, t: float, q: np.ndarray, qd: np.ndarray, dt: float,
     D_hat = inertia(q) if inertia is not None else ctrl.robot.mass_matrix(q)
     s = qd - out.refs.v
     c = ctrl.inertia_scale
-    if c == "auto":
-        c = auto_inertia_scale(ctrl.K_r, D_hat, dt)
+    if c == "auto":  # refreshed every AUTO_REFRESH samples (and after a reset): M(q) moves slowly
+        k, c_old = getattr(ctrl, "_auto_c", (0, None))
+        if c_old is None or ctrl.last_output is None or k >= AUTO_REFRESH:
+            k, c_old = 0, auto_inertia_scale(ctrl.K_r, D_hat, dt)
+        ctrl._auto_c = (k + 1, c_old)
+        c = c_old
     d = implicit_increment(out.Y, s, out.w, ctrl.Gamma_inv, D_hat, dt, out.sigma, ctrl.theta_hat, c)
     out.tau = out.tau + out.Y @ d
     out.theta_hat_dot = d / dt

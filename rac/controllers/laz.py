@@ -106,7 +106,7 @@ class AdaptiveController(Controller):
             w_t, no cap needed; τ of the sample uses the updated θ̂). :meth:`evaluate` and the
             continuous simulator are unaffected.
         inertia_scale: c in (0, 1] of the implicit update, or ``"auto"`` (default): c =
-            min(1, 2 - κ) with κ = T λ_max(D̂⁻¹ K_r), half its stability bound, per sample.
+            min(1, 2 - κ) with κ = T λ_max(D̂⁻¹ K_r), half its stability bound (refreshed every 20 samples).
         inertia: function q -> D̂ (n, n) for the implicit update (default: the controller
             model's M(q)).
 
