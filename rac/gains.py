@@ -20,9 +20,11 @@ Rules (what :func:`shaped_gains` applies):
 3. **Γ⁻¹ = g I** with g such that the continuous fast mode of the adaptation at the
    initial weight w₀ is critically damped: the pair (s, Y θ̃) obeys
    s̈ + k ṡ + ω_f² s = 0 with ω_f² = w₀² g λ_max(M⁻¹ Y Yᵀ), so g = (k / (2 w₀))² /
-   λ_max(M⁻¹ Y Yᵀ) for a regressor Y at a representative state. A larger g adapts
-   faster but oscillates; with the explicit update it also needs the cap of
-   :mod:`rac.weighting` sooner. The implicit update tolerates any g and any growth of w_t.
+   λ_max(M⁻¹ Y Yᵀ) for a regressor Y at a representative state. It is a conservative
+   start (on Panda at the README's q0 it gives g ≈ 0.005, and the README's 4× larger
+   0.02 tracks better): a larger g adapts faster with an underdamped fast mode, and with
+   the explicit update it needs the cap of :mod:`rac.weighting` sooner. The implicit
+   update is stable for any g and any growth of w_t (measurement noise aside).
 
 These are starting points computed from the model at q0, not guarantees along the path.
 """

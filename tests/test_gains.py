@@ -79,3 +79,18 @@ def test_readme_gain_figures(panda):
     text = ("(M₇₇ = 0.0067 kg m² at the q0 above, λ_min(M) = 0.0062), so a scalar K_r = 50 I has\n"
             "κ = 8.1 at 1 ms and diverges (it runs at 0.1 ms, κ = 0.81)")
     assert text in readme
+
+
+def test_rule3_on_panda_is_the_stated_value(panda):
+    """The docstring's g ≈ 0.005 for Panda at q0 (probe: the regressor at rest on the README's circle, w₀ = 8.33)."""
+    from rac import PaperWeighting
+
+    task = Position(panda, "panda_hand_tcp")
+    reg = PinocchioRegressor(panda)
+    traj = Circle(center=tuple(task.value(Q0) - [0.1, 0.0, 0.0]), radius=0.1, period=4.0)
+    probe = AdaptiveController(task, traj, reg, K_r=100.0, Gamma_inv=1.0, gamma=10.0, lam=-1.0,
+                               weighting=PaperWeighting())
+    Y = probe.evaluate(0.0, Q0, np.zeros(7), reg.parameters_of(panda)).Y
+    g = shaped_gains(panda, Q0, 1e-3, Y=Y, w0=PaperWeighting().value(0.0))
+    assert g.Gamma_inv == pytest.approx(0.005, rel=0.05)
+    assert g.k == pytest.approx(100.0)
