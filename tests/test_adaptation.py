@@ -1,0 +1,202 @@
+"""The implicit adaptation update (rac.controllers.adaptation): its algebra, the stability
+argument of its docstring, and the README's comparison with the explicit update at 1 kHz."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rac.controllers.adaptation import (C_MIN, auto_inertia_scale, implicit_increment, velocity_loop_number)
+from rac.errors import GainError
+from rac.experiments.paper import PaperConfig, build_adaptive
+
+ROOT = Path(__file__).resolve().parent.parent
+README = (ROOT / "README.md").read_text()
+
+
+def _random_problem(rng, n=4, p=9):
+    Y = rng.standard_normal((n, p))
+    A = rng.standard_normal((p, p))
+    P = A @ A.T + 0.1 * np.eye(p)
+    B = rng.standard_normal((n, n))
+    D = B @ B.T + 0.5 * np.eye(n)
+    return Y, P, D, rng.standard_normal(n), rng.standard_normal(p)
+
+
+def test_increment_solves_the_implicit_equation(rng):
+    """Δθ̂_ρ = -T w² Γ⁻¹ Yᵀ (s + (T/c) D̂⁻¹ Y Δθ̂_ρ) (the p × p form), from the n × n solve,
+    plus the explicit σ-term -T σ Γ⁻¹ θ̂."""
+    for T, w, c, sigma in ((1e-3, 8.0, 1.0, 0.0), (1e-3, 700.0, 0.3, 2.0), (1e-2, 50.0, 0.7, 0.5)):
+        Y, P, D, s, th = _random_problem(rng)
+        d = implicit_increment(Y, s, w, P, D, T, sigma, th, c) + T * sigma * P @ th  # Δθ̂_ρ
+        rhs = -T * w**2 * P @ Y.T @ (s + (T / c) * np.linalg.solve(D, Y @ d))
+        np.testing.assert_allclose(d, rhs, rtol=1e-9, atol=1e-12 * np.abs(d).max())
+
+
+def test_small_steps_give_eq22(rng):
+    """For T w → 0 the increment is T θ̂̇ of eq. (22), with relative error O(T² w² |YΓ⁻¹Yᵀ D⁻¹|)."""
+    Y, P, D, s, th = _random_problem(rng)
+    T, w, sigma = 1e-7, 3.0, 0.4
+    eq22 = -P @ (Y.T @ (w * w * s) + sigma * th)
+    np.testing.assert_allclose(implicit_increment(Y, s, w, P, D, T, sigma, th) / T, eq22, rtol=1e-8)
+
+
+def test_large_w_tends_to_a_bounded_correction(rng):
+    """w → ∞: Y Δθ̂ → -c D̂ s / T, the torque change cancelling a fraction c of s in one period."""
+    Y, P, D, s, th = _random_problem(rng)
+    T, c = 1e-3, 0.5
+    for w in (1e4, 1e6):
+        d = implicit_increment(Y, s, w, P, D, T, 0.0, th, c)
+        assert np.isfinite(d).all()
+    np.testing.assert_allclose(Y @ d, -c * D @ s / T, rtol=1e-6)
+
+
+def _spectral_radius(A):
+    return float(np.abs(np.linalg.eigvals(A)).max())
+
+
+def test_modal_stability_conditions_of_the_docstring():
+    """The scalar modes of the docstring: explicit stable iff α < κ (< 2); implicit iff
+    β = α / (1 + α/c) < 4 - 2κ (κ < 2), so with c = min(1, 2 - κ) at every α."""
+    for kappa in (0.05, 0.1, 0.5, 1.0, 1.5, 1.79, 1.95):
+        for alpha in np.geomspace(1e-4, 1e8, 60):
+            explicit = np.array([[1.0, -alpha], [1.0, 1.0 - kappa]])
+            rho = _spectral_radius(explicit)
+            if abs(alpha - kappa) > 1e-6:
+                assert (rho < 1) == (alpha < kappa), (kappa, alpha)
+            for c in (1.0, 0.5, 0.2, min(1.0, max(2.0 - kappa, C_MIN))):
+                beta = alpha / (1 + alpha / c)
+                implicit = np.array([[1.0, -beta], [1.0, 1.0 - beta - kappa]])
+                rho = _spectral_radius(implicit)
+                if abs(beta - (4 - 2 * kappa)) > 1e-6:
+                    assert (rho < 1) == (beta < 4 - 2 * kappa), (kappa, alpha, c)
+            c = min(1.0, max(2.0 - kappa, C_MIN))  # "auto": stable for every α
+            beta = alpha / (1 + alpha / c)
+            assert _spectral_radius(np.array([[1.0, -beta], [1.0, 1.0 - beta - kappa]])) < 1
+
+
+def test_auto_scale_from_the_velocity_loop_number(rpr):
+    ctrl, plant, q0 = build_adaptive(PaperConfig())
+    D = rpr.mass_matrix(q0)
+    kappa = velocity_loop_number(ctrl.K_r, D, 1e-3)
+    assert kappa == pytest.approx(1e-3 * 50.0 / np.linalg.eigvalsh(D)[0], rel=1e-12)  # K_r = 50 I
+    assert kappa == pytest.approx(1.81, abs=0.005)  # the paper's K_r at 1 kHz: near the limit κ = 2
+    assert auto_inertia_scale(ctrl.K_r, D, 1e-3) == pytest.approx(0.19, abs=0.005)  # c = 2 - κ (docstring)
+    assert auto_inertia_scale(ctrl.K_r, D, 1e-4) == 1.0
+
+
+def test_implicit_step_applies_the_updated_estimate(rpr, rng):
+    ctrl, plant, q0 = build_adaptive(PaperConfig())
+    ctrl.update = "implicit"
+    q, qd, t, T = q0 + 0.01 * rng.standard_normal(3), rng.standard_normal(3), 0.4, 1e-3
+    th0 = ctrl.theta_hat.copy()
+    ref = ctrl.evaluate(t, q, qd, th0)
+    tau = ctrl.step(t, q, qd, T)
+    th1 = ctrl.theta_hat
+    s = qd - ref.refs.v
+    np.testing.assert_allclose(tau, ref.Y @ th1 - ctrl.K_r @ s, atol=1e-9)  # τ_k = Y θ̂_{k+1} - K_r s_k
+    c = auto_inertia_scale(ctrl.K_r, rpr.mass_matrix(q), T)
+    np.testing.assert_allclose(th1 - th0, implicit_increment(ref.Y, s, ref.w, ctrl.Gamma_inv, rpr.mass_matrix(q), T,
+                                                             ref.sigma, th0, c), rtol=1e-12)
+    assert not np.allclose(th1 - th0, T * ref.theta_hat_dot)  # w = 8.3 here: not the explicit step
+
+
+def test_update_options_are_validated(rpr):
+    from rac.controllers import AdaptiveController
+    from rac.rpr import RPRRegressor
+    from rac.tasks import PlanarPosition
+    from rac.trajectories import Circle
+
+    def make(**kw):
+        return AdaptiveController(PlanarPosition(rpr, "ee"), Circle.through((0.83, 0.19), 0.2, 5.0), RPRRegressor(),
+                                  K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, **kw)
+
+    assert make().update == "explicit"  # today's update stays the default
+    with pytest.raises(GainError, match="update must be one of explicit, implicit"):
+        make(update="euler")
+    for bad in (0.0, 1.5, "half"):
+        with pytest.raises(GainError, match="inertia_scale"):
+            make(update="implicit", inertia_scale=bad)
+
+
+# -- the README's comparison (slow: 11 sampled runs of 10 s) ---------------------------------------
+def _script():
+    spec = importlib.util.spec_from_file_location("sampled_adaptation", ROOT / "scripts" / "sampled_adaptation.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _in_readme(text: str) -> None:
+    assert text in README, f"README.md no longer prints {text!r}: update the README or this test"
+
+
+@pytest.fixture(scope="module")
+def rpr_table():
+    return _script().rpr_cases()
+
+
+@pytest.fixture(scope="module")
+def panda_table():
+    return _script().panda_cases()
+
+
+def _rms_max(row):
+    assert row["diverged_at"] is None
+    return row["e_rms_late"], row["e_max_late"]
+
+
+@pytest.mark.slow
+def test_readme_table_rpr(rpr_table):
+    t = rpr_table
+    assert t["explicit"]["diverged_at"] == pytest.approx(0.20, abs=0.01)
+    assert t["w_max"] == pytest.approx(2.06, abs=0.01)
+    rms, mx = _rms_max(t["explicit, capped"])
+    assert rms == pytest.approx(1.16e-3, rel=0.02) and mx == pytest.approx(1.89e-3, rel=0.02)
+    rms, mx = _rms_max(t["implicit"])
+    assert rms == pytest.approx(0.86e-6, rel=0.1) and mx == pytest.approx(4.6e-6, rel=0.1)
+    assert t["implicit"]["tau_max"] < 150.0  # the continuous run's 120 N m plus the sampled start
+    assert t["implicit"]["theta_hat_norm_max"] < 7.5  # σ-modification still bounds θ̂ (θ̄ = 7)
+    _in_readme("| RPR, the paper's run (θ̂(0) = 0) | diverges at t = 0.20 s | w_max = 2.1: 1.16 / 1.89 mm | "
+               "0.86 / 4.6 µm | |")
+
+
+@pytest.mark.slow
+def test_readme_table_panda(panda_table):
+    t = panda_table
+    assert t["w_max"] == pytest.approx(6.8, abs=0.05)
+    for start, t_div in (("nominal", 2.34), ("zero", 2.29)):
+        assert t[f"{start}, explicit"]["diverged_at"] == pytest.approx(t_div, abs=0.02)
+    expected = {"nominal, explicit, capped": (0.109e-3, 0.172e-3), "nominal, implicit": (0.25e-6, 0.71e-6),
+                "nominal, non-adaptive": (2.76e-3, 3.52e-3), "zero, explicit, capped": (1.35e-3, 1.98e-3),
+                "zero, implicit": (1.2e-6, 3.3e-6), "zero, non-adaptive": (92e-3, 124e-3)}
+    for key, (rms, mx) in expected.items():
+        got = _rms_max(t[key])
+        tol = 0.1 if "implicit" in key else 0.02  # µm-level figures move more with round-off
+        assert got[0] == pytest.approx(rms, rel=tol) and got[1] == pytest.approx(mx, rel=tol), key
+    # the implicit update beats today's cap by two orders of magnitude from either start
+    for start in ("nominal", "zero"):
+        assert t[f"{start}, implicit"]["e_rms_late"] < 0.01 * t[f"{start}, explicit, capped"]["e_rms_late"]
+    _in_readme("| Panda, 1 kg payload the model lacks, θ̂(0) = URDF | diverges at t = 2.34 s | "
+               "w_max = 6.8: 0.109 / 0.172 mm | 0.25 / 0.71 µm | 2.76 / 3.52 mm |")
+    _in_readme("| Panda, same, θ̂(0) = 0 | diverges at t = 2.29 s | 1.35 / 1.98 mm | 1.2 / 3.3 µm | 92 / 124 mm |")
+
+
+@pytest.mark.slow
+def test_readme_noise_figures():
+    """Measurement noise: the implicit update beats the cap at 0.001 rad/s, drifts and diverges
+    at 0.01 rad/s with the unbounded w_t, and the σ-modification of eq. (23) prevents that."""
+    script = _script()
+    low = script.noisy_panda_cases(1e-3)
+    assert low["implicit"]["e_rms_late"] == pytest.approx(0.0067e-3, rel=0.1)
+    assert low["explicit, capped"]["e_rms_late"] == pytest.approx(0.109e-3, rel=0.03)
+    high = script.noisy_panda_cases(1e-2)
+    assert high["implicit"]["diverged_at"] == pytest.approx(4.04, abs=0.1)
+    assert high["implicit, sigma"]["e_rms_late"] == pytest.approx(0.104e-3, rel=0.05)
+    assert high["explicit, capped"]["e_rms_late"] == pytest.approx(0.126e-3, rel=0.05)
+    _in_readme("implicit update tracks Panda to 0.0067 mm RMS (the cap: 0.109 mm); at 0.01 rad/s it\n"
+               "diverges at t = 4.04 s")
+    _in_readme("(θ̄ = 1.2 ‖θ̂(0)‖, σ0 = 1e4: 0.104 mm RMS; the cap: 0.126 mm)")
