@@ -113,11 +113,11 @@ def test_without_matplotlib_metrics_and_report_are_still_written(tmp_path, monke
     assert "Figures skipped" in (out / "report.md").read_text()
 
 
-def test_progress_lines_and_unknown_experiment(tmp_path, capsys):
+def test_no_progress_off_a_terminal_and_unknown_experiment(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path / "p"), "--only", "nonadaptive", "--duration", "0.2",
                  "--no-figures"]) == 0
     err = capsys.readouterr().err
-    assert "[1/1] nonadaptive" in err and "done in" in err
+    assert "[1/1]" not in err and "simulated" not in err  # progress is for a terminal only (see the live test)
     assert main(["reproduce", "--out", str(tmp_path / "u"), "--only", "no_such_run"]) == 2
     err = capsys.readouterr().err
     assert "no_such_run" in err and all(name in err for name in EXPERIMENTS)
@@ -170,16 +170,27 @@ def test_committed_report_stands_on_its_own():
         assert f.is_file() and f.read_bytes()[:8] == PNG_MAGIC and f.stat().st_size < 100_000
 
 
-def test_live_progress_reports_simulated_time(tmp_path):
+def test_live_progress_reports_simulated_time(tmp_path, monkeypatch):
+    """Each experiment gets a start and an end line; on a terminal the simulated time is shown as it runs."""
+    import io
+
     from rac.experiments.paper import PaperConfig
     from rac.experiments.section6 import reproduce_all
 
-    lines = []
-    reproduce_all(tmp_path, PaperConfig(duration=2.0), only=["ns_p5"], figures=False, report=False,
-                  save_results=False, say=lines.append, live=True)
-    assert lines[0].startswith("[1/1] ns_p5")
-    ticks = [ln for ln in lines if "s simulated" in ln and "elapsed" in ln]
-    assert any("t = 1.0/2 s simulated" in ln for ln in ticks) and any("t = 2.0/2" in ln for ln in ticks)
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
+    monkeypatch.setattr("rac.progress.time.monotonic", iter(np.arange(0.0, 1e4, 1.0)).__next__)  # always redraw
+    lines, samples = [], []
+    reproduce_all(tmp_path, PaperConfig(duration=0.5), only=["ns_p5"], figures=False, report=False,
+                  save_results=False, say=lines.append, live=True, on_sample=lambda t, s: samples.append(t))
+    assert lines[0].startswith("[1/1] ns_p5") and "done in" in lines[-1]
+    assert "[1/1] ns_p5: t = 0.500 / 0.5 s simulated (100%)" in tty.getvalue()
+    assert len(samples) == 501
+
 
 
 def test_every_check_the_errata_cite_exists():

@@ -83,6 +83,10 @@ class PaperConfig:
     ns_lambda_s: float = 5.0
     ns_Lambda: float | None = None  # None: Λ = gamma I (never given in the paper)
     ns_error_sign: str = "usual"
+    # the NS runs' integrator (None: ``method``). With the printed λ_s = 50 the first 1.5 ms are very stiff
+    # (|τ| up to 21 kN m): LSODA's step falls to 5e-7 s there and rac's stall guard stops the run, while
+    # DOP853 crosses the transient (rtol 1e-7 and 1e-8 agree to four digits)
+    ns_method: str | None = "DOP853"
     # zero dynamics (sections 5 and 6.3)
     zd_s_span: float = 7.0
     zd_ds: float = 0.01
@@ -123,12 +127,12 @@ def build_adaptive(cfg: PaperConfig, adapt: bool = True, theta_hat0=None, weight
     return ctrl, plant, from_paper(np.asarray(cfg.q0_paper, dtype=float))
 
 
-def run_adaptive(cfg: PaperConfig | None = None) -> SimulationResult:
-    """Simulate the section 6.6 run."""
+def run_adaptive(cfg: PaperConfig | None = None, on_sample=None) -> SimulationResult:
+    """Simulate the section 6.6 run (``on_sample(t, sample)``: see :func:`rac.simulate`)."""
     cfg = cfg or PaperConfig()
     ctrl, plant, q0 = build_adaptive(cfg)
     return simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
-                    method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps)
+                    method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps, on_sample=on_sample)
 
 
 def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
@@ -157,14 +161,16 @@ def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
     }
 
 
-def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True) -> dict:
+def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True, on_sample=None) -> dict:
     """Run only the section 6.6 experiment and write ``out/metrics.json`` (and ``out/adaptive.npz``).
 
     The same as :func:`rac.experiments.section6.reproduce_all` with ``only=["adaptive"]``
-    and no figures or report. If the run diverges, the partial result and its metrics
-    (with a ``diverged`` entry: time and reason) are still written, then the
-    SimulationDivergedError is raised.
+    and no figures or report (``on_sample(t, sample)``: see :func:`rac.simulate`). If the
+    run diverges or is interrupted (KeyboardInterrupt), the partial result and its metrics
+    (``"complete": false`` with the reason; ``diverged``: time and reason) are still
+    written, then the exception is raised again.
     """
     from .section6 import reproduce_all
 
-    return reproduce_all(out, cfg, only=["adaptive"], figures=False, report=False, save_results=save_results)
+    return reproduce_all(out, cfg, only=["adaptive"], figures=False, report=False, save_results=save_results,
+                         on_sample=on_sample)

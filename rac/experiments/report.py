@@ -61,7 +61,8 @@ def _trend(block) -> float | None:
 def _zd_claims(c: _Claims, m: dict) -> None:
     z = m.get("zero_dynamics")
     if not z:
-        c.add("6.3", "attractive equilibria A1–A3 with r1 ≈ 0.6, repelling B1, B2", "—", NOT_RUN, "zero dynamics not run")
+        c.add("6.3", "attractive equilibria A1–A3 with r1 ≈ 0.6, repelling B1, B2", "—", NOT_RUN,
+              "zero dynamics not run")
         return
     by = z["by_h_center"]
     main = by[f"{z['h_center']:g}"]
@@ -104,7 +105,14 @@ def _zd_claims(c: _Claims, m: dict) -> None:
 
 
 def _run_claims(c: _Claims, m: dict) -> None:
-    ex = m.get("experiments", {})
+    ex = {}
+    for name, blk in m.get("experiments", {}).items():
+        if "e_max" in blk:
+            ex[name] = blk
+        else:  # stopped before its first samples: nothing to judge
+            why = blk.get("diverged", {}).get("reason") or ("interrupted" if blk.get("interrupted") else "no samples")
+            c.add("—", f"run `{name}` ({blk.get('title', '')})", f"no samples: {why}", NOT_RUN,
+                  "the run stopped before it recorded anything")
     ad, na, nt = ex.get("adaptive"), ex.get("nonadaptive"), ex.get("nonadaptive_true_theta")
     p5, p200 = ex.get("ns_p5"), ex.get("ns_p200")
     p5p, p200p, sgn = ex.get("ns_p5_printed"), ex.get("ns_p200_printed"), ex.get("ns_printed_sign")
@@ -222,7 +230,8 @@ def _run_claims(c: _Claims, m: dict) -> None:
             ok = rng_q[0] < 0.05 and min(rng_q[1:]) > 0.3
             c.add("6.6", "a control input holds the prismatic joint r1 while the revolute joints trace the circle",
                   f"ranges after t = 2 s: r1 {rng_q[0]:.3f} m, φ1 {rng_q[1]:.2f} rad, φ2 {rng_q[2]:.2f} rad",
-                  AGREES if ok else DISAGREES, "criterion: r1 varies by less than 5 cm, each angle by more than 0.3 rad")
+                  AGREES if ok else DISAGREES,
+                  "criterion: r1 varies by less than 5 cm, each angle by more than 0.3 rad")
         z = m.get("zero_dynamics")
         if z:
             att = [e for e in z["equilibria"] if e["stable"]]
@@ -231,7 +240,8 @@ def _run_claims(c: _Claims, m: dict) -> None:
             if near:
                 c.add("6.6", "r1 ≈ 0.6 is the stable equilibrium of the zero dynamics, verified by the simulation",
                       f"closed loop ends at q = ({', '.join(f'{v:.3f}' for v in qf)}); nearest attractive point "
-                      f"{near['label']} at r1 = {near['q']['r1']:.3f}", AGREES if abs(near["q"]["r1"] - ad["r1_final"]) < 0.05
+                      f"{near['label']} at r1 = {near['q']['r1']:.3f}",
+                      AGREES if abs(near["q"]["r1"] - ad["r1_final"]) < 0.05
                       else DISAGREES, "the closed loop moves r1 as the circle is traced, around that equilibrium")
         V_ok = ad["lyapunov_increase_max"] <= 1e-7 * max(ad["lyapunov_initial"], 1e-12)
         c.add("Theorem 1", "V = ½ρᵀDρ + ½θ̃ᵀΓθ̃ never increases along our law",
@@ -242,7 +252,8 @@ def _run_claims(c: _Claims, m: dict) -> None:
         ok = "diverged" not in ns and ns["e_rms_last_5s"] < 1e-5
         c.add("6.6", "the controller works well without the σ term",
               f"σ0 = 0: RMS |e| over the last 5 s {ns['e_rms_last_5s']:.2g} m, max ‖θ̂‖ "
-              f"{ns['theta_hat_norm_max']:.3g}, θ̂ at the end = " + ", ".join(f"{v:.2f}" for v in ns["theta_hat_final"]),
+              f"{ns['theta_hat_norm_max']:.3g}, θ̂ at the end = "
+              + ", ".join(f"{v:.2f}" for v in ns["theta_hat_final"]),
               AGREES if ok else DISAGREES,
               "the error converges as with σ (criterion: below 0.01 mm); ‖θ̂‖ then exceeds θ̄ during the transient")
     # comparison
@@ -360,7 +371,8 @@ def write_report(metrics: dict, path: str | Path, figure_prefix: str = "") -> Pa
         f"* Niemeyer–Slotine (section 6.5): K_D = {cfg.get('ns_K_D')} I, P = {cfg.get('ns_P_low')} I and "
         f"{cfg.get('ns_P_high')} I, λ_s = {cfg.get('ns_lambda_s')} (the printed {cfg.get('ns_lambda_s_printed')} "
         f"is run too), Λ = {cfg.get('ns_Lambda') or cfg.get('gamma')} I (not given), ẋ_r sign "
-        f"\"{cfg.get('ns_error_sign')}\", f = ½qᵀq, â(0) = 0.",
+        f"\"{cfg.get('ns_error_sign')}\", f = ½qᵀq, â(0) = 0; integrated with {cfg.get('ns_method') or cfg.get('method')} "
+        f"(our law's runs: {cfg.get('method')}).",
         _lambda_s_note(metrics),
         f"* zero dynamics (sections 5, 6.3): manifold traced over s ∈ [−{cfg.get('zd_s_span')}, "
         f"{cfg.get('zd_s_span')}] in steps of {cfg.get('zd_ds')}, λ = {cfg.get('lam')}, H centres "
@@ -395,7 +407,9 @@ def write_report(metrics: dict, path: str | Path, figure_prefix: str = "") -> Pa
               "What the paper prints that is wrong, contradictory or missing, and the check that shows it.", ""]
     for i, (title, printed, right, check) in enumerate(ERRATA, 1):
         lines += [f"{i}. **{title}.** {printed} {right} *Check:* {check}.", ""]
-    path.write_text("\n".join(lines) + "\n")
+    from ..io import atomic_write_text
+
+    atomic_write_text(path, "\n".join(lines) + "\n")
     return path
 
 

@@ -23,6 +23,7 @@ closed-loop run, ``zero_dynamics.npz``, the figures (if matplotlib is installed)
   torques of the order of our law's. Both are run and reported; nothing is tuned
   silently. Λ, never given, is γ I (``ns_Lambda``); ẋ_r uses the usual error sign
   (``ns_error_sign``; ``ns_printed_sign`` runs the printed sign to show that it diverges).
+  These runs use the integrator ``ns_method`` (DOP853; see :class:`PaperConfig`).
 * ``adaptive`` (section 6.6): unchanged from :func:`rac.experiments.paper.run_adaptive`;
   ``adaptive_no_sigma``: the same with σ0 = 0 (the text: "the controller works well
   without the σ term").
@@ -41,6 +42,9 @@ import numpy as np
 
 from ..controllers import NiemeyerSlotineController
 from ..errors import RacError, SimulationDivergedError
+from ..io import atomic_write_text, atomic_writer, check_output_dir
+from ..progress import Progress
+from ..sim.excursions import limit_excursions
 from ..objectives import paper_objective
 from ..robot import load_robot
 from ..rpr import RPRRegressor, from_paper, to_paper
@@ -48,6 +52,7 @@ from ..sim import PinocchioPlant, SimulationResult, simulate
 from ..tasks import PlanarPosition
 from ..weighting import Constant
 from .. import zero_dynamics as zd
+from . import paper as paper_mod
 from .paper import METRICS_FORMAT, PaperConfig, adaptive_metrics, build_adaptive
 
 #: closed-loop experiments in the order they run
@@ -76,6 +81,7 @@ class RunSpec:
     build: Callable[[], tuple]
     gains: dict
     duration: float
+    method: str | None = None  # integrator (None: the configuration's ``method``)
 
 
 def _ns_builder(cfg: PaperConfig, P: float, lambda_s: float, error_sign: str):
@@ -120,16 +126,17 @@ def run_specs(cfg: PaperConfig) -> dict[str, RunSpec]:
     for P, key in ((cfg.ns_P_low, "ns_p5"), (cfg.ns_P_high, "ns_p200")):
         specs[key] = RunSpec(key, f"Niemeyer–Slotine, P = {P:g} I, λ_s = {cfg.ns_lambda_s:g}",
                              _ns_builder(cfg, P, cfg.ns_lambda_s, cfg.ns_error_sign),
-                             ns_gains(P, cfg.ns_lambda_s, cfg.ns_error_sign), cfg.duration)
+                             ns_gains(P, cfg.ns_lambda_s, cfg.ns_error_sign), cfg.duration, cfg.ns_method)
         if cfg.ns_lambda_s != cfg.ns_lambda_s_printed:
             specs[key + "_printed"] = RunSpec(
                 key + "_printed", f"Niemeyer–Slotine, P = {P:g} I, printed λ_s = {cfg.ns_lambda_s_printed:g}",
                 _ns_builder(cfg, P, cfg.ns_lambda_s_printed, cfg.ns_error_sign),
-                ns_gains(P, cfg.ns_lambda_s_printed, cfg.ns_error_sign), cfg.duration)
+                ns_gains(P, cfg.ns_lambda_s_printed, cfg.ns_error_sign), cfg.duration, cfg.ns_method)
     specs["ns_printed_sign"] = RunSpec(
         "ns_printed_sign", "Niemeyer–Slotine with the printed sign of ẋ_r (P = 5 I, printed λ_s)",
         _ns_builder(cfg, cfg.ns_P_low, cfg.ns_lambda_s_printed, "printed"),
-        ns_gains(cfg.ns_P_low, cfg.ns_lambda_s_printed, "printed"), min(cfg.duration, PRINTED_SIGN_DURATION))
+        ns_gains(cfg.ns_P_low, cfg.ns_lambda_s_printed, "printed"), min(cfg.duration, PRINTED_SIGN_DURATION),
+        cfg.ns_method)
     specs["adaptive"] = RunSpec(
         "adaptive", "our adaptive law (section 6.6)", lambda: build_adaptive(cfg),
         {"K_r": cfg.K_r, "Gamma_inv": cfg.Gamma_inv, "gamma": cfg.gamma, "lam": cfg.lam,
@@ -173,36 +180,38 @@ def run_metrics(res: SimulationResult, cfg: PaperConfig) -> dict:
     return block
 
 
-def _progress_callback(name: str, duration: float, say: Callable[[str], None], every: float):
-    wall0 = time.perf_counter()
-    state = {"next": every}
+def run_experiment(spec: RunSpec, cfg: PaperConfig, *, on_sample=None,
+                   built: tuple | None = None) -> tuple[SimulationResult | None, dict, BaseException | None]:
+    """Simulate one run: (result or None, metrics block, the exception that stopped it or None).
 
-    def on_sample(t, _sample):
-        if t + 1e-9 >= state["next"]:
-            state["next"] += every
-            say(f"  {name}: t = {t:.1f}/{duration:g} s simulated, {time.perf_counter() - wall0:.1f} s elapsed")
-    return on_sample
-
-
-def run_experiment(spec: RunSpec, cfg: PaperConfig, *, say: Callable[[str], None] | None = None,
-                   live: bool = False) -> tuple[SimulationResult | None, dict]:
-    """Simulate one run. Returns (result or None, metrics block); a divergence is a result (``diverged``)."""
-    ctrl, plant, q0 = spec.build()
-    on_sample = _progress_callback(spec.name, spec.duration, say, 1.0) if (live and say) else None
+    A divergence is a result (``diverged``: time and reason, with the partial result); so is
+    a KeyboardInterrupt (the partial result, ``interrupted``); the caller re-raises the latter.
+    ``built``: the (controller, plant, q0) of ``spec.build()`` if already made.
+    """
+    ctrl, plant, q0 = built if built is not None else spec.build()
     failure = None
     try:
-        res = simulate(ctrl, plant, q0, duration=spec.duration, output_period=cfg.output_period,
-                       method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps, on_sample=on_sample)
-    except SimulationDivergedError as exc:
-        failure, res = exc, exc.partial
+        if spec.name == "adaptive":  # exactly the section 6.6 run of rac.experiments.paper
+            res = paper_mod.run_adaptive(cfg, on_sample=on_sample)
+        else:
+            res = simulate(ctrl, plant, q0, duration=spec.duration, output_period=cfg.output_period,
+                           method=spec.method or cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps,
+                           on_sample=on_sample)
+    except (SimulationDivergedError, KeyboardInterrupt) as exc:
+        failure, res = exc, getattr(exc, "partial", None)
     block = run_metrics(res, cfg) if res is not None and len(res) > 1 else {}
+    if res is not None:
+        block["limit_excursions"] = limit_excursions(res, plant)
     block["title"] = spec.title
     block["controller"] = type(ctrl).__name__
     block["gains"] = spec.gains
     block["duration"] = spec.duration
-    if failure is not None:
+    block["method"] = spec.method or cfg.method
+    if isinstance(failure, SimulationDivergedError):
         block["diverged"] = {"t": failure.t, "reason": failure.reason}
-    return res, block
+    elif failure is not None:
+        block["interrupted"] = True
+    return res, block, failure
 
 
 # -- zero dynamics ------------------------------------------------------------------------
@@ -289,7 +298,7 @@ def quick_config(cfg: PaperConfig) -> PaperConfig:
 
 def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: bool = False,
                   only=None, figures: bool = True, report: bool = True, save_results: bool = True,
-                  say: Callable[[str], None] | None = None, live: bool = False) -> dict:
+                  say: Callable[[str], None] | None = None, live: bool = False, on_sample=None) -> dict:
     """Run section 6 and write metrics.json, the ``.npz`` files, the figures and report.md into ``out``.
 
     Args:
@@ -300,8 +309,11 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
         figures: write the PNG figures (needs matplotlib; skipped with a message otherwise).
         report: write report.md.
         save_results: write one ``.npz`` per run and ``zero_dynamics.npz``.
-        say: where progress lines go (default: nowhere).
-        live: also report simulated time during each run (for a terminal).
+        say: where progress lines go (default: nowhere): one line as each experiment starts
+            and ends.
+        live: also show the simulated time during each run (:class:`rac.progress.Progress`,
+            on stderr, only if it is a terminal).
+        on_sample: also called as ``on_sample(t, sample)`` at each sample of every run.
 
     Returns:
         The metrics dict (also written). ``metrics["figures"]`` lists the PNGs written, or
@@ -309,8 +321,11 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
 
     Raises:
         UnknownExperimentError: an unknown name in ``only``.
+        OutputPathError: ``out`` cannot be a writable directory (checked before any run).
         SimulationDivergedError: the adaptive run diverged (after everything was written);
             a diverging baseline is recorded as a result instead.
+        KeyboardInterrupt: after writing what was computed (metrics.json with ``"complete": false``
+            and the ``.npz`` files; no figures or report).
     """
     cfg = cfg or PaperConfig()
     if quick:
@@ -321,8 +336,7 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
         raise UnknownExperimentError(f"unknown experiment(s) {', '.join(map(repr, bad))} in only; "
                                      f"allowed: {', '.join(EXPERIMENTS)}")
     say = say or (lambda _msg: None)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_output_dir(out, "out")
     t0 = time.perf_counter()
     specs = run_specs(cfg)
     todo = [n for n in EXPERIMENTS if n in names and (n == "zero_dynamics" or n in specs)]
@@ -330,31 +344,48 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
         if n not in todo:
             say(f"{n}: not run, its gains equal those of {n.replace('_printed', '')} (ns_lambda_s = "
                 f"ns_lambda_s_printed)")
+    built = {n: specs[n].build() for n in todo if n in specs}  # validates every setting before any run
+    out.mkdir(parents=True, exist_ok=True)
     experiments, results, zd_block, zd_arrays = {}, {}, None, None
-    adaptive_failure = None
+    adaptive_failure = interrupted = None
     for k, name in enumerate(todo, 1):
         w0 = time.perf_counter()
         if name == "zero_dynamics":
             say(f"[{k}/{len(todo)}] zero dynamics (sections 5, 6.3): tracing the self-motion manifold ...")
-            zd_block, zd_arrays = zero_dynamics_analysis(cfg)
+            try:
+                zd_block, zd_arrays = zero_dynamics_analysis(cfg)
+            except KeyboardInterrupt as exc:
+                interrupted = exc
+                break
             labels = ", ".join(f"{e['label']} r1 = {e['q']['r1']:.3f}" for e in zd_block["equilibria"])
             say(f"      done in {time.perf_counter() - w0:.1f} s: {labels}")
             if save_results:
-                np.savez_compressed(out / "zero_dynamics.npz", **zd_arrays)
+                with atomic_writer(out / "zero_dynamics.npz") as f:
+                    np.savez_compressed(f, **zd_arrays)
             continue
         spec = specs[name]
         say(f"[{k}/{len(todo)}] {name}: {spec.title}, {spec.duration:g} s simulated ...")
-        res, block = run_experiment(spec, cfg, say=say, live=live)
+        with Progress(f"[{k}/{len(todo)}] {name}", spec.duration, enabled=None if live else False) as progress:
+            def each(t, sample, progress=progress):
+                progress(t, sample)
+                if on_sample is not None:
+                    on_sample(t, sample)
+            res, block, failure = run_experiment(spec, cfg, on_sample=each, built=built[name])
         experiments[name] = block
         if res is not None:
             results[name] = res
             if save_results:
                 res.save(out / f"{name}.npz")
+        if isinstance(failure, KeyboardInterrupt):
+            interrupted = failure
+            say(f"      interrupted at t = {res.t[-1] if res is not None and len(res) else 0:.4g} s "
+                f"(partial result kept)")
+            break
         if "diverged" in block:
             say(f"      diverged at t = {block['diverged']['t']:.4g} s: {block['diverged']['reason']} "
                 f"(partial result kept)")
             if name == "adaptive":
-                adaptive_failure = SimulationDivergedError(block["diverged"]["t"], block["diverged"]["reason"], res)
+                adaptive_failure = failure
         else:
             say(f"      done in {time.perf_counter() - w0:.1f} s: max |e| = {block.get('e_max', float('nan')):.3g} m, "
                 f"|e| at the end = {block.get('e_final', float('nan')):.3g} m")
@@ -367,6 +398,9 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
     }
     if zd_block is not None:
         metrics["zero_dynamics"] = zd_block
+    if interrupted is not None:  # stop soon: keep what was computed, draw nothing more
+        figures = report = False
+        metrics["figures"] = {"skipped": "the run was interrupted"}
     if figures:
         try:
             from ..viz.figures import write_figures
@@ -379,11 +413,16 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
             files = write_figures(out, results, zd_arrays, metrics)
             metrics["figures"] = {"files": [p.name for p in files]}
     metrics["total_wall_time_s"] = time.perf_counter() - t0
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    failure = interrupted or adaptive_failure
+    metrics["complete"] = failure is None
+    if failure is not None:
+        metrics["reason"] = str(failure) if isinstance(failure, SimulationDivergedError) else \
+            "interrupted (KeyboardInterrupt)"
+    atomic_write_text(out / "metrics.json", json.dumps(metrics, indent=2) + "\n")
     if report:
         from .report import write_report
         write_report(metrics, out / "report.md")
         say(f"wrote {out / 'report.md'}")
-    if adaptive_failure is not None:
-        raise adaptive_failure
+    if failure is not None:
+        raise failure
     return metrics
