@@ -49,20 +49,17 @@ class Redundancy:
     P_dot: np.ndarray | None = None
 
 
-def pseudo_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE) -> tuple[np.ndarray, np.ndarray]:
-    """J⁺ = Jᵀ (J Jᵀ)⁻¹ and (J Jᵀ)⁻¹ (section 2.1).
+def gram_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE) -> np.ndarray:
+    """(J Jᵀ)⁻¹ (m, m), the factor of J⁺ = Jᵀ (J Jᵀ)⁻¹ (section 2.1).
 
     Args:
         J: (m, n) with m < n.
         min_singular_value: raise below this (see the module docstring).
 
-    Returns:
-        (J⁺ (n, m), (J Jᵀ)⁻¹ (m, m)).
-
     Raises:
         SingularJacobianError: J is singular or nearly so; never returns NaN.
     """
-    JJt = J @ J.T
+    JJt = J.dot(J.T)
     m = JJt.shape[0]
     # m = 2, 3: closed-form inverse in Python floats (numpy's inv costs ~10 µs on tiny matrices)
     A = None
@@ -91,10 +88,27 @@ def pseudo_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE
         except np.linalg.LinAlgError:
             A = None
     if A is None or not math.isfinite(tr) or tr <= 0 or tr * min_singular_value**2 > 1.0:
-        smin = np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0))
+        smin = np.sqrt(max(np.linalg.eigvalsh(JJt)[0], 0.0)) if np.isfinite(JJt).all() else float("nan")
         raise SingularJacobianError(
             f"task Jacobian is near-singular: smallest singular value {smin:.3g} < {min_singular_value:.3g}"
         )
+    return A
+
+
+def pseudo_inverse(J: np.ndarray, min_singular_value: float = MIN_SINGULAR_VALUE) -> tuple[np.ndarray, np.ndarray]:
+    """J⁺ = Jᵀ (J Jᵀ)⁻¹ and (J Jᵀ)⁻¹ (section 2.1).
+
+    Args:
+        J: (m, n) with m < n.
+        min_singular_value: raise below this (see the module docstring).
+
+    Returns:
+        (J⁺ (n, m), (J Jᵀ)⁻¹ (m, m)).
+
+    Raises:
+        SingularJacobianError: J is singular or nearly so; never returns NaN.
+    """
+    A = gram_inverse(J, min_singular_value)
     return J.T @ A, A
 
 

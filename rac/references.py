@@ -101,3 +101,39 @@ def compute_references(
     vdot = z + Jp @ w  # eq. (29), first four terms
     a = vdot - (qd - v) * w_ratio  # eq. (27): the last term of eq. (29)
     return References(v=v, vdot=vdot, a=a, e=e, edot=edot, J_pinv=Jp, grad=grad)
+
+
+def fused_references(J: np.ndarray, Jdot: np.ndarray, A: np.ndarray, u: np.ndarray, udot: np.ndarray,
+                     lg, lhqd, qd: np.ndarray, w_ratio: float):
+    """v (eq. (28)), v̇ and a (eq. (27), eq. (29)) in a few products: the controller's hot path.
+
+    The algebra of the module docstring with b = (J Jᵀ)⁻¹ y and c = (J Jᵀ)⁻¹ (u̇ - J̇ v - J z):
+
+        v = λ∇H + Jᵀ b,   z = J̇ᵀ b + λ ∇²H q̇,   v̇ = z + Jᵀ c,   a = v̇ - (q̇ - v) ẇ/w,
+
+    with row-vector products (b.dot(J) = Jᵀ b), which numpy runs fastest on small arrays.
+
+    Args:
+        J, Jdot: task Jacobian and its derivative (m, n).
+        A: (J Jᵀ)⁻¹ (m, m) (:func:`rac.redundancy.gram_inverse`).
+        u, udot: ẋ_d - γ e and ẍ_d - γ ė (m,).
+        lg: λ ∇H (n,), or None for H = 0.
+        lhqd: λ ∇²H q̇ (n,), or None for H = 0.
+        qd: joint velocity (n,).
+        w_ratio: ẇ_t / w_t (1/s).
+
+    Returns:
+        (v, v̇, a, s = q̇ - v), each (n,).
+    """
+    if lg is None:
+        b = A.dot(u)
+        v = b.dot(J)  # eq. (28) with ∇H = 0
+        z = b.dot(Jdot)
+    else:
+        b = A.dot(u - J.dot(lg))
+        v = lg + b.dot(J)  # eq. (28)
+        z = b.dot(Jdot) + lhqd
+    vdot = z + A.dot(udot - Jdot.dot(v) - J.dot(z)).dot(J)  # eq. (29)
+    s = qd - v
+    a = vdot - s * w_ratio if w_ratio else vdot  # eq. (27)
+    return v, vdot, a, s

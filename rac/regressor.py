@@ -47,10 +47,11 @@ class StandardRegressor:
         self.model_no_gravity.gravity = pin.Motion.Zero()
         self.data_no_gravity = self.model_no_gravity.createData()
         self._zero = np.zeros(robot.nq)
+        self._half = np.full(robot.nq, 0.5)
 
     def __call__(self, q: np.ndarray, qd: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
-        x = 0.5 * (qd + v)
-        y = x - v  # (q̇ - v) / 2
+        y = (qd - v) * self._half  # (q̇ - v) / 2
+        x = qd - y  # (q̇ + v) / 2
         Yg = pin.computeJointTorqueRegressor(self.model, self.data, q, x, a)
         Y0 = pin.computeJointTorqueRegressor(self.model_no_gravity, self.data_no_gravity, q, y, self._zero)
         return Yg - Y0  # a new array: safe even where Pinocchio returns a buffer owned by data
@@ -232,6 +233,27 @@ class PinocchioRegressor:
         if self.transform is not None:
             Y = Y @ self.transform
         return Y
+
+    def compute_standard(self, q: np.ndarray, qd: np.ndarray, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """Y_std (n, 10 n) on the standard parameters, without selecting columns (the hot path).
+
+        Y = Y_std E with E = :meth:`standard_embedding`; the controller's fast path keeps θ̂
+        as E θ̂ (zeros off the base columns) instead of copying Y's columns.
+        """
+        return self._standard(q, qd, v, a)
+
+    def standard_embedding(self) -> np.ndarray:
+        """E (10 n, p) with Y = Y_std E: a column selection for base parameters, E_base T with
+        a transform, the identity for standard parameters (a new array)."""
+        n_std = 10 * self.robot.nq
+        if self.base:
+            E = np.zeros((n_std, self.base_params.n_base))
+            E[self.base_params.indices, np.arange(self.base_params.n_base)] = 1.0
+        else:
+            E = np.eye(n_std)
+        if self.transform is not None:
+            E = E @ self.transform
+        return E
 
     def parameters_of(self, robot: Robot) -> np.ndarray:
         """The parameter vector (p,) of a model of the same structure (e.g. the true plant)."""

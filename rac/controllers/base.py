@@ -87,6 +87,15 @@ class Controller(abc.ABC):
             The :class:`ControllerOutput` at (t, q, q̇, θ̂).
         """
 
+    def rates(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(τ (n,), θ̂̇ (p,)) at one state, no output object: the simulators' right-hand side.
+
+        The default takes them from :meth:`evaluate`; a controller with a leaner path
+        overrides it (it must return the same values).
+        """
+        out = self.evaluate(t, q, qd, theta_hat)
+        return out.tau, out.theta_hat_dot
+
     def lyapunov(self, output: ControllerOutput, D: np.ndarray, theta_hat: np.ndarray,
                  theta_true: np.ndarray) -> float | None:
         """A Lyapunov function of the closed loop at a recorded sample, if the law has one.
@@ -137,7 +146,7 @@ class Controller(abc.ABC):
             raise ShapeError(f"q and qd must have shape ({self.n},), got {q.shape} and {qd.shape}")
         if not dt > 0:
             raise ValueError(f"dt must be > 0, got {dt}")
-        if not math.isfinite(q @ q + qd @ qd):  # one cheap test for NaN/inf in either
+        if not math.isfinite(q.dot(q) + qd.dot(qd)):  # one cheap test for NaN/inf in either
             if not (np.isfinite(q).all() and np.isfinite(qd).all()):
                 raise ValueError(f"non-finite measurement at t = {t}: q = {q}, qd = {qd}")
             raise ValueError(f"measurement too large at t = {t}: q = {q}, qd = {qd}")  # |q|² overflowed

@@ -20,6 +20,20 @@ Two ways to drive it:
   sampled loop needs.
 
 ``adapt=False`` freezes θ̂: the non-adaptive variant of section 6.4.
+
+**Two paths, one law.** :meth:`AdaptiveController.evaluate` is the readable reference:
+it composes the task, :func:`rac.references.compute_references`, the regressor's
+``compute`` and eq. (18)/(22) and returns the full :class:`ControlOutput` for analysis.
+:meth:`AdaptiveController.step` and :meth:`AdaptiveController.rates` (the simulators'
+right-hand side) take the hot path :meth:`AdaptiveController._fast`: the same
+equations with the constants, bound methods and special cases (built-in tasks,
+objectives, weightings, base-parameter regressors) prepared once in the constructor,
+θ̂ laid out in the regressor's standard columns (no column copy of Y), the reference
+algebra fused (:func:`rac.references.fused_references`) and no dataclass built.
+``step`` keeps the hot path's intermediates and builds :attr:`last_output` from them
+only when it is read. ``tests/test_fast_path.py`` pins the two paths together (1e-12);
+a change to the law goes into both, through the shared :meth:`_torque` (eq. (18)) and
+:meth:`_rate` (eq. (22)) where possible.
 """
 
 from __future__ import annotations
@@ -29,13 +43,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+import pinocchio as pin
+
 from .._checks import as_vector, gain_matrix
 from ..errors import GainError, ShapeError
-from ..objectives import Zero, check_objective
-from ..redundancy import MIN_SINGULAR_VALUE
-from ..references import References, compute_references
+from ..objectives import Quadratic, Zero, check_objective
+from ..redundancy import MIN_SINGULAR_VALUE, gram_inverse
+from ..references import References, compute_references, fused_references
 from ..robot import Robot
-from ..tasks import Task, TaskState
+from ..tasks import Pose, Task, TaskState
 from ..weighting import Constant, Weighting
 from .base import Controller, ControllerOutput
 from .lyapunov import lyapunov
@@ -163,6 +179,8 @@ class AdaptiveController(Controller):
             raise ShapeError(f"the regressor does not fit {self.robot.name} (n = {n}): {exc}") from exc
         if Y0.shape != (n, p):
             raise ShapeError(f"regressor returns Y of shape {Y0.shape}, expected ({n}, {p}) for {self.robot.name}")
+        self._last_rec = None
+        self._prepare_fast()
 
     # ------------------------------------------------------------------------------
     def sigma(self, theta_hat: np.ndarray) -> float:
@@ -203,15 +221,12 @@ class AdaptiveController(Controller):
         )
         Y = self.regressor.compute(q, qd, refs.v, refs.a)
         s = qd - refs.v
-        tau = Y @ theta_hat - self.K_r @ s  # eq. (18) with (17)
+        tau = self._torque(Y @ theta_hat, s)
         rho = w * s  # eq. (20)
         sigma = 0.0
         if self.adapt:
             sigma = self.sigma(theta_hat)
-            g = Y.T @ (w * rho)
-            if sigma:
-                g += sigma * theta_hat
-            thd = self._neg_Gamma_inv @ g  # eq. (22)
+            thd = self._rate(Y.T @ (w * rho), 1.0, sigma, theta_hat)
         else:
             thd = np.zeros(self.p)
         x_pos = state.x
@@ -222,7 +237,213 @@ class AdaptiveController(Controller):
             refs=refs, state=state, Y=Y, w=w, w_ratio=w_ratio, rho=rho, sigma=sigma, target=x_d,
         )
 
+    # -- the law's last stage, shared by both paths -------------------------------------
+    def _torque(self, Y_theta: np.ndarray, s: np.ndarray) -> np.ndarray:
+        """τ = Y θ̂ - K_r (q̇ - v) (eq. (18)), from Y θ̂ (n,) and s = q̇ - v (n,)."""
+        kr = self._kr
+        return Y_theta - (kr * s if kr is not None else self.K_r.dot(s))
+
+    def _rate(self, g: np.ndarray, scale: float, sigma: float, theta_hat: np.ndarray) -> np.ndarray:
+        """θ̂̇ = -Γ⁻¹ (scale g + σ θ̂) (eq. (22)) with g = Yᵀ(q̇ - v) and scale = w_t² (or g = Yᵀ ρ w_t
+        and scale = 1), σ from eq. (23)."""
+        if sigma:
+            g = scale * g + sigma * theta_hat
+            scale = 1.0
+        gi = self._neg_gi
+        if gi is None:
+            return self._neg_Gamma_inv.dot(g if scale == 1.0 else scale * g)
+        if type(gi) is float:
+            return g * (gi * scale)
+        return g * gi if scale == 1.0 else g * (scale * gi)
+
+    # -- the hot path -------------------------------------------------------------------
+    def _prepare_fast(self) -> None:
+        """Constants, bound methods and special cases for :meth:`_fast` (see the module docstring)."""
+        task, model, data = self.task, self.robot.model, self.robot.data
+        lam = self.lam
+        # gains: a diagonal matrix multiplies elementwise (a scalar one by a float), else None
+        self._kr = _diagonal(self.K_r)
+        if type(self._kr) is float:  # array * array is ~2x cheaper than float * array in numpy 2
+            self._kr = np.full(self.n, self._kr)
+        self._neg_gi = _diagonal(self._neg_Gamma_inv)
+        # task kinematics: built-in position rows, the built-in Pose, or the task's own methods
+        cls = type(task)
+        same = lambda base, names: all(getattr(cls, k) is getattr(base, k) for k in names)  # noqa: E731
+        kin = ("evaluate", "error", "error_rate", "_frame_kinematics")
+        if isinstance(task, Pose):
+            kind = "pose" if same(Pose, kin + ("_split",)) else "generic"
+        else:
+            kind = "rows" if same(Task, kin) else "generic"
+        # objective: H = 0, the built-in quadratic, or the objective's own gradient/Hessian
+        obj = self.objective
+        lamM = center = None
+        if type(obj) is Zero:
+            obj_kind = "zero"
+        elif type(obj) is Quadratic:
+            obj_kind = "quadratic"
+            lamM, center = lam * obj.M, obj.center.copy()
+        else:
+            obj_kind = "generic"
+        # weighting: a constant is two constants
+        wt = self.weighting
+        w_const = (wt.value(0.0), 0.0) if type(wt) is Constant else None
+        # regressor: θ̂ embedded in the standard layout, Y θ̂ = Y_std (E θ̂), no column copy
+        reg = self.regressor
+        idx = embed = theta_std = wide = None
+        if hasattr(reg, "compute_standard") and hasattr(reg, "standard_embedding"):
+            E = np.asarray(reg.standard_embedding(), dtype=float)
+            wide = reg.compute_standard
+            selection = (np.count_nonzero(E) == E.shape[1] and ((E == 1.0).sum(axis=0) == 1).all()
+                         and (np.count_nonzero(E, axis=1) <= 1).all())
+            if selection:
+                idx = np.argmax(E, axis=0)  # scatter θ̂ into these columns, gather Yᵀ s from them
+                theta_std = np.zeros(E.shape[0])  # zeros off the base columns, kept so
+            else:
+                embed = E
+        self._embed_idx, self._embed = idx, embed
+        self._k = (self.trajectory.sample, kind, model, data, task.frame_id, pin.LOCAL_WORLD_ALIGNED, task._rows,
+                   obj_kind, lamM, center, obj.gradient, obj.hessian, lam, w_const, wt.value, wt.ratio,
+                   np.full(task.dim, self.gamma), self.min_singular_value, idx, embed, theta_std, wide, reg.compute)
+
+    def rates(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(τ (n,), θ̂̇ (p,)) at one state: :meth:`evaluate`'s values by the hot path (no output object).
+
+        The simulators' right-hand side. Raises as :meth:`evaluate` does.
+        """
+        tau, thd, _ = self._fast(t, q, qd, theta_hat)
+        return tau, thd
+
+    def step(self, t: float, q, qd, dt: float) -> np.ndarray:
+        """One sample of a torque loop by the hot path: τ (n,), θ̂ ← θ̂ + dt θ̂̇ (explicit Euler).
+
+        :attr:`last_output` is the full :class:`ControlOutput` of this evaluation, built
+        when first read.
+
+        Raises:
+            ShapeError: q or qd not of shape (n,).
+            ValueError: non-finite measurements, or dt not > 0.
+            ArithmeticError: the torque came out non-finite.
+            SingularJacobianError: J is near-singular at q.
+        """
+        q, qd = self._check_measurement(t, q, qd, dt)
+        th = self.theta_hat
+        tau, thd, rec = self._fast(t, q, qd, th)
+        if not math.isfinite(tau.dot(tau)):
+            raise ArithmeticError(f"non-finite torque at t = {t} (theta_hat = {th})")
+        self._last_out, self._last_rec = None, rec
+        if self.p:
+            self.theta_hat = th + dt * thd
+        return tau
+
+    @property
+    def last_output(self) -> ControlOutput | None:
+        """The full output of the last :meth:`step` (None before the first one)."""
+        if self._last_out is None and self._last_rec is not None:
+            self._last_out = self._materialize(self._last_rec)
+        return self._last_out
+
+    @last_output.setter
+    def last_output(self, out) -> None:
+        self._last_out, self._last_rec = out, None
+
+    def _fast(self, t, q, qd, th):
+        """τ, θ̂̇ and the intermediates (a tuple for :meth:`_materialize`) at one state."""
+        (sample, kind, model, data, f, lwa, rows, obj_kind, lamM, center, grad, hess, lam, w_const, w_value,
+         w_ratio, gamma, min_sv, idx, embed, theta_std, wide, compute) = self._k
+        x_d, xd_dot, xd_ddot = sample(t)
+        # task kinematics (eq. (1), eq. (2)) and error (eq. (8))
+        R = x = None
+        if kind == "rows":
+            pin.computeJointJacobiansTimeVariation(model, data, q, qd)
+            e = pin.updateFramePlacement(model, data, f).translation[rows] - x_d
+            J = pin.getFrameJacobian(model, data, f, lwa)[rows]
+            Jd = pin.getFrameJacobianTimeVariation(model, data, f, lwa)[rows]
+            xdot = J.dot(qd)
+            edot = xdot - xd_dot
+        elif kind == "pose":
+            pin.computeJointJacobiansTimeVariation(model, data, q, qd)
+            M = pin.updateFramePlacement(model, data, f)
+            J = pin.getFrameJacobian(model, data, f, lwa)
+            Jd = pin.getFrameJacobianTimeVariation(model, data, f, lwa)
+            x, R = np.array(M.translation), np.array(M.rotation)
+            p_d, R_d = Pose._split(x_d)
+            E = R.dot(R_d.T)
+            e = np.concatenate((x - p_d, pin.log3(E)))
+            xdot = J.dot(qd)
+            edot = xdot - xd_dot
+            edot[3:] = pin.Jlog3(E).dot(E.T.dot(xdot[3:]) - xd_dot[3:])
+        else:
+            task = self.task
+            st = task.evaluate(q, qd)
+            e, edot = task.error(st, x_d), task.error_rate(st, x_d, xd_dot)
+            J, Jd, xdot, x, R = st.J, st.Jdot, st.xdot, st.x, st.rotation
+        # objective (λ∇H, λ∇²H q̇) and weighting
+        if obj_kind == "quadratic":
+            lg, lhqd = lamM.dot(q - center), lamM.dot(qd)
+        elif obj_kind == "zero":
+            lg = lhqd = None
+        else:
+            lg = lam * np.asarray(grad(q))
+            lhqd = np.asarray(hess(q)).dot(lam * qd)
+        w, wr = w_const if w_const is not None else (w_value(t), w_ratio(t))
+        # references (eq. (27), eq. (28), eq. (29))
+        A = gram_inverse(J, min_sv)
+        v, vdot, a, s = fused_references(J, Jd, A, xd_dot - gamma * e, xd_ddot - gamma * edot, lg, lhqd, qd, wr)
+        # Y θ̂ (eq. (16)) and Yᵀ (q̇ - v) for eq. (22)
+        if idx is not None:
+            Y = wide(q, qd, v, a)
+            theta_std[idx] = th
+            Yth = Y.dot(theta_std)
+        elif embed is not None:
+            Y = wide(q, qd, v, a)
+            Yth = Y.dot(embed.dot(th))
+        else:
+            Y = compute(q, qd, v, a)
+            Yth = Y.dot(th)
+        tau = self._torque(Yth, s)
+        sigma = 0.0
+        if self.adapt:
+            g = s.dot(Y)
+            if idx is not None:
+                g = g[idx]
+            elif embed is not None:
+                g = g.dot(embed)
+            if self.sigma0:
+                sigma = self.sigma(th)
+            thd = self._rate(g, w * w, sigma, th)
+        else:
+            thd = np.zeros(self.p)
+        return tau, thd, (x_d, x, R, e, edot, xdot, J, Jd, A, lg, v, vdot, a, s, Y, w, wr, sigma, tau, thd)
+
+    def _materialize(self, rec) -> ControlOutput:
+        """The full :class:`ControlOutput` from :meth:`_fast`'s intermediates."""
+        x_d, x, R, e, edot, xdot, J, Jd, A, lg, v, vdot, a, s, Y, w, w_ratio, sigma, tau, thd = rec
+        xd_pos = np.asarray(Pose._split(x_d)[0]) if R is not None else x_d
+        if x is None:  # position rows: x = e + x_d (e was formed from the frame's placement)
+            x = e + x_d
+        if self._embed_idx is not None:
+            Y = Y[:, self._embed_idx]
+        elif self._embed is not None:
+            Y = Y.dot(self._embed)
+        grad = np.zeros(self.n) if lg is None else lg / self.lam
+        rho = w * s  # eq. (20)
+        refs = References(v=v, vdot=vdot, a=a, e=e, edot=edot, J_pinv=J.T.dot(A), grad=grad)
+        state = TaskState(x=x, J=J, Jdot=Jd, xdot=xdot, rotation=R)
+        return ControlOutput(
+            tau=tau, theta_hat_dot=thd, x=x, x_d=xd_pos, e=e,
+            signals={"v": v, "a": a, "rho": rho, "w": w, "sigma": sigma},
+            refs=refs, state=state, Y=Y, w=w, w_ratio=w_ratio, rho=rho, sigma=sigma, target=x_d,
+        )
+
     def lyapunov(self, output: ControlOutput, D: np.ndarray, theta_hat: np.ndarray,
                  theta_true: np.ndarray) -> float:
         """V of Theorem 1 at a sample (see :mod:`rac.controllers.lyapunov`)."""
         return lyapunov(self, D, output, theta_hat, theta_true, self._Gamma)
+
+
+def _diagonal(G: np.ndarray):
+    """A diagonal gain as a float (a multiple of the identity) or its diagonal (n,); None if not diagonal."""
+    d = np.diag(G).copy()
+    if np.count_nonzero(G - np.diag(d)):
+        return None
+    return float(d[0]) if (d == d[0]).all() else d

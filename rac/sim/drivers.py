@@ -153,6 +153,13 @@ def _evaluate(controller: Controller, t: float, q, qd, th) -> ControllerOutput:
         raise _singular(t, q, exc) from exc
 
 
+def _rates(controller: Controller, t: float, q, qd, th):
+    try:
+        return controller.rates(t, q, qd, th)
+    except SingularJacobianError as exc:
+        raise _singular(t, q, exc) from exc
+
+
 def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: float, period: float):
     """Validated initial state (copies), the plant's θ for V, and the output times."""
     n = controller.n
@@ -230,10 +237,10 @@ def simulate(
 
     def rhs(t, y):
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
-        out = _evaluate(controller, t, q, qd, th)
+        tau, thd = _rates(controller, t, q, qd, th)  # the lean path; samples record the full output
         stats["nfev"] += 1
-        qdd = plant.acceleration(t, q, qd, out.tau)
-        return np.concatenate([qd, qdd, out.theta_hat_dot])
+        qdd = plant.acceleration(t, q, qd, tau)
+        return np.concatenate([qd, qdd, thd])
 
     def sample(i, y):
         """Record sample i at state y; returns ẏ there (the controller's output reused)."""
