@@ -1,26 +1,34 @@
-"""Benchmark: cost of one controller evaluation, against Pinocchio's RNEA, and the
-simulator's real-time factor on the paper's run. Prints figures; asserts nothing.
+"""Benchmark: the controller's ``step`` and ``evaluate`` against one Pinocchio ``rnea`` call,
+on the Python and the native path, and the simulator's real-time factor on the paper's run.
+
+Prints figures (best of several batches, the ``rnea`` yardstick measured next to each
+controller in the same run) and returns them; asserts nothing. The README's Performance
+table comes from this output.
 """
 
 from __future__ import annotations
 
+import os
+import platform
 import time
+from contextlib import contextmanager
 
 import numpy as np
 import pinocchio as pin
 
+from . import _native
 from .controllers import AdaptiveController
 from .objectives import Quadratic
 from .regressor import PinocchioRegressor
 from .robot import load_robot
-from .tasks import Position
-from .trajectories import Circle
+from .tasks import Pose, Position
+from .trajectories import Circle, Fixed
 
 
-def _time_us(f, repeat: int) -> float:
-    """Best of 5 batches, µs per call."""
+def _time_us(f, repeat: int, batches: int = 7) -> float:
+    """Best of ``batches`` batches of ``repeat`` calls, µs per call."""
     best = np.inf
-    for _ in range(5):
+    for _ in range(batches):
         t0 = time.perf_counter()
         for _ in range(repeat):
             f()
@@ -28,52 +36,155 @@ def _time_us(f, repeat: int) -> float:
     return best * 1e6
 
 
-def _panda_controller():
-    robot = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
-    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
-    task = Position(robot, "panda_hand_tcp")
-    x0 = task.value(q0)
-    traj = Circle(center=tuple(x0 - np.array([0.1, 0.0, 0.0])), radius=0.1, period=4.0)
+PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+UR5_Q0 = np.array([0.3, -1.2, 1.5, -1.0, 1.2, 0.4])
+
+
+def _arm_controller(robot, frame: str, q0: np.ndarray, kind: str, backend: str) -> AdaptiveController:
+    """The benchmark's arm controllers: a circle (position) or a fixed pose, 20 N m s/rad, base parameters."""
+    if kind == "pose":
+        task = Pose(robot, frame)
+        M0 = task.value(q0)
+        traj = Fixed(pin.SE3(pin.exp3(np.array([0.05, -0.02, 0.03])) @ M0.rotation, M0.translation + 0.02))
+    else:
+        task = Position(robot, frame)
+        x0 = task.value(q0)
+        traj = Circle(center=tuple(x0 - np.array([0.1, 0.0, 0.0])), radius=0.1, period=4.0)
     reg = PinocchioRegressor(robot)
-    ctrl = AdaptiveController(task, traj, reg, K_r=20.0, Gamma_inv=1.0, gamma=10.0, lam=-1.0,
-                              objective=Quadratic(q0, 1.0), theta_hat0=reg.parameters_of(robot))
-    return robot, ctrl, q0
+    return AdaptiveController(task, traj, reg, K_r=20.0, Gamma_inv=1.0, gamma=10.0, lam=-1.0,
+                              objective=Quadratic(q0, 1.0), theta_hat0=reg.parameters_of(robot), backend=backend)
 
 
-def run(repeat: int = 2000, sim: bool = True) -> dict:
-    """Measure and print; returns the figures."""
-    from .experiments.paper import PaperConfig, build_adaptive, run_adaptive
+def _panda_controller(backend: str = "python"):
+    """(robot, controller, q0) of the Panda position benchmark (kept for scripts that import it)."""
+    robot = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
+    return robot, _arm_controller(robot, "panda_hand_tcp", PANDA_Q0, "position", backend), PANDA_Q0
 
-    rng = np.random.default_rng(0)
-    out = {}
-    rows = []
-    ctrl_rpr, _, q0 = build_adaptive(PaperConfig())
-    panda, ctrl_panda, qp = _panda_controller()
-    for name, ctrl, q in (("rpr (planar task, closed-form Y)", ctrl_rpr, q0),
-                          ("panda (7 joints, 3-D position, base Y)", ctrl_panda, qp)):
-        robot = ctrl.robot
-        qd = 0.1 * rng.standard_normal(robot.nq)
-        th = ctrl.theta_hat0.copy()
-        t_eval = _time_us(lambda: ctrl.evaluate(0.1, q, qd, th), repeat)
-        t_step = _time_us(lambda: ctrl.step(0.1, q, qd, 1e-3), repeat)
-        tau = np.zeros(robot.nq)
-        t_rnea = _time_us(lambda: pin.rnea(robot.model, robot.data, q, qd, tau), repeat * 5)
-        rows.append((name, t_eval, t_step, t_rnea))
-        out[name.split()[0]] = {"evaluate_us": t_eval, "step_us": t_step, "rnea_us": t_rnea,
-                                "ratio_step_to_rnea": t_step / t_rnea}
-    print(f"{'controller':40s} {'evaluate':>10s} {'step':>10s} {'rnea':>8s} {'step/rnea':>10s}")
-    for name, te, ts, tr in rows:
-        print(f"{name:40s} {te:8.1f}us {ts:8.1f}us {tr:6.2f}us {ts / tr:10.1f}")
-    if sim:
-        cfg = PaperConfig()
+
+def _cases(backend: str):
+    """(label, controller, q) for the four benchmark configurations on one backend."""
+    from .experiments.paper import PaperConfig, build_adaptive
+
+    rpr_ctrl, _, q_rpr = build_adaptive(PaperConfig())
+    rpr_ctrl.set_backend(backend)
+    panda = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
+    ur5 = load_robot("ur5")
+    return [
+        ("rpr (planar task, closed-form Y, 5 parameters)", rpr_ctrl, q_rpr),
+        ("panda position (7 joints, 3-D, 43 base parameters)",
+         _arm_controller(panda, "panda_hand_tcp", PANDA_Q0, "position", backend), PANDA_Q0),
+        ("panda pose (7 joints, 6-D, 43 base parameters)",
+         _arm_controller(panda, "panda_hand_tcp", PANDA_Q0, "pose", backend), PANDA_Q0),
+        ("ur5 position (6 joints, 3-D)", _arm_controller(ur5, "tool0", UR5_Q0, "position", backend), UR5_Q0),
+    ]
+
+
+def machine() -> str:
+    """CPU model, core count, Python and library versions, the load average."""
+    cpu = platform.processor() or platform.machine()
+    try:
+        with open("/proc/cpuinfo") as fh:
+            names = [ln.split(":", 1)[1].strip() for ln in fh if ln.startswith("model name")]
+        if names:
+            cpu = names[0]
+    except OSError:
+        pass
+    load = ", load average %.2f %.2f %.2f" % os.getloadavg() if hasattr(os, "getloadavg") else ""
+    return (f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}, "
+            f"pinocchio {pin.__version__}{load}")
+
+
+@contextmanager
+def _backend(name: str):
+    old = os.environ.get("RAC_BACKEND")
+    os.environ["RAC_BACKEND"] = name
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("RAC_BACKEND", None)
+        else:
+            os.environ["RAC_BACKEND"] = old
+
+
+def _paper_run(method: str | None, backend: str) -> dict:
+    from .experiments.paper import PaperConfig, run_adaptive
+
+    cfg = PaperConfig() if method is None else PaperConfig(method=method)
+    with _backend(backend):
         t0 = time.perf_counter()
         res = run_adaptive(cfg)
         wall = time.perf_counter() - t0
-        out["paper_run"] = {"simulated_s": cfg.duration, "wall_s": wall, "real_time_factor": cfg.duration / wall,
-                            "steps": res.info["steps_accepted"], "rhs_evaluations": res.info["rhs_evaluations"]}
-        print(f"paper run (section 6.6, {cfg.method} rtol {cfg.rtol:g}): {cfg.duration:.1f} s simulated in {wall:.1f} s "
-              f"wall, real-time factor {cfg.duration / wall:.2f}, {res.info['steps_accepted']} steps, "
-              f"{res.info['rhs_evaluations']} RHS evaluations")
+    return {"method": cfg.method, "backend": backend, "simulated_s": cfg.duration, "wall_s": wall,
+            "real_time_factor": cfg.duration / wall, "steps": res.info["steps_accepted"],
+            "rhs_evaluations": res.info["rhs_evaluations"],
+            "e_final": float(np.linalg.norm(res.e[-1]))}
+
+
+def run(repeat: int = 2000, sim: bool = True) -> dict:
+    """Measure and print; returns the figures (µs, ratios to rnea, real-time factors)."""
+    backends = ["python"] + (["native"] if _native.available() else [])
+    print(f"machine: {machine()}")
+    if not _native.available():
+        print(f"native step: not available ({_native.unavailable_reason()})")
+    out: dict = {"machine": machine(), "controllers": {}}
+    rng = np.random.default_rng(0)
+    rows = []
+    per_backend = {b: _cases(b) for b in backends}
+    for i, (label, ctrl_py, q) in enumerate(per_backend["python"]):
+        robot = ctrl_py.robot
+        qd = 0.1 * rng.standard_normal(robot.nq)
+        th = ctrl_py.theta_hat0.copy()
+        z = np.zeros(robot.nq)
+        model, data = robot.model, robot.data
+        rnea = lambda: pin.rnea(model, data, q, qd, z)  # noqa: E731
+        fig = {"rnea_us": _time_us(rnea, repeat * 5)}
+        fig["evaluate_us"] = _time_us(lambda: ctrl_py.evaluate(0.1, q, qd, th), repeat)
+        for b in backends:
+            ctrl = per_backend[b][i][1]
+            if ctrl.backend != b:
+                fig[f"step_{b}_us"] = None
+                print(f"  {label}: {b} step not available: {ctrl.backend_reason}")
+                continue
+
+            def step(ctrl=ctrl):
+                ctrl.theta_hat = th
+                ctrl.step(0.1, q, qd, 1e-3)
+
+            fig[f"step_{b}_us"] = _time_us(step, repeat)
+        fig["rnea_us"] = min(fig["rnea_us"], _time_us(rnea, repeat * 5))  # again, after: the best of both
+        r = fig["rnea_us"]
+        fig["evaluate_ratio"] = fig["evaluate_us"] / r
+        for b in backends:
+            if fig.get(f"step_{b}_us") is not None:
+                fig[f"step_{b}_ratio"] = fig[f"step_{b}_us"] / r
+        out["controllers"][label] = fig
+        rows.append((label, fig))
+    head = f"{'controller':52s} {'rnea':>7s} {'evaluate':>15s} {'step (Python)':>16s}"
+    if "native" in backends:
+        head += f" {'step (native)':>16s}"
+    print(head)
+    print(f"{'':52s} {'us':>7s} {'us':>7s} {'x rnea':>7s} {'us':>8s} {'x rnea':>7s}" +
+          (f" {'us':>8s} {'x rnea':>7s}" if "native" in backends else ""))
+    for label, f in rows:
+        line = (f"{label:52s} {f['rnea_us']:7.2f} {f['evaluate_us']:7.1f} {f['evaluate_ratio']:7.1f} "
+                f"{f['step_python_us']:8.1f} {f['step_python_ratio']:7.1f}")
+        if "native" in backends:
+            if f.get("step_native_us") is None:
+                line += f" {'n/a':>8s} {'':>7s}"
+            else:
+                line += f" {f['step_native_us']:8.2f} {f['step_native_ratio']:7.1f}"
+        print(line)
+    if sim:
+        out["paper_run"] = []
+        print("paper run (section 6.6, 10 s simulated, rac.experiments.paper.run_adaptive):")
+        for method in (None, "rk4"):
+            for b in backends:
+                pr = _paper_run(method, b)
+                out["paper_run"].append(pr)
+                print(f"  {pr['method']:6s} {b:7s} wall {pr['wall_s']:6.2f} s  real-time factor {pr['real_time_factor']:6.2f}"
+                      f"  ({pr['steps']} steps, {pr['rhs_evaluations']} right-hand sides, final |e| {pr['e_final']:.2e} m)")
+    print(f"load average at the end: {'%.2f %.2f %.2f' % os.getloadavg() if hasattr(os, 'getloadavg') else 'n/a'}")
     return out
 
 
@@ -81,8 +192,8 @@ def main(argv=None) -> int:
     import argparse
 
     ap = argparse.ArgumentParser(prog="rac bench", description=__doc__)
-    ap.add_argument("--repeat", type=int, default=2000, help="calls per timing batch")
-    ap.add_argument("--no-sim", action="store_true", help="skip the paper run")
+    ap.add_argument("--repeat", type=int, default=2000, help="calls per timing batch (best of 7 batches)")
+    ap.add_argument("--no-sim", action="store_true", help="skip the paper runs")
     a = ap.parse_args(argv)
     run(a.repeat, sim=not a.no_sim)
     return 0

@@ -63,3 +63,11 @@ class SimulationDivergedError(RacError, ArithmeticError):
         self.t = t
         self.reason = reason
         self.partial = partial
+
+
+class NativeUnavailableError(RacError, ImportError):
+    """The native controller step was requested but the extension is not built."""
+
+
+class NativeFallbackWarning(UserWarning):
+    """The native step was requested, but part of the controller (a user callable) runs in Python."""

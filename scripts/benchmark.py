@@ -1,6 +1,7 @@
 #!/usr/bin/env python
-"""Print controller-step timings (RPR, Panda), RNEA as a yardstick, and the
-simulator's real-time factor on the paper's run. Same as `rac bench`."""
+"""Print controller timings (RPR, Panda position and pose, UR5; Python and native step) next
+to one Pinocchio rnea call, and the simulator's real-time factor on the paper's run
+(default solver and rk4). Same as `rac bench`."""
 
 import sys
 

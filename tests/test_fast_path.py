@@ -79,6 +79,7 @@ def _controller(robots, case):
     n = robot.nq
     if name == "rpr" and kind == "paper":
         ctrl, _, q0p = build_adaptive(PaperConfig())
+        ctrl.set_backend("python")  # this file tests the Python hot path (tests/test_native.py the other)
         return ctrl, Q0_RPR
     task = {"planar": PlanarPosition, "position": Position, "pose": Pose, "user-task": ShiftedPosition}[kind](
         robot, frame)
@@ -114,7 +115,7 @@ def _controller(robots, case):
     ctrl = AdaptiveController(task, traj, reg, gamma=5.0, lam=-0.8, objective=obj, weighting=wt,
                               theta_hat0=np.zeros(p), adapt=extra.get("adapt", True),
                               theta_bar=extra.get("theta_bar", np.inf), sigma0=extra.get("sigma0", 0.0),
-                              sigma_width=extra.get("sigma_width", 0.0), **gains)
+                              sigma_width=extra.get("sigma_width", 0.0), backend="python", **gains)
     return ctrl, q0
 
 
@@ -217,7 +218,8 @@ def test_transform_regressor_embedding(rpr):
     q, qd, v, a = Q0_RPR, *rng.standard_normal((3, 3))
     np.testing.assert_allclose(reg.compute_standard(q, qd, v, a) @ E, reg.compute(q, qd, v, a), atol=1e-12)
     ctrl = AdaptiveController(PlanarPosition(rpr, "ee"), Circle.through((0.83, 0.19), 0.2, 5.0), reg,
-                              K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=paper_objective())
+                              K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=paper_objective(),
+                              backend="python")
     assert ctrl._embed is not None
     th = rng.standard_normal(5)
     ref = ctrl.evaluate(0.4, q, qd, th)
@@ -277,6 +279,7 @@ def test_simulate_rhs_uses_rates_and_matches_evaluate(robots):
     """A simulation whose right-hand side is the hot path equals one driven by evaluate."""
     cfg = PaperConfig(duration=0.3)
     fast, plant, q0 = build_adaptive(cfg)
+    fast.set_backend("python")
     kw = {k: getattr(fast, k) for k in ("K_r", "Gamma_inv", "gamma", "lam", "objective", "weighting",
                                         "theta_bar", "sigma0", "sigma_width")}
     slow = _EvaluateOnly(fast.task, fast.trajectory, fast.regressor, **kw)

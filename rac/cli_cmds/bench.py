@@ -4,9 +4,9 @@ from __future__ import annotations
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("bench", help="time the controller step and the paper run")
-    p.add_argument("--repeat", type=int, default=2000)
-    p.add_argument("--no-sim", action="store_true")
+    p = sub.add_parser("bench", help="time step/evaluate against rnea (Python and native) and the paper run")
+    p.add_argument("--repeat", type=int, default=2000, help="calls per timing batch (best of 7 batches)")
+    p.add_argument("--no-sim", action="store_true", help="skip the paper runs")
     p.set_defaults(func=run)
 
 

@@ -39,6 +39,8 @@ a change to the law goes into both, through the shared :meth:`_torque` (eq. (18)
 from __future__ import annotations
 
 import math
+import os
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,7 +48,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._checks import as_vector, gain_matrix
-from ..errors import GainError, ShapeError
+from ..errors import GainError, NativeFallbackWarning, NativeUnavailableError, ShapeError, SingularJacobianError
 from ..objectives import Quadratic, Zero, check_objective
 from ..redundancy import MIN_SINGULAR_VALUE, gram_inverse
 from ..references import References, compute_references, fused_references
@@ -111,6 +113,15 @@ class AdaptiveController(Controller):
         theta_hat0: initial estimate (p,) (default zeros).
         adapt: False freezes θ̂ (the non-adaptive variant, section 6.4).
         min_singular_value: below this σ_min(J) the controller raises SingularJacobianError.
+        backend: ``"python"``, ``"native"`` or ``"auto"`` for :meth:`step` and :meth:`rates`
+            (default: the environment variable ``RAC_BACKEND``, else ``"auto"``). ``"auto"``
+            takes the native step when it is built and implements this configuration;
+            ``"native"`` raises NativeUnavailableError if it is not built and warns
+            (NativeFallbackWarning) when a user-defined part keeps the controller in Python.
+            :attr:`backend` says which one runs and :attr:`backend_reason` why not native.
+
+    The settings are read at construction (the hot path prepares them once); after changing
+    one, call :meth:`prepare`.
 
     Raises:
         GainError: a gain that is not SPD, γ ≤ 0, λ = 0, θ̄ ≤ 0 or σ0 < 0.
@@ -135,6 +146,7 @@ class AdaptiveController(Controller):
         theta_hat0=None,
         adapt: bool = True,
         min_singular_value: float = MIN_SINGULAR_VALUE,
+        backend: str | None = None,
     ):
         self.task = task
         self.robot: Robot = task.robot
@@ -180,7 +192,40 @@ class AdaptiveController(Controller):
         if Y0.shape != (n, p):
             raise ShapeError(f"regressor returns Y of shape {Y0.shape}, expected ({n}, {p}) for {self.robot.name}")
         self._last_rec = None
+        self._requested_backend = backend
+        self.prepare()
+
+    def prepare(self) -> None:
+        """(Re)build the hot path and the native step from the current settings."""
         self._prepare_fast()
+        self.set_backend(self._requested_backend)
+
+    def set_backend(self, backend: str | None = None) -> str:
+        """Choose the path of :meth:`step` and :meth:`rates` (see the class docstring); returns it.
+
+        Raises:
+            ValueError: unknown backend name.
+            NativeUnavailableError: ``"native"`` requested and the extension is not built.
+        """
+        from .. import _native
+
+        name = backend if backend is not None else os.environ.get("RAC_BACKEND", "auto")
+        if name not in ("python", "native", "auto"):
+            raise ValueError(f"backend must be 'python', 'native' or 'auto', got {name!r}")
+        self._requested_backend = backend
+        self._native, self.backend, self.backend_reason = None, "python", "the Python path was requested"
+        if name == "python":
+            return self.backend
+        if name == "native" and not _native.available():
+            raise NativeUnavailableError(f"backend='native': {_native.unavailable_reason()}")
+        core, reason = _native.native_core(self)
+        if core is None:
+            self.backend_reason = reason
+            if name == "native":
+                warnings.warn(f"native step not used: {reason}", NativeFallbackWarning, stacklevel=3)
+            return self.backend
+        self._native, self.backend, self.backend_reason = core, "native", ""
+        return self.backend
 
     # ------------------------------------------------------------------------------
     def sigma(self, theta_hat: np.ndarray) -> float:
@@ -310,6 +355,13 @@ class AdaptiveController(Controller):
 
         The simulators' right-hand side. Raises as :meth:`evaluate` does.
         """
+        nat = self._native
+        if nat is not None:
+            tau, thd = np.empty(self.n), np.empty(self.p)
+            code = nat.rates(t, q, qd, theta_hat, tau, thd)
+            if code:
+                self._native_raise(code, t, q, qd, None, theta_hat)
+            return tau, thd
         tau, thd, _ = self._fast(t, q, qd, theta_hat)
         return tau, thd
 
@@ -325,6 +377,20 @@ class AdaptiveController(Controller):
             ArithmeticError: the torque came out non-finite.
             SingularJacobianError: J is near-singular at q.
         """
+        nat = self._native
+        if nat is not None:
+            tau, th_new = np.empty(self.n), np.empty(self.p)
+            try:
+                code = nat.step(t, q, qd, dt, self.theta_hat, tau, th_new)
+            except TypeError:  # not contiguous float64 vectors: convert (and check) in Python first
+                q, qd = self._check_measurement(t, q, qd, dt)
+                self.theta_hat = np.ascontiguousarray(self.theta_hat, dtype=float)
+                code = nat.step(t, q, qd, dt, self.theta_hat, tau, th_new)
+            if code:
+                self._native_raise(code, t, q, qd, dt, self.theta_hat)
+            self._last_out, self._last_rec = None, nat
+            self.theta_hat = th_new
+            return tau
         q, qd = self._check_measurement(t, q, qd, dt)
         th = self.theta_hat
         tau, thd, rec = self._fast(t, q, qd, th)
@@ -338,9 +404,29 @@ class AdaptiveController(Controller):
     @property
     def last_output(self) -> ControlOutput | None:
         """The full output of the last :meth:`step` (None before the first one)."""
-        if self._last_out is None and self._last_rec is not None:
-            self._last_out = self._materialize(self._last_rec)
+        rec = self._last_rec
+        if self._last_out is None and rec is not None:
+            if rec is self._native:  # the native step keeps its state: the full output by the hot path
+                t, q, qd, th = rec.last_step()
+                rec = self._fast(t, q, qd, th)[2]
+            self._last_out = self._materialize(rec)
         return self._last_out
+
+    def _native_raise(self, code: int, t, q, qd, dt, th):
+        """Raise the rac exception for a native error code, with the Python path's message."""
+        if code == 1:  # shapes
+            q, qd = np.asarray(q), np.asarray(qd)
+            if q.shape != (self.n,) or qd.shape != (self.n,):
+                raise ShapeError(f"q and qd must have shape ({self.n},), got {q.shape} and {qd.shape}")
+            raise ShapeError(f"theta_hat must have shape ({self.p},), got {np.shape(th)}")
+        if code in (2, 3, 4):
+            self._check_measurement(t, q, qd, dt)  # raises the same ValueError as the Python path
+        if code == 5:
+            raise SingularJacobianError(f"task Jacobian is near-singular: smallest singular value "
+                                        f"{self._native.smin:.3g} < {self.min_singular_value:.3g}")
+        if code == 6:
+            raise ArithmeticError(f"non-finite torque at t = {t} (theta_hat = {th})")
+        raise RuntimeError(f"native step failed with code {code}")  # pragma: no cover
 
     @last_output.setter
     def last_output(self, out) -> None:

@@ -1,0 +1,179 @@
+"""rac's optional native controller step (C++ against Pinocchio's headers, nanobind bindings).
+
+Build it with ``python -m rac._native.build`` after ``pip install -e ".[native]"``
+(see README, "Performance"). Without it, everything runs in Python.
+
+:func:`native_core` turns an :class:`~rac.controllers.AdaptiveController` into the
+extension's ``Core`` when every part of it is one the native step implements: a
+revolute/prismatic fixed-base model, a built-in position or Pose task, a Circle, Fixed
+or MinimumJerk path, the Zero or Quadratic objective, a Constant, Power, Exponential or
+Paper weighting (optionally Saturated), and a PinocchioRegressor or the RPR arm's
+RPRRegressor. Otherwise it returns the reason, which the controller reports.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+try:  # the compiled extension is optional
+    from . import _core
+except ImportError as _exc:  # not built (or built for another Python)
+    _core = None
+    IMPORT_ERROR = f"the native extension is not built ({_exc}); build it with `python -m rac._native.build`"
+else:
+    IMPORT_ERROR = ""
+
+#: Pinocchio joint model short names the native step implements, with its type codes
+JOINT_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
+               "JointModelPZ": 5, "JointModelRevoluteUnaligned": 6, "JointModelPrismaticUnaligned": 7}
+
+
+def available() -> bool:
+    """True when the extension is built and importable."""
+    return _core is not None
+
+
+def unavailable_reason() -> str:
+    """Why the extension cannot be used ("" when it can)."""
+    if _core is not None:
+        return ""
+    return IMPORT_ERROR or "the native extension is not loaded; build it with `python -m rac._native.build`"
+
+
+def _se3_row(M) -> np.ndarray:
+    return np.concatenate([np.asarray(M.rotation).reshape(9), np.asarray(M.translation)])
+
+
+def model_arrays(model):
+    """(types, axes, parents, placements) of a Pinocchio model's joints, or raise ValueError naming
+    the first joint type the native step does not implement."""
+    n = model.njoints - 1
+    types = np.zeros(n, dtype=np.int32)
+    axes = np.zeros((n, 3))
+    parents = np.zeros(n, dtype=np.int32)
+    placements = np.zeros((n, 12))
+    for i in range(1, model.njoints):
+        j = model.joints[i]
+        name = j.shortname()
+        if name not in JOINT_CODES:
+            raise ValueError(f"joint {model.names[i]!r} is a {name}; the native step implements only "
+                             f"{', '.join(JOINT_CODES)} (revolute and prismatic joints)")
+        if j.idx_v != i - 1 or j.nv != 1:
+            raise ValueError(f"joint {model.names[i]!r} is not the {i - 1}-th single degree of freedom")
+        code = JOINT_CODES[name]
+        types[i - 1] = code
+        if code < 6:
+            axes[i - 1, code % 3] = 1.0
+        else:
+            axes[i - 1] = np.asarray(j.axis, dtype=float)
+        parents[i - 1] = model.parents[i]
+        placements[i - 1] = _se3_row(model.jointPlacements[i])
+    return types, axes, parents, placements
+
+
+def _trajectory(traj, task_kind: str):
+    from ..trajectories import Circle, Fixed, MinimumJerk
+
+    t = type(traj)
+    if t is Circle:
+        return 1, np.concatenate([traj._c, traj._u, traj._w, [traj.radius, traj._omega, traj.phase]])
+    if t is Fixed:
+        if hasattr(traj.x, "rotation"):
+            return 4, _se3_row(traj.x)
+        return 2, np.asarray(traj.x, dtype=float)
+    if t is MinimumJerk:
+        return 3, np.concatenate([np.asarray(traj.start, float), np.asarray(traj.goal, float), [traj.duration]])
+    raise ValueError(f"the path is a {t.__name__} (not Circle, Fixed or MinimumJerk): it runs in Python")
+
+
+def _weighting(w):
+    from ..weighting import Constant, Exponential, PaperWeighting, Power, Saturated
+
+    sat, w_max = False, 0.0
+    if type(w) is Saturated:
+        sat, w_max, w = True, float(w.w_max), w.base
+    t = type(w)
+    if t is Constant:
+        return 0, np.array([w.c, 0, 0, 0]), sat, w_max
+    if t is Power:
+        return 1, np.array([w.alpha, 0, 0, 0]), sat, w_max
+    if t is Exponential:
+        return 2, np.array([w.b, 0, 0, 0]), sat, w_max
+    if t is PaperWeighting:
+        return 3, np.array([w.b, w.c, w.k_exp, w.k_pow]), sat, w_max
+    raise ValueError(f"the weighting is a {t.__name__} (not a built-in one): it runs in Python")
+
+
+def embedding(regressor, robot) -> np.ndarray:
+    """E (10 n, p) with Y = Y_std E for the regressors the native step takes."""
+    from ..regressor import StandardRegressor, base_parameters
+    from ..rpr import RPRRegressor, paper_transform
+
+    if hasattr(regressor, "standard_embedding"):
+        if getattr(regressor, "robot", robot).model.nv != robot.model.nv:
+            raise ValueError("the regressor was built for another robot")
+        return np.asarray(regressor.standard_embedding(), dtype=float)
+    if type(regressor) is RPRRegressor:
+        bp = base_parameters(robot)
+        T = paper_transform(robot, bp)
+        E = np.zeros((10 * robot.nq, bp.n_base))
+        E[bp.indices, np.arange(bp.n_base)] = 1.0
+        E = E @ T
+        # Y_std E must be the closed form: check on random states (it is exact for the RPR URDF)
+        rng = np.random.default_rng(5)
+        Ys = StandardRegressor(robot)
+        for _ in range(5):
+            q = robot.random_configuration(rng)
+            qd, v, a = rng.standard_normal((3, robot.nq))
+            Yr = regressor.compute(q, qd, v, a)
+            if np.abs(Ys(q, qd, v, a) @ E - Yr).max() > 1e-12 * max(1.0, np.abs(Yr).max()):
+                raise ValueError("the closed-form RPR regressor does not match this model's standard regressor")
+        return E
+    raise ValueError(f"the regressor is a {type(regressor).__name__} (not PinocchioRegressor or RPRRegressor): "
+                     "it runs in Python")
+
+
+def native_core(ctrl):
+    """(Core, "") for a controller the native step implements, else (None, reason)."""
+    if _core is None:
+        return None, unavailable_reason()
+    from ..objectives import Quadratic, Zero
+    from ..tasks import Pose, Task
+
+    try:
+        robot, task, n = ctrl.robot, ctrl.task, ctrl.n
+        model = robot.model
+        types, axes, parents, placements = model_arrays(model)
+        kind = ctrl._k[1]  # the hot path's classification of the task
+        if kind == "generic":
+            raise ValueError(f"the task is a user-defined {type(task).__name__}: it runs in Python")
+        if kind == "pose":
+            task_kind, row0 = 1, 0
+        else:
+            rows = task._rows
+            if rows.step not in (None, 1):
+                raise ValueError("the task's rows are not contiguous")
+            task_kind, row0 = 0, rows.start or 0
+        frame = model.frames[task.frame_id]
+        traj_kind, traj_params = _trajectory(ctrl.trajectory, "pose" if task_kind else "rows")
+        if (traj_kind == 4) != (task_kind == 1):
+            raise ValueError("a Pose task needs a Fixed SE3 target on the native path")
+        w_kind, w_params, w_sat, w_max = _weighting(ctrl.weighting)
+        obj = ctrl.objective
+        if type(obj) is Zero:
+            quad, lamM, center = False, np.zeros((n, n)), np.zeros(n)
+        elif type(obj) is Quadratic:
+            quad, lamM, center = True, ctrl.lam * obj.M, np.asarray(obj.center, dtype=float)
+        else:
+            raise ValueError(f"the objective is a {type(obj).__name__} (not Zero or Quadratic): it runs in Python")
+        E = embedding(ctrl.regressor, robot)
+        if E.shape != (10 * n, ctrl.p):
+            raise ValueError(f"the regressor's embedding has shape {E.shape}, expected ({10 * n}, {ctrl.p})")
+        core = _core.Core(types, axes, parents, placements, int(frame.parentJoint), _se3_row(frame.placement),
+                          np.asarray(model.gravity.linear, dtype=float), task_kind, int(row0), int(task.dim),
+                          traj_kind, np.asarray(traj_params, dtype=float), w_kind, w_params, w_sat, w_max, quad,
+                          lamM, center, ctrl.gamma, ctrl.lam, ctrl.min_singular_value, ctrl.K_r, ctrl.Gamma_inv,
+                          ctrl.theta_bar, ctrl.sigma0, ctrl.sigma_width, ctrl.adapt, E)
+    except ValueError as exc:
+        return None, str(exc)
+    return core, ""

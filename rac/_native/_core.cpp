@@ -1,0 +1,515 @@
+// rac's optional native controller step: the adaptive law of eq. (18), eq. (20), eq. (22),
+// eq. (23) with the references of eq. (27), eq. (28), eq. (29), for the built-in tasks,
+// paths, objectives and weightings (rac/_native/__init__.py decides what it can take).
+//
+// Pinocchio is used header-only (kinematics, Jacobians, bodyRegressor, log3/Jlog3); nothing
+// links to libpinocchio. The regressor Y is never formed: with x = (q̇ + v)/2, y = (q̇ - v)/2
+// (the polarisation identity of rac/regressor.py), one forward pass carries both velocity
+// sets and the motion ψ produced by the joint rates s = q̇ - v; per body
+//   f_i = (Φ(v_x, a_x) - Φ(v_y, a_y)) θ_i        (Φ = pinocchio::bodyRegressor)
+//   (Yᵀ s)_i = (Φ(v_x, a_x) - Φ(v_y, a_y))ᵀ ψ_i
+// and a backward pass accumulates Y θ = Σ Sᵀ f. Errors are returned as codes that the Python
+// side turns into rac's exceptions.
+#include <chrono>
+#include <cmath>
+#include <vector>
+
+#include <Eigen/Eigenvalues>
+#include <Eigen/LU>
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/eigen/dense.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
+
+#include <pinocchio/multibody.hpp>
+#include <pinocchio/spatial.hpp>
+#include <pinocchio/algorithm/kinematics.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
+#include <pinocchio/algorithm/frames.hpp>
+#include <pinocchio/algorithm/regressor.hpp>
+
+namespace nb = nanobind;
+namespace pin = pinocchio;
+using Eigen::MatrixXd;
+using Eigen::VectorXd;
+using Eigen::VectorXi;
+typedef Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1> VecM;
+typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6> MatM;
+typedef Eigen::Matrix<double, 6, 10> Mat610;
+typedef nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu> In;
+typedef nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> Out;
+
+// θ-coefficients of the bilinear form uᵀ I(θ) w of a spatial inertia with Pinocchio's dynamic
+// parameters θ = (m, h = m c, Ixx, Ixy, Iyy, Ixz, Iyz, Izz) about the body frame origin:
+// I w = [m w_l - h × w_a ; h × w_l + Ī w_a], so uᵀ I w = m u_l·w_l + h·(u_l × w_a + w_l × u_a) + u_aᵀ Ī w_a.
+static inline void add_coef(double k, const pin::Motion& u, const pin::Motion& w, double* out) {
+  const Eigen::Vector3d ul = u.linear(), ua = u.angular(), wl = w.linear(), wa = w.angular();
+  Eigen::Vector3d h = ul.cross(wa) + wl.cross(ua);
+  out[0] += k * ul.dot(wl);
+  out[1] += k * h[0];
+  out[2] += k * h[1];
+  out[3] += k * h[2];
+  out[4] += k * ua[0] * wa[0];
+  out[5] += k * (ua[0] * wa[1] + ua[1] * wa[0]);
+  out[6] += k * ua[1] * wa[1];
+  out[7] += k * (ua[0] * wa[2] + ua[2] * wa[0]);
+  out[8] += k * (ua[1] * wa[2] + ua[2] * wa[1]);
+  out[9] += k * ua[2] * wa[2];
+}
+
+// I(θ) w = [m w_l - h × w_a ; h × w_l + Ī w_a], linear in θ (no division by m: a base-parameter
+// θ may have m = 0 with h ≠ 0, which pinocchio::Inertia's lever form cannot hold).
+static inline pin::Force inertia_apply(const double* th, const pin::Motion& w) {
+  const Eigen::Vector3d wl = w.linear(), wa = w.angular();
+  const Eigen::Vector3d h(th[1], th[2], th[3]);
+  Eigen::Matrix3d Ib;
+  Ib << th[4], th[5], th[7], th[5], th[6], th[8], th[7], th[8], th[9];
+  return pin::Force(th[0] * wl - h.cross(wa), h.cross(wl) + Ib * wa);
+}
+
+enum Code { OK = 0, SHAPE = 1, NONFINITE = 2, TOO_LARGE = 3, BAD_DT = 4, SINGULAR = 5, BAD_TORQUE = 6 };
+enum JointType { RX = 0, RY, RZ, PX, PY, PZ, RU, PU };
+
+struct Core {
+  pin::Model model;
+  pin::Data data;
+  pin::FrameIndex fid = 0;
+  int n = 0, p = 0, m = 0, row0 = 0, task_kind = 0;  // task_kind: 0 position rows, 1 pose
+  std::vector<pin::Motion> S;
+  std::vector<int> parent;
+  // path: 1 circle, 2 fixed position, 3 minimum jerk, 4 fixed pose
+  int traj_kind = 0, kdim = 0;
+  VectorXd tp;
+  pin::SE3 target;
+  // weighting: 0 constant, 1 power, 2 exponential, 3 paper; optional cap
+  int w_kind = 0;
+  VectorXd wp;
+  bool w_sat = false;
+  double w_max = 0;
+  // objective, gains
+  bool quad = false;
+  MatrixXd lamM;
+  VectorXd center;
+  double gamma = 1, lam = 1, msv = 1e-4, theta_bar = INFINITY, sigma0 = 0, sigma_width = 0;
+  bool adapt = true;
+  MatrixXd Kr, negGi;
+  VectorXd negGi_d;
+  bool gi_diag = false;
+  // θ in the standard layout: θ_std = E θ (a column selection or dense)
+  MatrixXd E;
+  bool selection = false;
+  VectorXi idx;
+  // work arrays
+  pin::Data::Matrix6x J6, dJ6;
+  MatrixXd J, Jd;
+  VectorXd th_std, g_std, g, lg, lhqd, v, vdot, a, s, xv, yv, tau_w;
+  std::vector<pin::Motion> vx, ax, vy, ay, psi;
+  std::vector<pin::Force> f;
+  // last evaluation's signals
+  VecM xdes, xpos, xd, xdd, e, edot;
+  double w = 1, wr = 0, sigma = 0, smin = 0;
+  // optional section timings (ns, summed), for tuning only
+  bool profile = false;
+  std::vector<double> prof = std::vector<double>(10, 0.0);
+  std::chrono::steady_clock::time_point tick;
+  inline void mark(int k) {
+    if (!profile) return;
+    auto now = std::chrono::steady_clock::now();
+    if (k > 0) prof[k - 1] += std::chrono::duration<double, std::nano>(now - tick).count();
+    tick = now;
+  }
+  // the last step's state, for the full output read later
+  double last_t = 0;
+  VectorXd last_q, last_qd, last_th;
+
+  Core(const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
+       int frame_parent, const VectorXd& frame_placement, const VectorXd& gravity, int task_kind_, int row0_,
+       int m_, int traj_kind_, const VectorXd& traj_params, int w_kind_, const VectorXd& w_params, bool w_sat_,
+       double w_max_, bool quad_, const MatrixXd& lamM_, const VectorXd& center_, double gamma_, double lam_,
+       double msv_, const MatrixXd& Kr_, const MatrixXd& Gi_, double theta_bar_, double sigma0_,
+       double sigma_width_, bool adapt_, const MatrixXd& E_) {
+    n = (int)types.size();
+    auto se3 = [](const double* r) {
+      Eigen::Matrix3d R;
+      R << r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8];
+      return pin::SE3(R, Eigen::Vector3d(r[9], r[10], r[11]));
+    };
+    S.resize(n + 1);
+    parent.resize(n + 1);
+    for (int i = 0; i < n; ++i) {
+      Eigen::Vector3d ax = axes.row(i).transpose();
+      VectorXd pl = placements.row(i).transpose();
+      pin::SE3 M = se3(pl.data());
+      int par = parents[i];
+      pin::JointIndex jid;
+      switch (types[i]) {
+        case RX: jid = model.addJoint(par, pin::JointModelRX(), M, "j" + std::to_string(i)); break;
+        case RY: jid = model.addJoint(par, pin::JointModelRY(), M, "j" + std::to_string(i)); break;
+        case RZ: jid = model.addJoint(par, pin::JointModelRZ(), M, "j" + std::to_string(i)); break;
+        case PX: jid = model.addJoint(par, pin::JointModelPX(), M, "j" + std::to_string(i)); break;
+        case PY: jid = model.addJoint(par, pin::JointModelPY(), M, "j" + std::to_string(i)); break;
+        case PZ: jid = model.addJoint(par, pin::JointModelPZ(), M, "j" + std::to_string(i)); break;
+        case RU: jid = model.addJoint(par, pin::JointModelRevoluteUnaligned(ax), M, "j" + std::to_string(i)); break;
+        case PU: jid = model.addJoint(par, pin::JointModelPrismaticUnaligned(ax), M, "j" + std::to_string(i)); break;
+        default: throw std::invalid_argument("unsupported joint type code");
+      }
+      if ((int)jid != i + 1 || model.joints[jid].idx_v() != i) throw std::invalid_argument("joints must be in model order");
+      bool prismatic = types[i] >= PX && types[i] <= PZ ? true : types[i] == PU;
+      S[i + 1] = prismatic ? pin::Motion(ax, Eigen::Vector3d::Zero()) : pin::Motion(Eigen::Vector3d::Zero(), ax);
+      parent[i + 1] = par;
+    }
+    fid = model.addFrame(pin::Frame("task", frame_parent, se3(frame_placement.data()), pin::OP_FRAME));
+    model.gravity = pin::Motion(gravity, Eigen::Vector3d::Zero());
+    data = pin::Data(model);
+    task_kind = task_kind_;
+    row0 = row0_;
+    m = m_;
+    traj_kind = traj_kind_;
+    tp = traj_params;
+    kdim = task_kind == 1 ? 3 : m;
+    if (traj_kind == 4) target = se3(tp.data());
+    w_kind = w_kind_;
+    wp = w_params;
+    w_sat = w_sat_;
+    w_max = w_max_;
+    quad = quad_;
+    lamM = lamM_;
+    center = center_;
+    gamma = gamma_;
+    lam = lam_;
+    msv = msv_;
+    Kr = Kr_;
+    negGi = -Gi_;
+    negGi_d = negGi.diagonal();
+    gi_diag = (negGi - MatrixXd(negGi_d.asDiagonal())).cwiseAbs().maxCoeff() == 0.0;
+    theta_bar = theta_bar_;
+    sigma0 = sigma0_;
+    sigma_width = sigma_width_;
+    adapt = adapt_;
+    E = E_;
+    p = (int)E.cols();
+    if ((int)E.rows() != 10 * n) throw std::invalid_argument("embedding must have 10 n rows");
+    selection = true;
+    idx.resize(p);
+    for (int j = 0; j < p && selection; ++j) {
+      int ones = 0, nz = 0, at = -1;
+      for (int r = 0; r < E.rows(); ++r)
+        if (E(r, j) != 0.0) { ++nz; if (E(r, j) == 1.0) { ++ones; at = r; } }
+      if (nz != 1 || ones != 1) selection = false; else idx[j] = at;
+    }
+    J6 = pin::Data::Matrix6x::Zero(6, n);
+    dJ6 = pin::Data::Matrix6x::Zero(6, n);
+    th_std = VectorXd::Zero(10 * n);
+    g_std = VectorXd::Zero(10 * n);
+    g = VectorXd::Zero(p);
+    for (VectorXd* z : {&lg, &lhqd, &v, &vdot, &a, &s, &xv, &yv, &tau_w}) *z = VectorXd::Zero(n);
+    vx.assign(n + 1, pin::Motion::Zero());
+    ax = vy = ay = psi = vx;
+    f.assign(n + 1, pin::Force::Zero());
+    last_q = last_qd = VectorXd::Zero(n);
+    last_th = VectorXd::Zero(p);
+  }
+
+  void sample(double t) {
+    int k = kdim;
+    xdes.resize(kdim);
+    xd.setZero(m);
+    xdd.setZero(m);
+    if (traj_kind == 1) {  // Circle: c, u, w (k each), radius, omega, phase
+      double r = tp[3 * k], om = tp[3 * k + 1], ph = tp[3 * k + 2] + om * t;
+      double cs = std::cos(ph), sn = std::sin(ph);
+      for (int i = 0; i < k; ++i) {
+        double ui = tp[k + i], wi = tp[2 * k + i], radial = cs * ui + sn * wi;
+        xdes[i] = tp[i] + r * radial;
+        xd[i] = r * om * (cs * wi - sn * ui);
+        xdd[i] = -r * om * om * radial;
+      }
+    } else if (traj_kind == 2) {  // Fixed position
+      for (int i = 0; i < k; ++i) xdes[i] = tp[i];
+    } else if (traj_kind == 3) {  // MinimumJerk: p0, p1 (k each), duration
+      double T = tp[2 * k], sc = std::min(std::max(t / T, 0.0), 1.0);
+      bool inside = 0.0 < t && t < T;
+      double s2 = sc * sc, s3 = s2 * sc, s4 = s3 * sc, s5 = s4 * sc;
+      double fv = 10 * s3 - 15 * s4 + 6 * s5;
+      double fd = inside ? (30 * s2 - 60 * s3 + 30 * s4) / T : 0.0;
+      double fdd = inside ? (60 * sc - 180 * s2 + 120 * s3) / (T * T) : 0.0;
+      for (int i = 0; i < k; ++i) {
+        double d = tp[k + i] - tp[i];
+        xdes[i] = tp[i] + fv * d;
+        xd[i] = fd * d;
+        xdd[i] = fdd * d;
+      }
+    } else {  // Fixed pose
+      xdes = target.translation();
+    }
+  }
+
+  double base_w(double t, double& ratio) const {
+    switch (w_kind) {
+      case 0: ratio = 0.0; return wp[0];
+      case 1: ratio = (1.0 + wp[0]) / (t + 1.0); return std::pow(t + 1.0, 1.0 + wp[0]);
+      case 2: ratio = wp[0]; return std::exp(wp[0] * t);
+      default: {
+        double b = wp[0], c = wp[1], ke = wp[2], kp = wp[3];
+        double inv = ke * std::exp(-b * t) + kp * std::pow(t + 1.0, -c);
+        double dinv = -b * ke * std::exp(-b * t) - c * kp * std::pow(t + 1.0, -c - 1.0);
+        ratio = -dinv / inv;
+        return 1.0 / inv;
+      }
+    }
+  }
+
+  double sigma_of(const double* th) const {
+    if (sigma0 == 0.0) return 0.0;
+    double nsq = 0;
+    for (int i = 0; i < p; ++i) nsq += th[i] * th[i];
+    double tb = theta_bar;
+    if (sigma_width == 0.0) return nsq > tb * tb ? sigma0 : 0.0;
+    double lo = (1.0 - sigma_width) * tb;
+    if (nsq <= lo * lo) return 0.0;
+    return sigma0 * std::min((std::sqrt(nsq) - lo) / (sigma_width * tb), 1.0);
+  }
+
+  // τ into tau, θ̂̇ into thd. Returns a Code.
+  int compute(double t, const double* q_, const double* qd_, const double* th_, double* tau_, double* thd_) {
+    Eigen::Map<const VectorXd> q(q_, n), qd(qd_, n), th(th_, p);
+    Eigen::Map<VectorXd> tau(tau_, n), thd(thd_, p);
+    mark(0);
+    sample(t);
+    mark(1);
+    // task kinematics (eq. (1), eq. (2)) and error (eq. (8))
+    pin::computeJointJacobiansTimeVariation(model, data, q, qd);
+    mark(2);
+    const pin::SE3& oMf = pin::updateFramePlacement(model, data, fid);
+    pin::getFrameJacobian(model, data, fid, pin::LOCAL_WORLD_ALIGNED, J6);
+    pin::getFrameJacobianTimeVariation(model, data, fid, pin::LOCAL_WORLD_ALIGNED, dJ6);
+    mark(3);
+    VecM xdot(m);
+    if (task_kind == 0) {
+      J = J6.middleRows(row0, m);
+      Jd = dJ6.middleRows(row0, m);
+      xpos = oMf.translation().segment(row0, m);
+      e = xpos - xdes;
+      xdot.noalias() = J * qd;
+      edot = xdot - xd;
+    } else {
+      J = J6;
+      Jd = dJ6;
+      Eigen::Matrix3d Em = oMf.rotation() * target.rotation().transpose();
+      e.resize(6);
+      e.head<3>() = oMf.translation() - target.translation();
+      e.tail<3>() = pin::log3(Em);
+      xdot.noalias() = J * qd;
+      edot = xdot - xd;
+      Eigen::Matrix3d Jl;
+      pin::Jlog3(Em, Jl);
+      edot.tail<3>() = Jl * (Em.transpose() * xdot.tail<3>() - xd.tail<3>());
+      xpos = oMf.translation();
+    }
+    mark(4);
+    // objective and weighting
+    if (quad) {
+      tau_w = q - center;
+      lg.noalias() = lamM * tau_w;
+      lhqd.noalias() = lamM * qd;
+    }
+    double rb;
+    w = base_w(t, rb);
+    wr = rb;
+    if (w_sat) {
+      if (w >= w_max) { w = w_max; wr = 0.0; }
+    }
+    // (J Jᵀ)⁻¹ with rac.redundancy's test: no inverse, or trace((J Jᵀ)⁻¹) σ² > 1
+    MatM JJt(m, m);
+    JJt.noalias() = J * J.transpose();
+    MatM A(m, m);
+    bool ok = true;
+    if (m == 3) {
+      Eigen::Matrix3d G = JJt;
+      ok = G.determinant() > 0;
+      if (ok) A = G.inverse();
+    } else if (m == 2) {
+      Eigen::Matrix2d G = JJt;
+      ok = G.determinant() > 0;
+      if (ok) A = G.inverse();
+    } else if (m <= 3) {
+      double det = JJt.determinant();
+      ok = det > 0;
+      if (ok) A = JJt.inverse();
+    } else {
+      Eigen::FullPivLU<MatM> lu(JJt);
+      ok = lu.isInvertible();
+      if (ok) A = lu.inverse();
+    }
+    double tr = ok ? A.trace() : INFINITY;
+    if (!ok || !std::isfinite(tr) || tr <= 0 || tr * msv * msv > 1.0) {
+      if (JJt.allFinite()) {
+        Eigen::SelfAdjointEigenSolver<MatM> es(JJt, Eigen::EigenvaluesOnly);
+        smin = std::sqrt(std::max(es.eigenvalues()[0], 0.0));
+      } else {
+        smin = NAN;
+      }
+      return SINGULAR;
+    }
+    // references: eq. (28), eq. (29), eq. (27) (rac.references.fused_references)
+    VecM u = xd - gamma * e, b(m), c(m);
+    VecM ud = xdd - gamma * edot;
+    if (quad) {
+      VecM Jlg(m);
+      Jlg.noalias() = J * lg;
+      b.noalias() = A * (u - Jlg);
+      v.noalias() = J.transpose() * b;
+      v += lg;
+      vdot.noalias() = Jd.transpose() * b;
+      vdot += lhqd;  // z
+    } else {
+      b.noalias() = A * u;
+      v.noalias() = J.transpose() * b;
+      vdot.noalias() = Jd.transpose() * b;
+    }
+    VecM r = ud;
+    r.noalias() -= Jd * v;
+    r.noalias() -= J * vdot;
+    c.noalias() = A * r;
+    vdot.noalias() += J.transpose() * c;
+    s = qd - v;
+    a = vdot;
+    if (wr != 0.0) a -= wr * s;
+    mark(5);
+    // Y θ and Yᵀ s without forming Y
+    if (selection) {
+      for (int j = 0; j < p; ++j) th_std[idx[j]] = th[j];
+    } else {
+      th_std.noalias() = E * th;
+    }
+    yv = 0.5 * s;
+    xv = qd - yv;
+    for (int i = 1; i <= n; ++i) {
+      const pin::SE3& X = data.liMi[i];
+      int pa = parent[i];
+      const pin::Motion& Si = S[i];
+      int k = i - 1;
+      pin::Motion sx = Si * xv[k], sy = Si * yv[k];
+      vx[i] = X.actInv(vx[pa]) + sx;
+      ax[i] = X.actInv(ax[pa]) + Si * a[k] + vx[i].cross(sx);
+      vy[i] = X.actInv(vy[pa]) + sy;
+      ay[i] = X.actInv(ay[pa]) + vy[i].cross(sy);
+      psi[i] = X.actInv(psi[pa]) + Si * s[k];
+      // f_i = I (a_x - a_y) + v_x ×* (I v_x) - v_y ×* (I v_y), I from θ_i (eq. (16) by polarisation)
+      const double* thk = th_std.data() + 10 * k;
+      pin::Motion da = ax[i] - ay[i];
+      f[i] = inertia_apply(thk, da) + vx[i].cross(inertia_apply(thk, vx[i])) - vy[i].cross(inertia_apply(thk, vy[i]));
+      if (adapt) {  // ψᵀ f = ψᵀ I Δa - (v_x × ψ)ᵀ I v_x + (v_y × ψ)ᵀ I v_y, linear in θ_i
+        double* gk = g_std.data() + 10 * k;
+        for (int r = 0; r < 10; ++r) gk[r] = 0.0;
+        add_coef(1.0, psi[i], da, gk);
+        add_coef(-1.0, vx[i].cross(psi[i]), vx[i], gk);
+        add_coef(1.0, vy[i].cross(psi[i]), vy[i], gk);
+      }
+    }
+    mark(6);
+    for (int i = n; i >= 1; --i) {
+      tau_w[i - 1] = S[i].toVector().dot(f[i].toVector());
+      if (parent[i] > 0) f[parent[i]] += data.liMi[i].act(f[i]);
+    }
+    mark(7);
+    tau = tau_w;
+    tau.noalias() -= Kr * s;  // eq. (18)
+    sigma = 0.0;
+    if (adapt) {
+      if (selection) {
+        for (int j = 0; j < p; ++j) g[j] = g_std[idx[j]];
+      } else {
+        g.noalias() = E.transpose() * g_std;
+      }
+      g *= w * w;  // Yᵀ ρ w_t with ρ = w_t s (eq. (20))
+      sigma = sigma_of(th_);
+      if (sigma != 0.0) g += sigma * th;
+      if (gi_diag) thd = negGi_d.cwiseProduct(g); else thd.noalias() = negGi * g;  // eq. (22)
+    } else {
+      thd.setZero();
+    }
+    mark(8);
+    return OK;
+  }
+
+  static void reset_ax0(Core& c) { c.ax[0] = -c.model.gravity; }
+};
+
+static bool sizes_ok(const Core& c, const In& q, const In& qd, const In& th) {
+  return (int)q.shape(0) == c.n && (int)qd.shape(0) == c.n && (int)th.shape(0) == c.p;
+}
+
+NB_MODULE(_core, mod) {
+  mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
+  nb::class_<Core>(mod, "Core")
+      .def("__init__",
+           [](Core* self, const VectorXi& types, const MatrixXd& axes, const VectorXi& parents,
+              const MatrixXd& placements, int frame_parent, const VectorXd& frame_placement,
+              const VectorXd& gravity, int task_kind, int row0, int m, int traj_kind, const VectorXd& traj_params,
+              int w_kind, const VectorXd& w_params, bool w_sat, double w_max, bool quad, const MatrixXd& lamM,
+              const VectorXd& center, double gamma, double lam, double msv, const MatrixXd& Kr,
+              const MatrixXd& Gi, double theta_bar, double sigma0, double sigma_width, bool adapt,
+              const MatrixXd& E) {
+             new (self) Core(types, axes, parents, placements, frame_parent, frame_placement, gravity, task_kind,
+                             row0, m, traj_kind, traj_params, w_kind, w_params, w_sat, w_max, quad, lamM, center,
+                             gamma, lam, msv, Kr, Gi, theta_bar, sigma0, sigma_width, adapt, E);
+             Core::reset_ax0(*self);
+           })
+      .def("step",
+           [](Core& c, double t, In q, In qd, double dt, In th, Out tau, Out th_new) -> int {
+             if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)th_new.shape(0) != c.p) return SHAPE;
+             const double* qp = q.data();
+             const double* qdp = qd.data();
+             double ss = 0;
+             for (int i = 0; i < c.n; ++i) ss += qp[i] * qp[i] + qdp[i] * qdp[i];
+             if (!std::isfinite(ss)) {
+               for (int i = 0; i < c.n; ++i)
+                 if (!std::isfinite(qp[i]) || !std::isfinite(qdp[i])) return NONFINITE;
+               return TOO_LARGE;
+             }
+             if (!(dt > 0)) return BAD_DT;
+             double* thn = th_new.data();
+             int code = c.compute(t, qp, qdp, th.data(), tau.data(), thn);  // θ̂̇ into th_new
+             if (code) return code;
+             double tt = 0;
+             for (int i = 0; i < c.n; ++i) tt += tau.data()[i] * tau.data()[i];
+             if (!std::isfinite(tt)) return BAD_TORQUE;
+             c.last_t = t;
+             c.last_q = Eigen::Map<const VectorXd>(qp, c.n);
+             c.last_qd = Eigen::Map<const VectorXd>(qdp, c.n);
+             const double* thp = th.data();
+             c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
+             for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];  // explicit Euler
+             return OK;
+           })
+      .def("rates",
+           [](Core& c, double t, In q, In qd, In th, Out tau, Out thd) -> int {
+             if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)thd.shape(0) != c.p) return SHAPE;
+             return c.compute(t, q.data(), qd.data(), th.data(), tau.data(), thd.data());
+           })
+      .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
+      .def("signals",
+           [](Core& c) {
+             nb::dict d;
+             d["x"] = VectorXd(c.xpos);
+             d["x_d"] = VectorXd(c.xdes);
+             d["e"] = VectorXd(c.e);
+             d["edot"] = VectorXd(c.edot);
+             d["v"] = c.v;
+             d["vdot"] = c.vdot;
+             d["a"] = c.a;
+             d["rho"] = VectorXd(c.w * c.s);
+             d["w"] = c.w;
+             d["w_ratio"] = c.wr;
+             d["sigma"] = c.sigma;
+             return d;
+           })
+      .def_rw("profile", &Core::profile)
+      .def_ro("prof", &Core::prof)
+      .def_ro("smin", &Core::smin)
+      .def_ro("n", &Core::n)
+      .def_ro("p", &Core::p)
+      .def_ro("selection", &Core::selection);
+}
