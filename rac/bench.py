@@ -107,15 +107,25 @@ def _backend(name: str):
             os.environ["RAC_BACKEND"] = old
 
 
+#: rk4 steps per 1 ms output period in the benchmark: with 1 ms steps the paper's run diverges
+#: (at t ≈ 8 s, where w_t ≈ 600 makes the adaptation loop too stiff for the step)
+RK4_SUBSTEPS = 2
+
+
 def _paper_run(method: str | None, backend: str) -> dict:
+    from .errors import SimulationDivergedError
     from .experiments.paper import PaperConfig, run_adaptive
 
-    cfg = PaperConfig() if method is None else PaperConfig(method=method)
+    cfg = PaperConfig() if method is None else PaperConfig(method=method, substeps=RK4_SUBSTEPS)
     with _backend(backend):
         t0 = time.perf_counter()
-        res = run_adaptive(cfg)
+        try:
+            res = run_adaptive(cfg)
+        except SimulationDivergedError as exc:
+            return {"method": cfg.method, "backend": backend, "diverged": str(exc)}
         wall = time.perf_counter() - t0
-    return {"method": cfg.method, "backend": backend, "simulated_s": cfg.duration, "wall_s": wall,
+    return {"method": cfg.method, "substeps": cfg.substeps if cfg.method == "rk4" else None,
+            "backend": backend, "simulated_s": cfg.duration, "wall_s": wall,
             "real_time_factor": cfg.duration / wall, "steps": res.info["steps_accepted"],
             "rhs_evaluations": res.info["rhs_evaluations"],
             "e_final": float(np.linalg.norm(res.e[-1]))}
@@ -182,7 +192,11 @@ def run(repeat: int = 2000, sim: bool = True) -> dict:
             for b in backends:
                 pr = _paper_run(method, b)
                 out["paper_run"].append(pr)
-                print(f"  {pr['method']:6s} {b:7s} wall {pr['wall_s']:6.2f} s  real-time factor {pr['real_time_factor']:6.2f}"
+                if "diverged" in pr:
+                    print(f"  {pr['method']:6s} {b:7s} {pr['diverged']}")
+                    continue
+                label = pr["method"] if method is None else f"rk4 {1e-3 / RK4_SUBSTEPS * 1e3:g} ms"
+                print(f"  {label:10s} {b:7s} wall {pr['wall_s']:6.2f} s  real-time factor {pr['real_time_factor']:6.2f}"
                       f"  ({pr['steps']} steps, {pr['rhs_evaluations']} right-hand sides, final |e| {pr['e_final']:.2e} m)")
     print(f"load average at the end: {'%.2f %.2f %.2f' % os.getloadavg() if hasattr(os, 'getloadavg') else 'n/a'}")
     return out

@@ -297,3 +297,11 @@ def test_simulate_rhs_uses_rates_and_matches_evaluate(robots):
     np.testing.assert_allclose(r1.q, r2.q, atol=1e-9)
     np.testing.assert_allclose(r1.theta_hat, r2.theta_hat, atol=1e-7)
     np.testing.assert_allclose(r1.signals["a"], r2.signals["a"], atol=1e-6)
+
+
+@pytest.mark.parametrize("case", CASES[:6], ids=IDS[:6])
+def test_recorded_output_equals_evaluate(robots, case):
+    """The output the simulators record (Controller.output, by the hot path) is evaluate's."""
+    ctrl, q0 = _controller(robots, case)
+    for t, q, qd, th in _states(ctrl, q0, np.random.default_rng(4), k=2):
+        _compare(ctrl, ctrl.output(t, q, qd, th), ctrl.evaluate(t, q, qd, th))

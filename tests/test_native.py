@@ -212,3 +212,20 @@ def test_not_built_raises_when_native_is_requested(monkeypatch, panda):
         AdaptiveController(task, path, PinocchioRegressor(panda), backend="native", **kw)
     c = AdaptiveController(task, path, PinocchioRegressor(panda), backend="auto", **kw)
     assert c.backend == "python" and c.backend_reason
+
+
+def test_sample_output_is_evaluate_with_lazy_extras():
+    """What the simulators record on the native path equals evaluate's output, extras included."""
+    cfg = PaperConfig()
+    nat, _, q0 = build_adaptive(cfg)
+    py, _, _ = build_adaptive(cfg)
+    nat.set_backend("native")
+    qd, th = np.array([0.3, -0.2, 0.5]), np.array([5.0, 3.0, 1.5, 0.4, 0.2])
+    out, ref = nat.output(0.7, q0, qd, th), py.evaluate(0.7, q0, qd, th)
+    for f in ("tau", "theta_hat_dot", "x", "x_d", "e", "rho"):
+        _close(getattr(out, f), getattr(ref, f), f)
+    for k in ref.signals:
+        _close(out.signals[k], ref.signals[k], k)
+    _close(out.Y, ref.Y, "Y")  # computed when read
+    _close(out.refs.vdot, ref.refs.vdot, "vdot")
+    _close(out.state.J, ref.state.J, "J")

@@ -5,10 +5,12 @@
 // Pinocchio is used header-only (kinematics, Jacobians, bodyRegressor, log3/Jlog3); nothing
 // links to libpinocchio. The regressor Y is never formed: with x = (q̇ + v)/2, y = (q̇ - v)/2
 // (the polarisation identity of rac/regressor.py), one forward pass carries both velocity
-// sets and the motion ψ produced by the joint rates s = q̇ - v; per body
-//   f_i = (Φ(v_x, a_x) - Φ(v_y, a_y)) θ_i        (Φ = pinocchio::bodyRegressor)
-//   (Yᵀ s)_i = (Φ(v_x, a_x) - Φ(v_y, a_y))ᵀ ψ_i
-// and a backward pass accumulates Y θ = Σ Sᵀ f. Errors are returned as codes that the Python
+// sets (and ψ = 2 v_y, the motion produced by the joint rates s = q̇ - v); per body, with the
+// inertia I(θ_i) linear in the body's ten standard parameters,
+//   f_i = I(θ_i) (a_x - a_y) + v_x ×* I(θ_i) v_x - v_y ×* I(θ_i) v_y      (= Φ_i θ_i)
+//   (Yᵀ s)_i = Φ_iᵀ ψ_i = ∂(ψ_iᵀ f_i)/∂θ_i
+// and a backward pass accumulates Y θ = Σ Sᵀ f (tests/test_native.py checks both against
+// the Python path, whose Y comes from pinocchio.computeJointTorqueRegressor). Errors are returned as codes that the Python
 // side turns into rac's exceptions.
 #include <chrono>
 #include <cmath>
@@ -63,9 +65,9 @@ static inline void add_coef(double k, const pin::Motion& u, const pin::Motion& w
 static inline pin::Force inertia_apply(const double* th, const pin::Motion& w) {
   const Eigen::Vector3d wl = w.linear(), wa = w.angular();
   const Eigen::Vector3d h(th[1], th[2], th[3]);
-  Eigen::Matrix3d Ib;
-  Ib << th[4], th[5], th[7], th[5], th[6], th[8], th[7], th[8], th[9];
-  return pin::Force(th[0] * wl - h.cross(wa), h.cross(wl) + Ib * wa);
+  const Eigen::Vector3d Iw(th[4] * wa[0] + th[5] * wa[1] + th[7] * wa[2], th[5] * wa[0] + th[6] * wa[1] + th[8] * wa[2],
+                           th[7] * wa[0] + th[8] * wa[1] + th[9] * wa[2]);
+  return pin::Force(th[0] * wl - h.cross(wa), h.cross(wl) + Iw);
 }
 
 enum Code { OK = 0, SHAPE = 1, NONFINITE = 2, TOO_LARGE = 3, BAD_DT = 4, SINGULAR = 5, BAD_TORQUE = 6 };
@@ -104,7 +106,7 @@ struct Core {
   pin::Data::Matrix6x J6, dJ6;
   MatrixXd J, Jd;
   VectorXd th_std, g_std, g, lg, lhqd, v, vdot, a, s, xv, yv, tau_w;
-  std::vector<pin::Motion> vx, ax, vy, ay, psi;
+  std::vector<pin::Motion> vx, ax, vy, ay;
   std::vector<pin::Force> f;
   // last evaluation's signals
   VecM xdes, xpos, xd, xdd, e, edot;
@@ -205,7 +207,7 @@ struct Core {
     g = VectorXd::Zero(p);
     for (VectorXd* z : {&lg, &lhqd, &v, &vdot, &a, &s, &xv, &yv, &tau_w}) *z = VectorXd::Zero(n);
     vx.assign(n + 1, pin::Motion::Zero());
-    ax = vy = ay = psi = vx;
+    ax = vy = ay = vx;
     f.assign(n + 1, pin::Force::Zero());
     last_q = last_qd = VectorXd::Zero(n);
     last_th = VectorXd::Zero(p);
@@ -385,27 +387,27 @@ struct Core {
     }
     yv = 0.5 * s;
     xv = qd - yv;
+    // data.v[i] is the body velocity from q̇ (computeJointJacobiansTimeVariation's forward pass), so
+    // v_x = v_q̇ - v_y; the motion from the rates s is ψ = 2 v_y, hence (v_y × ψ) = 0 below.
     for (int i = 1; i <= n; ++i) {
       const pin::SE3& X = data.liMi[i];
       int pa = parent[i];
       const pin::Motion& Si = S[i];
       int k = i - 1;
-      pin::Motion sx = Si * xv[k], sy = Si * yv[k];
-      vx[i] = X.actInv(vx[pa]) + sx;
-      ax[i] = X.actInv(ax[pa]) + Si * a[k] + vx[i].cross(sx);
+      pin::Motion sy = Si * yv[k];
       vy[i] = X.actInv(vy[pa]) + sy;
-      ay[i] = X.actInv(ay[pa]) + vy[i].cross(sy);
-      psi[i] = X.actInv(psi[pa]) + Si * s[k];
-      // f_i = I (a_x - a_y) + v_x ×* (I v_x) - v_y ×* (I v_y), I from θ_i (eq. (16) by polarisation)
+      vx[i] = data.v[i] - vy[i];
+      // Δa = a_x - a_y recursively (both accelerations are linear in their parent's)
+      ax[i] = X.actInv(ax[pa]) + Si * a[k] + vx[i].cross(Si * xv[k]) - vy[i].cross(sy);
+      // f_i = I Δa + v_x ×* (I v_x) - v_y ×* (I v_y), I from θ_i (eq. (16) by polarisation)
       const double* thk = th_std.data() + 10 * k;
-      pin::Motion da = ax[i] - ay[i];
+      const pin::Motion& da = ax[i];
       f[i] = inertia_apply(thk, da) + vx[i].cross(inertia_apply(thk, vx[i])) - vy[i].cross(inertia_apply(thk, vy[i]));
-      if (adapt) {  // ψᵀ f = ψᵀ I Δa - (v_x × ψ)ᵀ I v_x + (v_y × ψ)ᵀ I v_y, linear in θ_i
+      if (adapt) {  // ψᵀ f = 2 [v_yᵀ I Δa - (v_x × v_y)ᵀ I v_x], linear in θ_i: (Yᵀ s)_i
         double* gk = g_std.data() + 10 * k;
         for (int r = 0; r < 10; ++r) gk[r] = 0.0;
-        add_coef(1.0, psi[i], da, gk);
-        add_coef(-1.0, vx[i].cross(psi[i]), vx[i], gk);
-        add_coef(1.0, vy[i].cross(psi[i]), vy[i], gk);
+        add_coef(2.0, vy[i], da, gk);
+        add_coef(-2.0, vx[i].cross(vy[i]), vx[i], gk);
       }
     }
     mark(6);

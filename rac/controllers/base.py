@@ -96,6 +96,14 @@ class Controller(abc.ABC):
         out = self.evaluate(t, q, qd, theta_hat)
         return out.tau, out.theta_hat_dot
 
+    def output(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControllerOutput:
+        """The output the simulators record at a sample: :meth:`evaluate`'s by default.
+
+        A controller with a faster path may return the same values computed there (parts
+        used only for analysis may be computed when first read).
+        """
+        return self.evaluate(t, q, qd, theta_hat)
+
     def lyapunov(self, output: ControllerOutput, D: np.ndarray, theta_hat: np.ndarray,
                  theta_true: np.ndarray) -> float | None:
         """A Lyapunov function of the closed loop at a recorded sample, if the law has one.

@@ -87,6 +87,24 @@ class ControlOutput(ControllerOutput):
     target: object
 
 
+class _LazyOutput(ControlOutput):
+    """A ControlOutput whose analysis-only fields (refs, state, Y, target) are computed when first read."""
+
+    _LAZY = ("refs", "state", "Y", "target")
+
+    def __init__(self, fill, **fields):
+        self.__dict__.update(fields)
+        self._fill = fill
+
+    def __getattr__(self, name):
+        if name in _LazyOutput._LAZY:
+            full = self._fill()
+            for k in _LazyOutput._LAZY:
+                self.__dict__[k] = getattr(full, k)
+            return self.__dict__[name]
+        raise AttributeError(name)
+
+
 class AdaptiveController(Controller):
     """The adaptive law of eq. (18), eq. (20), eq. (21), eq. (22), eq. (23) on any redundant arm.
 
@@ -411,6 +429,27 @@ class AdaptiveController(Controller):
                 rec = self._fast(t, q, qd, th)[2]
             self._last_out = self._materialize(rec)
         return self._last_out
+
+    def output(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControlOutput:
+        """The output recorded at a simulator's sample: :meth:`evaluate`'s values by the hot path.
+
+        On the native path only τ, θ̂̇, x, x_d, e, v, a, ρ, w, σ come from the native step;
+        ``refs``, ``state``, ``Y`` and ``target`` are computed by the Python path when first read.
+        """
+        nat = self._native
+        if nat is None:
+            return self._materialize(self._fast(t, q, qd, theta_hat)[2])
+        tau, thd = np.empty(self.n), np.empty(self.p)
+        code = nat.rates(t, q, qd, theta_hat, tau, thd)
+        if code:
+            self._native_raise(code, t, q, qd, None, theta_hat)
+        sig = nat.signals()  # of this evaluation
+        state = (t, np.array(q, dtype=float), np.array(qd, dtype=float), np.array(theta_hat, dtype=float))
+        return _LazyOutput(lambda: self._materialize(self._fast(*state)[2]), tau=tau, theta_hat_dot=thd,
+                           x=sig["x"], x_d=sig["x_d"], e=sig["e"], w=sig["w"], w_ratio=sig["w_ratio"],
+                           rho=sig["rho"], sigma=sig["sigma"],
+                           signals={"v": sig["v"], "a": sig["a"], "rho": sig["rho"], "w": sig["w"],
+                                    "sigma": sig["sigma"]})
 
     def _native_raise(self, code: int, t, q, qd, dt, th):
         """Raise the rac exception for a native error code, with the Python path's message."""

@@ -112,8 +112,11 @@ class Robot:
     # -- dynamics (true parameters of the model) ------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) (n, n), symmetric, from CRBA (copied out of ``data``)."""
-        M = pin.crba(self.model, self.data, q)
-        M = np.triu(M) + np.triu(M, 1).T
+        M = np.array(pin.crba(self.model, self.data, q))  # CRBA fills the upper triangle
+        lower = self.__dict__.get("_lower")
+        if lower is None:
+            lower = self.__dict__["_lower"] = np.tril_indices(self.nq, -1)
+        M[lower] = M.T[lower]
         return M
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:

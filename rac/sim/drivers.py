@@ -20,6 +20,7 @@ errors: they are counted and reported in the result.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from typing import Callable
@@ -124,6 +125,10 @@ class _Checks:
 
     def __call__(self, t: float, y: np.ndarray) -> None:
         n = self.n
+        a = np.abs(y)  # the usual case, quickly: every comparison with a NaN is False
+        if a[:n].max() < math.inf and a[n:2 * n].max() <= self.qd_max and (
+                y.size == 2 * n or a[2 * n:].max() <= self.theta_max):
+            return
         if not np.isfinite(y).all():
             bad = np.flatnonzero(~np.isfinite(y))
             raise SimulationDivergedError(t, f"non-finite state component(s) {self._names(bad)}")
@@ -149,6 +154,13 @@ def _singular(t: float, q: np.ndarray, exc: SingularJacobianError) -> Simulation
 def _evaluate(controller: Controller, t: float, q, qd, th) -> ControllerOutput:
     try:
         return controller.evaluate(t, q, qd, th)
+    except SingularJacobianError as exc:
+        raise _singular(t, q, exc) from exc
+
+
+def _output(controller: Controller, t: float, q, qd, th) -> ControllerOutput:
+    try:
+        return controller.output(t, q, qd, th)
     except SingularJacobianError as exc:
         raise _singular(t, q, exc) from exc
 
@@ -245,7 +257,7 @@ def simulate(
     def sample(i, y):
         """Record sample i at state y; returns ẏ there (the controller's output reused)."""
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
-        out = _evaluate(controller, times[i], q, qd, th)
+        out = _output(controller, times[i], q, qd, th)  # evaluate's values, by the controller's fast path
         rec.record(times[i], q, qd, th, out)
         return np.concatenate([qd, plant.acceleration(times[i], q, qd, out.tau), out.theta_hat_dot])
 
