@@ -91,8 +91,9 @@ def test_step_is_an_euler_step_of_evaluate(which, rpr, panda, rng):
         out = ctrl.evaluate(t, q, qd, th_before)
         np.testing.assert_array_equal(ctrl.theta_hat, th_before)  # evaluate changes no state
         tau = ctrl.step(t, q, qd, dt)
-        np.testing.assert_allclose(tau, out.tau, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(ctrl.theta_hat, th_before + dt * out.theta_hat_dot, rtol=0, atol=1e-12)
+        # 1e-12 relative: step may run natively (rac/_native), evaluate is the Python reference
+        np.testing.assert_allclose(tau, out.tau, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(ctrl.theta_hat, th_before + dt * out.theta_hat_dot, rtol=1e-12, atol=1e-12)
         assert ctrl.last_output is not None
         np.testing.assert_allclose(ctrl.last_output.tau, tau, atol=0)
     ctrl.reset()

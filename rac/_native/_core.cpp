@@ -121,9 +121,22 @@ struct Core {
     if (k > 0) prof[k - 1] += std::chrono::duration<double, std::nano>(now - tick).count();
     tick = now;
   }
-  // the last step's state, for the full output read later
+  // the last step's state and signals, for its full output read later
   double last_t = 0;
   VectorXd last_q, last_qd, last_th;
+  struct Signals {
+    VecM xpos, xdes, e, edot;
+    VectorXd v, vdot, a, s, tau, thd;
+    double w = 1, wr = 0, sigma = 0;
+  } step_sig;
+  Signals snapshot(const double* tau, const double* thd) const {
+    Signals g;
+    g.xpos = xpos; g.xdes = xdes; g.e = e; g.edot = edot; g.v = v; g.vdot = vdot; g.a = a; g.s = s;
+    g.tau = Eigen::Map<const VectorXd>(tau, n);
+    g.thd = Eigen::Map<const VectorXd>(thd, p);
+    g.w = w; g.wr = wr; g.sigma = sigma;
+    return g;
+  }
 
   Core(const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
        int frame_parent, const VectorXd& frame_placement, const VectorXd& gravity, int task_kind_, int row0_,
@@ -483,6 +496,7 @@ NB_MODULE(_core, mod) {
              c.last_qd = Eigen::Map<const VectorXd>(qdp, c.n);
              const double* thp = th.data();
              c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
+             c.step_sig = c.snapshot(tau.data(), thn);
              for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];  // explicit Euler
              return OK;
            })
@@ -493,21 +507,27 @@ NB_MODULE(_core, mod) {
            })
       .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
       .def("signals",
-           [](Core& c) {
+           [](Core& c, bool of_step) {
+             Core::Signals g = of_step ? c.step_sig : c.snapshot(c.tau_w.data(), c.g.data());
              nb::dict d;
-             d["x"] = VectorXd(c.xpos);
-             d["x_d"] = VectorXd(c.xdes);
-             d["e"] = VectorXd(c.e);
-             d["edot"] = VectorXd(c.edot);
-             d["v"] = c.v;
-             d["vdot"] = c.vdot;
-             d["a"] = c.a;
-             d["rho"] = VectorXd(c.w * c.s);
-             d["w"] = c.w;
-             d["w_ratio"] = c.wr;
-             d["sigma"] = c.sigma;
+             d["x"] = VectorXd(g.xpos);
+             d["x_d"] = VectorXd(g.xdes);
+             d["e"] = VectorXd(g.e);
+             d["edot"] = VectorXd(g.edot);
+             d["v"] = g.v;
+             d["vdot"] = g.vdot;
+             d["a"] = g.a;
+             d["rho"] = VectorXd(g.w * g.s);
+             d["w"] = g.w;
+             d["w_ratio"] = g.wr;
+             d["sigma"] = g.sigma;
+             if (of_step) {
+               d["tau"] = g.tau;
+               d["theta_hat_dot"] = g.thd;
+             }
              return d;
-           })
+           },
+           nb::arg("of_step") = false)
       .def_rw("profile", &Core::profile)
       .def_ro("prof", &Core::prof)
       .def_ro("smin", &Core::smin)

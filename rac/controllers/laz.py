@@ -424,16 +424,17 @@ class AdaptiveController(Controller):
         """The full output of the last :meth:`step` (None before the first one)."""
         rec = self._last_rec
         if self._last_out is None and rec is not None:
-            if rec is self._native:  # the native step keeps its state: the full output by the hot path
-                t, q, qd, th = rec.last_step()
-                rec = self._fast(t, q, qd, th)[2]
-            self._last_out = self._materialize(rec)
+            if rec is self._native:  # the native step kept its state and signals
+                sig = rec.signals(True)
+                self._last_out = self._native_output(sig["tau"], sig["theta_hat_dot"], sig, rec.last_step())
+            else:
+                self._last_out = self._materialize(rec)
         return self._last_out
 
     def output(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControlOutput:
         """The output recorded at a simulator's sample: :meth:`evaluate`'s values by the hot path.
 
-        On the native path only τ, θ̂̇, x, x_d, e, v, a, ρ, w, σ come from the native step;
+        On the native path τ, θ̂̇, x, x_d, e, v, a, ρ, w, σ come from the native step;
         ``refs``, ``state``, ``Y`` and ``target`` are computed by the Python path when first read.
         """
         nat = self._native
@@ -443,8 +444,12 @@ class AdaptiveController(Controller):
         code = nat.rates(t, q, qd, theta_hat, tau, thd)
         if code:
             self._native_raise(code, t, q, qd, None, theta_hat)
-        sig = nat.signals()  # of this evaluation
         state = (t, np.array(q, dtype=float), np.array(qd, dtype=float), np.array(theta_hat, dtype=float))
+        return self._native_output(tau, thd, nat.signals(), state)
+
+    def _native_output(self, tau, thd, sig: dict, state) -> ControlOutput:
+        """A ControlOutput from the native step's signals; refs, state, Y, target by the Python
+        hot path at ``state`` = (t, q, q̇, θ̂) when first read."""
         return _LazyOutput(lambda: self._materialize(self._fast(*state)[2]), tau=tau, theta_hat_dot=thd,
                            x=sig["x"], x_d=sig["x_d"], e=sig["e"], w=sig["w"], w_ratio=sig["w_ratio"],
                            rho=sig["rho"], sigma=sig["sigma"],
