@@ -12,7 +12,6 @@
 // and a backward pass accumulates Y θ = Σ Sᵀ f (tests/test_native.py checks both against
 // the Python path, whose Y comes from pinocchio.computeJointTorqueRegressor). Errors are returned as codes that the Python
 // side turns into rac's exceptions.
-#include <chrono>
 #include <cmath>
 #include <vector>
 
@@ -106,21 +105,11 @@ struct Core {
   pin::Data::Matrix6x J6, dJ6;
   MatrixXd J, Jd;
   VectorXd th_std, g_std, g, lg, lhqd, v, vdot, a, s, xv, yv, tau_w;
-  std::vector<pin::Motion> vx, ax, vy, ay;
+  std::vector<pin::Motion> vx, ax, vy;  // ax holds a_x - a_y
   std::vector<pin::Force> f;
   // last evaluation's signals
   VecM xdes, xpos, xd, xdd, e, edot;
   double w = 1, wr = 0, sigma = 0, smin = 0;
-  // optional section timings (ns, summed), for tuning only
-  bool profile = false;
-  std::vector<double> prof = std::vector<double>(10, 0.0);
-  std::chrono::steady_clock::time_point tick;
-  inline void mark(int k) {
-    if (!profile) return;
-    auto now = std::chrono::steady_clock::now();
-    if (k > 0) prof[k - 1] += std::chrono::duration<double, std::nano>(now - tick).count();
-    tick = now;
-  }
   // the last step's state and signals, for its full output read later
   double last_t = 0;
   VectorXd last_q, last_qd, last_th;
@@ -220,7 +209,7 @@ struct Core {
     g = VectorXd::Zero(p);
     for (VectorXd* z : {&lg, &lhqd, &v, &vdot, &a, &s, &xv, &yv, &tau_w}) *z = VectorXd::Zero(n);
     vx.assign(n + 1, pin::Motion::Zero());
-    ax = vy = ay = vx;
+    ax = vy = vx;
     f.assign(n + 1, pin::Force::Zero());
     last_q = last_qd = VectorXd::Zero(n);
     last_th = VectorXd::Zero(p);
@@ -290,16 +279,12 @@ struct Core {
   int compute(double t, const double* q_, const double* qd_, const double* th_, double* tau_, double* thd_) {
     Eigen::Map<const VectorXd> q(q_, n), qd(qd_, n), th(th_, p);
     Eigen::Map<VectorXd> tau(tau_, n), thd(thd_, p);
-    mark(0);
     sample(t);
-    mark(1);
     // task kinematics (eq. (1), eq. (2)) and error (eq. (8))
     pin::computeJointJacobiansTimeVariation(model, data, q, qd);
-    mark(2);
     const pin::SE3& oMf = pin::updateFramePlacement(model, data, fid);
     pin::getFrameJacobian(model, data, fid, pin::LOCAL_WORLD_ALIGNED, J6);
     pin::getFrameJacobianTimeVariation(model, data, fid, pin::LOCAL_WORLD_ALIGNED, dJ6);
-    mark(3);
     VecM xdot(m);
     if (task_kind == 0) {
       J = J6.middleRows(row0, m);
@@ -322,7 +307,6 @@ struct Core {
       edot.tail<3>() = Jl * (Em.transpose() * xdot.tail<3>() - xd.tail<3>());
       xpos = oMf.translation();
     }
-    mark(4);
     // objective and weighting
     if (quad) {
       tau_w = q - center;
@@ -391,7 +375,6 @@ struct Core {
     s = qd - v;
     a = vdot;
     if (wr != 0.0) a -= wr * s;
-    mark(5);
     // Y θ and Yᵀ s without forming Y
     if (selection) {
       for (int j = 0; j < p; ++j) th_std[idx[j]] = th[j];
@@ -423,12 +406,10 @@ struct Core {
         add_coef(-2.0, vx[i].cross(vy[i]), vx[i], gk);
       }
     }
-    mark(6);
     for (int i = n; i >= 1; --i) {
       tau_w[i - 1] = S[i].toVector().dot(f[i].toVector());
       if (parent[i] > 0) f[parent[i]] += data.liMi[i].act(f[i]);
     }
-    mark(7);
     tau = tau_w;
     tau.noalias() -= Kr * s;  // eq. (18)
     sigma = 0.0;
@@ -445,7 +426,6 @@ struct Core {
     } else {
       thd.setZero();
     }
-    mark(8);
     return OK;
   }
 
@@ -528,8 +508,6 @@ NB_MODULE(_core, mod) {
              return d;
            },
            nb::arg("of_step") = false)
-      .def_rw("profile", &Core::profile)
-      .def_ro("prof", &Core::prof)
       .def_ro("smin", &Core::smin)
       .def_ro("n", &Core::n)
       .def_ro("p", &Core::p)
