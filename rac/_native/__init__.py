@@ -28,6 +28,10 @@ JOINT_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointMo
                "JointModelPZ": 5, "JointModelRevoluteUnaligned": 6, "JointModelPrismaticUnaligned": 7}
 
 
+#: the native step's compile-time bound on the number of joints (NMAX in _core.cpp)
+MAX_JOINTS = 16
+
+
 def available() -> bool:
     """True when the extension is built and importable."""
     return _core is not None
@@ -144,6 +148,8 @@ def native_core(ctrl):
         robot, task, n = ctrl.robot, ctrl.task, ctrl.n
         model = robot.model
         types, axes, parents, placements = model_arrays(model)
+        if n > MAX_JOINTS:
+            raise ValueError(f"{robot.name} has {n} joints; the native step is compiled for at most {MAX_JOINTS}")
         kind = ctrl._k[1]  # the hot path's classification of the task
         if kind == "generic":
             raise ValueError(f"the task is a user-defined {type(task).__name__}: it runs in Python")

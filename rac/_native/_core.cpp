@@ -38,6 +38,12 @@ using Eigen::VectorXi;
 typedef Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1> VecM;
 typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6> MatM;
 typedef Eigen::Matrix<double, 6, 10> Mat610;
+// Joint-space sizes are bounded at compile time so that Eigen inlines the small products
+// (no allocation, no kernel dispatch); rac/_native/__init__.py refuses arms with more joints.
+constexpr int NMAX = 16;
+typedef Eigen::Matrix<double, Eigen::Dynamic, 1, 0, NMAX, 1> VecN;
+typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, NMAX, NMAX> MatNN;
+typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, NMAX> MatMN;
 typedef nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu> In;
 typedef nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> Out;
 
@@ -90,11 +96,12 @@ struct Core {
   double w_max = 0;
   // objective, gains
   bool quad = false;
-  MatrixXd lamM;
-  VectorXd center;
+  MatNN lamM;
+  VecN center;
   double gamma = 1, lam = 1, msv = 1e-4, theta_bar = INFINITY, sigma0 = 0, sigma_width = 0;
   bool adapt = true;
-  MatrixXd Kr, negGi;
+  MatNN Kr;
+  MatrixXd negGi;
   VectorXd negGi_d;
   bool gi_diag = false;
   // θ in the standard layout: θ_std = E θ (a column selection or dense)
@@ -103,8 +110,9 @@ struct Core {
   VectorXi idx;
   // work arrays
   pin::Data::Matrix6x J6, dJ6;
-  MatrixXd J, Jd;
-  VectorXd th_std, g_std, g, lg, lhqd, v, vdot, a, s, xv, yv, tau_w;
+  MatMN J, Jd;
+  VectorXd th_std, g_std, g;
+  VecN lg, lhqd, v, vdot, a, s, xv, yv, tau_w;
   std::vector<pin::Motion> vx, ax, vy;  // ax holds a_x - a_y
   std::vector<pin::Force> f;
   // last evaluation's signals
@@ -115,16 +123,16 @@ struct Core {
   VectorXd last_q, last_qd, last_th;
   struct Signals {
     VecM xpos, xdes, e, edot;
-    VectorXd v, vdot, a, s, tau, thd;
+    VecN v, vdot, a, s, tau;
+    VectorXd thd;
     double w = 1, wr = 0, sigma = 0;
   } step_sig;
-  Signals snapshot(const double* tau, const double* thd) const {
-    Signals g;
+  // copies the current signals into g (allocation-free once g has its sizes)
+  void snapshot(Signals& g, const double* tau, const double* thd) const {
     g.xpos = xpos; g.xdes = xdes; g.e = e; g.edot = edot; g.v = v; g.vdot = vdot; g.a = a; g.s = s;
     g.tau = Eigen::Map<const VectorXd>(tau, n);
     g.thd = Eigen::Map<const VectorXd>(thd, p);
     g.w = w; g.wr = wr; g.sigma = sigma;
-    return g;
   }
 
   Core(const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
@@ -134,6 +142,7 @@ struct Core {
        double msv_, const MatrixXd& Kr_, const MatrixXd& Gi_, double theta_bar_, double sigma0_,
        double sigma_width_, bool adapt_, const MatrixXd& E_) {
     n = (int)types.size();
+    if (n > NMAX) throw std::invalid_argument("too many joints for the native step");
     auto se3 = [](const double* r) {
       Eigen::Matrix3d R;
       R << r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8];
@@ -194,6 +203,7 @@ struct Core {
     E = E_;
     p = (int)E.cols();
     if ((int)E.rows() != 10 * n) throw std::invalid_argument("embedding must have 10 n rows");
+
     selection = true;
     idx.resize(p);
     for (int j = 0; j < p && selection; ++j) {
@@ -207,7 +217,8 @@ struct Core {
     th_std = VectorXd::Zero(10 * n);
     g_std = VectorXd::Zero(10 * n);
     g = VectorXd::Zero(p);
-    for (VectorXd* z : {&lg, &lhqd, &v, &vdot, &a, &s, &xv, &yv, &tau_w}) *z = VectorXd::Zero(n);
+    for (VecN* z : {&lg, &lhqd, &v, &vdot, &a, &s, &xv, &yv, &tau_w}) *z = VecN::Zero(n);
+    step_sig.thd = VectorXd::Zero(p);
     vx.assign(n + 1, pin::Motion::Zero());
     ax = vy = vx;
     f.assign(n + 1, pin::Force::Zero());
@@ -476,7 +487,7 @@ NB_MODULE(_core, mod) {
              c.last_qd = Eigen::Map<const VectorXd>(qdp, c.n);
              const double* thp = th.data();
              c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
-             c.step_sig = c.snapshot(tau.data(), thn);
+             c.snapshot(c.step_sig, tau.data(), thn);
              for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];  // explicit Euler
              return OK;
            })
@@ -488,21 +499,22 @@ NB_MODULE(_core, mod) {
       .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
       .def("signals",
            [](Core& c, bool of_step) {
-             Core::Signals g = of_step ? c.step_sig : c.snapshot(c.tau_w.data(), c.g.data());
+             Core::Signals g;
+             if (of_step) g = c.step_sig; else c.snapshot(g, c.tau_w.data(), c.g.data());
              nb::dict d;
              d["x"] = VectorXd(g.xpos);
              d["x_d"] = VectorXd(g.xdes);
              d["e"] = VectorXd(g.e);
              d["edot"] = VectorXd(g.edot);
-             d["v"] = g.v;
-             d["vdot"] = g.vdot;
-             d["a"] = g.a;
+             d["v"] = VectorXd(g.v);
+             d["vdot"] = VectorXd(g.vdot);
+             d["a"] = VectorXd(g.a);
              d["rho"] = VectorXd(g.w * g.s);
              d["w"] = g.w;
              d["w_ratio"] = g.wr;
              d["sigma"] = g.sigma;
              if (of_step) {
-               d["tau"] = g.tau;
+               d["tau"] = VectorXd(g.tau);
                d["theta_hat_dot"] = g.thd;
              }
              return d;

@@ -87,6 +87,9 @@ class ControlOutput(ControllerOutput):
     target: object
 
 
+_empty = np.empty  # bound once: the native step's output buffers are allocated per call
+
+
 class _LazyOutput(ControlOutput):
     """A ControlOutput whose analysis-only fields (refs, state, Y, target) are computed when first read."""
 
@@ -375,7 +378,7 @@ class AdaptiveController(Controller):
         """
         nat = self._native
         if nat is not None:
-            tau, thd = np.empty(self.n), np.empty(self.p)
+            tau, thd = _empty(self.n), _empty(self.p)
             code = nat.rates(t, q, qd, theta_hat, tau, thd)
             if code:
                 self._native_raise(code, t, q, qd, None, theta_hat)
@@ -397,7 +400,7 @@ class AdaptiveController(Controller):
         """
         nat = self._native
         if nat is not None:
-            tau, th_new = np.empty(self.n), np.empty(self.p)
+            tau, th_new = _empty(self.n), _empty(self.p)
             try:
                 code = nat.step(t, q, qd, dt, self.theta_hat, tau, th_new)
             except TypeError:  # not contiguous float64 vectors: convert (and check) in Python first
@@ -440,7 +443,7 @@ class AdaptiveController(Controller):
         nat = self._native
         if nat is None:
             return self._materialize(self._fast(t, q, qd, theta_hat)[2])
-        tau, thd = np.empty(self.n), np.empty(self.p)
+        tau, thd = _empty(self.n), _empty(self.p)
         code = nat.rates(t, q, qd, theta_hat, tau, thd)
         if code:
             self._native_raise(code, t, q, qd, None, theta_hat)
