@@ -15,13 +15,19 @@ from __future__ import annotations
 
 import numpy as np
 
-try:  # the compiled extension is optional
-    from . import _core
-except ImportError as _exc:  # not built (or built for another Python)
-    _core = None
-    IMPORT_ERROR = f"the native extension is not built ({_exc}); build it with `python -m rac._native.build`"
+import importlib.util
+
+_BUILD = "build it with `python -m rac._native.build` (README, Performance)"
+_core = None
+if importlib.util.find_spec(__name__ + "._core") is None:  # the compiled extension is optional
+    IMPORT_ERROR = f"the native extension is not built; {_BUILD}"
 else:
-    IMPORT_ERROR = ""
+    try:
+        from . import _core
+    except ImportError as _exc:  # built for another Python or against other libraries
+        IMPORT_ERROR = f"the native extension failed to load ({_exc}); re{_BUILD}"
+    else:
+        IMPORT_ERROR = ""
 
 #: Pinocchio joint model short names the native step implements, with its type codes
 JOINT_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,
@@ -41,7 +47,7 @@ def unavailable_reason() -> str:
     """Why the extension cannot be used ("" when it can)."""
     if _core is not None:
         return ""
-    return IMPORT_ERROR or "the native extension is not loaded; build it with `python -m rac._native.build`"
+    return IMPORT_ERROR or f"the native extension is not loaded; {_BUILD}"
 
 
 def _se3_row(M) -> np.ndarray:
