@@ -13,18 +13,19 @@ RPRRegressor. Otherwise it returns the reason, which the controller reports.
 
 from __future__ import annotations
 
-import numpy as np
-
 import importlib.util
 
+import numpy as np
+
 _BUILD = "build it with `python -m rac._native.build` (README, Performance)"
-_core = None
 if importlib.util.find_spec(__name__ + "._core") is None:  # the compiled extension is optional
+    _core = None
     IMPORT_ERROR = f"the native extension is not built; {_BUILD}"
 else:
-    try:
+    try:  # (no `_core = None` before this line: `from . import` would return that attribute)
         from . import _core
     except ImportError as _exc:  # built for another Python or against other libraries
+        _core = None
         IMPORT_ERROR = f"the native extension failed to load ({_exc}); re{_BUILD}"
     else:
         IMPORT_ERROR = ""
