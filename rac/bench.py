@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import platform
 import time
+import warnings
 from contextlib import contextmanager
 
 import numpy as np
@@ -18,6 +19,7 @@ import pinocchio as pin
 
 from . import _native
 from .controllers import AdaptiveController
+from .errors import EffortLimitWarning
 from .objectives import Quadratic
 from .regressor import PinocchioRegressor
 from .robot import load_robot
@@ -112,15 +114,17 @@ def _backend(name: str):
 RK4_SUBSTEPS = 2
 
 
-def _paper_run(method: str | None, backend: str) -> dict:
+def _paper_run(method: str | None, backend: str, progress=None) -> dict:
     from .errors import SimulationDivergedError
     from .experiments.paper import PaperConfig, run_adaptive
 
     cfg = PaperConfig() if method is None else PaperConfig(method=method, substeps=RK4_SUBSTEPS)
     with _backend(backend):
         t0 = time.perf_counter()
+        if progress is not None:
+            progress.duration, progress.label = cfg.duration, f"bench: paper run ({cfg.method}, {backend})"
         try:
-            res = run_adaptive(cfg)
+            res = run_adaptive(cfg, on_sample=progress)
         except SimulationDivergedError as exc:
             return {"method": cfg.method, "backend": backend, "diverged": str(exc)}
         wall = time.perf_counter() - t0
@@ -131,8 +135,11 @@ def _paper_run(method: str | None, backend: str) -> dict:
             "e_final": float(np.linalg.norm(res.e[-1]))}
 
 
-def run(repeat: int = 2000, sim: bool = True) -> dict:
-    """Measure and print; returns the figures (µs, ratios to rnea, real-time factors)."""
+def run(repeat: int = 2000, sim: bool = True, progress=None) -> dict:
+    """Measure and print; returns the figures (µs, ratios to rnea, real-time factors).
+
+    ``progress``: a :class:`rac.progress.Progress` or None.
+    """
     backends = ["python"] + (["native"] if _native.available() else [])
     print(f"machine: {machine()}")
     if not _native.available():
@@ -143,6 +150,8 @@ def run(repeat: int = 2000, sim: bool = True) -> dict:
     per_backend = {b: _cases(b) for b in backends}
     for i, (label, ctrl_py, q) in enumerate(per_backend["python"]):
         robot = ctrl_py.robot
+        if progress is not None:
+            progress.note(f"timing {label.split()[0]} {label.split()[1]} evaluate, step and rnea ...")
         qd = 0.1 * rng.standard_normal(robot.nq)
         th = ctrl_py.theta_hat0.copy()
         z = np.zeros(robot.nq)
@@ -161,8 +170,13 @@ def run(repeat: int = 2000, sim: bool = True) -> dict:
                 ctrl.theta_hat = th
                 ctrl.step(0.1, q, qd, 1e-3)
 
-            fig[f"step_{b}_us"] = _time_us(step, repeat)
+            with warnings.catch_warnings():  # θ̂ is reset each call, but a torque may pass an effort limit
+                warnings.simplefilter("ignore", EffortLimitWarning)
+                fig[f"step_{b}_us"] = _time_us(step, repeat)
         fig["rnea_us"] = min(fig["rnea_us"], _time_us(rnea, repeat * 5))  # again, after: the best of both
+        o = ctrl_py.evaluate(0.1, q, qd, th)
+        fig["input_checks_us"] = _time_us(lambda: ctrl_py._check_inputs(0.1, q, qd, th), repeat)
+        fig["output_checks_us"] = _time_us(lambda: ctrl_py._check_output(0.1, q, qd, th, o), repeat)
         r = fig["rnea_us"]
         fig["evaluate_ratio"] = fig["evaluate_us"] / r
         for b in backends:
@@ -185,12 +199,15 @@ def run(repeat: int = 2000, sim: bool = True) -> dict:
             else:
                 line += f" {f['step_native_us']:8.2f} {f['step_native_ratio']:7.1f}"
         print(line)
+    for label, f in rows:
+        print(f"  of which argument checks, {label.split(' (')[0]}: inputs {f['input_checks_us']:.2f} us, "
+              f"outputs {f['output_checks_us']:.2f} us")
     if sim:
         out["paper_run"] = []
         print("paper run (section 6.6, 10 s simulated, rac.experiments.paper.run_adaptive):")
         for method in (None, "rk4"):
             for b in backends:
-                pr = _paper_run(method, b)
+                pr = _paper_run(method, b, progress)
                 out["paper_run"].append(pr)
                 if "diverged" in pr:
                     print(f"  {pr['method']:6s} {b:7s} {pr['diverged']}")
@@ -198,6 +215,8 @@ def run(repeat: int = 2000, sim: bool = True) -> dict:
                 label = pr["method"] if method is None else f"rk4 {1e-3 / RK4_SUBSTEPS * 1e3:g} ms"
                 print(f"  {label:10s} {b:7s} wall {pr['wall_s']:6.2f} s  real-time factor {pr['real_time_factor']:6.2f}"
                       f"  ({pr['steps']} steps, {pr['rhs_evaluations']} right-hand sides, final |e| {pr['e_final']:.2e} m)")
+    if progress is not None:
+        progress.close()
     print(f"load average at the end: {'%.2f %.2f %.2f' % os.getloadavg() if hasattr(os, 'getloadavg') else 'n/a'}")
     return out
 

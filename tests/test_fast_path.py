@@ -240,13 +240,16 @@ def test_hot_path_input_checks(robots):
     with pytest.raises(ValueError, match="non-finite measurement"):
         ctrl.step(0.0, q0, np.full(7, np.inf), 1e-3)
     with pytest.raises(ValueError, match="too large"):
-        ctrl.step(0.0, q0, np.full(7, 1e200), 1e-3)
+        ctrl.step(0.0, q0, np.full(7, 1e308), 1e-3)  # their sum overflows
     for dt in (0.0, -1e-3, np.nan):
         with pytest.raises(ValueError, match="dt must be > 0"):
             ctrl.step(0.0, q0, qd, dt)
     ctrl.theta_hat = np.full(ctrl.p, np.inf)
-    with pytest.raises(ArithmeticError, match="non-finite torque"):
+    with pytest.raises(ValueError, match="theta_hat"):  # a non-finite estimate is refused as an input
         ctrl.step(0.0, q0, qd, 1e-3)
+    ctrl.theta_hat = np.full(ctrl.p, 1e306)  # finite, but Y θ̂ overflows at a fast motion
+    with pytest.raises(ArithmeticError, match="non-finite torque"):
+        ctrl.step(0.0, q0, np.full(7, 1e3), 1e-3)
     rpr_ctrl, _ = _controller(robots, ("rpr", "paper", {}))
     q_sing = np.array([0.3, 0.0, np.pi / 2])  # r1 = 0, φ2 = π/2: J loses rank
     with pytest.raises(SingularJacobianError):

@@ -25,7 +25,9 @@ from rac.weighting import Constant, Exponential, PaperWeighting, Power, Saturate
 REQUIRED = os.environ.get("RAC_REQUIRE_NATIVE") == "1"
 if not _native.available() and REQUIRED:
     raise RuntimeError(f"RAC_REQUIRE_NATIVE=1 but {_native.IMPORT_ERROR}")
-pytestmark = pytest.mark.skipif(not _native.available(), reason=_native.IMPORT_ERROR or "native step not built")
+pytestmark = [pytest.mark.skipif(not _native.available(), reason=_native.IMPORT_ERROR or "native step not built"),
+              # random states with full gains exceed effort limits: the warning is tested in test_errors_*
+              pytest.mark.filterwarnings("ignore::rac.errors.EffortLimitWarning")]
 
 Q0 = {"panda": np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8]), "ur5": np.array([0.3, -1.2, 1.5, -1.0, 1.2, 0.4]),
       "kinova": np.array([0.2, 2.9, 1.3, -2.0, 1.4, 0.3])}
@@ -160,12 +162,15 @@ def test_native_errors_map_to_rac_exceptions(robots):
     with pytest.raises(ValueError, match="non-finite measurement"):
         nat.step(0.0, np.where(np.arange(7) == 3, np.nan, q0), qd, 1e-3)
     with pytest.raises(ValueError, match="too large"):
-        nat.step(0.0, q0, np.full(7, 1e200), 1e-3)
+        nat.step(0.0, q0, np.full(7, 1e308), 1e-3)  # their sum overflows
     with pytest.raises(ValueError, match="dt must be > 0"):
         nat.step(0.0, q0, qd, 0.0)
     nat.theta_hat = np.full(nat.p, np.inf)
-    with pytest.raises(ArithmeticError, match="non-finite torque"):
+    with pytest.raises(ValueError, match="theta_hat"):  # a non-finite estimate is refused as an input
         nat.step(0.0, q0, qd, 1e-3)
+    nat.theta_hat = np.full(nat.p, 1e306)  # finite, but Y θ̂ overflows at a fast motion
+    with pytest.raises(ArithmeticError, match="non-finite torque"):
+        nat.step(0.0, q0, np.full(7, 1e3), 1e-3)
     # lists and other dtypes are converted, not refused
     nat.reset()
     tau = nat.step(0.0, list(q0), [0] * 7, 1e-3)

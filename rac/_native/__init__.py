@@ -187,6 +187,7 @@ def native_core(ctrl):
                           traj_kind, np.asarray(traj_params, dtype=float), w_kind, w_params, w_sat, w_max, quad,
                           lamM, center, ctrl.gamma, ctrl.lam, ctrl.min_singular_value, ctrl.K_r, ctrl.Gamma_inv,
                           ctrl.theta_bar, ctrl.sigma0, ctrl.sigma_width, ctrl.adapt, E)
+        core.set_effort(np.asarray(ctrl._effort_limits(), dtype=float))
     except ValueError as exc:
         return None, str(exc)
     return core, ""

@@ -75,7 +75,8 @@ static inline pin::Force inertia_apply(const double* th, const pin::Motion& w) {
   return pin::Force(th[0] * wl - h.cross(wa), h.cross(wl) + Iw);
 }
 
-enum Code { OK = 0, SHAPE = 1, NONFINITE = 2, TOO_LARGE = 3, BAD_DT = 4, SINGULAR = 5, BAD_TORQUE = 6 };
+enum Code { OK = 0, SHAPE = 1, NONFINITE = 2, TOO_LARGE = 3, BAD_DT = 4, SINGULAR = 5, BAD_TORQUE = 6,
+            BAD_THETA = 7, BAD_INPUT = 8, EFFORT = 9 };
 enum JointType { RX = 0, RY, RZ, PX, PY, PZ, RU, PU };
 
 struct Core {
@@ -121,6 +122,7 @@ struct Core {
   // the last step's state and signals, for its full output read later
   double last_t = 0;
   VectorXd last_q, last_qd, last_th;
+  VectorXd effort;  // |τ_i| limits (inf where the model has none), for the warning
   struct Signals {
     VecM xpos, xdes, e, edot;
     VecN v, vdot, a, s, tau;
@@ -223,6 +225,7 @@ struct Core {
     ax = vy = vx;
     f.assign(n + 1, pin::Force::Zero());
     last_q = last_qd = VectorXd::Zero(n);
+    effort = VectorXd::Constant(n, INFINITY);
     last_th = VectorXd::Zero(p);
   }
 
@@ -469,13 +472,17 @@ NB_MODULE(_core, mod) {
              const double* qp = q.data();
              const double* qdp = qd.data();
              double ss = 0;
-             for (int i = 0; i < c.n; ++i) ss += qp[i] * qp[i] + qdp[i] * qdp[i];
+             for (int i = 0; i < c.n; ++i) ss += qp[i] + qdp[i];  // as Controller._check_inputs: a sum
              if (!std::isfinite(ss)) {
                for (int i = 0; i < c.n; ++i)
                  if (!std::isfinite(qp[i]) || !std::isfinite(qdp[i])) return NONFINITE;
                return TOO_LARGE;
              }
-             if (!(dt > 0)) return BAD_DT;
+             if (!(dt > 0) || !std::isfinite(dt)) return BAD_DT;
+             if (!std::isfinite(t)) return BAD_INPUT;
+             double st = 0;
+             for (int j = 0; j < c.p; ++j) st += th.data()[j];
+             if (!std::isfinite(st)) return BAD_INPUT;
              double* thn = th_new.data();
              int code = c.compute(t, qp, qdp, th.data(), tau.data(), thn);  // θ̂̇ into th_new
              if (code) return code;
@@ -488,7 +495,12 @@ NB_MODULE(_core, mod) {
              const double* thp = th.data();
              c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
              c.snapshot(c.step_sig, tau.data(), thn);
+             double sn = 0;
+             for (int j = 0; j < c.p; ++j) sn += thp[j] + dt * thn[j];
+             if (!std::isfinite(sn)) return BAD_THETA;  // θ̂ left unchanged: th_new is discarded
              for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];  // explicit Euler
+             for (int i = 0; i < c.n; ++i)
+               if (std::abs(tau.data()[i]) > c.effort[i]) return EFFORT;  // computed, returned, warned
              return OK;
            })
       .def("rates",
@@ -496,6 +508,7 @@ NB_MODULE(_core, mod) {
              if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)thd.shape(0) != c.p) return SHAPE;
              return c.compute(t, q.data(), qd.data(), th.data(), tau.data(), thd.data());
            })
+      .def("set_effort", [](Core& c, const VectorXd& lim) { if ((int)lim.size() == c.n) c.effort = lim; })
       .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
       .def("signals",
            [](Core& c, bool of_step) {

@@ -2,16 +2,20 @@
 
 from __future__ import annotations
 
+from ._args import positive_int
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("bench", help="time step/evaluate against rnea (Python and native) and the paper run")
-    p.add_argument("--repeat", type=int, default=2000, help="calls per timing batch (best of 7 batches)")
+    p.add_argument("--repeat", type=positive_int, default=2000, help="calls per timing batch (best of 7 batches)")
     p.add_argument("--no-sim", action="store_true", help="skip the paper runs")
     p.set_defaults(func=run)
 
 
 def run(a) -> int:
     from ..bench import run
+    from ..progress import Progress
 
-    run(a.repeat, sim=not a.no_sim)
+    with Progress("bench", enabled=False if getattr(a, "quiet", False) else None) as progress:
+        run(a.repeat, sim=not a.no_sim, progress=progress)
     return 0

@@ -48,14 +48,15 @@ import numpy as np
 import pinocchio as pin
 
 from .._checks import as_vector, gain_matrix
-from ..errors import GainError, NativeFallbackWarning, NativeUnavailableError, ShapeError, SingularJacobianError
+from ..errors import (GainError, NativeFallbackWarning, NativeUnavailableError, NonFiniteError, ShapeError,
+                      SingularJacobianError)
 from ..objectives import Quadratic, Zero, check_objective
 from ..redundancy import MIN_SINGULAR_VALUE, gram_inverse
 from ..references import References, compute_references, fused_references
 from ..robot import Robot
 from ..tasks import Pose, Task, TaskState
 from ..weighting import Constant, Weighting
-from .base import Controller, ControllerOutput
+from .base import Controller, ControllerOutput, check_parts, numbers
 from .lyapunov import lyapunov
 
 
@@ -169,6 +170,10 @@ class AdaptiveController(Controller):
         min_singular_value: float = MIN_SINGULAR_VALUE,
         backend: str | None = None,
     ):
+        check_parts(task, trajectory, regressor, objective, weighting)
+        gamma, lam, theta_bar, sigma0, sigma_width, min_singular_value = numbers(
+            gamma=gamma, lam=lam, theta_bar=theta_bar, sigma0=sigma0, sigma_width=sigma_width,
+            min_singular_value=min_singular_value)
         self.task = task
         self.robot: Robot = task.robot
         n = self.robot.nq
@@ -199,6 +204,8 @@ class AdaptiveController(Controller):
         check_objective(self.objective, n)
         self.weighting = weighting if weighting is not None else Constant()
         self.adapt = bool(adapt)
+        if not (0 < min_singular_value < np.inf):
+            raise GainError(f"min_singular_value must be a finite number > 0, got {min_singular_value}")
         self.min_singular_value = float(min_singular_value)
         self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
         self.theta_hat = self.theta_hat0.copy()
@@ -392,10 +399,14 @@ class AdaptiveController(Controller):
         :attr:`last_output` is the full :class:`ControlOutput` of this evaluation, built
         when first read.
 
+        The checks of :meth:`Controller.step` hold on both paths (``_check_measurement`` and
+        ``_finish_step`` on the Python path, the same tests in C++ with the same errors on the
+        native one), including the effort-limit warning.
+
         Raises:
             ShapeError: q or qd not of shape (n,).
-            ValueError: non-finite measurements, or dt not > 0.
-            ArithmeticError: the torque came out non-finite.
+            ArgumentError: non-finite measurements or t, or dt not a finite number > 0.
+            NonFiniteError: τ or the new θ̂ came out non-finite (θ̂ is then left unchanged).
             SingularJacobianError: J is near-singular at q.
         """
         nat = self._native
@@ -408,18 +419,16 @@ class AdaptiveController(Controller):
                 self.theta_hat = np.ascontiguousarray(self.theta_hat, dtype=float)
                 code = nat.step(t, q, qd, dt, self.theta_hat, tau, th_new)
             if code:
-                self._native_raise(code, t, q, qd, dt, self.theta_hat)
+                if code != 9:  # 9: τ beyond an effort limit, computed and returned (warned)
+                    self._native_raise(code, t, q, qd, dt, self.theta_hat)
+                self._check_effort(t, tau, stacklevel=3)
             self._last_out, self._last_rec = None, nat
             self.theta_hat = th_new
             return tau
         q, qd = self._check_measurement(t, q, qd, dt)
-        th = self.theta_hat
-        tau, thd, rec = self._fast(t, q, qd, th)
-        if not math.isfinite(tau.dot(tau)):
-            raise ArithmeticError(f"non-finite torque at t = {t} (theta_hat = {th})")
+        tau, thd, rec = self._fast(t, q, qd, self.theta_hat)
+        self._finish_step(t, tau, thd, dt)  # finite τ, effort warning, θ̂ ← θ̂ + dt θ̂̇ (finite)
         self._last_out, self._last_rec = None, rec
-        if self.p:
-            self.theta_hat = th + dt * thd
         return tau
 
     @property
@@ -461,19 +470,19 @@ class AdaptiveController(Controller):
 
     def _native_raise(self, code: int, t, q, qd, dt, th):
         """Raise the rac exception for a native error code, with the Python path's message."""
-        if code == 1:  # shapes
-            q, qd = np.asarray(q), np.asarray(qd)
-            if q.shape != (self.n,) or qd.shape != (self.n,):
-                raise ShapeError(f"q and qd must have shape ({self.n},), got {q.shape} and {qd.shape}")
-            raise ShapeError(f"theta_hat must have shape ({self.p},), got {np.shape(th)}")
-        if code in (2, 3, 4):
-            self._check_measurement(t, q, qd, dt)  # raises the same ValueError as the Python path
+        if code in (1, 2, 3, 4, 8):  # shapes, non-finite or too large inputs, dt: the Python checks say which
+            if dt is not None:
+                self._check_measurement(t, q, qd, dt)
+            self._check_inputs(t, q, qd, th)
         if code == 5:
             raise SingularJacobianError(f"task Jacobian is near-singular: smallest singular value "
                                         f"{self._native.smin:.3g} < {self.min_singular_value:.3g}")
         if code == 6:
-            raise ArithmeticError(f"non-finite torque at t = {t} (theta_hat = {th})")
-        raise RuntimeError(f"native step failed with code {code}")  # pragma: no cover
+            raise NonFiniteError(f"non-finite torque at t = {t} (theta_hat = {th})")
+        if code == 7:
+            raise NonFiniteError(f"theta_hat would become non-finite at t = {t:g}: theta_hat + dt * theta_hat_dot "
+                                 f"with dt = {dt:g}; theta_hat is left unchanged")
+        raise RuntimeError(f"native step failed with code {code} (inputs passed the Python checks)")  # pragma: no cover
 
     @last_output.setter
     def last_output(self, out) -> None:
