@@ -506,7 +506,17 @@ NB_MODULE(_core, mod) {
       .def("rates",
            [](Core& c, double t, In q, In qd, In th, Out tau, Out thd) -> int {
              if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)thd.shape(0) != c.p) return SHAPE;
-             return c.compute(t, q.data(), qd.data(), th.data(), tau.data(), thd.data());
+             // Controller's checks, as sums: finite inputs, finite outputs
+             double si = t;
+             for (int i = 0; i < c.n; ++i) si += q.data()[i] + qd.data()[i];
+             for (int j = 0; j < c.p; ++j) si += th.data()[j];
+             if (!std::isfinite(si)) return BAD_INPUT;
+             int code = c.compute(t, q.data(), qd.data(), th.data(), tau.data(), thd.data());
+             if (code) return code;
+             double so = 0;
+             for (int i = 0; i < c.n; ++i) so += tau.data()[i];
+             for (int j = 0; j < c.p; ++j) so += thd.data()[j];
+             return std::isfinite(so) ? OK : BAD_TORQUE;
            })
       .def("set_effort", [](Core& c, const VectorXd& lim) { if ((int)lim.size() == c.n) c.effort = lim; })
       .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })

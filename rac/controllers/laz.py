@@ -56,7 +56,7 @@ from ..references import References, compute_references, fused_references
 from ..robot import Robot
 from ..tasks import Pose, Task, TaskState
 from ..weighting import Constant, Weighting
-from .base import Controller, ControllerOutput, check_parts, numbers
+from .base import Controller, ControllerOutput, _checked, check_parts, numbers
 from .lyapunov import lyapunov
 
 
@@ -381,17 +381,33 @@ class AdaptiveController(Controller):
     def rates(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(τ (n,), θ̂̇ (p,)) at one state: :meth:`evaluate`'s values by the hot path (no output object).
 
-        The simulators' right-hand side. Raises as :meth:`evaluate` does.
+        The simulators' right-hand side. Raises as :meth:`evaluate` does: the Python path is
+        wrapped with :class:`Controller`'s checks, the native one makes them in C++.
         """
+        if self._native is not None:
+            return self._native_rates(t, q, qd, theta_hat)
+        return self._rates_python(t, q, qd, theta_hat)
+
+    rates._rac_checked = True  # checked on both paths (see above); Controller must not wrap it again
+
+    def _native_rates(self, t, q, qd, theta_hat):
+        """τ, θ̂̇ by the native step, with Controller's input and output checks made in C++."""
         nat = self._native
-        if nat is not None:
-            tau, thd = _empty(self.n), _empty(self.p)
+        tau, thd = _empty(self.n), _empty(self.p)
+        try:
             code = nat.rates(t, q, qd, theta_hat, tau, thd)
-            if code:
-                self._native_raise(code, t, q, qd, None, theta_hat)
-            return tau, thd
+        except TypeError:  # not contiguous float64 vectors: convert (and check) in Python first
+            q, qd, theta_hat = self._check_inputs(t, q, qd, theta_hat)
+            code = nat.rates(t, q, qd, theta_hat, tau, thd)
+        if code:
+            self._native_raise(code, t, q, qd, None, theta_hat)
+        return tau, thd
+
+    def _rates_python_unchecked(self, t, q, qd, theta_hat):
         tau, thd, _ = self._fast(t, q, qd, theta_hat)
         return tau, thd
+
+    _rates_python = _checked(_rates_python_unchecked, "rates")
 
     def step(self, t: float, q, qd, dt: float) -> np.ndarray:
         """One sample of a torque loop by the hot path: τ (n,), θ̂ ← θ̂ + dt θ̂̇ (explicit Euler).
@@ -451,13 +467,17 @@ class AdaptiveController(Controller):
         """
         nat = self._native
         if nat is None:
-            return self._materialize(self._fast(t, q, qd, theta_hat)[2])
-        tau, thd = _empty(self.n), _empty(self.p)
-        code = nat.rates(t, q, qd, theta_hat, tau, thd)
-        if code:
-            self._native_raise(code, t, q, qd, None, theta_hat)
+            return self._output_python(t, q, qd, theta_hat)
+        tau, thd = self._native_rates(t, q, qd, theta_hat)  # with the checks, in C++
         state = (t, np.array(q, dtype=float), np.array(qd, dtype=float), np.array(theta_hat, dtype=float))
         return self._native_output(tau, thd, nat.signals(), state)
+
+    output._rac_checked = True  # checked on both paths, as rates
+
+    def _output_python_unchecked(self, t, q, qd, theta_hat):
+        return self._materialize(self._fast(t, q, qd, theta_hat)[2])
+
+    _output_python = _checked(_output_python_unchecked, "output")
 
     def _native_output(self, tau, thd, sig: dict, state) -> ControlOutput:
         """A ControlOutput from the native step's signals; refs, state, Y, target by the Python
