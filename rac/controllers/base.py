@@ -323,9 +323,10 @@ class Controller(abc.ABC):
 
     def _check_effort(self, t, tau: np.ndarray, stacklevel: int = 3) -> None:
         """EffortLimitWarning (once until reset) if τ exceeds the model's effort limits; never clamps."""
+        if getattr(self, "_effort_warned", False):  # warned already: nothing to test until reset()
+            return
         lim = self._effort_limits()
-        if (tau.size and max(map(abs, tau.tolist())) > self._effort_min and (np.abs(tau) > lim).any()
-                and not getattr(self, "_effort_warned", False)):
+        if tau.size and max(map(abs, tau.tolist())) > self._effort_min and (np.abs(tau) > lim).any():
             self._effort_warned = True  # once per controller until reset(): a loop must not flood stderr
             k = int(np.argmax(np.abs(tau) / lim))
             warnings.warn(EffortLimitWarning(

@@ -435,9 +435,10 @@ class AdaptiveController(Controller):
                 self.theta_hat = np.ascontiguousarray(self.theta_hat, dtype=float)
                 code = nat.step(t, q, qd, dt, self.theta_hat, tau, th_new)
             if code:
-                if code != 9:  # 9: τ beyond an effort limit, computed and returned (warned)
+                if code != 9:  # 9: τ beyond an effort limit, computed and returned (warned once)
                     self._native_raise(code, t, q, qd, dt, self.theta_hat)
-                self._check_effort(t, tau, stacklevel=3)
+                if not getattr(self, "_effort_warned", False):
+                    self._check_effort(t, tau, stacklevel=3)
             self._last_out, self._last_rec = None, nat
             self.theta_hat = th_new
             return tau
