@@ -157,6 +157,10 @@ def native_core(ctrl):
         types, axes, parents, placements = model_arrays(model)
         if n > MAX_JOINTS:
             raise ValueError(f"{robot.name} has {n} joints; the native step is compiled for at most {MAX_JOINTS}")
+        if getattr(ctrl, "damping", None) is not None:
+            raise ValueError("the damped mode (damping=...) runs in Python")
+        if getattr(ctrl, "update", "explicit") != "explicit":
+            raise ValueError(f"the {ctrl.update} update runs in Python")
         kind = ctrl._k[1]  # the hot path's classification of the task
         if kind == "generic":
             raise ValueError(f"the task is a user-defined {type(task).__name__}: it runs in Python")

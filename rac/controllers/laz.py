@@ -51,11 +51,12 @@ from .._checks import as_vector, gain_matrix
 from ..errors import (GainError, NativeFallbackWarning, NativeUnavailableError, NonFiniteError, ShapeError,
                       SingularJacobianError)
 from ..objectives import Quadratic, Zero, check_objective
-from ..redundancy import MIN_SINGULAR_VALUE, gram_inverse
+from ..redundancy import MIN_SINGULAR_VALUE, Damping, gram_inverse
 from ..references import References, compute_references, fused_references
 from ..robot import Robot
 from ..tasks import Pose, Task, TaskState
 from ..weighting import Constant, Weighting
+from .adaptation import check_update, implicit_step
 from .base import Controller, ControllerOutput, _checked, check_parts, numbers
 from .lyapunov import lyapunov
 
@@ -65,7 +66,7 @@ class ControlOutput(ControllerOutput):
     """Everything one evaluation of the adaptive law computed.
 
     Besides :class:`~rac.controllers.ControllerOutput`'s τ (eq. (18)), θ̂̇ (eq. (22); zeros
-    when adaptation is off), x, x_d, e and ``signals`` (v, a, rho, w, sigma):
+    when adaptation is off), x, x_d, e and ``signals`` (v, a, rho, w, sigma, damping):
 
     Attributes:
         refs: v, v̇, a, e, ė (:class:`rac.references.References`).
@@ -134,7 +135,20 @@ class AdaptiveController(Controller):
             ‖θ̂‖ > ‖θ‖.
         theta_hat0: initial estimate (p,) (default zeros).
         adapt: False freezes θ̂ (the non-adaptive variant, section 6.4).
-        min_singular_value: below this σ_min(J) the controller raises SingularJacobianError.
+        min_singular_value: below this σ_min(J) the controller raises SingularJacobianError
+            (the default, raising mode: the paper's law, never regularised).
+        damping: a :class:`rac.redundancy.Damping` schedule selects the damped mode instead:
+            near singularities J⁺ becomes the damped inverse Jᵀ(J Jᵀ + λ² I)⁻¹ (with a
+            consistent a, eq. (29)), never raising and never NaN. λ² is recorded as the signal
+            ``damping`` (0 wherever the law is the paper's; always 0 in the raising mode).
+        update: how :meth:`step` advances θ̂ in a sampled loop: ``"explicit"`` (θ̂ += T θ̂̇,
+            the default) or ``"implicit"`` (:mod:`rac.controllers.adaptation`: stable at any
+            w_t, no cap needed; τ of the sample uses the updated θ̂). :meth:`evaluate` and the
+            continuous simulator are unaffected.
+        inertia_scale: c in (0, 1] of the implicit update, or ``"auto"`` (default): c =
+            min(1, 2 - κ) with κ = T λ_max(D̂⁻¹ K_r), half its stability bound (refreshed every 20 samples).
+        inertia: function q -> D̂ (n, n) for the implicit update (default: the controller
+            model's M(q)).
         backend: ``"python"``, ``"native"`` or ``"auto"`` for :meth:`step` and :meth:`rates`
             (default: the environment variable ``RAC_BACKEND``, else ``"auto"``). ``"auto"``
             takes the native step when it is built and implements this configuration;
@@ -168,6 +182,10 @@ class AdaptiveController(Controller):
         theta_hat0=None,
         adapt: bool = True,
         min_singular_value: float = MIN_SINGULAR_VALUE,
+        damping: Damping | None = None,
+        update: str = "explicit",
+        inertia_scale: float | str = "auto",
+        inertia=None,
         backend: str | None = None,
     ):
         check_parts(task, trajectory, regressor, objective, weighting)
@@ -207,6 +225,11 @@ class AdaptiveController(Controller):
         if not (0 < min_singular_value < np.inf):
             raise GainError(f"min_singular_value must be a finite number > 0, got {min_singular_value}")
         self.min_singular_value = float(min_singular_value)
+        if damping is not None and not isinstance(damping, Damping):
+            raise GainError(f"damping must be None (raise at singularities) or a rac.Damping, got {damping!r}")
+        self.damping = damping
+        check_update(update, inertia_scale)
+        self.update, self.inertia_scale, self.inertia = update, inertia_scale, inertia
         self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
         self.theta_hat = self.theta_hat0.copy()
         self.last_output = None
@@ -290,7 +313,7 @@ class AdaptiveController(Controller):
         w_ratio = self.weighting.ratio(t)
         refs = compute_references(
             state, e, edot, xd_dot, xd_ddot, qd, obj.gradient(q), obj.hessian(q),
-            self.gamma, self.lam, w_ratio, self.min_singular_value,
+            self.gamma, self.lam, w_ratio, self.min_singular_value, self.damping,
         )
         Y = self.regressor.compute(q, qd, refs.v, refs.a)
         s = qd - refs.v
@@ -306,7 +329,7 @@ class AdaptiveController(Controller):
         xd_pos = np.asarray(x_d.translation) if state.rotation is not None else x_d
         return ControlOutput(
             tau=tau, theta_hat_dot=thd, x=x_pos, x_d=xd_pos, e=e,
-            signals={"v": refs.v, "a": refs.a, "rho": rho, "w": w, "sigma": sigma},
+            signals={"v": refs.v, "a": refs.a, "rho": rho, "w": w, "sigma": sigma, "damping": refs.damping},
             refs=refs, state=state, Y=Y, w=w, w_ratio=w_ratio, rho=rho, sigma=sigma, target=x_d,
         )
 
@@ -332,6 +355,7 @@ class AdaptiveController(Controller):
     # -- the hot path -------------------------------------------------------------------
     def _prepare_fast(self) -> None:
         """Constants, bound methods and special cases for :meth:`_fast` (see the module docstring)."""
+        self._lean = self.damping is None  # the damped mode runs through evaluate
         task, model, data = self.task, self.robot.model, self.robot.data
         lam = self.lam
         # gains: a diagonal matrix multiplies elementwise (a scalar one by a float), else None
@@ -386,6 +410,8 @@ class AdaptiveController(Controller):
         """
         if self._native is not None:
             return self._native_rates(t, q, qd, theta_hat)
+        if not self._lean:  # the damped mode: evaluate's values (checked there)
+            return Controller.rates(self, t, q, qd, theta_hat)
         return self._rates_python(t, q, qd, theta_hat)
 
     rates._rac_checked = True  # checked on both paths (see above); Controller must not wrap it again
@@ -425,6 +451,8 @@ class AdaptiveController(Controller):
             NonFiniteError: τ or the new θ̂ came out non-finite (θ̂ is then left unchanged).
             SingularJacobianError: J is near-singular at q.
         """
+        if not self._lean or self.update != "explicit":
+            return self._step_reference(t, q, qd, dt)
         nat = self._native
         if nat is not None:
             tau, th_new = _empty(self.n), _empty(self.p)
@@ -448,6 +476,16 @@ class AdaptiveController(Controller):
         self._last_out, self._last_rec = None, rec
         return tau
 
+    def _step_reference(self, t, q, qd, dt) -> np.ndarray:
+        """step by evaluate: the implicit update (:func:`rac.controllers.adaptation.implicit_step`),
+        and the damped mode, which the hot path does not implement."""
+        if self.update == "explicit":
+            return Controller.step(self, t, q, qd, dt)
+        q, qd = self._check_measurement(t, q, qd, dt)
+        out = implicit_step(self, t, q, qd, dt, self.inertia)
+        self._accept(t, out, dt)
+        return out.tau
+
     @property
     def last_output(self) -> ControlOutput | None:
         """The full output of the last :meth:`step` (None before the first one)."""
@@ -468,6 +506,8 @@ class AdaptiveController(Controller):
         """
         nat = self._native
         if nat is None:
+            if not self._lean:  # the damped mode: evaluate (checked)
+                return self.evaluate(t, q, qd, theta_hat)
             return self._output_python(t, q, qd, theta_hat)
         tau, thd = self._native_rates(t, q, qd, theta_hat)  # with the checks, in C++
         state = (t, np.array(q, dtype=float), np.array(qd, dtype=float), np.array(theta_hat, dtype=float))
@@ -487,7 +527,7 @@ class AdaptiveController(Controller):
                            x=sig["x"], x_d=sig["x_d"], e=sig["e"], w=sig["w"], w_ratio=sig["w_ratio"],
                            rho=sig["rho"], sigma=sig["sigma"],
                            signals={"v": sig["v"], "a": sig["a"], "rho": sig["rho"], "w": sig["w"],
-                                    "sigma": sig["sigma"]})
+                                    "sigma": sig["sigma"], "damping": 0.0})
 
     def _native_raise(self, code: int, t, q, qd, dt, th):
         """Raise the rac exception for a native error code, with the Python path's message."""
@@ -590,11 +630,11 @@ class AdaptiveController(Controller):
             Y = Y.dot(self._embed)
         grad = np.zeros(self.n) if lg is None else lg / self.lam
         rho = w * s  # eq. (20)
-        refs = References(v=v, vdot=vdot, a=a, e=e, edot=edot, J_pinv=J.T.dot(A), grad=grad)
+        refs = References(v=v, vdot=vdot, a=a, e=e, edot=edot, J_pinv=J.T.dot(A), grad=grad, damping=0.0)
         state = TaskState(x=x, J=J, Jdot=Jd, xdot=xdot, rotation=R)
         return ControlOutput(
             tau=tau, theta_hat_dot=thd, x=x, x_d=xd_pos, e=e,
-            signals={"v": v, "a": a, "rho": rho, "w": w, "sigma": sigma},
+            signals={"v": v, "a": a, "rho": rho, "w": w, "sigma": sigma, "damping": 0.0},
             refs=refs, state=state, Y=Y, w=w, w_ratio=w_ratio, rho=rho, sigma=sigma, target=x_d,
         )
 
