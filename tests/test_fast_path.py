@@ -308,3 +308,27 @@ def test_recorded_output_equals_evaluate(robots, case):
     ctrl, q0 = _controller(robots, case)
     for t, q, qd, th in _states(ctrl, q0, np.random.default_rng(4), k=2):
         _compare(ctrl, ctrl.output(t, q, qd, th), ctrl.evaluate(t, q, qd, th))
+
+
+def test_damped_mode_and_implicit_update_take_the_reference_path(rpr):
+    """The damped mode and the implicit update are not on the hot path: rates, output and step
+    then give evaluate's values (and the native step is not used, with the reason)."""
+    from rac.redundancy import Damping
+
+    base = dict(K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=paper_objective())
+    traj = Circle.through((0.83, 0.19), 0.2, 5.0)
+    damped = AdaptiveController(PlanarPosition(rpr, "ee"), traj, RPRRegressor(), damping=Damping(), **base)
+    from rac import _native
+
+    assert damped.backend == "python" and ("damped" in damped.backend_reason or not _native.available())
+    q, qd, th = np.array([0.7, 0.05, -0.7]), np.array([0.3, -0.2, 0.1]), np.full(5, 0.5)  # r1 near 0: damped
+    ref = damped.evaluate(0.2, q, qd, th)
+    tau, thd = damped.rates(0.2, q, qd, th)
+    np.testing.assert_array_equal(tau, ref.tau)
+    np.testing.assert_array_equal(thd, ref.theta_hat_dot)
+    _compare(damped, damped.output(0.2, q, qd, th), ref)
+    implicit = AdaptiveController(PlanarPosition(rpr, "ee"), traj, RPRRegressor(), update="implicit", **base)
+    assert implicit.backend == "python" and ("implicit" in implicit.backend_reason or not _native.available())
+    implicit.reset(th)
+    tau_i = implicit.step(0.2, q, qd, 1e-3)
+    assert np.isfinite(tau_i).all() and not np.array_equal(implicit.theta_hat, th)
