@@ -111,7 +111,7 @@ def _checked(f, name: str):
                 raise  # a real error, not math.cos(inf) and the like
             raise NonFiniteError(f"{type(self).__name__}.{name} overflowed at t = {t:g}: {exc} "
                                  "(an input or a gain is too large)") from exc
-        if name == "evaluate":
+        if name != "rates":  # evaluate, output
             return self._check_output(t, q, qd, theta_hat, out)
         tau, thd = out
         if not math.isfinite(sum(np.asarray(tau).tolist()) + sum(np.asarray(thd).tolist())):
@@ -143,10 +143,10 @@ class Controller(abc.ABC):
     last_output: ControllerOutput | None = None
 
     def __init_subclass__(cls, **kwargs):
-        """Wrap the subclass's ``evaluate`` (and ``rates``, if it has its own) with the input and
-        output checks, once per class."""
+        """Wrap the subclass's ``evaluate`` (and ``rates`` and ``output``, if it has its own) with the
+        input and output checks, once per class."""
         super().__init_subclass__(**kwargs)
-        for name in ("evaluate", "rates"):
+        for name in ("evaluate", "rates", "output"):
             f = cls.__dict__.get(name)
             if f is None or getattr(f, "__isabstractmethod__", False) or getattr(f, "_rac_checked", False):
                 continue
@@ -165,6 +165,23 @@ class Controller(abc.ABC):
         Returns:
             The :class:`ControllerOutput` at (t, q, q̇, θ̂).
         """
+
+    def rates(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(τ (n,), θ̂̇ (p,)) at one state, no output object: the simulators' right-hand side.
+
+        The default takes them from :meth:`evaluate`; a controller with a leaner path
+        overrides it (it must return the same values; it is checked like evaluate).
+        """
+        out = self.evaluate(t, q, qd, theta_hat)
+        return out.tau, out.theta_hat_dot
+
+    def output(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControllerOutput:
+        """The output the simulators record at a sample: :meth:`evaluate`'s by default.
+
+        A controller with a faster path may return the same values computed there (parts
+        used only for analysis may be computed when first read).
+        """
+        return self.evaluate(t, q, qd, theta_hat)
 
     def lyapunov(self, output: ControllerOutput, D: np.ndarray, theta_hat: np.ndarray,
                  theta_true: np.ndarray) -> float | None:
@@ -222,7 +239,9 @@ class Controller(abc.ABC):
     def _finish_step(self, t, tau, theta_hat_dot, dt) -> np.ndarray:
         """For a ``step`` that does not go through :meth:`evaluate`: check τ (finite, effort
         warning) and return the new θ̂ = θ̂ + dt θ̂̇, refusing a non-finite one."""
-        self._accept(t, ControllerOutput(tau, theta_hat_dot, None, None, None), dt, record=False)
+        self._check_torque(t, tau)
+        if self.p:
+            self.theta_hat = self._advanced(t, theta_hat_dot, dt)
         return self.theta_hat
 
     @staticmethod
@@ -302,25 +321,38 @@ class Controller(abc.ABC):
             self._effort_min = float(np.min(lim)) if lim.size else np.inf
         return lim
 
-    def _accept(self, t, out: ControllerOutput, dt: float, record: bool = True) -> None:
-        tau = np.asarray(out.tau)
-        if not math.isfinite(sum(tau.tolist())):  # evaluate() already refuses this; a guard for unwrapped subclasses
-            raise NonFiniteError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
+    def _check_effort(self, t, tau: np.ndarray, stacklevel: int = 3) -> None:
+        """EffortLimitWarning (once until reset) if τ exceeds the model's effort limits; never clamps."""
+        if getattr(self, "_effort_warned", False):  # warned already: nothing to test until reset()
+            return
         lim = self._effort_limits()
-        if (tau.size and max(map(abs, tau.tolist())) > self._effort_min and (np.abs(tau) > lim).any()
-                and not getattr(self, "_effort_warned", False)):
+        if tau.size and max(map(abs, tau.tolist())) > self._effort_min and (np.abs(tau) > lim).any():
             self._effort_warned = True  # once per controller until reset(): a loop must not flood stderr
             k = int(np.argmax(np.abs(tau) / lim))
             warnings.warn(EffortLimitWarning(
                 f"tau[{k}] = {tau[k]:.4g} exceeds the effort limit {lim[k]:.4g} of joint {k} at t = {t:g} "
                 f"(|tau| / limit = {abs(tau[k]) / lim[k]:.3g}; rac does not clamp it; warned once until reset())"),
-                stacklevel=3)
+                stacklevel=stacklevel)
+
+    def _check_torque(self, t, tau, stacklevel: int = 5) -> None:
+        """NonFiniteError for a non-finite τ; the effort-limit warning (:meth:`_check_effort`)."""
+        tau = np.asarray(tau)
+        if not math.isfinite(sum(tau.tolist())):  # evaluate() already refuses this; a guard for unwrapped subclasses
+            raise NonFiniteError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
+        self._check_effort(t, tau, stacklevel=stacklevel)
+
+    def _advanced(self, t, theta_hat_dot, dt) -> np.ndarray:
+        """θ̂ + dt θ̂̇, or NonFiniteError (θ̂ is then left unchanged)."""
+        new = self.theta_hat + dt * theta_hat_dot
+        if not math.isfinite(sum(new.tolist())):
+            raise NonFiniteError(f"theta_hat would become non-finite at t = {t:g}: theta_hat + dt * theta_hat_dot "
+                                 f"with dt = {dt:g} (max |theta_hat_dot| = {np.abs(theta_hat_dot).max():.3g}); "
+                                 "theta_hat is left unchanged")
+        return new
+
+    def _accept(self, t, out: ControllerOutput, dt: float, record: bool = True) -> None:
+        self._check_torque(t, out.tau)
         if record:
             self.last_output = out
         if self.p:
-            new = self.theta_hat + dt * out.theta_hat_dot
-            if not math.isfinite(sum(new.tolist())):
-                raise NonFiniteError(f"theta_hat would become non-finite at t = {t:g}: theta_hat + dt * theta_hat_dot "
-                                     f"with dt = {dt:g} (max |theta_hat_dot| = {np.abs(out.theta_hat_dot).max():.3g}); "
-                                     "theta_hat is left unchanged")
-            self.theta_hat = new
+            self.theta_hat = self._advanced(t, out.theta_hat_dot, dt)
