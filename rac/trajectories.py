@@ -21,13 +21,8 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from .errors import TrajectoryError
-
-
-def _positive(value: float, name: str, cls: str) -> float:
-    if not (np.isfinite(value) and value > 0):
-        raise TrajectoryError(f"{cls} needs {name} > 0 (finite), got {value}")
-    return float(value)
+from . import _checks as chk
+from .errors import RacError, ShapeError
 
 
 def minimum_jerk_law(t: float, duration: float) -> tuple[float, float, float]:
@@ -68,17 +63,25 @@ class Circle:
     plane: tuple | None = None
 
     def __post_init__(self):
-        if not self.radius > 0 or not self.period > 0:
-            raise TrajectoryError(f"Circle needs radius > 0 and period > 0, got {self.radius} and {self.period}")
-        c = np.asarray(self.center, dtype=float)
+        object.__setattr__(self, "radius", chk.positive(self.radius, "Circle radius", what=" (m)"))
+        object.__setattr__(self, "period", chk.positive(self.period, "Circle period", what=" (s)"))
+        object.__setattr__(self, "phase", chk.finite(self.phase, "Circle phase"))
+        c = chk.as_array(self.center, "Circle center")
         if c.shape not in ((2,), (3,)):
-            raise TrajectoryError(f"Circle center must have 2 or 3 entries, got shape {c.shape}")
+            raise chk.bad("Circle center", c, "a point with 2 or 3 coordinates", ShapeError)
+        chk.check_finite(c, "Circle center")
         if self.plane is None:
             u, w = np.eye(c.shape[0])[:2]
         else:
-            u, w = (np.asarray(a, dtype=float) for a in self.plane)
-            if u.shape != c.shape or w.shape != c.shape or abs(u @ w) > 1e-9:
-                raise TrajectoryError("Circle plane must be two orthogonal vectors of the centre's dimension")
+            try:
+                u, w = (chk.check_finite(chk.as_array(a, "Circle plane"), "Circle plane") for a in self.plane)
+            except (TypeError, ValueError) as exc:
+                if isinstance(exc, RacError):
+                    raise
+                raise chk.bad("Circle plane", self.plane, "two vectors (u, w)") from None
+            if (u.shape != c.shape or w.shape != c.shape or not (np.linalg.norm(u) > 0 and np.linalg.norm(w) > 0)
+                    or abs(u @ w) > 1e-9 * np.linalg.norm(u) * np.linalg.norm(w)):
+                raise chk.bad("Circle plane", self.plane, "two non-zero orthogonal vectors of the centre's dimension")
             u, w = u / np.linalg.norm(u), w / np.linalg.norm(w)
         omega = (-1.0 if self.clockwise else 1.0) * 2 * math.pi / self.period
         object.__setattr__(self, "_c", c)
@@ -122,6 +125,13 @@ class Fixed:
 
     x: object
 
+    def __post_init__(self):
+        if not hasattr(self.x, "rotation"):
+            a = chk.as_array(self.x, "Fixed x")
+            if a.ndim != 1:
+                raise chk.bad("Fixed x", a, "a position vector or a pinocchio.SE3", ShapeError)
+            chk.check_finite(a, "Fixed x")
+
     def sample(self, t: float):
         if hasattr(self.x, "rotation"):
             return self.x, np.zeros(6), np.zeros(6)
@@ -130,9 +140,10 @@ class Fixed:
 
 
 def _endpoints(start, goal, cls: str) -> tuple[np.ndarray, np.ndarray]:
-    p0, p1 = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    p0 = chk.check_finite(chk.as_array(start, f"{cls} start"), f"{cls} start")
+    p1 = chk.check_finite(chk.as_array(goal, f"{cls} goal"), f"{cls} goal")
     if p0.ndim != 1 or p0.shape != p1.shape:
-        raise TrajectoryError(f"{cls} start and goal must be vectors of one length, got shapes {p0.shape}, {p1.shape}")
+        raise ShapeError(f"{cls} start and goal must be vectors of one length, got shapes {p0.shape} and {p1.shape}")
     return p0, p1
 
 
@@ -151,7 +162,8 @@ class Line:
 
     def __post_init__(self):
         p0, p1 = _endpoints(self.start, self.goal, "Line")
-        T = _positive(self.duration, "duration", "Line")
+        T = chk.positive(self.duration, "Line duration", what=" (s)")
+        object.__setattr__(self, "duration", T)
         object.__setattr__(self, "_p0", p0)
         object.__setattr__(self, "_d", p1 - p0)
         object.__setattr__(self, "_T", T)
@@ -177,7 +189,7 @@ class MinimumJerk:
 
     def __post_init__(self):
         p0, p1 = _endpoints(self.start, self.goal, "MinimumJerk")
-        _positive(self.duration, "duration", "MinimumJerk")
+        object.__setattr__(self, "duration", chk.positive(self.duration, "MinimumJerk duration", what=" (s)"))
         object.__setattr__(self, "_p0", p0)
         object.__setattr__(self, "_d", p1 - p0)
 
@@ -192,7 +204,7 @@ def _rotation(R, name: str) -> np.ndarray:
         R = R.rotation
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
-        raise TrajectoryError(f"{name} must be a rotation matrix (3, 3) or an SE3, got {R!r}")
+        raise chk.bad(name, R, "a rotation matrix (3, 3) or a pinocchio.SE3")
     return R
 
 
@@ -228,16 +240,19 @@ class PosePath:
         R0 = _rotation(self.rotation, "rotation")
         p, pd, pdd = (np.asarray(a, dtype=float) for a in self.position.sample(0.0))
         if p.shape != (3,) or pd.shape != (3,) or pdd.shape != (3,):
-            raise TrajectoryError(f"PosePath needs a 3-D position path, got samples of shape {p.shape}")
+            raise chk.bad("PosePath position", self.position, "a path with 3-D samples (got shape "
+                          f"{p.shape})", ShapeError)
         phi = np.zeros(3)
         if self.goal_rotation is not None:
             R1 = _rotation(self.goal_rotation, "goal_rotation")
             if self.rotation_duration is None:
-                raise TrajectoryError("PosePath with a goal_rotation needs rotation_duration (s)")
-            _positive(self.rotation_duration, "rotation_duration", "PosePath")
+                raise chk.bad("PosePath rotation_duration", None, "a duration > 0 (s) when goal_rotation is given")
+            object.__setattr__(self, "rotation_duration",
+                               chk.positive(self.rotation_duration, "PosePath rotation_duration", what=" (s)"))
             phi = pin.log3(R1 @ R0.T)
             if np.linalg.norm(phi) > math.pi - 1e-6:
-                raise TrajectoryError("PosePath: goal_rotation is a half turn from rotation; the slerp axis is undefined")
+                raise chk.bad("PosePath goal_rotation", R1, "less than a half turn from rotation (the slerp axis is "
+                              "undefined at π)")
         object.__setattr__(self, "_R0", R0)
         object.__setattr__(self, "_phi", phi)
 
@@ -263,6 +278,9 @@ class FromCallable:
     an SE3 and two world twists (6,)); the controller checks its shapes once at t = 0."""
 
     f: Callable
+
+    def __post_init__(self):
+        chk.callable_arg(self.f, "FromCallable f", "f(t) -> (x_d, xd_dot, xd_ddot)")
 
     def sample(self, t: float):
         return self.f(t)

@@ -38,7 +38,7 @@ from ..robot import Robot
 from ..tasks import Task, TaskState
 from ..weighting import Constant, Weighting
 from .adaptation import check_update, implicit_step
-from .base import Controller, ControllerOutput
+from .base import Controller, ControllerOutput, check_parts, numbers
 from .lyapunov import lyapunov
 
 
@@ -138,6 +138,10 @@ class AdaptiveController(Controller):
         inertia_scale: float | str = "auto",
         inertia=None,
     ):
+        check_parts(task, trajectory, regressor, objective, weighting)
+        gamma, lam, theta_bar, sigma0, sigma_width, min_singular_value = numbers(
+            gamma=gamma, lam=lam, theta_bar=theta_bar, sigma0=sigma0, sigma_width=sigma_width,
+            min_singular_value=min_singular_value)
         self.task = task
         self.robot: Robot = task.robot
         n = self.robot.nq
@@ -168,6 +172,8 @@ class AdaptiveController(Controller):
         check_objective(self.objective, n)
         self.weighting = weighting if weighting is not None else Constant()
         self.adapt = bool(adapt)
+        if not (0 < min_singular_value < np.inf):
+            raise GainError(f"min_singular_value must be a finite number > 0, got {min_singular_value}")
         self.min_singular_value = float(min_singular_value)
         if damping is not None and not isinstance(damping, Damping):
             raise GainError(f"damping must be None (raise at singularities) or a rac.Damping, got {damping!r}")
