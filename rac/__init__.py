@@ -6,7 +6,7 @@ robots" (Purdue TR-EE 92-22, 1992) on Pinocchio models.
 
 from .controllers import AdaptiveController, ControlOutput, Controller, ControllerOutput
 from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundError, RobotLoadError, ShapeError,
-                     SimulationDivergedError, SingularJacobianError, UnknownFrameError, UnknownRobotError,
+                     SimulationDivergedError, SingularJacobianError, TrajectoryError, UnknownFrameError, UnknownRobotError,
                      UnsupportedModelError)
 from .gains import Gains, shaped_gains
 from .objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
@@ -28,6 +28,6 @@ __all__ = [
     "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "simulate", "simulate_sampled", "SimulationResult",
     "RacError", "GainError", "NotRedundantError", "RobotFileNotFoundError", "RobotLoadError", "ShapeError",
     "SimulationDivergedError", "SingularJacobianError", "UnknownFrameError", "UnknownRobotError",
-    "UnsupportedModelError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",
+    "UnsupportedModelError", "TrajectoryError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",
     "PosePath", "Damping", "Gains", "shaped_gains",
 ]

@@ -53,6 +53,12 @@ class ArgumentError(RacError, ValueError):
     """An argument has a value that is not allowed (the message names it, the value and what is allowed)."""
 
 
+class TrajectoryError(ArgumentError):
+    """A desired path is ill-defined beyond a bad number (an orientation that is not a rotation,
+    a slerp of a half turn, a missing rotation_duration); numbers and shapes raise
+    ArgumentError / ShapeError as everywhere."""
+
+
 class NonFiniteError(RacError, ArithmeticError):
     """A computation produced NaN or inf (the message names the quantity and its cause)."""
 

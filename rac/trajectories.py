@@ -22,7 +22,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import _checks as chk
-from .errors import RacError, ShapeError
+from .errors import RacError, ShapeError, TrajectoryError
 
 
 def minimum_jerk_law(t: float, duration: float) -> tuple[float, float, float]:
@@ -204,7 +204,7 @@ def _rotation(R, name: str) -> np.ndarray:
         R = R.rotation
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
-        raise chk.bad(name, R, "a rotation matrix (3, 3) or a pinocchio.SE3")
+        raise chk.bad(name, R, "a rotation matrix (3, 3) or a pinocchio.SE3", TrajectoryError)
     return R
 
 
@@ -246,13 +246,14 @@ class PosePath:
         if self.goal_rotation is not None:
             R1 = _rotation(self.goal_rotation, "goal_rotation")
             if self.rotation_duration is None:
-                raise chk.bad("PosePath rotation_duration", None, "a duration > 0 (s) when goal_rotation is given")
+                raise chk.bad("PosePath rotation_duration", None, "a duration > 0 (s) when goal_rotation is given",
+                              TrajectoryError)
             object.__setattr__(self, "rotation_duration",
                                chk.positive(self.rotation_duration, "PosePath rotation_duration", what=" (s)"))
             phi = pin.log3(R1 @ R0.T)
             if np.linalg.norm(phi) > math.pi - 1e-6:
                 raise chk.bad("PosePath goal_rotation", R1, "less than a half turn from rotation (the slerp axis is "
-                              "undefined at π)")
+                              "undefined at π)", TrajectoryError)
         object.__setattr__(self, "_R0", R0)
         object.__setattr__(self, "_phi", phi)
 

@@ -2,7 +2,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rac.errors import ArgumentError, ShapeError
+from rac.errors import ArgumentError, ShapeError, TrajectoryError
 from rac.trajectories import Circle, Fixed, Line, MinimumJerk, PosePath, minimum_jerk_law
 
 
@@ -56,11 +56,11 @@ def test_invalid_paths():
         MinimumJerk((0, 0), (1, 1, 1), 1.0)
     with pytest.raises(ShapeError, match="3-D samples"):
         PosePath(Circle((0, 0), 0.1, 1.0), np.eye(3))
-    with pytest.raises(ArgumentError, match="rotation matrix"):
+    with pytest.raises(TrajectoryError, match="rotation matrix"):
         PosePath(Line((0, 0, 0), (1, 0, 0), 1.0), 2 * np.eye(3))
-    with pytest.raises(ArgumentError, match="rotation_duration"):
+    with pytest.raises(TrajectoryError, match="rotation_duration"):
         PosePath(Line((0, 0, 0), (1, 0, 0), 1.0), np.eye(3), goal_rotation=pin.exp3(np.array([0, 0, 1.0])))
-    with pytest.raises(ArgumentError, match="half turn"):
+    with pytest.raises(TrajectoryError, match="half turn"):
         PosePath(Line((0, 0, 0), (1, 0, 0), 1.0), np.eye(3), pin.exp3(np.array([0, 0, np.pi])), 1.0)
 
 
