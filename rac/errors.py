@@ -45,16 +45,18 @@ class SingularJacobianError(RacError, ArithmeticError):
     """J J^T is (numerically) singular, so J^+ = J^T (J J^T)^-1 does not exist."""
 
 
-class TrajectoryError(RacError, ValueError):
-    """A desired path is ill-defined (non-positive duration or radius, mismatched shapes...)."""
-
-
 class GainError(RacError, ValueError):
     """A gain is not valid (not symmetric positive definite, wrong sign...)."""
 
 
 class ArgumentError(RacError, ValueError):
     """An argument has a value that is not allowed (the message names it, the value and what is allowed)."""
+
+
+class TrajectoryError(ArgumentError):
+    """A desired path is ill-defined beyond a bad number (an orientation that is not a rotation,
+    a slerp of a half turn, a missing rotation_duration); numbers and shapes raise
+    ArgumentError / ShapeError as everywhere."""
 
 
 class NonFiniteError(RacError, ArithmeticError):
