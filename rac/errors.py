@@ -63,3 +63,23 @@ class SimulationDivergedError(RacError, ArithmeticError):
         self.t = t
         self.reason = reason
         self.partial = partial
+
+
+class ViewerError(RacError, RuntimeError):
+    """The meshcat viewer could not start, or a scene could not be built or exported."""
+
+
+class ViewerDisconnectedError(ViewerError):
+    """The meshcat server stopped answering (closed, killed or too slow)."""
+
+
+class ViewerUnavailableError(ViewerError, ImportError):
+    """The optional viewer dependencies (meshcat) are not installed."""
+
+
+class RunFileError(RacError, ValueError):
+    """A saved run (.npz) is corrupt, not a rac result, or does not belong to the robot given."""
+
+
+class RunFileNotFoundError(RunFileError, FileNotFoundError):
+    """A saved run (.npz) does not exist."""

@@ -9,6 +9,7 @@ import sys
 
 from ..errors import RacError
 from ..sim.integrate import DEFAULT_METHOD, METHODS
+from ..viz.live import add_view_argument, paper_view
 
 
 def add_parser(sub) -> None:
@@ -25,6 +26,7 @@ def add_parser(sub) -> None:
     p.add_argument("--substeps", type=int, help="rk4 steps per 1 ms output period (default 1)")
     p.add_argument("--payload-change", dest="payload_change", type=float, help="extra load in the plant, kg")
     p.add_argument("--friction", type=float, help="plant joint viscous friction, N m s/rad")
+    add_view_argument(p)
     p.set_defaults(func=run)
 
 
@@ -37,11 +39,13 @@ def run(a) -> int:
         if val is not None:
             setattr(cfg, f.name, val)
     print(f"running the paper's adaptive run (section 6.6), {cfg.duration} s simulated ...", flush=True)
+    view = paper_view(a, cfg)
     try:
-        m = reproduce(a.out, cfg)
+        m = reproduce(a.out, cfg, on_sample=view.on_sample)
     except RacError:
         print(f"the run diverged; its partial result and metrics are in {a.out}", file=sys.stderr)
         raise
+    view.finish()
     ad = m["experiments"]["adaptive"]
     print(json.dumps(ad, indent=2))
     out = Path(a.out)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from ..viz.live import add_view_argument, start_view
+
 
 def add_parser(sub) -> None:
     p = sub.add_parser("simulate", help="the adaptive law on any arm, tracking a circle around its start")
@@ -24,6 +26,7 @@ def add_parser(sub) -> None:
                    help="w_t of section 6.6 (default) or w_t = 1")
     p.add_argument("--no-adapt", action="store_true", help="freeze theta_hat (section 6.4)")
     p.add_argument("--out", help="save the run as .npz")
+    add_view_argument(p)
     p.set_defaults(func=run)
 
 
@@ -57,7 +60,9 @@ def run(a) -> int:
         theta_hat0=a.theta_scale * theta, adapt=not a.no_adapt,
     )
     plant = PinocchioPlant(robot, payload_mass=a.payload, payload_frame=a.frame)
-    res = simulate(ctrl, plant, q0, duration=a.duration)
+    view = start_view(a, robot, trajectory=traj, duration=a.duration, q0=q0, frame=a.frame)
+    res = simulate(ctrl, plant, q0, duration=a.duration, on_sample=view.on_sample)
+    view.finish()
     en = np.linalg.norm(res.e, axis=1)
     print(f"{robot.name}: {a.task} task at {a.frame}, n = {robot.nq}, {reg.n_params} base parameters")
     print(f"|e| max {en.max():.3e} m, final {en[-1]:.3e} m; V {res.V[0]:.4g} -> {res.V[-1]:.4g}; "

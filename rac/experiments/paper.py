@@ -110,12 +110,12 @@ def build_adaptive(cfg: PaperConfig, adapt: bool = True, theta_hat0=None, weight
     return ctrl, plant, from_paper(np.asarray(cfg.q0_paper, dtype=float))
 
 
-def run_adaptive(cfg: PaperConfig | None = None) -> SimulationResult:
-    """Simulate the section 6.6 run."""
+def run_adaptive(cfg: PaperConfig | None = None, on_sample=None) -> SimulationResult:
+    """Simulate the section 6.6 run (``on_sample``: the simulator's per-sample callback, e.g. a live viewer)."""
     cfg = cfg or PaperConfig()
     ctrl, plant, q0 = build_adaptive(cfg)
     return simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
-                    method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps)
+                    method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps, on_sample=on_sample)
 
 
 def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
@@ -144,7 +144,7 @@ def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
     }
 
 
-def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True) -> dict:
+def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True, on_sample=None) -> dict:
     """Run the paper's experiments and write ``out/metrics.json`` (and ``out/adaptive.npz``).
 
     If the run diverges, the partial result and its metrics (with a ``diverged`` entry:
@@ -156,7 +156,7 @@ def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: boo
     t0 = time.perf_counter()
     failure = None
     try:
-        res = run_adaptive(cfg)
+        res = run_adaptive(cfg, on_sample=on_sample)
     except SimulationDivergedError as exc:
         failure, res = exc, exc.partial
     block = adaptive_metrics(res) if res is not None and len(res) > 1 else {}

@@ -1,0 +1,97 @@
+"""Screenshots of a meshcat page (live or exported) with headless Chromium.
+
+Used by the tests and to make the README's pictures. Chromium renders WebGL in
+software (SwiftShader) when started with ``--disable-gpu --enable-unsafe-swiftshader``;
+``--virtual-time-budget`` lets the page run that many milliseconds of its own
+(virtual) time before the picture is taken, so the scene has arrived and rendered.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import subprocess
+import tempfile
+from pathlib import Path
+
+from ..errors import ViewerError
+
+BROWSERS = ("chromium", "chromium-browser", "google-chrome", "chrome")
+
+FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+         "--disable-default-apps", "--hide-scrollbars", "--mute-audio")
+
+
+def find_chromium() -> str | None:
+    """Path of a Chromium/Chrome executable (``$RAC_CHROMIUM`` first), or None."""
+    env = os.environ.get("RAC_CHROMIUM")
+    if env:
+        return env if shutil.which(env) or Path(env).is_file() else None
+    for name in BROWSERS:
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def screenshot(url: str, out: str | Path, *, size: tuple[int, int] = (640, 480), budget_ms: int = 4000,
+               timeout: float = 120.0, browser: str | None = None) -> Path:
+    """Save a PNG of ``url`` as headless Chromium shows it after ``budget_ms`` of page time.
+
+    Raises:
+        ViewerError: no browser found, the browser failed or timed out, or wrote no file.
+    """
+    exe = browser or find_chromium()
+    if exe is None:
+        raise ViewerError("no Chromium found (install it, e.g. apt-get install chromium, or set RAC_CHROMIUM)")
+    out = Path(out).resolve()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if out.exists():
+        out.unlink()
+    with tempfile.TemporaryDirectory(prefix="rac-chromium-") as profile:
+        cmd = [exe, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
+               f"--virtual-time-budget={int(budget_ms)}", f"--screenshot={out}", url]
+        # its own process group, so that a hung browser goes away with all its helpers
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+        try:
+            _, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired as exc:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            raise ViewerError(f"{exe} took more than {timeout:g} s on {url}") from exc
+    if not out.is_file():
+        tail = err.decode("utf-8", "replace").strip().splitlines()[-5:]
+        raise ViewerError(f"{exe} wrote no screenshot of {url} (exit {proc.returncode}): " + " | ".join(tail))
+    return out
+
+
+class HeadlessBrowser:
+    """A headless Chromium showing ``url`` until :meth:`close` (a live viewer's client).
+
+    Used to keep a browser connected to a live meshcat server while a simulation
+    streams to it. The browser runs in its own process group, killed by :meth:`close`.
+    """
+
+    def __init__(self, url: str, *, size: tuple[int, int] = (640, 480), browser: str | None = None):
+        exe = browser or find_chromium()
+        if exe is None:
+            raise ViewerError("no Chromium found (install it, e.g. apt-get install chromium, or set RAC_CHROMIUM)")
+        self._profile = tempfile.TemporaryDirectory(prefix="rac-chromium-")
+        cmd = [exe, *FLAGS, f"--user-data-dir={self._profile.name}", f"--window-size={size[0]},{size[1]}",
+               "--remote-debugging-port=0", url]
+        self._proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                                      start_new_session=True)
+
+    def close(self) -> None:
+        if self._proc.poll() is None:
+            os.killpg(self._proc.pid, signal.SIGKILL)
+        self._proc.wait(timeout=10)
+        self._profile.cleanup()
+
+    def __enter__(self) -> "HeadlessBrowser":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,314 @@
+"""The meshcat viewer without a browser: geometry, camera, self-motion, streaming, run files, CLI.
+
+Every test that starts a meshcat server closes it (the ``viewer`` fixture, context managers).
+"""
+
+import sys
+import warnings
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rac.cli import main
+from rac.errors import (RacError, RunFileError, RunFileNotFoundError, ViewerDisconnectedError, ViewerError,
+                        ViewerUnavailableError)
+from rac.experiments.paper import PaperConfig, build_adaptive
+from rac.robot import load_robot
+from rac.rpr import Q0_PAPER, from_paper
+from rac.sim import simulate
+from rac.tasks import PlanarPosition, Pose, Position
+from rac.viz.animate import frame_times, resample
+from rac.viz.meshcat_viewer import CAMERA_FOV, MeshcatViewer, is_planar
+from rac.viz.runfile import load_run, robot_for_run
+from rac.viz.selfmotion import trace_self_motion
+from rac.viz.server import MeshcatServer
+from rac.viz.shapes import tube
+from rac.viz.stream import LivePublisher, path_points
+
+Q0 = from_paper(np.asarray(Q0_PAPER))
+PANDA_READY = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
+
+
+@pytest.fixture
+def viewer():
+    with MeshcatViewer("rpr", strict=True) as v:
+        yield v
+
+
+# -- shapes -----------------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", ["circle", "helix"])
+def test_tube_vertices_lie_on_the_tube(kind):
+    """Every vertex is at the radius from its polyline point, in the plane normal to the tangent."""
+    s = np.linspace(0, 2 * np.pi, 40)
+    P = np.c_[np.cos(s), np.sin(s), 0 * s] if kind == "circle" else np.c_[np.cos(s), np.sin(s), 0.5 * s]
+    if kind == "helix":
+        P = np.c_[0.1 * s, 0 * s, 0 * s] + 0.01 * np.c_[np.cos(5 * s), np.sin(5 * s), 0 * s]  # not planar
+    V, F = tube(P, 0.01, sides=6)
+    assert V.shape == (40 * 6, 3) and F.shape == (2 * 39 * 6, 3)
+    assert F.max() == len(V) - 1
+    Vk = V.reshape(40, 6, 3).astype(float)
+    d = np.linalg.norm(Vk - P[:, None, :], axis=2)
+    np.testing.assert_allclose(d, 0.01, rtol=1e-5)
+    T = np.gradient(P, axis=0)
+    T /= np.linalg.norm(T, axis=1, keepdims=True)
+    assert np.abs(np.einsum("kij,kj->ki", Vk - P[:, None, :], T)).max() < 1e-6
+
+
+def test_tube_of_a_point_is_empty():
+    V, F = tube(np.zeros((3, 3)), 0.01)
+    assert V.shape == (0, 3) and F.shape == (0, 3)
+
+
+# -- robots and camera ------------------------------------------------------------------------
+def test_planar_detection(rpr, panda):
+    assert is_planar(load_robot("rpr"), "ee")
+    assert not is_planar(panda, "panda_hand_tcp")
+
+
+def test_geometry_is_the_urdf_visuals(viewer):
+    """One node per URDF visual; its transform is Pinocchio's placement (and the load sphere's
+    centre is 0.6 m along link 2 from the phi2 joint, as the URDF says)."""
+    from rac.robot.loading import builtin_urdf
+
+    assert len(viewer.nodes) == builtin_urdf("rpr").read_text().count("<visual>") == 5
+    Ts = viewer.geometry_transforms(Q0)
+    names = [g.name for g in viewer.vmodel.geometryObjects]
+    load = Ts[[i for i, n in enumerate(names) if n.startswith("load")][0]]
+    ee = viewer.ee_position(Q0)
+    np.testing.assert_allclose(load[:3, 3], ee + [0, 0, 0.03], atol=1e-12)
+    phi1, r1, phi2 = Q0
+    np.testing.assert_allclose(ee[:2], [r1 * np.cos(phi1) + 0.6 * np.cos(phi1 + phi2),
+                                        r1 * np.sin(phi1) + 0.6 * np.sin(phi1 + phi2)], atol=1e-12)
+
+
+def _content_fits(v: MeshcatViewer, P: np.ndarray, aspect: float = 4 / 3) -> bool:
+    for p in P:
+        x, y = v.pixel_of(p, int(480 * aspect), 480)
+        if not (0 <= x <= 480 * aspect and 0 <= y <= 480):
+            return False
+    return True
+
+
+def test_top_view_frames_the_rpr_arm(viewer):
+    """Planar arm: camera straight above the content's centre; every point of the arm and the
+    path projects inside a 4:3 page, and the content fills more than half its height or width."""
+    path = viewer.to_world(path_points(PaperConfig().circle(), 0, 5))
+    viewer.frame_camera([Q0], path)
+    off = viewer.camera_offset
+    assert np.degrees(np.arctan2(np.hypot(off[0], off[1]), off[2])) < 0.1  # top view
+    P = np.vstack([viewer._arm_points([Q0]), path])
+    assert _content_fits(viewer, P)
+    px = np.array([viewer.pixel_of(p, 640, 480) for p in P])
+    span = px.max(axis=0) - px.min(axis=0)
+    assert span[0] > 320 or span[1] > 240
+    # +y of the world is up on the screen, +x to the right
+    a, b = viewer.pixel_of(viewer.center + [0, 0.1, 0], 640, 480), viewer.pixel_of(viewer.center, 640, 480)
+    assert a[1] < b[1] and abs(a[0] - b[0]) < 1
+    c = viewer.pixel_of(viewer.center + [0.1, 0, 0], 640, 480)
+    assert c[0] > b[0]
+
+
+def test_oblique_view_frames_panda(panda):
+    with MeshcatViewer(load_robot("panda", with_geometry=True, locked_joints=["panda_finger_joint1",
+                                                                               "panda_finger_joint2"]),
+                       strict=True) as v:
+        assert v.frame == "panda_hand_tcp" and not v.planar
+        v.frame_camera([PANDA_READY])
+        off = v.camera_offset
+        elevation = np.degrees(np.arctan2(off[2], np.hypot(off[0], off[1])))
+        assert 10 < elevation < 60
+        assert _content_fits(v, v._arm_points([PANDA_READY]))
+        assert len(v.nodes) == len(v.vmodel.geometryObjects) >= 10  # meshes, all loaded (strict)
+
+
+def test_robot_without_geometry_is_reloaded_with_it(rpr, panda):
+    """A Robot loaded without geometry (as rac simulate does, with locked fingers) still shows."""
+    with MeshcatViewer(panda) as v:
+        assert v.robot.model is panda.model and v.robot.visual_model is not None
+        assert v.model.nq == 7
+
+
+# -- self-motion ------------------------------------------------------------------------------
+def test_rpr_self_motion_keeps_the_end_effector_fixed():
+    robot = load_robot("rpr")
+    task = PlanarPosition(robot, "ee")
+    x0 = task.value(Q0)
+    path = trace_self_motion(task, Q0, step=0.01)
+    ee = np.array([task.value(q) for q in path.q])
+    assert np.abs(ee - x0).max() < 1e-9
+    # a real motion: phi1 sweeps more than a radian, r1 goes to its upper limit 1 m at both ends
+    assert np.ptp(path.q[:, 0]) > 1.0
+    assert path.stops == ("joint limit", "joint limit")
+    assert path.q[[0, -1], 1].min() > 1.0 - 0.02
+    # each step is along ker J (first order): J dq = O(h^2)
+    for k in range(0, len(path.q) - 1, 25):
+        J = task.evaluate(path.q[k], np.zeros(3)).J
+        dq = path.q[k + 1] - path.q[k]
+        assert np.linalg.norm(J @ dq) < 5e-3 * np.linalg.norm(dq)
+    np.testing.assert_allclose(np.diff(path.s), 0.01, rtol=0.05)
+
+
+def test_panda_self_motion_pose_fixed_and_chosen_direction(panda):
+    pose = Pose(panda, "panda_hand_tcp")
+    M0 = pose.value(PANDA_READY)
+    path = trace_self_motion(pose, PANDA_READY, step=0.02)
+    for q in path.q[::10]:
+        M = pose.value(q)
+        assert np.linalg.norm(M.translation - M0.translation) < 1e-9
+        assert np.linalg.norm(pin.log3(M.rotation @ M0.rotation.T)) < 1e-9
+    assert np.ptp(path.q[:, 0]) > 1.0  # the elbow swings: joint 1 moves more than a radian
+    # r = 4 for the position task: the path starts along the direction chosen (joint 7 alone)
+    task = Position(panda, "panda_hand_tcp")
+    d = np.eye(7)[6]
+    path = trace_self_motion(task, PANDA_READY, step=0.02, direction=d)
+    k0 = int(np.argmin(np.linalg.norm(path.q - PANDA_READY, axis=1)))
+    step = path.q[k0 + 1] - path.q[k0]
+    assert step @ d / np.linalg.norm(step) > 0.99  # joint 7 only moves the hand's orientation
+    assert max(np.linalg.norm(task.value(q) - task.value(PANDA_READY)) for q in path.q) < 1e-9
+
+
+def test_self_motion_bad_input(rpr):
+    task = PlanarPosition(load_robot("rpr"), "ee")
+    with pytest.raises(ValueError, match="outside the joint limits"):
+        trace_self_motion(task, [0.0, 1.5, 0.0])
+    with pytest.raises(ValueError, match="step"):
+        trace_self_motion(task, Q0, step=0.0)
+
+
+# -- animation sampling -----------------------------------------------------------------------
+def test_frame_times_and_resampling():
+    t = frame_times(0.0, 1.0, fps=30, speed=0.5)
+    np.testing.assert_allclose(np.diff(t), 0.5 / 30)
+    assert t[0] == 0.0 and t[-1] == pytest.approx(1.0)
+    ts = np.linspace(0, 1, 11)
+    np.testing.assert_allclose(resample(ts, np.c_[ts, 2 * ts], np.array([0.25, 0.5])), [[0.25, 0.5], [0.5, 1.0]])
+    with pytest.raises(ValueError, match="speed"):
+        frame_times(0, 1, 30, 0)
+
+
+# -- streaming --------------------------------------------------------------------------------
+class _Clock:
+    def __init__(self):
+        self.t = 0.0
+
+    def __call__(self):
+        return self.t
+
+
+def test_publisher_is_throttled_to_the_display_rate(viewer):
+    """1000 samples offered over 1 s of (fake) wall-clock time at 30 fps: ~30 frames, the last
+    sample always; the trace ends at the last arm position."""
+    clock = _Clock()
+    pub = LivePublisher(viewer, fps=30, t_end=0.999, clock=clock)
+    for k in range(1000):
+        clock.t = k * 1e-3
+        pub.publish(k * 1e-3, Q0, x_d=[0.8, 0.2])
+    assert pub.flush()
+    assert 29 <= pub.frames <= 32
+    assert pub.failed is None and viewer.pending == 0
+    np.testing.assert_allclose(pub._piece[-1], viewer.ee_position(Q0))
+
+
+def test_viewer_going_away_does_not_stop_the_simulation(viewer):
+    """The server is killed mid-run: the run completes, identical to a run without viewer."""
+    cfg = PaperConfig(duration=0.3)
+    ctrl, plant, q0 = build_adaptive(cfg)
+    ref = simulate(ctrl, plant, q0, duration=0.3)
+    pub = LivePublisher(viewer, fps=1e6, t_end=0.3, timeout=0.5)
+
+    def on_sample(t, sample):
+        if sample.index == 100:
+            viewer.server.close()
+        pub(t, sample)
+
+    with pytest.warns(RuntimeWarning, match="viewer went away"):
+        res = simulate(ctrl, plant, q0, duration=0.3, on_sample=on_sample)
+        # commands are pipelined: a dead server shows when its answers are overdue (timeout)
+        assert not pub.flush()
+    assert pub.failed is not None and pub.frames >= 100
+    np.testing.assert_array_equal(res.q, ref.q)
+    assert not viewer.connected
+    with pytest.raises(ViewerDisconnectedError):
+        viewer.display(q0)
+
+
+def test_server_is_stopped_and_listens_on_loopback():
+    with MeshcatServer() as srv:
+        assert srv.web_url.startswith("http://127.0.0.1:") and srv.zmq_url.startswith("tcp://127.0.0.1:")
+        assert srv.running
+        pid = srv.pid
+    assert not srv.running
+    import os
+
+    with pytest.raises(ProcessLookupError):
+        os.kill(pid, 0)
+
+
+# -- run files --------------------------------------------------------------------------------
+def _short_run(tmp_path, duration=0.2):
+    cfg = PaperConfig(duration=duration)
+    ctrl, plant, q0 = build_adaptive(cfg)
+    res = simulate(ctrl, plant, q0, duration=duration)
+    return res, res.save(tmp_path / "run.npz")
+
+
+def test_run_file_errors_name_the_file(tmp_path):
+    missing = tmp_path / "nope.npz"
+    with pytest.raises(RunFileNotFoundError, match="nope.npz"):
+        load_run(missing)
+    bad = tmp_path / "bad.npz"
+    bad.write_bytes(b"this is not a zip file at all")
+    with pytest.raises(RunFileError, match="bad.npz"):
+        load_run(bad)
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, a=np.zeros(3))
+    with pytest.raises(RunFileError, match="foreign.npz.*not a readable rac run"):
+        load_run(foreign)
+    res, path = _short_run(tmp_path)
+    assert robot_for_run(load_run(path), path).name == "rpr"
+    with pytest.raises(RunFileError, match="another robot"):
+        robot_for_run(load_run(path), path, "panda")
+    assert issubclass(RunFileError, RacError)
+
+
+def test_cli_reports_a_bad_run_file_in_one_line(tmp_path, capsys):
+    assert main(["view", str(tmp_path / "missing.npz"), "--html", str(tmp_path / "x.html")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "missing.npz" in err and "not found" in err
+
+
+def test_cli_without_the_viewer_extra_says_how_to_install(monkeypatch, capsys, tmp_path):
+    monkeypatch.setitem(sys.modules, "meshcat", None)  # import meshcat now fails
+    assert main(["view", "--self-motion", "--html", str(tmp_path / "x.html")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "pip install 'rac[viewer]'" in err
+    with pytest.raises(ViewerUnavailableError):
+        MeshcatViewer("rpr")
+
+
+def test_replay_export_contains_the_animation(tmp_path, capsys):
+    """rac view RUN.npz --html: one offline file with meshcat's JavaScript, the arm and an
+    animation with one frame per 1/30 s of the run."""
+    res, path = _short_run(tmp_path, 0.5)
+    html = tmp_path / "replay.html"
+    assert main(["view", str(path), "--html", str(html)]) == 0
+    out = capsys.readouterr().out
+    assert "16 frames" in out  # 0.5 s at 30 fps: frames at 0, 1/30, ..., 15/30 = 0.5
+    text = html.read_text()
+    assert "MeshCat.Viewer" in text and "http://" not in text.split("<script>", 1)[0]
+    assert text.count("fetch(\"data:application/octet-binary;base64,") > 20
+
+
+def test_animate_rejects_bad_samples(viewer):
+    from rac.viz.animate import animate
+
+    with pytest.raises(ViewerError, match="increasing"):
+        animate(viewer, np.array([0.0, 0.0]), np.vstack([Q0, Q0]))
+    with pytest.raises(ViewerError, match="non-finite"):
+        animate(viewer, np.array([0.0, 1.0]), np.vstack([Q0, Q0 * np.nan]))
+
+
+def test_view_needs_a_run_or_self_motion():
+    with pytest.raises(SystemExit):
+        main(["view"])
