@@ -312,3 +312,11 @@ def test_animate_rejects_bad_samples(viewer):
 def test_view_needs_a_run_or_self_motion():
     with pytest.raises(SystemExit):
         main(["view"])
+
+
+def test_simulate_view_streams_and_closes(capsys):
+    """rac simulate --view (stdin not a terminal: no waiting for a browser, no holding)."""
+    assert main(["simulate", "rpr", "--frame", "ee", "--task", "planar", "--q0", "0.7", "0.3", "-0.7",
+                 "--duration", "0.3", "--view"]) == 0
+    out = capsys.readouterr().out
+    assert "viewer: open http://127.0.0.1:" in out and "frames sent, ok" in out
