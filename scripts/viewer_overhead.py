@@ -1,15 +1,19 @@
-"""Wall time of the paper's run (rac.experiments.paper.run_adaptive) with and without a live viewer.
+"""Cost of streaming the paper's run (rac.experiments.paper.run_adaptive) to a live viewer.
 
-    python scripts/viewer_overhead.py [--repeat 3] [--browser]
+    python scripts/viewer_overhead.py [--repeat 5] [--browser]
 
-Prints the best-of-``repeat`` wall and CPU time without a viewer, with a viewer streaming
-(no browser), and with a headless Chromium connected (``--browser``), and the
-relative overheads. Used for the figures in README, "Viewer".
+Runs the paper's 10 s run alternately without and with a LivePublisher (and, with
+``--browser``, with a headless Chromium connected to the page). Prints, as medians:
+the wall and CPU time of the run, and the time spent inside the publisher (wall and
+CPU of the simulating thread) relative to the run without viewer. On a shared,
+loaded machine wall times are noisy; the publisher's CPU time is what streaming
+costs the simulation itself. Used for the figures in README, "Viewer".
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import numpy as np
@@ -30,53 +34,46 @@ def timed(on_sample=None) -> tuple[float, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--browser", action="store_true", help="also with a headless Chromium connected")
     a = ap.parse_args()
     cfg = PaperConfig()
-    rows = {"no viewer": [], "viewer, no browser": []}
-    if a.browser:
-        rows["viewer + headless Chromium"] = []
+    cases = ["no viewer", "viewer, no browser"] + (["viewer + headless Chromium"] if a.browser else [])
+    rows: dict = {c: [] for c in cases}
     with MeshcatViewer("rpr") as v:
         q0 = from_paper(np.asarray(cfg.q0_paper))
         path = path_points(cfg.circle(), 0.0, cfg.duration)
         v.frame_camera([q0], v.to_world(path))
         v.set_path(path)
-        browser = None
-        busy_nb = []
         for _ in range(a.repeat):
-            rows["no viewer"].append(timed())
-            pub = LivePublisher(v, trajectory=cfg.circle(), t_end=cfg.duration)
-            rows["viewer, no browser"].append(timed(pub))
-            busy_nb.append(pub.busy)
-            frames_nb = pub.frames
-            v.clear_trace()
-            if a.browser:
-                if browser is None:
+            for case in cases:
+                if case == "no viewer":
+                    rows[case].append(timed() + (0.0, 0.0, 0))
+                    continue
+                browser = None
+                if case.endswith("Chromium"):  # connected for this run only (it renders on our cores)
                     from rac.viz.live import wait_for_browser
                     from rac.viz.screenshot import HeadlessBrowser
 
-                    browser = HeadlessBrowser(v.url)
+                    browser = HeadlessBrowser(v.url, size=(640, 480))
                     if not wait_for_browser(v.server, 60):
                         raise SystemExit("the headless browser did not connect")
+                    time.sleep(2.0)  # let it finish loading the page
                 pub = LivePublisher(v, trajectory=cfg.circle(), t_end=cfg.duration)
-                rows["viewer + headless Chromium"].append(timed(pub))
+                rows[case].append(timed(pub) + (pub.busy, pub.busy_cpu, pub.frames))
+                if browser is not None:
+                    browser.close()
                 v.clear_trace()
-                frames, busy = pub.frames, pub.busy
-        if browser is not None:
-            browser.close()
-    base_w = min(t[0] for t in rows["no viewer"])
-    print(f"time inside the publisher (no browser): best {min(busy_nb):.3f} s = "
-          f"{100 * min(busy_nb) / base_w:.1f} % of the run without viewer, {frames_nb} frames")
-    base_c = min(t[1] for t in rows["no viewer"])
-    print("best of", a.repeat, "runs; CPU = this process only (the server and the browser are other processes)")
-    for name, ts in rows.items():
-        w, c = min(t[0] for t in ts), min(t[1] for t in ts)
-        print(f"{name:28s} wall {w:6.3f} s ({100 * (w / base_w - 1):+6.1f} %)   CPU {c:6.3f} s "
-              f"({100 * (c / base_c - 1):+6.1f} %)")
-    if a.browser:
-        print(f"with the browser: {frames} frames, {busy:.3f} s inside the publisher "
-              f"({100 * busy / base_w:.1f} % of the run without viewer)")
+    med = {c: [statistics.median(x) for x in zip(*rows[c])] for c in cases}
+    w0, c0 = med["no viewer"][:2]
+    print(f"paper run, median of {a.repeat}; run CPU = this process (the server and the browser are other processes)")
+    for c in cases:
+        w, cpu, busy, busy_cpu, frames = med[c]
+        line = f"{c:28s} run wall {w:6.2f} s ({100 * (w / w0 - 1):+5.1f} %)  run CPU {cpu:6.2f} s ({100 * (cpu / c0 - 1):+5.1f} %)"
+        if c != "no viewer":
+            line += (f"  in publisher: wall {busy:5.3f} s ({100 * busy / w0:4.1f} %), "
+                     f"CPU {busy_cpu:5.3f} s ({100 * busy_cpu / c0:4.1f} %), {frames:.0f} frames")
+        print(line)
 
 
 if __name__ == "__main__":

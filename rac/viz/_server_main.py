@@ -1,9 +1,10 @@
 """Entry point of the server process started by :class:`rac.viz.server.MeshcatServer`.
 
-meshcat's ``ZMQWebSocketBridge`` with three changes: the page listens on ``--host``
-only (meshcat listens on every interface), ZMQ on the loopback, both ports are given, and a
-``rac_stats`` request answers with counts of the commands received and of the
-messages forwarded to browsers. Prints ``zmq_url=`` and ``web_url=`` lines, then serves.
+meshcat's ``ZMQWebSocketBridge`` with four changes: the page listens on ``--host``
+only (meshcat listens on every interface), ZMQ on the loopback, both ports are given;
+a ``rac_batch`` request carries many meshcat commands in one message (one ZMQ round
+trip per streamed frame instead of one per command); a ``rac_stats`` request answers
+with counts of the commands received and of the messages forwarded to browsers. Prints ``zmq_url=`` and ``web_url=`` lines, then serves.
 """
 
 from __future__ import annotations
@@ -44,8 +45,44 @@ def main(argv=None) -> int:
                 (r"/", zmqserver.WebSocketHandler, {"bridge": self}),
             ])
 
+        def _apply(self, cmd: str, path_str: str, data: bytes) -> None:
+            """One meshcat command, as meshcat's handle_zmq does it, without a ZMQ reply."""
+            self.received[cmd] += 1
+            path = [p for p in path_str.split("/") if p]
+            node = zmqserver.find_node(self.tree, path)
+            cache_hit = cmd == "set_object" and node.object and node.object == data
+            if not cache_hit:
+                self.forward_to_websockets((cmd.encode(), path_str.encode(), data))
+            if cmd == "set_transform":
+                node.transform = data
+            elif cmd == "set_object":
+                node.object = data
+                node.properties = []
+            elif cmd == "set_property":
+                node.properties.append(data)
+            elif cmd == "set_animation":
+                node.animation = data
+            elif cmd == "delete":
+                if path:
+                    parent = zmqserver.find_node(self.tree, path[:-1])
+                    if path[-1] in parent:
+                        del parent[path[-1]]
+                else:
+                    self.tree = zmqserver.SceneTree()
+
         def handle_zmq(self, frames):
             cmd = frames[0].decode("utf-8")
+            if cmd == "rac_batch":  # many commands in one message: [[type, path, data], ...]
+                import umsgpack
+
+                try:
+                    for ctype, path_str, data in umsgpack.unpackb(frames[1]):
+                        if ctype in zmqserver.MESHCAT_COMMANDS:
+                            self._apply(ctype, path_str, data)
+                    self.zmq_socket.send(b"ok")
+                except Exception as exc:  # noqa: BLE001 - answer, never leave the client waiting
+                    self.zmq_socket.send(f"error: {exc}".encode())
+                return
             if cmd == "rac_stats":
                 self.zmq_socket.send(json.dumps({
                     "received": dict(self.received), "forwarded": self.forwarded,

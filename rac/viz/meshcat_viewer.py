@@ -56,10 +56,11 @@ class _Window:
     """meshcat's ``ViewerWindow`` over a ZMQ DEALER socket, with timeouts and pipelining.
 
     meshcat's server answers every command with ``ok``. meshcat's own window waits for
-    each answer (REQ); this one can also *pipeline* (``wait=False``): the command is
-    queued and its answer collected later by :meth:`drain`, so a streaming simulation
-    never waits for the server or the browsers. A server that has not answered the
-    oldest command within ``timeout`` seconds is declared gone.
+    each answer (REQ); this one can also *pipeline*: commands are collected and
+    :meth:`commit` sends them as one ``rac_batch`` message whose answer is collected
+    later by :meth:`drain`, so a streaming simulation never waits for the server or the
+    browsers. A server that has not answered the oldest message within ``timeout``
+    seconds is declared gone.
     """
 
     def __init__(self, zmq_url: str, web_url: str, timeout: float):
@@ -70,6 +71,7 @@ class _Window:
         self._zmq = zmq
         self._sent: list[float] = []  # send times of the commands not answered yet
         self.pipelined = False
+        self._batch: list = []
         self.dead: str | None = None
         self._sock = zmq.Context.instance().socket(zmq.DEALER)
         self._sock.setsockopt(zmq.LINGER, 0)
@@ -125,15 +127,28 @@ class _Window:
         self._sent.append(time.monotonic())
 
     def send(self, command, wait: bool | None = None) -> None:
-        """Send a meshcat command; with ``wait`` (default: unless :attr:`pipelined`), until
-        the server has answered it."""
+        """Send a meshcat command. Pipelined, it joins the batch that :meth:`commit` sends;
+        otherwise it goes at once and, with ``wait`` (default), waits for the answer."""
         import umsgpack
 
         data = command.lower()
+        if self.pipelined and wait is None:
+            self._batch.append([data["type"], data["path"], umsgpack.packb(data)])
+            return
         self._send([data["type"].encode("utf-8"), data["path"].encode("utf-8"), umsgpack.packb(data)])
-        self.drain(block=not self.pipelined if wait is None else wait)
+        self.drain(block=True if wait is None else wait)
+
+    def commit(self) -> None:
+        """Send the batched commands in one message (rac's server understands ``rac_batch``)."""
+        import umsgpack
+
+        if self._batch:
+            batch, self._batch = self._batch, []
+            self._send([b"rac_batch", umsgpack.packb(batch)])
+        self.drain()
 
     def get_scene(self) -> str:
+        self.commit()
         self.drain(block=True)
         self._send([b"get_scene"])
         zmq = self._zmq
@@ -527,11 +542,17 @@ class MeshcatViewer:
         self._window.set_timeout(seconds)
 
     def pipeline(self, on: bool) -> None:
-        """Pipelined sending (for streaming): commands no longer wait for the server's
-        answer; :attr:`pending` counts those in flight. Turning it off waits for them."""
-        self._window.pipelined = bool(on)
+        """Pipelined sending (for streaming): commands are batched until :meth:`commit`,
+        which does not wait for the server's answer; :attr:`pending` counts the batches in
+        flight. Turning it off sends the batch and waits for every answer."""
         if not on and self.connected:
+            self._window.commit()
             self._window.drain(block=True)
+        self._window.pipelined = bool(on)
+
+    def commit(self) -> None:
+        """Send the commands batched since the last commit (pipelined mode), without waiting."""
+        self._window.commit()
 
     @property
     def pending(self) -> int:

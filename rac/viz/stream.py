@@ -39,7 +39,7 @@ class LivePublisher:
         t_end: the last sample's time, s: that sample is always sent.
         piece_points: trace points per piece (a piece is re-sent while it grows).
         trace_batch: the trace is re-sent once it has this many new points (and at the end).
-        max_pending: a frame is skipped while more commands than this are still
+        max_pending: a frame is skipped while more frames than this are still
             unanswered by the server (it or the browsers are behind).
         timeout: seconds the viewer may take to answer one command while streaming;
             a slower or vanished server drops the viewer (the run goes on).
@@ -49,12 +49,13 @@ class LivePublisher:
         frames: number of frames sent.
         skipped: frames not sent because the server was behind.
         busy: wall-clock time spent in :meth:`publish`, s (what streaming cost the loop).
+        busy_cpu: CPU time of the calling thread spent in :meth:`publish`, s.
         failed: why the viewer was dropped, or None.
     """
 
     def __init__(self, viewer: MeshcatViewer, *, fps: float = 30.0, trace_period: float = 0.01,
                  trajectory=None, pose: bool | None = None, t_end: float | None = None, piece_points: int = 50,
-                 trace_batch: int = 5, max_pending: int = 40, timeout: float = 2.0, clock=time.perf_counter):
+                 trace_batch: int = 5, max_pending: int = 3, timeout: float = 2.0, clock=time.perf_counter):
         if not (np.isfinite(fps) and fps > 0):
             raise ValueError(f"fps must be a finite number > 0, got {fps}")
         if not (np.isfinite(trace_period) and trace_period >= 0):
@@ -78,6 +79,7 @@ class LivePublisher:
         self.piece_points = int(piece_points)
         self.frames = 0
         self.busy = 0.0
+        self.busy_cpu = 0.0
         self.failed: str | None = None
         self._next_wall = 0.0
         self._next_trace_t = -np.inf
@@ -102,11 +104,12 @@ class LivePublisher:
         """
         if self.failed is not None:
             return False
-        t_in = self._clock()
+        t_in, c_in = self._clock(), time.thread_time()
         try:
             return self._publish(t, q, x_d, force, t_in)
         finally:
             self.busy += self._clock() - t_in
+            self.busy_cpu += time.thread_time() - c_in
 
     def _publish(self, t, q, x_d, force, now) -> bool:
         try:
@@ -173,6 +176,7 @@ class LivePublisher:
                 self._piece = [self._piece[-1]]
                 self._piece_sent = 1
                 self._piece_index += 1
+        v.commit()
         self.frames += 1
 
     def _drop(self, t: float, why: str) -> None:
