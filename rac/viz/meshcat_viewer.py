@@ -131,6 +131,7 @@ class _Window:
         otherwise it goes at once and, with ``wait`` (default), waits for the answer."""
         import umsgpack
 
+        self._check()
         data = command.lower()
         if self.pipelined and wait is None:
             self._batch.append([data["type"], data["path"], umsgpack.packb(data)])
@@ -545,10 +546,12 @@ class MeshcatViewer:
         """Pipelined sending (for streaming): commands are batched until :meth:`commit`,
         which does not wait for the server's answer; :attr:`pending` counts the batches in
         flight. Turning it off sends the batch and waits for every answer."""
-        if not on and self.connected:
-            self._window.commit()
-            self._window.drain(block=True)
-        self._window.pipelined = bool(on)
+        try:
+            if not on and self.connected:
+                self._window.commit()
+                self._window.drain(block=True)
+        finally:
+            self._window.pipelined = bool(on)
 
     def commit(self) -> None:
         """Send the commands batched since the last commit (pipelined mode), without waiting."""
