@@ -320,3 +320,25 @@ def test_simulate_view_streams_and_closes(capsys):
                  "--duration", "0.3", "--view"]) == 0
     out = capsys.readouterr().out
     assert "viewer: open http://127.0.0.1:" in out and "frames sent, ok" in out
+
+
+def test_pose_task_streams_actual_and_desired_triads(panda):
+    """With a pose trajectory the publisher draws two triads: the actual end-effector frame at
+    its forward-kinematics placement and the desired frame at the trajectory's SE3."""
+    from rac.trajectories import Fixed
+
+    M_d = pin.SE3(pin.utils.rpyToMatrix(0.3, -0.2, 0.1), np.array([0.4, 0.1, 0.5]))
+    with MeshcatViewer(panda) as v:
+        v.frame_camera([PANDA_READY])
+        sent = []
+        orig = v.set_frame
+        v.set_frame = lambda name, placement, **kw: (sent.append((name, pin.SE3(placement))), orig(name, placement, **kw))
+        pub = LivePublisher(v, trajectory=Fixed(M_d), t_end=0.0)
+        assert pub.pose
+        assert pub.publish(0.0, PANDA_READY, x_d=M_d.translation)
+        assert pub.flush()
+        got = dict(sent)
+        assert set(got) == {"frame", "target_frame"}
+        assert got["target_frame"].isApprox(M_d)
+        assert got["frame"].isApprox(Pose(panda, "panda_hand_tcp").value(PANDA_READY))
+        assert v.server.stats()["received"]["set_transform"] >= 2 + 6  # the two triads and their axes
