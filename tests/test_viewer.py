@@ -26,6 +26,8 @@ from rac.viz.server import MeshcatServer
 from rac.viz.shapes import tube
 from rac.viz.stream import LivePublisher, path_points
 
+pytestmark = pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated:DeprecationWarning")
+
 Q0 = from_paper(np.asarray(Q0_PAPER))
 PANDA_READY = np.array([0.0, -np.pi / 4, 0.0, -3 * np.pi / 4, 0.0, np.pi / 2, np.pi / 4])
 
@@ -342,3 +344,24 @@ def test_pose_task_streams_actual_and_desired_triads(panda):
         assert got["target_frame"].isApprox(M_d)
         assert got["frame"].isApprox(Pose(panda, "panda_hand_tcp").value(PANDA_READY))
         assert v.server.stats()["received"]["set_transform"] >= 2 + 6  # the two triads and their axes
+
+
+def test_geometry_meshcat_cannot_show_is_an_error_when_strict(monkeypatch):
+    """Pinocchio's loader only warns when meshcat cannot show a geometry (the link is then
+    missing): a warning by default, a ViewerError with strict=True. The loader is made to
+    fail the way it does for an unknown mesh format."""
+    from pinocchio.visualize import MeshcatVisualizer
+
+    real = MeshcatVisualizer.loadViewerGeometryObject
+
+    def load(self, g, kind, color=None):
+        if g.name.startswith("load"):
+            warnings.warn(f"Unknown mesh file format: {g.name}.ply.", UserWarning)
+            return None
+        return real(self, g, kind, color)
+
+    monkeypatch.setattr(MeshcatVisualizer, "loadViewerGeometryObject", load)
+    with pytest.raises(ViewerError, match="could not load some geometry.*Unknown mesh file format"):
+        MeshcatViewer("rpr", strict=True)
+    with pytest.warns(UserWarning, match="could not load some geometry"):
+        MeshcatViewer("rpr").close()

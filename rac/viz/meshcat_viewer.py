@@ -264,7 +264,9 @@ class MeshcatViewer:
 
     # -- construction ---------------------------------------------------------------------
     def _load_arm(self, strict: bool) -> None:
-        from pinocchio.visualize import MeshcatVisualizer
+        with warnings.catch_warnings():  # meshcat 0.3.2 imports zmq.eventloop.ioloop (deprecated)
+            warnings.simplefilter("ignore", DeprecationWarning)
+            from pinocchio.visualize import MeshcatVisualizer
 
         viz = MeshcatVisualizer(self.model, None, self.vmodel)
         viz.viewer = self.vis
