@@ -365,3 +365,19 @@ def test_geometry_meshcat_cannot_show_is_an_error_when_strict(monkeypatch):
         MeshcatViewer("rpr", strict=True)
     with pytest.warns(UserWarning, match="could not load some geometry"):
         MeshcatViewer("rpr").close()
+
+
+def test_large_export_warns(viewer, tmp_path, monkeypatch):
+    import rac.viz.meshcat_viewer as mv
+
+    viewer.frame_camera([Q0])
+    monkeypatch.setattr(mv, "HTML_WARN_BYTES", 1000)  # the page is ~1 MB (meshcat's JavaScript)
+    with pytest.warns(UserWarning, match="browsers may fail to open it"):
+        path = viewer.save_html(tmp_path / "big.html")
+    assert path.stat().st_size > 1000
+
+
+def test_view_self_motion_live_prints_its_url(capsys):
+    assert main(["view", "--self-motion", "--hold", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "viewer: open http://127.0.0.1:" in out and "planar task at ee fixed, r = 1" in out
