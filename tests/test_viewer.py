@@ -202,14 +202,22 @@ def test_publisher_is_throttled_to_the_display_rate(viewer):
     """1000 samples offered over 1 s of (fake) wall-clock time at 30 fps: ~30 frames, the last
     sample always; the trace ends at the last arm position."""
     clock = _Clock()
-    pub = LivePublisher(viewer, fps=30, t_end=0.999, clock=clock)
+    # the fake clock runs faster than the server: never skip for it here
+    pub = LivePublisher(viewer, fps=30, t_end=0.999, clock=clock, max_pending=10**6)
     for k in range(1000):
         clock.t = k * 1e-3
         pub.publish(k * 1e-3, Q0, x_d=[0.8, 0.2])
     assert pub.flush()
-    assert 29 <= pub.frames <= 32
+    assert 29 <= pub.frames <= 32 and pub.skipped == 0
     assert pub.failed is None and viewer.pending == 0
     np.testing.assert_allclose(pub._piece[-1], viewer.ee_position(Q0))
+    # with a server allowed no backlog, due frames are skipped instead, never more sent
+    pub = LivePublisher(viewer, fps=30, t_end=0.999, clock=clock, max_pending=0)
+    for k in range(1000):
+        clock.t = 1.0 + k * 1e-3
+        pub.publish(k * 1e-3, Q0, x_d=[0.8, 0.2])
+    assert pub.flush()
+    assert 29 <= pub.frames + pub.skipped <= 32 and pub.frames >= 1
 
 
 def test_viewer_going_away_does_not_stop_the_simulation(viewer):
