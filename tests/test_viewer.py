@@ -389,3 +389,10 @@ def test_view_self_motion_live_prints_its_url(capsys):
     assert main(["view", "--self-motion", "--hold", "0"]) == 0
     out = capsys.readouterr().out
     assert "viewer: open http://127.0.0.1:" in out and "planar task at ee fixed, r = 1" in out
+
+
+def test_reproduce_view_streams_the_paper_run(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path), "--duration", "0.3", "--view"]) == 0
+    out = capsys.readouterr().out
+    assert "viewer: open http://127.0.0.1:" in out and "frames sent, ok" in out
+    assert (tmp_path / "adaptive.npz").is_file()
