@@ -1,6 +1,6 @@
 """Cost of streaming the paper's run (rac.experiments.paper.run_adaptive) to a live viewer.
 
-    python scripts/viewer_overhead.py [--repeat 5] [--browser]
+    python scripts/viewer_overhead.py [--repeat 5] [--browser] [--fps 30]
 
 Runs the paper's 10 s run alternately without and with a LivePublisher (and, with
 ``--browser``, with a headless Chromium connected to the page). Prints, as medians:
@@ -36,6 +36,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--browser", action="store_true", help="also with a headless Chromium connected")
+    ap.add_argument("--fps", type=float, default=30.0, help="the publisher's frame rate (default 30)")
     a = ap.parse_args()
     cfg = PaperConfig()
     cases = ["no viewer", "viewer, no browser"] + (["viewer + headless Chromium"] if a.browser else [])
@@ -59,14 +60,14 @@ def main() -> None:
                     if not wait_for_browser(v.server, 60):
                         raise SystemExit("the headless browser did not connect")
                     time.sleep(2.0)  # let it finish loading the page
-                pub = LivePublisher(v, trajectory=cfg.circle(), t_end=cfg.duration)
+                pub = LivePublisher(v, fps=a.fps, trajectory=cfg.circle(), t_end=cfg.duration)
                 rows[case].append(timed(pub) + (pub.busy, pub.busy_cpu, pub.frames))
                 if browser is not None:
                     browser.close()
                 v.clear_trace()
     med = {c: [statistics.median(x) for x in zip(*rows[c])] for c in cases}
     w0, c0 = med["no viewer"][:2]
-    print(f"paper run, median of {a.repeat}; run CPU = this process (the server and the browser are other processes)")
+    print(f"paper run, {a.fps:g} fps, median of {a.repeat}; run CPU = this process (the server and the browser are other processes)")
     for c in cases:
         w, cpu, busy, busy_cpu, frames = med[c]
         line = f"{c:28s} run wall {w:6.2f} s ({100 * (w / w0 - 1):+5.1f} %)  run CPU {cpu:6.2f} s ({100 * (cpu / c0 - 1):+5.1f} %)"
