@@ -396,3 +396,13 @@ def test_reproduce_view_streams_the_paper_run(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "viewer: open http://127.0.0.1:" in out and "frames sent, ok" in out
     assert (tmp_path / "adaptive.npz").is_file()
+
+
+def test_self_motion_animation_from_a_given_path(viewer):
+    """A manifold traced elsewhere, given as (s, q(s)): an open path plays there and back, so
+    the animation has twice its duration in frames."""
+    from rac.viz.animate import animate_self_motion, SELF_MOTION_RATE
+
+    path = trace_self_motion(PlanarPosition(load_robot("rpr"), "ee"), Q0, step=0.02)
+    n = animate_self_motion(viewer, (path.s, path.q), viewer.ee_position(Q0), fps=30)
+    assert n == pytest.approx(2 * path.s[-1] / SELF_MOTION_RATE * 30 + 1, abs=2)
