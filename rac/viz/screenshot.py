@@ -19,8 +19,9 @@ from ..errors import ViewerError
 
 BROWSERS = ("chromium", "chromium-browser", "google-chrome", "chrome")
 
-FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+# --disable-dev-shm-usage: containers often have a tiny /dev/shm
+FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-dev-shm-usage",
+         "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
          "--disable-default-apps", "--hide-scrollbars", "--mute-audio")
 
 
