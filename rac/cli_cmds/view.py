@@ -21,9 +21,18 @@ SELF_MOTION_Q0 = {
 SELF_MOTION_LOCK = {"panda": ("panda_finger_joint1", "panda_finger_joint2")}
 
 
+DESCRIPTION = """\
+  rac view RUN.npz                 replay the run in a live viewer (URL printed; play/pause and
+                                   speed under Open Controls > Animations), until Enter or Ctrl-C
+  rac view RUN.npz --html FILE     the same animation as one offline HTML file
+  rac view --self-motion [ROBOT]   the arm moving with its end-effector fixed (default rpr)"""
+
+
 def add_parser(sub) -> None:
+    import argparse
+
     p = sub.add_parser("view", help="replay a saved run (.npz) or a self-motion in meshcat (live or as HTML)",
-                       description=__doc__.split("\n\n", 1)[1])
+                       description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", nargs="?", help="a run saved by rac reproduce / rac simulate --out (.npz)")
     p.add_argument("--self-motion", dest="self_motion", nargs="?", const="rpr", metavar="ROBOT",
                    help="animate the self-motion of ROBOT (default rpr) at a fixed end-effector")
@@ -34,7 +43,8 @@ def add_parser(sub) -> None:
     p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of animation (default 1)")
     p.add_argument("--task", choices=["planar", "position", "pose"],
                    help="self-motion: the task held fixed (default: planar for planar arms, else pose)")
-    p.add_argument("--q0", type=float, nargs="*", help="self-motion: start configuration (default: a usual one)")
+    p.add_argument("--q0", type=float, nargs="*", help="self-motion: start configuration, rac's joint order (default: the paper's q(0) "
+                        "for rpr, the ready pose for panda, else neutral)")
     p.add_argument("--direction", type=float, nargs="*",
                    help="self-motion: joint-space direction to start along (projected on the null space)")
     p.add_argument("--host", default="127.0.0.1", help="interface of the viewer's page (default 127.0.0.1)")
