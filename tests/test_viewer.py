@@ -273,7 +273,7 @@ def test_run_file_errors_name_the_file(tmp_path):
         load_run(bad)
     foreign = tmp_path / "foreign.npz"
     np.savez(foreign, a=np.zeros(3))
-    with pytest.raises(RunFileError, match="foreign.npz.*not a readable rac run"):
+    with pytest.raises(RunFileError, match="foreign.npz.* not a "):
         load_run(foreign)
     res, path = _short_run(tmp_path)
     assert robot_for_run(load_run(path), path).name == "rpr"

@@ -4,7 +4,7 @@ A command adds the options with :func:`add_view_argument` and, around its
 simulation, does::
 
     view = start_view(args, robot, trajectory=traj, duration=T, q0=q0, frame=frame)
-    res = simulate(..., on_sample=view.on_sample)     # on_sample is None without --view
+    res = simulate(..., on_sample=view.chain(progress))   # just `progress` without --view
     view.finish()
 
 Nothing here imports meshcat unless ``--view`` is given; without the viewer extra,
@@ -44,6 +44,21 @@ class LiveView:
     def __init__(self, viewer=None, publisher=None, hold: bool = False):
         self.viewer, self.publisher, self.hold = viewer, publisher, hold
         self.on_sample = publisher
+
+    def chain(self, other):
+        """An ``on_sample`` callback calling ``other`` (e.g. a progress line; may be None)
+        and then the viewer's publisher: ``other`` itself without a viewer."""
+        if self.publisher is None:
+            return other
+        if other is None:
+            return self.publisher
+        pub = self.publisher
+
+        def both(t, sample):
+            other(t, sample)
+            pub(t, sample)
+
+        return both
 
     def finish(self) -> None:
         """Send the last state, report, keep the page up until Enter when interactive, and stop the server."""

@@ -6,7 +6,7 @@ import json
 import zipfile
 from pathlib import Path
 
-from ..errors import RacError, RunFileError, RunFileNotFoundError
+from ..errors import RacError, ResultFileError, RunFileError, RunFileNotFoundError
 from ..robot import Robot, load_robot
 from ..sim.result import SimulationResult
 
@@ -27,6 +27,8 @@ def load_run(path: str | Path) -> SimulationResult:
         raise RunFileNotFoundError(f"run file {path} not found")
     try:
         res = SimulationResult.load(path)
+    except ResultFileError as exc:  # names the file and says what is wrong
+        raise RunFileError(str(exc)) from exc
     except (ValueError, KeyError, OSError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
         raise RunFileError(f"{path} is not a readable rac run file ({type(exc).__name__}: {exc})") from exc
     n = len(res.t)
