@@ -319,9 +319,9 @@ def test_animate_rejects_bad_samples(viewer):
         animate(viewer, np.array([0.0, 1.0]), np.vstack([Q0, Q0 * np.nan]))
 
 
-def test_view_needs_a_run_or_self_motion():
-    with pytest.raises(SystemExit):
-        main(["view"])
+def test_view_needs_a_run_or_self_motion(capsys):
+    assert main(["view"]) == 2
+    assert "needs a run file (RUN.npz) or --self-motion" in capsys.readouterr().err
 
 
 def test_simulate_view_streams_and_closes(capsys):

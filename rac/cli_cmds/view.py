@@ -56,7 +56,9 @@ def add_parser(sub) -> None:
 
 def run(a) -> int:
     if (a.run is None) == (a.self_motion is None):
-        raise SystemExit("rac view: give a run file (RUN.npz) or --self-motion [ROBOT], not both or neither")
+        from ..errors import ArgumentError
+
+        raise ArgumentError("rac view needs a run file (RUN.npz) or --self-motion [ROBOT], not both or neither")
     from ..viz.server import require_meshcat
 
     require_meshcat()  # one line saying how to install the extra, before any work
