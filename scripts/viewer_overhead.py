@@ -67,10 +67,12 @@ def main() -> None:
                 v.clear_trace()
     med = {c: [statistics.median(x) for x in zip(*rows[c])] for c in cases}
     w0, c0 = med["no viewer"][:2]
-    print(f"paper run, {a.fps:g} fps, median of {a.repeat}; run CPU = this process (the server and the browser are other processes)")
+    print(f"paper run, {a.fps:g} fps, median of {a.repeat}; "
+          "run CPU = this process (the server and the browser are other processes)")
     for c in cases:
         w, cpu, busy, busy_cpu, frames = med[c]
-        line = f"{c:28s} run wall {w:6.2f} s ({100 * (w / w0 - 1):+5.1f} %)  run CPU {cpu:6.2f} s ({100 * (cpu / c0 - 1):+5.1f} %)"
+        line = (f"{c:28s} run wall {w:6.2f} s ({100 * (w / w0 - 1):+5.1f} %)  "
+                f"run CPU {cpu:6.2f} s ({100 * (cpu / c0 - 1):+5.1f} %)")
         if c != "no viewer":
             line += (f"  in publisher: wall {busy:5.3f} s ({100 * busy / w0:4.1f} %), "
                      f"CPU {busy_cpu:5.3f} s ({100 * busy_cpu / c0:4.1f} %), {frames:.0f} frames")

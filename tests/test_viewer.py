@@ -19,7 +19,7 @@ from rac.rpr import Q0_PAPER, from_paper
 from rac.sim import simulate
 from rac.tasks import PlanarPosition, Pose, Position
 from rac.viz.animate import frame_times, resample
-from rac.viz.meshcat_viewer import CAMERA_FOV, MeshcatViewer, is_planar
+from rac.viz.meshcat_viewer import MeshcatViewer, is_planar
 from rac.viz.runfile import load_run, robot_for_run
 from rac.viz.selfmotion import trace_self_motion
 from rac.viz.server import MeshcatServer
@@ -225,7 +225,7 @@ def test_viewer_going_away_does_not_stop_the_simulation(viewer):
     cfg = PaperConfig(duration=0.3)
     ctrl, plant, q0 = build_adaptive(cfg)
     ref = simulate(ctrl, plant, q0, duration=0.3)
-    pub = LivePublisher(viewer, fps=1e6, t_end=0.3, timeout=0.5)
+    pub = LivePublisher(viewer, fps=1e6, t_end=0.3, timeout=0.5, max_pending=10**6)  # every sample a frame
 
     def on_sample(t, sample):
         if sample.index == 100:
@@ -342,7 +342,11 @@ def test_pose_task_streams_actual_and_desired_triads(panda):
         v.frame_camera([PANDA_READY])
         sent = []
         orig = v.set_frame
-        v.set_frame = lambda name, placement, **kw: (sent.append((name, pin.SE3(placement))), orig(name, placement, **kw))
+        def spy(name, placement, **kw):
+            sent.append((name, pin.SE3(placement)))
+            orig(name, placement, **kw)
+
+        v.set_frame = spy
         pub = LivePublisher(v, trajectory=Fixed(M_d), t_end=0.0)
         assert pub.pose
         assert pub.publish(0.0, PANDA_READY, x_d=M_d.translation)

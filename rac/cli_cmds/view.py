@@ -31,6 +31,8 @@ DESCRIPTION = """\
 def add_parser(sub) -> None:
     import argparse
 
+    from ._args import finite_float, nonnegative_float, positive_float, positive_int
+
     p = sub.add_parser("view", help="replay a saved run (.npz) or a self-motion in meshcat (live or as HTML)",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("run", nargs="?", help="a run saved by rac reproduce / rac simulate --out (.npz)")
@@ -39,17 +41,19 @@ def add_parser(sub) -> None:
     p.add_argument("--robot", help="the run's robot, if rac cannot tell from its joint names")
     p.add_argument("--frame", help="end-effector frame (default: the robot's usual one)")
     p.add_argument("--html", metavar="FILE", help="write a standalone HTML animation instead of serving it")
-    p.add_argument("--fps", type=float, default=30.0, help="animation frames per second (default 30)")
-    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of animation (default 1)")
+    p.add_argument("--fps", type=positive_float, default=30.0, help="animation frames per second (default 30)")
+    p.add_argument("--speed", type=positive_float, default=1.0,
+                   help="simulated seconds per second of animation (default 1)")
     p.add_argument("--task", choices=["planar", "position", "pose"],
                    help="self-motion: the task held fixed (default: planar for planar arms, else pose)")
-    p.add_argument("--q0", type=float, nargs="*", help="self-motion: start configuration, rac's joint order (default: the paper's q(0) "
+    p.add_argument("--q0", type=finite_float, nargs="*",
+                   help="self-motion: start configuration, rac's joint order (default: the paper's q(0) "
                         "for rpr, the ready pose for panda, else neutral)")
-    p.add_argument("--direction", type=float, nargs="*",
+    p.add_argument("--direction", type=finite_float, nargs="*",
                    help="self-motion: joint-space direction to start along (projected on the null space)")
     p.add_argument("--host", default="127.0.0.1", help="interface of the viewer's page (default 127.0.0.1)")
-    p.add_argument("--port", type=int, help="port of the viewer's page (default: a free one)")
-    p.add_argument("--hold", type=float,
+    p.add_argument("--port", type=positive_int, help="port of the viewer's page (default: a free one)")
+    p.add_argument("--hold", type=nonnegative_float,
                    help="seconds to keep the live viewer up (default: until Enter or Ctrl-C)")
     p.set_defaults(func=run)
 

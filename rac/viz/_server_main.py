@@ -4,7 +4,8 @@ meshcat's ``ZMQWebSocketBridge`` with four changes: the page listens on ``--host
 only (meshcat listens on every interface), ZMQ on the loopback, both ports are given;
 a ``rac_batch`` request carries many meshcat commands in one message (one ZMQ round
 trip per streamed frame instead of one per command); a ``rac_stats`` request answers
-with counts of the commands received and of the messages forwarded to browsers. Prints ``zmq_url=`` and ``web_url=`` lines, then serves.
+with counts of the commands received and of the messages forwarded to browsers.
+Prints ``zmq_url=`` and ``web_url=`` lines, then serves.
 """
 
 from __future__ import annotations

@@ -24,11 +24,14 @@ DEFAULT_WAIT = 30.0
 
 def add_view_argument(parser) -> None:
     """Add ``--view``, ``--view-host``, ``--view-port`` and ``--view-wait`` to a command's parser."""
+    from ..cli_cmds._args import nonnegative_float, positive_int
+
     g = parser.add_argument_group("live viewer (needs the viewer extra: pip install 'rac[viewer]')")
     g.add_argument("--view", action="store_true", help="stream the run to a meshcat viewer in the browser")
     g.add_argument("--view-host", default="127.0.0.1", help="interface of the viewer's page (default 127.0.0.1)")
-    g.add_argument("--view-port", type=int, default=None, help="port of the viewer's page (default: a free one)")
-    g.add_argument("--view-wait", type=float, default=None,
+    g.add_argument("--view-port", type=positive_int, default=None,
+                   help="port of the viewer's page (default: a free one)")
+    g.add_argument("--view-wait", type=nonnegative_float, default=None,
                    help=f"seconds to wait for a browser before the run (default {DEFAULT_WAIT:g} when the "
                         "terminal is interactive, else 0)")
 

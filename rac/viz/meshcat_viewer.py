@@ -14,7 +14,8 @@ and builds one scene under ``/meshcat/rac``:
 
 The camera frames the content: a top view for planar arms (all joint axes along
 z), an oblique view for spatial ones. meshcat 0.3.2 keeps no camera *target*
-(the orbit centre is the world origin), so the scene root is translated to put the centre of the content at the origin, and the camera's
+(the orbit centre is the world origin), so the scene root is translated to put the
+centre of the content at the origin, and the camera's
 ``position`` is written on ``/Cameras/default/rotated/<object>`` (three.js y-up
 coordinates), which the server stores: exports and browsers that connect later
 get the same view. meshcat's grid and axes would sit at the orbit centre: they are
@@ -28,6 +29,7 @@ raises :class:`~rac.errors.ViewerDisconnectedError` instead of blocking.
 from __future__ import annotations
 
 import warnings
+from pathlib import Path
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -395,8 +397,10 @@ class MeshcatViewer:
         step = step * 5 if span / step > 20 else step
         half = 1.5 * span
         z = min(0.0, lo[2]) - 1e-3
-        ticks_x = np.arange(np.floor((self.center[0] - half) / step), np.ceil((self.center[0] + half) / step) + 1) * step
-        ticks_y = np.arange(np.floor((self.center[1] - half) / step), np.ceil((self.center[1] + half) / step) + 1) * step
+        def ticks(c: float) -> np.ndarray:
+            return np.arange(np.floor((c - half) / step), np.ceil((c + half) / step) + 1) * step
+
+        ticks_x, ticks_y = ticks(self.center[0]), ticks(self.center[1])
         x0, x1, y0, y1 = ticks_x[0], ticks_x[-1], ticks_y[0], ticks_y[-1]
         seg = [[(x, y0, z), (x, y1, z)] for x in ticks_x] + [[(x0, y, z), (x1, y, z)] for y in ticks_y]
         P = np.asarray(seg, dtype=np.float32).reshape(-1, 3).T
@@ -523,10 +527,8 @@ class MeshcatViewer:
 """
         return html.replace("</body>", seek + "</body>", 1)
 
-    def save_html(self, path) -> "Path":
+    def save_html(self, path) -> Path:
         """Write :meth:`static_html` to ``path``; warns when the file is very large."""
-        from pathlib import Path
-
         path = Path(path)
         html = self.static_html()
         path.parent.mkdir(parents=True, exist_ok=True)
