@@ -20,6 +20,7 @@ errors: they are counted and reported in the result.
 
 from __future__ import annotations
 
+import math
 import time
 import warnings
 from dataclasses import dataclass
@@ -129,6 +130,10 @@ class _Checks:
 
     def __call__(self, t: float, y: np.ndarray) -> None:
         n = self.n
+        a = np.abs(y)  # the usual case, quickly: every comparison with a NaN is False
+        if a[:n].max() < math.inf and a[n:2 * n].max() <= self.qd_max and (
+                y.size == 2 * n or a[2 * n:].max() <= self.theta_max):
+            return
         if not np.isfinite(y).all():
             bad = np.flatnonzero(~np.isfinite(y))
             raise SimulationDivergedError(t, f"state blow-up: non-finite state component(s) {self._names(bad)}"
@@ -154,10 +159,11 @@ def _singular(t: float, q: np.ndarray, exc: SingularJacobianError) -> Simulation
     return SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}")
 
 
-def _evaluate(controller: Controller, t: float, q, qd, th, check=None, y=None) -> ControllerOutput:
-    """The controller's output; a failure is reported as a state blow-up first if the state is one."""
+def _evaluate(controller: Controller, t: float, q, qd, th, check=None, y=None, method: str = "evaluate"):
+    """The controller's ``evaluate`` (or ``rates``, ``output``) at one state; a failure is reported as a
+    state blow-up first if the state is one."""
     try:
-        return controller.evaluate(t, q, qd, th)
+        return getattr(controller, method)(t, q, qd, th)
     except (SingularJacobianError, NonFiniteError, ArgumentError) as exc:
         if check is not None:  # a blown-up state trips the Jacobian first: name the real fault
             check(t, np.concatenate([q, qd, th]) if y is None else y)
@@ -260,15 +266,15 @@ def simulate(
 
     def rhs(t, y):
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
-        out = _evaluate(controller, t, q, qd, th, check, y)
+        tau, thd = _evaluate(controller, t, q, qd, th, check, y, "rates")  # the lean path
         stats["nfev"] += 1
-        qdd = plant.acceleration(t, q, qd, out.tau)
-        return np.concatenate([qd, qdd, out.theta_hat_dot])
+        qdd = plant.acceleration(t, q, qd, tau)
+        return np.concatenate([qd, qdd, thd])
 
     def sample(i, y):
         """Record sample i at state y; returns ẏ there (the controller's output reused)."""
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
-        out = _evaluate(controller, times[i], q, qd, th, check, y)
+        out = _evaluate(controller, times[i], q, qd, th, check, y, "output")  # evaluate's values, fast
         rec.record(times[i], q, qd, th, out)
         return np.concatenate([qd, plant.acceleration(times[i], q, qd, out.tau), out.theta_hat_dot])
 
