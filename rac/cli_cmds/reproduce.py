@@ -8,6 +8,7 @@ from dataclasses import fields
 from ..errors import SimulationDivergedError
 from ..experiments.section6 import EXPERIMENTS, RUNS
 from ..sim.integrate import DEFAULT_METHOD, METHODS
+from ..viz.live import add_view_argument, paper_view
 from ._args import finite_float, fraction, nonnegative_float, positive_float, positive_int
 
 #: the rac files a reproduce run writes in --out (besides the manifest run.json, report.md and the figures)
@@ -45,6 +46,7 @@ def add_parser(sub) -> None:
     p.add_argument("--substeps", type=positive_int, help="rk4 steps per 1 ms output period (default 1)")
     p.add_argument("--payload-change", dest="payload_change", type=finite_float, help="extra load in the plant, kg")
     p.add_argument("--friction", type=nonnegative_float, help="plant joint viscous friction, N m s/rad")
+    add_view_argument(p)
     p.set_defaults(func=run)
 
 
@@ -67,6 +69,7 @@ def run(a) -> int:
     out = check_output_dir(a.out, "--out")
     ctrl, _, _ = build_adaptive(cfg)
     check_memory(ctrl, cfg.duration, cfg.output_period)  # per run; the runs are recorded one after another
+    view = paper_view(a, cfg)
     make_output_dir(out, "--out")
 
     manifest = RunManifest(out, "rac " + " ".join(getattr(a, "argv", [])), OUTPUTS)
@@ -75,13 +78,15 @@ def run(a) -> int:
     terminal = not quiet and sys.stderr.isatty()  # progress is for a terminal (as rac.progress.Progress)
     try:
         m = reproduce_all(out, cfg, quick=a.quick, only=a.only, figures=not a.no_figures,
-                          say=_say if terminal else None, live=not quiet)
+                          say=_say if terminal else None, live=not quiet,
+                          on_sample=view.chain(None), on_sample_runs=("adaptive",))  # the viewer shows our law
     except (SimulationDivergedError, KeyboardInterrupt) as exc:
         reason = str(exc) if isinstance(exc, SimulationDivergedError) else "interrupted (KeyboardInterrupt)"
         manifest.finish(False, reason)
         exc.rac_note = f"what it computed is in {out} (marked \"complete\": false)"  # rac.cli appends it
         raise
     manifest.finish(True)
+    view.finish()
     skipped = m.get("figures", {}).get("skipped")
     if skipped and not a.no_figures and not terminal:  # on a terminal the progress lines said it
         print(f"rac: figures skipped: {skipped}", file=sys.stderr)

@@ -298,7 +298,8 @@ def quick_config(cfg: PaperConfig) -> PaperConfig:
 
 def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: bool = False,
                   only=None, figures: bool = True, report: bool = True, save_results: bool = True,
-                  say: Callable[[str], None] | None = None, live: bool = False, on_sample=None) -> dict:
+                  say: Callable[[str], None] | None = None, live: bool = False, on_sample=None,
+                  on_sample_runs=None) -> dict:
     """Run section 6 and write metrics.json, the ``.npz`` files, the figures and report.md into ``out``.
 
     Args:
@@ -313,7 +314,8 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
             and ends.
         live: also show the simulated time during each run (:class:`rac.progress.Progress`,
             on stderr, only if it is a terminal).
-        on_sample: also called as ``on_sample(t, sample)`` at each sample of every run.
+        on_sample: also called as ``on_sample(t, sample)`` at each sample of every run (or of
+            the runs named in ``on_sample_runs``; ``rac reproduce --view`` streams our law's).
 
     Returns:
         The metrics dict (also written). ``metrics["figures"]`` lists the PNGs written, or
@@ -366,10 +368,12 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
         spec = specs[name]
         say(f"[{k}/{len(todo)}] {name}: {spec.title}, {spec.duration:g} s simulated ...")
         with Progress(f"[{k}/{len(todo)}] {name}", spec.duration, enabled=None if live else False) as progress:
-            def each(t, sample, progress=progress):
+            extra = on_sample if on_sample_runs is None or name in on_sample_runs else None
+
+            def each(t, sample, progress=progress, extra=extra):
                 progress(t, sample)
-                if on_sample is not None:
-                    on_sample(t, sample)
+                if extra is not None:
+                    extra(t, sample)
             res, block, failure = run_experiment(spec, cfg, on_sample=each, built=built[name])
         experiments[name] = block
         if res is not None:
