@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rac.controllers import AdaptiveController, Controller, ControllerOutput
+from rac.controllers import AdaptiveController, Controller, ControllerOutput, NiemeyerSlotineController
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.objectives import Quadratic
 from rac.redundancy import pseudo_inverse
@@ -77,10 +77,12 @@ def _controllers(rpr, panda):
     ctrl_paper, _, q_paper = build_adaptive(PaperConfig())
     task = PlanarPosition(rpr, "ee")
     ct = ComputedTorque(task, PaperConfig().circle())
-    return [("adaptive", ctrl_paper, q_paper), ("computed torque", ct, q_paper)]
+    ns = NiemeyerSlotineController(task, PaperConfig().circle(), RPRRegressor(), K_D=50.0, P=5.0, Lambda=10.0,
+                                   lambda_s=5.0)
+    return [("adaptive", ctrl_paper, q_paper), ("computed torque", ct, q_paper), ("niemeyer-slotine", ns, q_paper)]
 
 
-@pytest.mark.parametrize("which", ["adaptive", "computed torque"])
+@pytest.mark.parametrize("which", ["adaptive", "computed torque", "niemeyer-slotine"])
 def test_step_is_an_euler_step_of_evaluate(which, rpr, panda, rng):
     name, ctrl, q0 = [c for c in _controllers(rpr, panda) if c[0] == which][0]
     for k in range(3):

@@ -1,30 +1,46 @@
-"""The ``rac reproduce`` command."""
+"""The ``rac reproduce`` command: all of the paper's section 6 (see :mod:`rac.experiments.section6`)."""
 
 from __future__ import annotations
 
-import json
+import sys
 from dataclasses import fields
 
 from ..errors import SimulationDivergedError
+from ..experiments.section6 import EXPERIMENTS, RUNS
 from ..sim.integrate import DEFAULT_METHOD, METHODS
 from ..viz.live import add_view_argument, paper_view
 from ._args import finite_float, fraction, nonnegative_float, positive_float, positive_int
 
-#: the files a reproduce run writes in --out (besides the manifest run.json)
-OUTPUTS = ("metrics.json", "adaptive.npz")
+#: the rac files a reproduce run writes in --out (besides the manifest run.json, report.md and the figures)
+OUTPUTS = ("metrics.json", "zero_dynamics.npz") + tuple(f"{name}.npz" for name in RUNS)
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("reproduce", help="run the paper's section 6.6 experiment and write metrics.json")
+    p = sub.add_parser("reproduce", help="run the paper's section 6 (zero dynamics, baselines, our law): "
+                       "metrics.json, figures, report.md")
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--duration", type=positive_float, help="simulated time, s (default 10)")
+    p.add_argument("--quick", action="store_true", help="shorten every run (2 s) for a smoke test")
+    p.add_argument("--only", nargs="+", metavar="NAME",
+                   help="run only these experiments: " + ", ".join(EXPERIMENTS) + " (default: all)")
+    p.add_argument("--no-figures", dest="no_figures", action="store_true", help="do not write the PNG figures")
+    p.add_argument("--duration", type=positive_float, help="simulated time of each run, s (default 10)")
     p.add_argument("--gamma", type=positive_float, help="gamma of eq. (9), 1/s (default 10; not given in the paper)")
     p.add_argument("--h-r1-center", dest="h_r1_center", type=nonnegative_float,
-                   help="r1 centre of H (default 0.6; the paper prints 0.8, ERRATA item 6)")
+                   help="r1 centre of H (default 0.6; the paper prints 0.8, see the report's errata)")
     p.add_argument("--sigma-width", dest="sigma_width", type=fraction,
                    help="ramp width of sigma as a fraction of theta_bar, in [0, 1) "
                         "(0 = eq. (23) exactly; default 0.01)")
-    p.add_argument("--method", choices=list(METHODS) + ["dopri5"], help=f"integrator (default {DEFAULT_METHOD})")
+    p.add_argument("--ns-lambda-s", dest="ns_lambda_s", type=positive_float,
+                   help="lambda_s of the Niemeyer-Slotine runs ns_p5/ns_p200 (default 5; printed 50)")
+    p.add_argument("--ns-Lambda", dest="ns_Lambda", type=positive_float,
+                   help="Lambda of the Niemeyer-Slotine scheme, 1/s (default gamma; not given in the paper)")
+    p.add_argument("--ns-error-sign", dest="ns_error_sign", choices=["usual", "printed"],
+                   help="sign of the error in x_r of the Niemeyer-Slotine runs (default usual; the paper prints the "
+                        "other, which diverges)")
+    p.add_argument("--method", choices=list(METHODS) + ["dopri5"],
+                   help=f"integrator of our law's runs (default {DEFAULT_METHOD})")
+    p.add_argument("--ns-method", dest="ns_method", choices=list(METHODS) + ["dopri5"],
+                   help="integrator of the Niemeyer-Slotine runs (default DOP853: their first ms is very stiff)")
     p.add_argument("--rtol", type=positive_float,
                    help="relative tolerance of the error-controlled integrators (default 1e-7)")
     p.add_argument("--substeps", type=positive_int, help="rk4 steps per 1 ms output period (default 1)")
@@ -34,10 +50,14 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def _say(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
 def run(a) -> int:
-    from ..experiments.paper import PaperConfig, build_adaptive, reproduce
+    from ..experiments.paper import PaperConfig, build_adaptive
+    from ..experiments.section6 import reproduce_all
     from ..io import RunManifest, check_output_dir, make_output_dir
-    from ..progress import Progress
     from ..sim._guards import check_memory
 
     cfg = PaperConfig()
@@ -48,18 +68,18 @@ def run(a) -> int:
     # everything that can be checked is checked before anything is written
     out = check_output_dir(a.out, "--out")
     ctrl, _, _ = build_adaptive(cfg)
-    check_memory(ctrl, cfg.duration, cfg.output_period)
+    check_memory(ctrl, cfg.duration, cfg.output_period)  # per run; the runs are recorded one after another
     view = paper_view(a, cfg)
     make_output_dir(out, "--out")
 
     manifest = RunManifest(out, "rac " + " ".join(getattr(a, "argv", [])), OUTPUTS)
     manifest.start()
     quiet = getattr(a, "quiet", False)
-    progress = Progress("paper run (section 6.6)", cfg.duration, enabled=False if quiet else None)
-    progress.note(f"starting, {cfg.duration:g} s to simulate ...")
+    terminal = not quiet and sys.stderr.isatty()  # progress is for a terminal (as rac.progress.Progress)
     try:
-        with progress:
-            m = reproduce(out, cfg, on_sample=view.chain(progress))
+        m = reproduce_all(out, cfg, quick=a.quick, only=a.only, figures=not a.no_figures,
+                          say=_say if terminal else None, live=not quiet,
+                          on_sample=view.chain(None), on_sample_runs=("adaptive",))  # the viewer shows our law
     except (SimulationDivergedError, KeyboardInterrupt) as exc:
         reason = str(exc) if isinstance(exc, SimulationDivergedError) else "interrupted (KeyboardInterrupt)"
         manifest.finish(False, reason)
@@ -67,7 +87,15 @@ def run(a) -> int:
         raise
     manifest.finish(True)
     view.finish()
-    ad = m["experiments"]["adaptive"]
-    print(json.dumps(ad, indent=2))
-    print(f"wrote {out / 'metrics.json'} and {out / 'adaptive.npz'}")
+    skipped = m.get("figures", {}).get("skipped")
+    if skipped and not a.no_figures and not terminal:  # on a terminal the progress lines said it
+        print(f"rac: figures skipped: {skipped}", file=sys.stderr)
+    for name, blk in m["experiments"].items():
+        state = f"diverged at t = {blk['diverged']['t']:.3g} s" if "diverged" in blk else "complete"
+        print(f"{name:24s} max |e| = {blk.get('e_max', float('nan')):.3g} m, RMS |e| last 5 s = "
+              f"{blk.get('e_rms_last_5s', float('nan')):.3g} m, r1 at the end = {blk.get('r1_final', float('nan')):.3f}"
+              f" m ({state})")
+    written = ["metrics.json"] + (["report.md"] if (out / "report.md").exists() else [])
+    print(f"wrote {', '.join(str(out / w) for w in written)} and the .npz files"
+          + (f" and {len(m['figures']['files'])} figures" if "files" in m.get("figures", {}) else ""))
     return 0
