@@ -36,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .controllers.adaptation import velocity_loop_number
+from . import _checks as chk
 from .errors import GainError, ShapeError
 
 #: default velocity-loop number κ = T λ_max(M⁻¹K_r)
@@ -43,6 +44,7 @@ KAPPA = 0.1
 
 
 def _check_positive(x: float, name: str) -> float:
+    x = chk.as_float(x, name)
     if not (np.isfinite(x) and x > 0):
         raise GainError(f"{name} must be a finite number > 0, got {x}")
     return float(x)
@@ -55,17 +57,24 @@ def velocity_gain(M: np.ndarray, period: float, kappa: float = KAPPA) -> np.ndar
         GainError: κ not in (0, 2) (κ ≥ 2 is unstable when sampled) or T ≤ 0.
     """
     _check_positive(period, "period")
+    kappa = chk.as_float(kappa, "kappa")
     if not (np.isfinite(kappa) and 0 < kappa < 2):
         raise GainError(f"kappa must be in (0, 2) (a sampled velocity loop is unstable at κ >= 2), got {kappa}")
     M = np.asarray(M, dtype=float)
     if M.ndim != 2 or M.shape[0] != M.shape[1]:
         raise ShapeError(f"M must be a square matrix, got shape {M.shape}")
+    M = chk.gain_matrix(M, M.shape[0], "M")
     return (kappa / period) * 0.5 * (M + M.T)
 
 
 def max_period(K_r: np.ndarray, M: np.ndarray, kappa: float = KAPPA) -> float:
     """The largest T (s) with T λ_max(M⁻¹ K_r) ≤ κ: rule 2."""
-    return kappa / velocity_loop_number(np.asarray(K_r, dtype=float), np.asarray(M, dtype=float), 1.0)
+    kappa = _check_positive(kappa, "kappa")
+    M = chk.as_array(M, "M")
+    if M.ndim != 2 or M.shape[0] != M.shape[1]:
+        raise ShapeError(f"M must be a square matrix, got shape {M.shape}")
+    n = M.shape[0]
+    return kappa / velocity_loop_number(chk.gain_matrix(K_r, n, "K_r"), chk.gain_matrix(M, n, "M"), 1.0)
 
 
 def adaptation_gain(Y: np.ndarray, M: np.ndarray, k: float, w0: float = 1.0) -> float:
@@ -79,8 +88,14 @@ def adaptation_gain(Y: np.ndarray, M: np.ndarray, k: float, w0: float = 1.0) -> 
     """
     _check_positive(k, "k")
     _check_positive(w0, "w0")
-    L = np.linalg.cholesky(np.asarray(M, dtype=float))
-    Z = np.linalg.solve(L, np.asarray(Y, dtype=float))  # L⁻¹ Y
+    M = chk.as_array(M, "M")
+    if M.ndim != 2 or M.shape[0] != M.shape[1]:
+        raise ShapeError(f"M must be a square matrix, got shape {M.shape}")
+    Y = chk.check_finite(chk.as_array(Y, "Y"), "Y")
+    if Y.ndim != 2 or Y.shape[0] != M.shape[0]:
+        raise ShapeError(f"Y must have shape ({M.shape[0]}, p), got {Y.shape}")
+    L = np.linalg.cholesky(chk.gain_matrix(M, M.shape[0], "M"))
+    Z = np.linalg.solve(L, Y)  # L⁻¹ Y
     lam = float(np.linalg.eigvalsh(Z @ Z.T)[-1])  # λ_max(M⁻¹ Y Yᵀ)
     if not lam > 0:
         raise GainError("the probe regressor Y is zero: pick a state with motion or gravity")

@@ -62,6 +62,7 @@ def _check_n(own: int, n: int) -> None:
 
 
 def _positive_weight(weight: float, name: str = "weight") -> float:
+    weight = _checks.as_float(weight, name)
     if not (np.isfinite(weight) and weight > 0):
         raise GainError(f"{name} must be a finite number > 0, got {weight}")
     return float(weight)
@@ -160,8 +161,10 @@ class JointLimits:
     bounded: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        lo = np.asarray(self.lower, dtype=float)
-        hi = np.asarray(self.upper, dtype=float)
+        lo = _checks.as_array(self.lower, "lower")
+        hi = _checks.as_array(self.upper, "upper")
+        if np.isnan(lo).any() or np.isnan(hi).any():
+            raise ShapeError(f"lower and upper must be numbers or ±inf, got NaN in {lo} / {hi}")
         if lo.ndim != 1 or lo.shape != hi.shape:
             raise ShapeError(f"lower and upper must be vectors of one length, got shapes {lo.shape} and {hi.shape}")
         self.weight = _positive_weight(self.weight)

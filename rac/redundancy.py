@@ -136,8 +136,11 @@ class Damping:
     max_damping: float = 0.02
 
     def __post_init__(self):
+        from ._checks import as_float
+
         for name in ("threshold", "max_damping"):
-            v = getattr(self, name)
+            v = as_float(getattr(self, name), f"Damping {name}")
+            object.__setattr__(self, name, v)
             if not (np.isfinite(v) and v > 0):
                 raise GainError(f"Damping {name} must be a finite number > 0, got {v}")
 

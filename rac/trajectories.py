@@ -205,8 +205,8 @@ class MinimumJerk:
 def _rotation(R, name: str) -> np.ndarray:
     if isinstance(R, pin.SE3):
         R = R.rotation
-    R = np.asarray(R, dtype=float)
-    if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+    R = chk.as_array(R, name)
+    if R.shape != (3, 3) or not np.isfinite(R).all() or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
         raise TrajectoryError(f"{name} must be a rotation matrix (3, 3) or an SE3, got {R!r}")
     return R
 

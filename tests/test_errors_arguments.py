@@ -312,3 +312,23 @@ def test_property_tasks(rpr, frame, kind):
     task = _finite_or_rac(lambda: rac.make_task(kind, rpr, frame))
     if task is not None:
         assert task.dim < rpr.nq and np.isfinite(task.value(np.array([0.1, 0.5, 0.2]))).all()
+
+
+@FAST
+@given(a=VALUES, b=VALUES, c=VALUES, d=VALUES)
+def test_property_newer_paths_objectives_gains(rpr, a, b, c, d):
+    """Line, PosePath, JointLimits, Manipulability, FromFunctions, Damping, the gain rules: finite or RacError."""
+    from rac import gains, objectives, redundancy, trajectories
+
+    _finite_or_rac(lambda: trajectories.Line(a, b, c))
+    _finite_or_rac(lambda: trajectories.PosePath(Line3, a, b, c))
+    _finite_or_rac(lambda: objectives.JointLimits(a, b, c))
+    _finite_or_rac(lambda: objectives.Manipulability(rac.PlanarPosition(rpr, "ee"), a))
+    _finite_or_rac(lambda: redundancy.Damping(a, b))
+    _finite_or_rac(lambda: gains.velocity_gain(a, b, c))
+    _finite_or_rac(lambda: gains.max_period(a, b, c))
+    _finite_or_rac(lambda: gains.adaptation_gain(a, b, c, d))
+    _finite_or_rac(lambda: gains.shaped_gains(rpr, a, b))
+
+
+Line3 = Circle((0.0, 0.0, 0.5), 0.1, 2.0)
