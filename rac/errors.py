@@ -106,3 +106,11 @@ class RacWarning(UserWarning):
 
 class EffortLimitWarning(RacWarning, RuntimeWarning):
     """A controller commanded a torque beyond the model's effort limit (it is not clamped)."""
+
+
+class NativeUnavailableError(RacError, ImportError):
+    """The native controller step was requested but the extension is not built."""
+
+
+class NativeFallbackWarning(RacWarning):
+    """The native step was requested, but part of the controller (a user callable) runs in Python."""
