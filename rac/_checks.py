@@ -135,6 +135,8 @@ def gain_matrix(x, n: int, name: str) -> np.ndarray:
         GainError: not finite, not symmetric, or not positive definite.
     """
     a = as_array(x, name)
+    if n < 1:
+        raise ShapeError(f"{name} must be a gain on n >= 1 coordinates, got n = {n}")
     if a.ndim == 0:
         if not math.isfinite(float(a)):
             raise GainError(f"{name} must be finite, got {float(a)}")

@@ -172,8 +172,8 @@ def safe_w_max(period: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarra
     """
     period, margin = chk.positive(period, "period", what=" (s)"), chk.positive(margin, "margin")
     Y = chk.check_finite(chk.as_array(Y, "Y"), "Y")
-    if Y.ndim != 2:
-        raise chk.ShapeError(f"Y must be a matrix (n, p), got shape {Y.shape}")
+    if Y.ndim != 2 or Y.size == 0:
+        raise chk.ShapeError(f"Y must be a non-empty matrix (n, p), got shape {Y.shape}")
     n, p = Y.shape
     Gamma_inv = chk.gain_matrix(Gamma_inv, p, "Gamma_inv")
     D = chk.gain_matrix(D, n, "D")
