@@ -2,9 +2,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from rac.errors import RacError
-
-from rac.errors import TrajectoryError
+from rac.errors import ArgumentError, ShapeError, TrajectoryError
 from rac.trajectories import Circle, Fixed, Line, MinimumJerk, PosePath, minimum_jerk_law
 
 
@@ -48,21 +46,21 @@ def test_fixed_pose_target():
 
 
 def test_invalid_paths():
-    with pytest.raises(RacError, match="radius"):
+    with pytest.raises(ArgumentError, match="radius"):
         Circle((0, 0), -0.1, 1.0)
-    with pytest.raises(RacError, match="plane"):
+    with pytest.raises(ArgumentError, match="plane"):
         Circle((0, 0, 0), 0.1, 1.0, plane=((1, 0, 0), (1, 0, 0)))
-    with pytest.raises(RacError, match="duration"):
+    with pytest.raises(ArgumentError, match="Line duration must be a finite number > 0"):
         Line((0, 0), (1, 1), 0.0)
-    with pytest.raises(RacError, match="shapes"):
+    with pytest.raises(ShapeError, match="shapes"):
         MinimumJerk((0, 0), (1, 1, 1), 1.0)
-    with pytest.raises(RacError, match="3-D position"):
+    with pytest.raises(ShapeError, match="3-D samples"):
         PosePath(Circle((0, 0), 0.1, 1.0), np.eye(3))
-    with pytest.raises(RacError, match="rotation matrix"):
+    with pytest.raises(TrajectoryError, match="rotation matrix"):
         PosePath(Line((0, 0, 0), (1, 0, 0), 1.0), 2 * np.eye(3))
-    with pytest.raises(RacError, match="rotation_duration"):
+    with pytest.raises(TrajectoryError, match="rotation_duration"):
         PosePath(Line((0, 0, 0), (1, 0, 0), 1.0), np.eye(3), goal_rotation=pin.exp3(np.array([0, 0, 1.0])))
-    with pytest.raises(RacError, match="half turn"):
+    with pytest.raises(TrajectoryError, match="half turn"):
         PosePath(Line((0, 0, 0), (1, 0, 0), 1.0), np.eye(3), pin.exp3(np.array([0, 0, np.pi])), 1.0)
 
 

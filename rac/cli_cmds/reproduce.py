@@ -7,6 +7,7 @@ from dataclasses import fields
 
 from ..errors import SimulationDivergedError
 from ..sim.integrate import DEFAULT_METHOD, METHODS
+from ..viz.live import add_view_argument, paper_view
 from ._args import finite_float, fraction, nonnegative_float, positive_float, positive_int
 
 #: the files a reproduce run writes in --out (besides the manifest run.json)
@@ -29,6 +30,7 @@ def add_parser(sub) -> None:
     p.add_argument("--substeps", type=positive_int, help="rk4 steps per 1 ms output period (default 1)")
     p.add_argument("--payload-change", dest="payload_change", type=finite_float, help="extra load in the plant, kg")
     p.add_argument("--friction", type=nonnegative_float, help="plant joint viscous friction, N m s/rad")
+    add_view_argument(p)
     p.set_defaults(func=run)
 
 
@@ -47,6 +49,7 @@ def run(a) -> int:
     out = check_output_dir(a.out, "--out")
     ctrl, _, _ = build_adaptive(cfg)
     check_memory(ctrl, cfg.duration, cfg.output_period)
+    view = paper_view(a, cfg)
     make_output_dir(out, "--out")
 
     manifest = RunManifest(out, "rac " + " ".join(getattr(a, "argv", [])), OUTPUTS)
@@ -56,13 +59,14 @@ def run(a) -> int:
     progress.note(f"starting, {cfg.duration:g} s to simulate ...")
     try:
         with progress:
-            m = reproduce(out, cfg, on_sample=progress)
+            m = reproduce(out, cfg, on_sample=view.chain(progress))
     except (SimulationDivergedError, KeyboardInterrupt) as exc:
         reason = str(exc) if isinstance(exc, SimulationDivergedError) else "interrupted (KeyboardInterrupt)"
         manifest.finish(False, reason)
         exc.rac_note = f"what it computed is in {out} (marked \"complete\": false)"  # rac.cli appends it
         raise
     manifest.finish(True)
+    view.finish()
     ad = m["experiments"]["adaptive"]
     print(json.dumps(ad, indent=2))
     print(f"wrote {out / 'metrics.json'} and {out / 'adaptive.npz'}")

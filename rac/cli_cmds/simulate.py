@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from ..viz.live import add_view_argument, start_view
 from ._args import finite_float, nonnegative_float, nonzero_float, positive_float
 
 
@@ -27,6 +28,7 @@ def add_parser(sub) -> None:
                    help="w_t of section 6.6 (default) or w_t = 1")
     p.add_argument("--no-adapt", action="store_true", help="freeze theta_hat (section 6.4)")
     p.add_argument("--out", help="save the run as .npz")
+    add_view_argument(p)
     p.set_defaults(func=run)
 
 
@@ -68,15 +70,17 @@ def run(a) -> int:
     plant = PinocchioPlant(robot, payload_mass=a.payload, payload_frame=a.frame)
     quiet = getattr(a, "quiet", False)
     failure = None
+    view = start_view(a, robot, trajectory=traj, duration=a.duration, q0=q0, frame=a.frame)
     with Progress(f"simulate {robot.name}", a.duration, enabled=False if quiet else None) as progress:
         try:
-            res = simulate(ctrl, plant, q0, duration=a.duration, on_sample=progress)
+            res = simulate(ctrl, plant, q0, duration=a.duration, on_sample=view.chain(progress))
         except (SimulationDivergedError, KeyboardInterrupt) as exc:
             failure, res = exc, getattr(exc, "partial", None)
     if failure is not None:
         if out is not None and res is not None:
             failure.rac_note = f"wrote what it computed to {res.save(out)} (info \"complete\": false)"
         raise failure
+    view.finish()
     en = np.linalg.norm(res.e, axis=1)
     print(f"{robot.name}: {a.task} task at {a.frame}, n = {robot.nq}, {reg.n_params} base parameters")
     print(f"|e| max {en.max():.3e} m, final {en[-1]:.3e} m; V {res.V[0]:.4g} -> {res.V[-1]:.4g}; "
