@@ -63,3 +63,11 @@ class SimulationDivergedError(RacError, ArithmeticError):
         self.t = t
         self.reason = reason
         self.partial = partial
+
+
+class LimitError(RacError, ValueError):
+    """A torque, rate or joint limit given is not valid (not > 0, wrong shape)."""
+
+
+class PlantMismatchError(RacError, ValueError):
+    """A simulator's compiled model does not have the dynamics of the Pinocchio model it was built from."""

@@ -5,6 +5,15 @@ from .integrate import DEFAULT_METHOD, METHODS
 from .pinocchio_plant import PinocchioPlant
 from .plant import Plant
 from .result import SimulationResult
+from .limits import TorqueLimiter
 
-__all__ = ["DEFAULT_METHOD", "METHODS", "PinocchioPlant", "Plant", "Sample", "SimulationResult", "simulate",
+
+def __getattr__(name):  # MuJoCoPlant needs the optional extra `mujoco`: import it on first use
+    if name == "MuJoCoPlant":
+        from .mujoco_plant import MuJoCoPlant
+
+        return MuJoCoPlant
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+__all__ = ["DEFAULT_METHOD", "METHODS", "MuJoCoPlant", "PinocchioPlant", "TorqueLimiter", "Plant", "Sample", "SimulationResult", "simulate",
            "simulate_sampled"]

@@ -4,7 +4,11 @@ The plant is a separate copy of the model so that the controller's model is not
 the plant by construction: it can carry a different payload, joint viscous
 friction and an external disturbance torque.
 
-    M(q) q̈ + C(q, q̇) q̇ + g(q) = τ - F_v q̇ + τ_dist(t, q, q̇)
+    (M(q) + B) q̈ + C(q, q̇) q̇ + g(q) = sat(τ) - F_v q̇ + τ_dist(t, q, q̇)
+
+with B = diag(armature) the rotor inertia and sat the optional torque limits
+(:mod:`rac.sim.limits`: effort saturation at the URDF's effort limits, and in a sampled
+loop a torque-rate limit).
 """
 
 from __future__ import annotations
@@ -16,7 +20,27 @@ import pinocchio as pin
 
 from .._checks import as_vector
 from ..robot import Robot
+from .limits import TorqueLimiter, effort_limiter
 from .plant import Plant
+
+
+def add_payload(model: pin.Model, robot: Robot, mass: float, frame: str | None) -> str:
+    """Add a point mass (kg) at the origin of ``frame`` to ``model`` (a copy of ``robot.model``).
+
+    Returns the frame name used (default: the model's last frame).
+
+    Raises:
+        ValueError: the body would be left with non-positive mass.
+    """
+    fname = frame or robot.model.frames[len(robot.model.frames) - 1].name
+    fid = robot.frame_id(fname)
+    frm = model.frames[fid]
+    joint = frm.parentJoint
+    added = frm.placement.act(pin.Inertia.FromSphere(float(mass), 0.0))
+    model.inertias[joint] = model.inertias[joint] + added
+    if model.inertias[joint].mass <= 0:
+        raise ValueError(f"payload {mass} kg leaves body {model.names[joint]} with non-positive mass")
+    return fname
 
 
 class PinocchioPlant(Plant):
@@ -30,6 +54,15 @@ class PinocchioPlant(Plant):
         friction: joint viscous friction coefficients F_v (n,) or a scalar (N m s/rad).
         disturbance: callable ``(t, q, qd) -> (n,)`` external torque.
         substeps: RK4 steps per period when a sampled loop advances the plant (>= 1).
+        armature: rotor inertia added to M's diagonal (n,) or scalar, kg m² (Pinocchio's
+            ``model.armature``; URDF has no such field).
+        torque_limits: saturate τ at the URDF's effort limits (True), at given limits
+            (scalar or (n,), N m), or not (False, default).
+        torque_rate_limit: in a sampled loop, limit |τ̇_i| (N m/s; libfranka: 1000); the
+            continuous :func:`rac.simulate` refuses a plant with one.
+
+    After each :meth:`advance`, ``last_applied_torque`` (n,) is the torque the plant
+    applied over the period.
     """
 
     def __init__(
@@ -40,17 +73,18 @@ class PinocchioPlant(Plant):
         friction=0.0,
         disturbance: Callable | None = None,
         substeps: int = 10,
+        armature=0.0,
+        torque_limits=False,
+        torque_rate_limit=None,
     ):
         model = robot.model.copy()
         if payload_mass:
-            fname = payload_frame or robot.model.frames[len(robot.model.frames) - 1].name
-            fid = robot.frame_id(fname)
-            frame = model.frames[fid]
-            joint = frame.parentJoint
-            added = frame.placement.act(pin.Inertia.FromSphere(float(payload_mass), 0.0))
-            model.inertias[joint] = model.inertias[joint] + added
-            if model.inertias[joint].mass <= 0:
-                raise ValueError(f"payload {payload_mass} kg leaves body {model.names[joint]} with non-positive mass")
+            add_payload(model, robot, payload_mass, payload_frame)
+        arm = np.asarray(armature, dtype=float)
+        arm = np.full(robot.nq, float(arm)) if arm.ndim == 0 else as_vector(arm, robot.nq, "armature")
+        if (arm < 0).any() or not np.isfinite(arm).all():
+            raise ValueError(f"armature must be finite and >= 0, got {arm}")
+        model.armature = arm
         self.robot = Robot(model=model, data=model.createData(), name=robot.name + "-plant", source=robot.source,
                            urdf_path=robot.urdf_path, unbounded_joints=robot.unbounded_joints)
         n = robot.nq
@@ -62,13 +96,48 @@ class PinocchioPlant(Plant):
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f"substeps must be an integer >= 1, got {substeps}")
         self.substeps = int(substeps)
+        self.armature = arm
+        self.limiter: TorqueLimiter | None = effort_limiter(n, torque_limits, self.effort_limits, torque_rate_limit)
+        self.last_applied_torque: np.ndarray | None = None
+
+    @property
+    def torque_rate_limit(self):
+        """The torque-rate limit (n,) N m/s, or None."""
+        return None if self.limiter is None else self.limiter.rate
+
+    def reset(self) -> None:
+        """Forget the torque-rate limiter's previous output (a sampled loop calls this first)."""
+        if self.limiter is not None:
+            self.limiter.reset()
+        self.last_applied_torque = None
 
     @property
     def model(self) -> pin.Model:
         return self.robot.model
 
     def acceleration(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q̈ (n,) by ABA under τ, friction and disturbance."""
+        """q̈ (n,) by ABA under τ (effort-saturated if enabled), friction and disturbance."""
+        if self.limiter is not None:
+            tau = self.limiter.saturate(tau)
+        return self._acceleration(t, q, qd, tau)
+
+    def advance(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q̇) at t + dt under τ held (after the torque limits): ``substeps`` RK4 steps."""
+        from .integrate import rk4_steps
+
+        if self.limiter is not None:
+            tau = self.limiter.apply(tau, dt)
+        self.last_applied_torque = np.array(tau, dtype=float)
+        n = self.n
+
+        def f(s, z):
+            return np.concatenate([z[n:], self._acceleration(s, z[:n], z[n:], tau)])
+
+        z = rk4_steps(f, t, np.concatenate([q, qd]), t + dt, self.substeps)
+        return z[:n], z[n:]
+
+    def _acceleration(self, t, q, qd, tau):
         u = tau - self.friction * qd
         if self.disturbance is not None:
             u = u + as_vector(self.disturbance(t, q, qd), self.n, "disturbance torque")
@@ -97,6 +166,11 @@ class PinocchioPlant(Plant):
         return np.where(e > 0, e, np.inf)
 
     def true_parameters(self, regressor) -> np.ndarray | None:
-        """``regressor.parameters_of(self.robot)`` where the regressor has it (the true θ)."""
+        """``regressor.parameters_of(self.robot)`` where the regressor has it (the true θ).
+
+        None with armature: rotor inertia is not among the rigid-body parameters.
+        """
+        if self.armature.any():
+            return None
         f = getattr(regressor, "parameters_of", None)
         return None if f is None else np.asarray(f(self.robot), dtype=float)

@@ -1,0 +1,360 @@
+"""The MuJoCo plant: an independent simulator of the arm, compiled from the same URDF.
+
+:class:`MuJoCoPlant` lets MuJoCo's own dynamics (its composite-rigid-body M, RNE bias
+forces, constraint solver and integrators) play the arm, so that a controller built on
+the Pinocchio model is tested against code that shares none of it. It adds what a
+rigid-body URDF does not say: rotor armature, joint viscous damping, Coulomb friction
+(MuJoCo's ``frictionloss``), an extra payload, torque limits.
+
+How the model is built (MuJoCo's URDF import has defaults that would silently change
+the "true" arm):
+
+* visual and collision elements are dropped (no meshes to find, no contacts);
+* fixed links are kept as bodies (``fusestatic="false"``) so frames exist by name, and
+  ``balanceinertia`` is off: an inertia MuJoCo cannot accept is an error, not a
+  silent change;
+* joints locked in the :class:`~rac.robot.Robot` (for instance Panda's fingers) become
+  fixed joints at the pose the Pinocchio model locked them in;
+* URDF damping and friction are replaced by this plant's options (default 0), joint
+  position limits are not enforced unless asked (the Pinocchio plant does not enforce
+  them either; both report excursions), contacts are disabled.
+
+At construction the compiled model is checked against Pinocchio (the robot's model with
+the same payload and armature): M(q), C(q, q̇) q̇ and g(q) at ``check_states`` random
+states must agree to ``check_rtol`` (relative to the largest entry), else
+:class:`~rac.errors.PlantMismatchError`.
+
+The plant steps MuJoCo at its own sub-period dt / ``substeps`` under the held τ
+(written to ``qfrc_applied``). Its dynamics:
+
+    (M(q) + B) q̈ + C(q, q̇) q̇ + g(q) = sat(τ) - D q̇ - τ_f,   |τ_f,i| ≤ f_i (Coulomb)
+
+MuJoCo's Coulomb friction is a soft constraint (its default solver impedance): under a
+net torque below f a joint at rest creeps rather than sticks (Panda, f = 0.5 N m, net
+0.2 N m: about 0.02 rad in 0.5 s, against 3.6 rad without friction).
+
+Requires the optional extra ``mujoco`` (``pip install rac[mujoco]``).
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pinocchio as pin
+
+from .._checks import as_vector
+from ..errors import PlantMismatchError, RobotLoadError
+from ..robot import Robot
+from .limits import TorqueLimiter, effort_limiter
+from .pinocchio_plant import PinocchioPlant
+from .plant import Plant
+
+#: MuJoCo integrators by name (MuJoCo's ``mjtIntegrator``)
+INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
+
+
+def _import_mujoco():
+    try:
+        import mujoco
+    except ImportError as exc:  # pragma: no cover - optional extra
+        raise ImportError("the MuJoCo plant needs the optional extra: pip install 'rac[mujoco]'") from exc
+    return mujoco
+
+
+def _vector(value, n: int, name: str) -> np.ndarray:
+    a = np.asarray(value, dtype=float)
+    a = np.full(n, float(a)) if a.ndim == 0 else as_vector(a, n, name)
+    if not np.isfinite(a).all() or (a < 0).any():
+        raise ValueError(f"{name} must be finite and >= 0, got {a}")
+    return a
+
+
+def urdf_for_mujoco(robot: Robot) -> str:
+    """The robot's URDF rewritten for MuJoCo's compiler (see the module docstring).
+
+    Raises:
+        RobotLoadError: the robot has no URDF file, or its URDF does not parse.
+    """
+    if robot.urdf_path is None or not robot.urdf_path.is_file():
+        raise RobotLoadError(f"{robot.name}: the MuJoCo plant is built from a URDF file, and this robot has none")
+    try:
+        root = ET.fromstring(robot.urdf_path.read_text())
+    except ET.ParseError as exc:
+        raise RobotLoadError(f"{robot.urdf_path}: not valid XML: {exc}") from exc
+    for link in root.findall("link"):
+        for tag in ("visual", "collision"):
+            for e in link.findall(tag):
+                link.remove(e)
+    for e in root.findall("mujoco"):
+        root.remove(e)
+    model, data = robot.model, robot.data
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    kept = set(robot.joint_names)
+    for j in root.findall("joint"):
+        if j.get("type") == "fixed" or j.get("name") in kept:
+            if j.get("type") == "continuous":
+                j.set("type", "revolute")  # rac treats it as an unbounded angle; MuJoCo: a hinge
+                lim = j.find("limit")
+                if lim is not None:
+                    lim.attrib.pop("lower", None)
+                    lim.attrib.pop("upper", None)
+            for tag in ("dynamics", "mimic"):
+                for e in j.findall(tag):
+                    j.remove(e)
+            continue
+        # a joint locked in the Pinocchio model: fixed at the pose Pinocchio locked it in
+        parent, child = j.find("parent").get("link"), j.find("child").get("link")
+        if not (model.existFrame(parent) and model.existFrame(child)):
+            raise RobotLoadError(f"{robot.name}: cannot place locked joint {j.get('name')!r} (links missing)")
+        rel = data.oMf[model.getFrameId(parent)].actInv(data.oMf[model.getFrameId(child)])
+        j.set("type", "fixed")
+        for tag in ("origin", "axis", "limit", "dynamics", "mimic", "calibration", "safety_controller"):
+            for e in j.findall(tag):
+                j.remove(e)
+        rpy = pin.rpy.matrixToRpy(rel.rotation)
+        ET.SubElement(j, "origin", {"xyz": " ".join(repr(float(v)) for v in rel.translation),
+                                    "rpy": " ".join(repr(float(v)) for v in rpy)})
+    mj = ET.SubElement(root, "mujoco")
+    ET.SubElement(mj, "compiler", {"fusestatic": "false", "balanceinertia": "false", "discardvisual": "true",
+                                   "inertiafromgeom": "false", "angle": "radian", "strippath": "false"})
+    return ET.tostring(root, encoding="unicode")
+
+
+class MuJoCoPlant(Plant):
+    """The arm simulated by MuJoCo (see the module docstring).
+
+    Args:
+        robot: the robot whose URDF is compiled (its locked joints stay locked).
+        armature: rotor inertia per joint (n,) or scalar, kg m².
+        damping: joint viscous damping (n,) or scalar, N m s/rad.
+        friction: Coulomb friction torque (n,) or scalar, N m (MuJoCo ``frictionloss``).
+        payload_mass: extra point mass (kg, > 0) at the origin of ``payload_frame``.
+        payload_frame: frame name (default: the model's last frame).
+        substeps: MuJoCo steps per period in a sampled loop (sub-period dt / substeps).
+        integrator: one of :data:`INTEGRATORS` (default ``"RK4"``).
+        torque_limits: saturate τ at the URDF's effort limits (True), at given limits
+            (scalar or (n,), N m), or not (False).
+        torque_rate_limit: in a sampled loop, limit |τ̇_i| (N m/s; libfranka: 1000).
+        enforce_joint_limits: let MuJoCo enforce the URDF position limits (hard stops);
+            default False (excursions are reported, as with the Pinocchio plant).
+        check_states: number of random states for the load-time comparison (>= 1).
+        check_rtol: tolerance of that comparison, relative to the largest entry of each
+            quantity.
+        seed: seed of the random check states.
+
+    Attributes:
+        mj_model, mj_data: MuJoCo's compiled model and data.
+        reference: the :class:`~rac.sim.PinocchioPlant` with the same payload and
+            armature, the model the MuJoCo one was checked against (its parameters
+            are the true rigid-body parameters).
+        check_errors: the largest relative differences found at load time
+            (``{"M": ..., "bias": ..., "gravity": ...}``).
+        last_applied_torque: (n,) the torque applied over the last :meth:`advance`.
+
+    Raises:
+        RobotLoadError: no URDF, or MuJoCo's compiler rejects it (say, a singular inertia).
+        PlantMismatchError: MuJoCo's dynamics differ from Pinocchio's.
+        ValueError: a negative option, a payload <= 0 or an unknown integrator.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        *,
+        armature=0.0,
+        damping=0.0,
+        friction=0.0,
+        payload_mass: float = 0.0,
+        payload_frame: str | None = None,
+        substeps: int = 10,
+        integrator: str = "RK4",
+        torque_limits=False,
+        torque_rate_limit=None,
+        enforce_joint_limits: bool = False,
+        check_states: int = 4,
+        check_rtol: float = 1e-6,
+        seed: int = 0,
+    ):
+        mujoco = _import_mujoco()
+        self._mj = mujoco
+        n = robot.nq
+        self.n = n
+        self.robot = robot
+        self.joint_names = list(robot.joint_names)
+        if int(substeps) != substeps or substeps < 1:
+            raise ValueError(f"substeps must be an integer >= 1, got {substeps}")
+        self.substeps = int(substeps)
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+        self.integrator = integrator
+        self.armature = _vector(armature, n, "armature")
+        self.damping = _vector(damping, n, "damping")
+        self.friction = _vector(friction, n, "friction")
+        if payload_mass < 0 or not np.isfinite(payload_mass):
+            raise ValueError(f"payload_mass must be >= 0 on the MuJoCo plant (it adds a body), got {payload_mass}")
+        self.payload_mass = float(payload_mass)
+        self.reference = PinocchioPlant(robot, payload_mass=payload_mass, payload_frame=payload_frame,
+                                        armature=self.armature)
+
+        spec = mujoco.MjSpec.from_string(urdf_for_mujoco(robot))
+        if payload_mass > 0:
+            fname = payload_frame or robot.model.frames[len(robot.model.frames) - 1].name
+            frm = robot.model.frames[robot.frame_id(fname)]
+            jname = robot.model.names[frm.parentJoint]
+            body = self._joint_body(spec, jname)
+            # a rigidly attached child body: the point mass at the frame's origin
+            # (ipos/iquat set explicitly: the spec's default "unset" ipos is not the body origin)
+            body.add_body(name="rac_payload", pos=np.array(frm.placement.translation), mass=self.payload_mass,
+                          ipos=np.zeros(3), iquat=np.array([1.0, 0.0, 0.0, 0.0]), inertia=np.zeros(3),
+                          explicitinertial=True)
+        try:
+            m = spec.compile()
+        except ValueError as exc:
+            raise RobotLoadError(f"{robot.name}: MuJoCo's compiler rejects the URDF (rac keeps inertias as they "
+                                 f"are, balanceinertia off): {exc}") from exc
+        names = [m.joint(i).name for i in range(m.njnt)]
+        missing = [j for j in self.joint_names if j not in names]
+        if missing or m.nv != n:
+            raise PlantMismatchError(f"{robot.name}: MuJoCo's model has joints {names}, Pinocchio's "
+                                     f"{self.joint_names} (missing in MuJoCo: {missing})")
+        ids = [names.index(j) for j in self.joint_names]
+        self._qadr = np.array([m.jnt_qposadr[i] for i in ids])
+        self._vadr = np.array([m.jnt_dofadr[i] for i in ids])
+        m.dof_armature[self._vadr] = self.armature
+        m.dof_damping[self._vadr] = self.damping
+        m.dof_frictionloss[self._vadr] = self.friction
+        m.opt.integrator = getattr(mujoco.mjtIntegrator, {"RK4": "mjINT_RK4", "Euler": "mjINT_EULER",
+                                                          "implicit": "mjINT_IMPLICIT",
+                                                          "implicitfast": "mjINT_IMPLICITFAST"}[integrator])
+        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+        if not enforce_joint_limits:
+            m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+        self.enforce_joint_limits = bool(enforce_joint_limits)
+        g_pin = np.array(robot.model.gravity.linear)
+        m.opt.gravity[:] = g_pin
+        self.mj_model, self.mj_data = m, mujoco.MjData(m)
+        self.limiter: TorqueLimiter | None = effort_limiter(n, torque_limits, self.effort_limits, torque_rate_limit)
+        self.last_applied_torque: np.ndarray | None = None
+        if int(check_states) != check_states or check_states < 1:
+            raise ValueError(f"check_states must be an integer >= 1, got {check_states}")
+        self.check_errors = self._check_against_pinocchio(int(check_states), float(check_rtol), seed)
+
+    # -- construction helpers ------------------------------------------------------------
+    @staticmethod
+    def _joint_body(spec, jname: str):
+        for j in spec.joints:
+            if j.name == jname:
+                return j.parent
+        raise PlantMismatchError(f"MuJoCo's model has no joint {jname!r}")
+
+    def rigid_body_terms(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """MuJoCo's M(q) (with armature) (n, n), C(q, q̇) q̇ + g(q) (n,) and g(q) (n,), model order."""
+        mj, m, d = self._mj, self.mj_model, self.mj_data
+        d.qpos[self._qadr] = q
+        d.qvel[:] = 0.0
+        mj.mj_forward(m, d)
+        g = d.qfrc_bias[self._vadr].copy()
+        d.qvel[self._vadr] = qd
+        mj.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mj.mj_fullM(m, d, M)
+        M = M[np.ix_(self._vadr, self._vadr)]
+        return M, d.qfrc_bias[self._vadr].copy(), g
+
+    def _check_against_pinocchio(self, k: int, rtol: float, seed: int) -> dict:
+        ref = self.reference.robot
+        rng = np.random.default_rng(seed)
+        worst = {"M": 0.0, "bias": 0.0, "gravity": 0.0}
+        for _ in range(k):
+            q = ref.random_configuration(rng, margin=0.05)
+            qd = rng.uniform(-1.0, 1.0, self.n)
+            M, bias, g = self.rigid_body_terms(q, qd)
+            expect = {"M": ref.mass_matrix(q), "bias": pin.nonLinearEffects(ref.model, ref.data, q, qd).copy(),
+                      "gravity": ref.gravity(q)}
+            got = {"M": M, "bias": bias, "gravity": g}
+            for key in worst:
+                scale = max(np.abs(expect[key]).max(), 1e-9)
+                err = float(np.abs(got[key] - expect[key]).max() / scale)
+                worst[key] = max(worst[key], err)
+                if not err <= rtol:
+                    label = {"M": "M(q)", "bias": "C(q, qd) qd + g(q)", "gravity": "g(q)"}[key]
+                    raise PlantMismatchError(
+                        f"{self.robot.name}: MuJoCo's compiled model disagrees with Pinocchio's on {label} by "
+                        f"{err:.2e} (relative, allowed {rtol:.0e}) at q = {np.array2string(q, precision=3)}; "
+                        "MuJoCo's URDF import changed the arm (fused links, rebalanced inertias or lost "
+                        "joints?), so it cannot be used as the true plant")
+        return worst
+
+    # -- Plant interface -----------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the torque-rate limiter's previous output (a sampled loop calls this first)."""
+        if self.limiter is not None:
+            self.limiter.reset()
+        self.last_applied_torque = None
+
+    @property
+    def torque_rate_limit(self):
+        """The torque-rate limit (n,) N m/s, or None."""
+        return None if self.limiter is None else self.limiter.rate
+
+    def _set(self, t, q, qd, tau):
+        d = self.mj_data
+        d.time = t
+        d.qpos[self._qadr] = q
+        d.qvel[self._vadr] = qd
+        d.qfrc_applied[:] = 0.0
+        d.qfrc_applied[self._vadr] = tau
+
+    def acceleration(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """q̈ (n,) from MuJoCo's forward dynamics under τ (effort-saturated if enabled), damping and friction."""
+        if self.limiter is not None:
+            tau = self.limiter.saturate(tau)
+        self._set(t, q, qd, tau)
+        self._mj.mj_forward(self.mj_model, self.mj_data)
+        return self.mj_data.qacc[self._vadr].copy()
+
+    def advance(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
+                dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """(q, q̇) at t + dt: ``substeps`` MuJoCo steps of dt / substeps under τ held (after the limits)."""
+        if self.limiter is not None:
+            tau = self.limiter.apply(tau, dt)
+        self.last_applied_torque = np.array(tau, dtype=float)
+        m, d = self.mj_model, self.mj_data
+        m.opt.timestep = dt / self.substeps
+        self._set(t, q, qd, tau)
+        self._mj.mj_step(m, d, self.substeps)
+        return d.qpos[self._qadr].copy(), d.qvel[self._vadr].copy()
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """MuJoCo's M(q) (n, n), armature included."""
+        return self.rigid_body_terms(q, np.zeros(self.n))[0]
+
+    @property
+    def lower_limits(self) -> np.ndarray:
+        return self.robot.lower_limits
+
+    @property
+    def upper_limits(self) -> np.ndarray:
+        return self.robot.upper_limits
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        return self.reference.velocity_limits
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        return self.reference.effort_limits
+
+    def true_parameters(self, regressor) -> np.ndarray | None:
+        """The checked rigid-body parameters (the reference plant's), None with armature."""
+        return self.reference.true_parameters(regressor)
+
+    def describe(self) -> dict:
+        """JSON-ready options of this plant (for metrics.json)."""
+        lst = lambda a: [float(v) for v in a]  # noqa: E731
+        return {"kind": "mujoco", "integrator": self.integrator, "substeps": self.substeps,
+                "armature": lst(self.armature), "damping": lst(self.damping), "friction": lst(self.friction),
+                "payload_mass": self.payload_mass, "enforce_joint_limits": self.enforce_joint_limits,
+                "torque_limits": None if self.limiter is None else self.limiter.to_dict(),
+                "check_errors": self.check_errors}

@@ -1,0 +1,119 @@
+import numpy as np
+import pinocchio as pin
+import pytest
+
+pytest.importorskip("mujoco")
+
+import rac  # noqa: E402
+from rac.errors import PlantMismatchError, RobotLoadError  # noqa: E402
+from rac.robot import Robot, load_robot  # noqa: E402
+from rac.sim import PinocchioPlant, simulate_sampled  # noqa: E402
+from rac.sim.mujoco_plant import MuJoCoPlant  # noqa: E402
+
+Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+
+
+def test_compiled_model_has_pinocchios_dynamics(panda, rng):
+    """M, C q̇ + g and g of MuJoCo's compile agree with Pinocchio's (with payload and armature)
+    at states other than the load-time check's."""
+    plant = MuJoCoPlant(panda, payload_mass=1.0, payload_frame="panda_hand_tcp", armature=0.1)
+    ref = PinocchioPlant(panda, payload_mass=1.0, payload_frame="panda_hand_tcp", armature=0.1).robot
+    assert max(plant.check_errors.values()) < 1e-12
+    for _ in range(3):
+        q, qd = panda.random_configuration(rng), rng.normal(size=7)
+        M, bias, g = plant.rigid_body_terms(q, qd)
+        np.testing.assert_allclose(M, ref.mass_matrix(q), atol=1e-12)
+        np.testing.assert_allclose(bias, ref.coriolis_matrix(q, qd) @ qd + ref.gravity(q), atol=1e-10)
+        np.testing.assert_allclose(g, ref.gravity(q), atol=1e-10)
+    # the payload really is there: 1 kg more than the URDF's M
+    assert np.abs(M - panda.mass_matrix(q)).max() > 0.1 * 0.01
+
+
+@pytest.mark.parametrize("name", ["ur5", "kinova"])
+def test_other_arms_compile_and_agree(name, request):
+    plant = MuJoCoPlant(request.getfixturevalue(name), payload_mass=0.5)
+    assert max(plant.check_errors.values()) < 1e-12
+
+
+def test_locked_joints_keep_their_pose():
+    """A joint locked away from 0 (Panda's fingers open) is fixed in MuJoCo at the same pose."""
+    robot = load_robot("panda", locked_joints={"panda_finger_joint1": 0.03, "panda_finger_joint2": 0.04})
+    assert max(MuJoCoPlant(robot).check_errors.values()) < 1e-12
+
+
+def test_refuses_a_model_that_differs_from_the_urdf(panda):
+    """The check compares with the Pinocchio model: a model changed after loading is refused."""
+    model = panda.model.copy()
+    model.inertias[3] = pin.Inertia(model.inertias[3].mass * 1.5, model.inertias[3].lever, model.inertias[3].inertia)
+    changed = Robot(model=model, data=model.createData(), name="panda", source="panda", urdf_path=panda.urdf_path)
+    with pytest.raises(PlantMismatchError, match="disagrees with Pinocchio's on M"):
+        MuJoCoPlant(changed)
+
+
+def test_refuses_an_inertia_mujoco_cannot_hold(rpr):
+    """RPR's rod has I_xx = 0: MuJoCo would rebalance it (balanceinertia), rac refuses instead."""
+    with pytest.raises(RobotLoadError, match="positive eigenvalues"):
+        MuJoCoPlant(rpr)
+
+
+def test_bad_options(panda):
+    with pytest.raises(ValueError, match="payload_mass"):
+        MuJoCoPlant(panda, payload_mass=-1.0)
+    with pytest.raises(ValueError, match="damping"):
+        MuJoCoPlant(panda, damping=-0.1)
+    with pytest.raises(ValueError, match="integrator"):
+        MuJoCoPlant(panda, integrator="leapfrog")
+
+
+def test_damping_friction_armature(panda, rng):
+    """The options act as (M + B) q̈ = τ - C q̇ - g - D q̇ - τ_f with |τ_f| ≤ f."""
+    q, qd = Q0, rng.normal(size=7)
+    tau = rng.normal(size=7)
+    bare = MuJoCoPlant(panda)
+    M, bias, g = bare.rigid_body_terms(q, qd)
+    damped = MuJoCoPlant(panda, damping=0.5, armature=0.1)
+    lhs = (M + 0.1 * np.eye(7)) @ damped.acceleration(0.0, q, qd, tau)
+    np.testing.assert_allclose(lhs, tau - bias - 0.5 * qd, atol=1e-9)
+    # Coulomb friction (a soft constraint in MuJoCo) nearly holds the arm against a net torque
+    # below it: over 0.5 s it creeps less than 1 % of the way the frictionless arm falls
+    moved = []
+    for plant in (bare, MuJoCoPlant(panda, friction=0.5)):
+        qk, qdk = q, np.zeros(7)
+        for k in range(500):
+            qk, qdk = plant.advance(k * 1e-3, qk, qdk, g + 0.2, 1e-3)
+        moved.append(np.abs(qk - q).max())
+    assert moved[0] > 1.0 and moved[1] < 0.01 * moved[0]
+
+
+def _panda_controller(panda, theta_scale=0.8):
+    task = rac.Position(panda, "panda_hand_tcp")
+    traj = rac.Circle(center=tuple(task.value(Q0) - [0.1, 0.0, 0.0]), radius=0.1, period=4.0)
+    reg = rac.PinocchioRegressor(panda)
+    return rac.AdaptiveController(task, traj, reg, K_r=100 * panda.mass_matrix(Q0), Gamma_inv=0.02, gamma=10.0,
+                                  lam=-1.0, objective=rac.Quadratic(Q0, 1.0),
+                                  theta_hat0=theta_scale * reg.parameters_of(panda),
+                                  weighting=rac.Saturated(rac.PaperWeighting(), 7.0))
+
+
+def test_same_sampled_run_on_both_plants(panda):
+    """The 1 kHz adaptive loop on MuJoCo (RK4, 10 sub-steps) and on the Pinocchio plant (RK4, 10
+    sub-steps) agree to 1e-9 rad: both integrate the same dynamics by the same scheme under the held
+    τ, so only round-off separates them. MuJoCo's semi-implicit Euler stays within 1e-4 rad."""
+    ctrl = _panda_controller(panda)
+    kw = dict(payload_mass=0.5, payload_frame="panda_hand_tcp")
+    a = simulate_sampled(ctrl, MuJoCoPlant(panda, **kw), Q0, duration=1.0)
+    b = simulate_sampled(ctrl, PinocchioPlant(panda, **kw), Q0, duration=1.0)
+    c = simulate_sampled(ctrl, MuJoCoPlant(panda, integrator="Euler", **kw), Q0, duration=1.0)
+    assert np.abs(b.q[-1] - b.q[0]).max() > 0.01  # the arm moved
+    np.testing.assert_allclose(a.q, b.q, atol=1e-9)
+    np.testing.assert_allclose(a.theta_hat, b.theta_hat, atol=1e-9)
+    np.testing.assert_allclose(c.q, b.q, atol=1e-4)
+    assert np.abs(c.q - b.q).max() > 1e-9  # a different integrator does differ
+    # V is known on both (no armature), and the plants' θ are the same
+    np.testing.assert_allclose(a.theta_true, b.theta_true)
+
+
+def test_torque_limits_on_mujoco(panda):
+    plant = MuJoCoPlant(panda, torque_limits=True)
+    plant.advance(0.0, Q0, np.zeros(7), np.full(7, 500.0), 1e-3)
+    np.testing.assert_array_equal(plant.last_applied_torque, panda.model.effortLimit[:7])
