@@ -15,7 +15,9 @@ A run that leaves the admissible region (non-finite state, |q̇| or |θ̂| above
 bound, a singular Jacobian, a failing or collapsing integrator step) stops with
 :class:`~rac.errors.SimulationDivergedError`, which says when and why and carries
 the result up to the last good sample. Joint-limit excursions of the plant are not
-errors: they are counted and reported in the result.
+errors: they are counted and reported in the result (``info["limits"]``: position,
+velocity and effort excursions per joint, and the plant's torque saturation,
+see :func:`rac.sim.limits.limit_report`).
 """
 
 from __future__ import annotations
@@ -27,7 +29,8 @@ from typing import Callable
 import numpy as np
 
 from ..controllers.base import Controller, ControllerOutput
-from ..errors import SimulationDivergedError, SingularJacobianError
+from ..errors import LimitError, SimulationDivergedError, SingularJacobianError
+from .limits import limit_report
 from .integrate import DEFAULT_METHOD, SCIPY_METHODS, canonical_method, rk4_steps, scipy_solver
 from .plant import Plant
 from .result import SimulationResult
@@ -66,6 +69,15 @@ class _Recorder:
         self.tau = self.x = self.x_d = self.e = None
         self.signals: dict = {}
         self.count = 0
+        self.tau_applied: np.ndarray | None = None  # what the plant applied (sampled loops)
+
+    def applied(self, i: int, tau) -> None:
+        """Note the torque the plant applied over the period starting at sample i."""
+        if tau is None:
+            return
+        if self.tau_applied is None:
+            self.tau_applied = np.full((len(self.times), self.ctrl.n), np.nan)
+        self.tau_applied[i] = tau
 
     def _alloc(self, out: ControllerOutput) -> None:
         N = len(self.times)
@@ -107,6 +119,11 @@ class _Recorder:
         lo, hi = self.plant.lower_limits, self.plant.upper_limits
         outside = (q < lo - 1e-12) | (q > hi + 1e-12)
         entries = int(outside[0].sum() + np.sum(outside[1:] & ~outside[:-1])) if N else 0
+        applied = None if self.tau_applied is None else cut(self.tau_applied)
+        if applied is not None:
+            signals["tau_applied"] = applied
+        info["limits"] = limit_report(self.times[:N], q, cut(self.qd), cut(self.tau), self.plant, applied,
+                                      signals.get("tau_unlimited"))
         return SimulationResult(
             t=self.times[:N].astype(float), q=q, qd=cut(self.qd), tau=cut(self.tau), theta_hat=cut(self.theta_hat),
             x=cut(self.x), x_d=cut(self.x_d), e=cut(self.e), signals=signals,
@@ -221,6 +238,9 @@ def simulate(
     """
     n = controller.n
     method = canonical_method(method)
+    if getattr(plant, "torque_rate_limit", None) is not None:
+        raise LimitError("the plant has a torque-rate limit (torque_rate_limit), which needs a sampled loop: "
+                         "use simulate_sampled, or drop the limit for the continuous simulate")
     q0, qd0, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, output_period)
     if method == "rk4" and (int(substeps) != substeps or substeps < 1):
         raise ValueError(f"substeps must be an integer >= 1, got {substeps}")
@@ -328,6 +348,8 @@ def simulate_sampled(
     check = _Checks(n, qd_max, theta_max)
     rec = _Recorder(controller, plant, times, theta_true, on_sample)
     controller.reset()
+    if hasattr(plant, "reset"):
+        plant.reset()  # a plant's torque-rate limiter starts afresh
     wall0 = time.perf_counter()
 
     def info(complete: bool) -> dict:
@@ -347,6 +369,7 @@ def simulate_sampled(
                 raise _singular(t, q, exc) from exc
             rec.record(t, q, qd, th, controller.last_output)
             q, qd = plant.advance(t, q, qd, tau, period)
+            rec.applied(k, getattr(plant, "last_applied_torque", None))
     except SimulationDivergedError as err:
         err.partial = rec.result(info(False))
         raise

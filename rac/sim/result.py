@@ -35,7 +35,8 @@ class SimulationResult:
         joint_limit_violations: number of times a joint left its [lower, upper] range.
         joint_limit_samples: number of samples with some joint outside its range.
         joint_names: joint names, model order.
-        info: settings and facts of the run (integrator, steps, wall time, ``complete``...).
+        info: settings and facts of the run (integrator, steps, wall time, ``complete``...);
+            ``info["limits"]`` has the per-joint limit figures (:attr:`limits`).
     """
 
     t: np.ndarray
@@ -60,6 +61,11 @@ class SimulationResult:
         if name in self.signals:
             return self.signals[name]
         return np.full(len(self.t), np.nan)
+
+    @property
+    def limits(self) -> dict:
+        """Per-joint position, velocity and effort limit figures (see :func:`rac.sim.limits.limit_report`)."""
+        return self.info.get("limits", {})
 
     # the adaptive law's signals, by their old attribute names
     @property
