@@ -6,12 +6,12 @@ from rac.sim import SimulationResult
 
 def test_simulate_any_arm(tmp_path, capsys):
     """`rac simulate` runs the adaptive law on an example-robot-data arm with a heavier hand."""
-    out = tmp_path / "panda.npz"
+    out = tmp_path / "panda"
     assert main(["simulate", "panda", "--lock", "panda_finger_joint1", "panda_finger_joint2", "--frame",
                  "panda_hand_tcp", "--q0", "0", "-0.3", "0", "-2.2", "0", "2.0", "0.8", "--payload", "0.5",
                  "--duration", "1.5", "--out", str(out)]) == 0
     assert "43 base parameters" in capsys.readouterr().out
-    res = SimulationResult.load(out)
+    res = SimulationResult.load(out / "run.npz")
     assert np.linalg.norm(res.e[-1]) < 1e-4
     assert np.diff(res.V).max() <= 1e-7 * res.V[0]
 

@@ -1,67 +1,115 @@
-"""The ``rac simulate`` command."""
+"""The ``rac simulate`` command: a thin layer over :mod:`rac.experiments.arm`."""
 
 from __future__ import annotations
 
+import sys
+
+_TAIL = ("Defaults for the arms rac knows (panda, ur5, kinova): frame, q0, locked fingers; "
+         "`rac simulate panda` alone runs one lap of a 0.1 m circle with theta_hat(0) = 0.8 x the URDF's values.")
+
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("simulate", help="the adaptive law on any arm, tracking a circle around its start")
-    p.add_argument("robot", help="'rpr', a URDF path or an example-robot-data name")
-    p.add_argument("--frame", required=True, help="controlled frame, e.g. panda_hand_tcp")
-    p.add_argument("--task", choices=["planar", "position"], default="position")
-    p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position")
-    p.add_argument("--q0", type=float, nargs="*", help="initial joint positions (default: neutral)")
-    p.add_argument("--radius", type=float, default=0.05, help="circle radius, m (default 0.05)")
+    from ..experiments.arm import OBJECTIVES, PATHS, PLANTS, TASKS
+
+    p = sub.add_parser("simulate", help="the adaptive law on any arm: a path from its start, on a Pinocchio or "
+                       "MuJoCo plant, continuous or sampled", description=_TAIL)
+    p.add_argument("robot", help="panda, ur5, kinova (defaults known), rpr, another example-robot-data name, "
+                   "or a URDF path")
+    p.add_argument("--frame", help="controlled frame (default for known arms, e.g. panda_hand_tcp)")
+    p.add_argument("--task", choices=TASKS, default="position")
+    p.add_argument("--path", choices=PATHS, default="circle",
+                   help="circle (--radius, --period), line or minjerk (--displacement in --move-time)")
+    p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position (default for known arms)")
+    p.add_argument("--q0", type=float, nargs="*", help="initial joint positions (default: the arm's, else neutral)")
+    p.add_argument("--radius", type=float, default=0.1, help="circle radius, m (default 0.1)")
     p.add_argument("--period", type=float, default=4.0, help="circle period, s (default 4)")
-    p.add_argument("--duration", type=float, default=2.0, help="simulated time, s (default 2)")
+    p.add_argument("--displacement", type=float, nargs="+", default=[0.1, 0.0, 0.0],
+                   help="line/minjerk: goal - start, m (default 0.1 0 0)")
+    p.add_argument("--move-time", dest="move_time", type=float, default=2.0, help="line/minjerk time, s (default 2)")
+    p.add_argument("--duration", type=float, default=4.0, help="simulated time, s (default 4)")
     p.add_argument("--kr", type=float, default=100.0, help="K_r = kr * M(q0), 1/s (default 100)")
     p.add_argument("--gamma-inv", dest="gamma_inv", type=float, default=0.02, help="Gamma^-1 (scalar, default 0.02)")
     p.add_argument("--gamma", type=float, default=10.0, help="gamma of eq. (9), 1/s (default 10)")
     p.add_argument("--lam", type=float, default=-1.0, help="lambda of eq. (9) (default -1)")
+    p.add_argument("--objective", choices=OBJECTIVES, default="quadratic", help="null-space H (default quadratic)")
+    p.add_argument("--objective-weight", dest="objective_weight", type=float, default=1.0)
     p.add_argument("--theta-scale", dest="theta_scale", type=float, default=0.8,
-                   help="theta_hat(0) = scale * the URDF's base parameters (default 0.8)")
-    p.add_argument("--payload", type=float, default=0.0, help="extra mass at the frame in the plant, kg")
+                   help="theta_hat(0) = scale * the URDF's base parameters (default 0.8; 0: from zero)")
     p.add_argument("--weighting", choices=["paper", "constant"], default="paper",
                    help="w_t of section 6.6 (default) or w_t = 1")
+    p.add_argument("--w-max", dest="w_max", default="safe",
+                   help="cap on w_t: 'safe' (rac.safe_w_max for --rate; default), a number, or 'none'")
     p.add_argument("--no-adapt", action="store_true", help="freeze theta_hat (section 6.4)")
-    p.add_argument("--out", help="save the run as .npz")
+    p.add_argument("--plant", choices=PLANTS, default="pinocchio")
+    p.add_argument("--payload", type=float, default=0.0, help="extra mass at the frame in the plant, kg")
+    p.add_argument("--armature", type=float, default=0.0, help="plant rotor inertia, kg m^2")
+    p.add_argument("--damping", type=float, default=0.0, help="plant joint damping, N m s/rad")
+    p.add_argument("--friction", type=float, default=0.0, help="plant Coulomb friction, N m (--plant mujoco)")
+    p.add_argument("--torque-limits", dest="torque_limits", action="store_true",
+                   help="the plant saturates tau at the URDF effort limits")
+    p.add_argument("--torque-rate-limit", dest="torque_rate_limit", type=float,
+                   help="torque-rate limit, N m/s (libfranka: 1000; needs --rate)")
+    p.add_argument("--no-anti-windup", dest="anti_windup", action="store_false",
+                   help="with limits, keep adapting while the torque is clipped (default: freeze theta_hat)")
+    p.add_argument("--rate", type=float, help="sampled loop at this rate, Hz (default: the continuous ODE)")
+    p.add_argument("--substeps", type=int, default=10, help="plant steps per sample period (default 10)")
+    p.add_argument("--out", help="output directory: run.npz and metrics.json")
     p.set_defaults(func=run)
 
 
-def run(a) -> int:
-    import numpy as np
+def _config(a):
+    from ..experiments.arm import ArmConfig
 
-    from ..controllers import AdaptiveController
-    from ..objectives import Quadratic
-    from ..sim import PinocchioPlant
-    from ..regressor import PinocchioRegressor
-    from ..robot import load_robot
-    from ..sim import simulate
-    from ..tasks import make_task
-    from ..trajectories import Circle
-    from ..weighting import Constant, PaperWeighting
-
-    robot = load_robot(a.robot, locked_joints=a.lock or ())
-    q0 = robot.neutral() if a.q0 is None else robot.check_q(a.q0, "--q0")
-    task = make_task(a.task, robot, a.frame)
-    if a.task == "pose":
-        raise SystemExit("rac simulate: the pose task needs an SE3 path; use the Python API (rac.FromCallable)")
-    x0 = task.value(q0)
-    offset = np.zeros_like(x0)
-    offset[0] = a.radius
-    traj = Circle(center=tuple(x0 - offset), radius=a.radius, period=a.period)
-    reg = PinocchioRegressor(robot)
-    theta = reg.parameters_of(robot)
-    ctrl = AdaptiveController(
-        task, traj, reg, K_r=a.kr * robot.mass_matrix(q0), Gamma_inv=a.gamma_inv, gamma=a.gamma, lam=a.lam,
-        objective=Quadratic(q0, 1.0), weighting=PaperWeighting() if a.weighting == "paper" else Constant(),
-        theta_hat0=a.theta_scale * theta, adapt=not a.no_adapt,
+    w_max = a.w_max
+    if w_max not in ("safe", None):
+        w_max = None if str(w_max).lower() == "none" else float(w_max)
+    return ArmConfig(
+        robot=a.robot, frame=a.frame, locked_joints=None if a.lock is None else tuple(a.lock),
+        q0=None if a.q0 is None else tuple(a.q0), task=a.task, path=a.path, radius=a.radius, period=a.period,
+        displacement=tuple(a.displacement), move_time=a.move_time, duration=a.duration, kr=a.kr,
+        gamma_inv=a.gamma_inv, gamma=a.gamma, lam=a.lam, objective=a.objective, objective_weight=a.objective_weight,
+        weighting=a.weighting, w_max=w_max, theta_scale=a.theta_scale, adapt=not a.no_adapt, plant=a.plant,
+        payload=a.payload, armature=a.armature, damping=a.damping, friction=a.friction,
+        torque_limits=a.torque_limits, torque_rate_limit=a.torque_rate_limit, anti_windup=a.anti_windup,
+        rate=a.rate, substeps=a.substeps,
     )
-    plant = PinocchioPlant(robot, payload_mass=a.payload, payload_frame=a.frame)
-    res = simulate(ctrl, plant, q0, duration=a.duration)
-    en = np.linalg.norm(res.e, axis=1)
-    print(f"{robot.name}: {a.task} task at {a.frame}, n = {robot.nq}, {reg.n_params} base parameters")
-    print(f"|e| max {en.max():.3e} m, final {en[-1]:.3e} m; V {res.V[0]:.4g} -> {res.V[-1]:.4g}; "
-          f"joint-limit exits {res.joint_limit_violations}; {res.info['wall_time_s']:.1f} s wall")
+
+
+def _names(names, fractions, first):
+    hits = [f"{nm} {fr:.0%} from {t:.3g} s" for nm, fr, t in zip(names, fractions, first) if fr > 0]
+    return ", ".join(hits) if hits else "none"
+
+
+def run(a) -> int:
+    from ..experiments.arm import run_arm
+
+    try:
+        w_max_ok = a.w_max in ("safe",) or str(a.w_max).lower() == "none" or float(a.w_max) > 0
+    except ValueError:
+        w_max_ok = False
+    if not w_max_ok:
+        from ..experiments.arm import ExperimentConfigError
+
+        raise ExperimentConfigError(f"--w-max must be 'safe', 'none' or a number > 0, got {a.w_max!r}")
+    cfg = _config(a).resolved()
+    loop = "continuous (ODE)" if cfg.rate is None else f"sampled at {cfg.rate:g} Hz"
+    run_ = run_arm(cfg, out=a.out)
+    ex, m = run_.extras, run_.metrics
+    print(f"{ex['robot']}: {cfg.task} task at {cfg.frame}, n = {ex['n']}, {ex['n_params']} base parameters; "
+          f"{cfg.path} path; {cfg.plant} plant, {loop}")
+    if m:
+        V = "" if m["lyapunov_initial"] is None else f"; V {m['lyapunov_initial']:.4g} -> {m['lyapunov_final']:.4g}"
+        print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, RMS over the last 5 s {m['e_rms_last_5s']:.3e}"
+              f"{V}; {m['wall_time_s']:.1f} s wall")
+        lim, names = m["limits"], run_.result.joint_names
+        print(f"outside position limits: {_names(names, lim['position']['fraction'], lim['position']['first_t'])}")
+        print(f"above velocity limits: {_names(names, lim['velocity']['fraction'], lim['velocity']['first_t'])}")
+        eff = lim["effort"].get("requested", lim["effort"])
+        print(f"torque above effort limits{' (clipped)' if lim['effort']['enforced'] else ''}: "
+              f"{_names(names, eff['fraction'], eff['first_t'])}")
     if a.out:
-        print(f"wrote {res.save(a.out)}")
+        print(f"wrote {a.out}/run.npz and {a.out}/metrics.json")
+    if run_.failure is not None:
+        print(f"rac: {run_.failure}" + (f"; the partial result is in {a.out}" if a.out else ""), file=sys.stderr)
+        return 1
     return 0

@@ -1,0 +1,392 @@
+"""The adaptive law on a real arm's model, as one experiment: config -> run -> result, metrics.
+
+:class:`ArmConfig` holds every choice of a run (robot, task, path, gains, objective,
+plant and its extras, loop rate, limits); :func:`run_arm` runs it and returns an
+:class:`ArmRun` (the :class:`~rac.sim.SimulationResult`, the metrics block, and the
+divergence if there was one); :meth:`ArmRun.save` writes ``run.npz`` and
+``metrics.json``. ``rac simulate`` is a thin layer over this, so a script does what
+the CLI does in one call, and a sweep is a loop::
+
+    from dataclasses import replace
+    from rac.experiments.arm import ArmConfig, run_arm
+
+    base = ArmConfig("panda", plant="mujoco", rate=1000.0, payload=1.0, duration=10.0)
+    for scale in (0.0, 0.5, 1.0):
+        print(scale, run_arm(replace(base, theta_scale=scale)).metrics["e_rms_last_5s"])
+
+Defaults for the arms rac knows (:data:`KNOWN_ARMS`: Panda, UR5, Kinova Gen2 6-dof):
+the controlled frame, a start q0 away from singularities of the position task and,
+for Panda, the fingers locked. Any other URDF needs ``frame`` (and usually ``q0``).
+
+The "true" arm is the plant: the URDF's model plus ``payload`` kg at the frame, and on
+the MuJoCo plant armature, damping and Coulomb friction. The controller knows none of
+these; its θ̂(0) is ``theta_scale`` times the URDF's base parameters (0: from zero).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..controllers import AdaptiveController
+from ..controllers.saturation import Limited
+from ..errors import RacError, SimulationDivergedError
+from ..regressor import PinocchioRegressor
+from ..robot import load_robot
+from ..sim import PinocchioPlant, SimulationResult, simulate, simulate_sampled
+from ..tasks import make_task
+from ..trajectories import Circle, FromCallable
+from ..weighting import Constant, PaperWeighting, Saturated, safe_w_max
+from .paper import METRICS_FORMAT
+
+
+class ExperimentConfigError(RacError, ValueError):
+    """A field of :class:`ArmConfig` has a value the experiment cannot use."""
+
+
+@dataclass(frozen=True)
+class ArmDefaults:
+    """What rac assumes for a known arm: controlled frame, start configuration, locked joints."""
+
+    frame: str
+    q0: tuple
+    locked_joints: tuple = ()
+
+
+#: Defaults by robot name. The q0 keep σ_min of the position Jacobian at 0.19 m (Panda,
+#: Kinova) and 0.28 m (UR5), away from the arms' singular sets.
+KNOWN_ARMS = {
+    "panda": ArmDefaults("panda_hand_tcp", (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8),
+                         ("panda_finger_joint1", "panda_finger_joint2")),
+    "ur5": ArmDefaults("tool0", (0.0, -1.2, 1.5, -1.9, -1.57, 0.0)),
+    "kinova": ArmDefaults("j2s6s200_end_effector", (0.0, 2.9, 1.3, -2.07, 1.4, 0.0)),
+}
+
+TASKS = ("planar", "position", "pose")
+PATHS = ("circle", "line", "minjerk")
+OBJECTIVES = ("quadratic", "joint-limits", "manipulability", "none")
+PLANTS = ("pinocchio", "mujoco")
+
+
+@dataclass
+class ArmConfig:
+    """Every setting of an arm experiment (SI units; joint vectors in model order).
+
+    Robot and task:
+        robot: an example-robot-data name (``"panda"``, ``"ur5"``, ``"kinova"``...), ``"rpr"``
+            or a URDF path.
+        frame: controlled frame (default: :data:`KNOWN_ARMS`; required for other robots).
+        locked_joints: joints locked at their neutral value (default: the arm's, e.g.
+            Panda's fingers; ``()`` for none).
+        q0: start configuration (default: the arm's, else the neutral one).
+        task: ``"planar"`` (x, y), ``"position"`` (x, y, z) or ``"pose"`` (6-D; needs n > 6).
+    Path (starting at the frame's position at q0; a pose path holds its orientation):
+        path: ``"circle"`` (radius, period, in the world x-y plane, centre at -radius along x),
+            ``"line"`` (constant speed) or ``"minjerk"`` (rest to rest) to x(q0) +
+            ``displacement`` in ``move_time`` s.
+        duration: simulated time, s.
+    Gains (eq. (9), eq. (18), eq. (22)):
+        kr: K_r = kr M(q0) (the controller's model), 1/s.   gamma_inv: Γ⁻¹ = gamma_inv I.
+        gamma, lam: γ and λ of eq. (9).
+        objective: H of the null-space term: ``"quadratic"`` (½ w |q - q0|²),
+            ``"joint-limits"``, ``"manipulability"`` or ``"none"``; ``objective_weight`` w.
+        weighting: ``"paper"`` (section 6.6) or ``"constant"`` (w = 1).
+        w_max: cap on w_t: ``"safe"`` (:func:`rac.safe_w_max` for the sample period; only
+            for sampled loops, none for the ODE), a number, or None (no cap).
+        theta_scale: θ̂(0) = theta_scale × the URDF's base parameters (0: θ̂(0) = 0).
+        adapt: False freezes θ̂ (non-adaptive).
+        theta_bar, sigma0: eq. (23)'s σ-modification (default off).
+    Plant (the "true" arm, unknown to the controller):
+        plant: ``"pinocchio"`` or ``"mujoco"``.   payload: extra kg at the frame.
+        armature (kg m²), damping (N m s/rad; on Pinocchio: viscous friction), friction
+            (Coulomb, N m; MuJoCo only).
+        torque_limits: the plant saturates τ at the URDF effort limits.
+        torque_rate_limit: N m/s (sampled loops), e.g. 1000 for libfranka.
+        anti_windup: with limits, the controller limits its own command the same way and
+            freezes θ̂ while it does (:class:`rac.controllers.saturation.Limited`).
+    Loop:
+        rate: sample rate (Hz) of a sampled loop (``controller.step``, zero-order hold), or
+            None for the continuous closed loop (ODE).
+        substeps: plant steps per sample period.   output_period: ODE output period, s.
+    """
+
+    robot: str = "panda"
+    frame: str | None = None
+    locked_joints: tuple | None = None
+    q0: tuple | None = None
+    task: str = "position"
+    path: str = "circle"
+    radius: float = 0.1
+    period: float = 4.0
+    displacement: tuple = (0.1, 0.0, 0.0)
+    move_time: float = 2.0
+    duration: float = 4.0
+    kr: float = 100.0
+    gamma_inv: float = 0.02
+    gamma: float = 10.0
+    lam: float = -1.0
+    objective: str = "quadratic"
+    objective_weight: float = 1.0
+    weighting: str = "paper"
+    w_max: float | str | None = "safe"
+    theta_scale: float = 1.0
+    adapt: bool = True
+    theta_bar: float = float("inf")
+    sigma0: float = 0.0
+    plant: str = "pinocchio"
+    payload: float = 0.0
+    armature: float = 0.0
+    damping: float = 0.0
+    friction: float = 0.0
+    torque_limits: bool = False
+    torque_rate_limit: float | None = None
+    anti_windup: bool = True
+    rate: float | None = None
+    substeps: int = 10
+    output_period: float = 1e-3
+
+    def __post_init__(self):
+        for name, allowed in (("task", TASKS), ("path", PATHS), ("objective", OBJECTIVES), ("plant", PLANTS),
+                              ("weighting", ("paper", "constant"))):
+            if getattr(self, name) not in allowed:
+                raise ExperimentConfigError(f"{name} = {getattr(self, name)!r}; choose one of {', '.join(allowed)}")
+        if self.rate is not None and not (np.isfinite(self.rate) and self.rate > 0):
+            raise ExperimentConfigError(f"rate must be a sample rate > 0 Hz (or None for the ODE), got {self.rate}")
+        if not (np.isfinite(self.duration) and self.duration > 0):
+            raise ExperimentConfigError(f"duration must be > 0 s, got {self.duration}")
+        if isinstance(self.w_max, str) and self.w_max != "safe":
+            raise ExperimentConfigError(f"w_max must be 'safe', a number or None, got {self.w_max!r}")
+        if self.plant == "pinocchio" and self.friction:
+            raise ExperimentConfigError("friction (Coulomb) needs plant='mujoco'; the Pinocchio plant has viscous "
+                                        "damping only (damping=...)")
+        if self.torque_rate_limit is not None and self.rate is None:
+            raise ExperimentConfigError("torque_rate_limit needs a sampled loop (set rate, e.g. 1000 Hz)")
+
+    def resolved(self) -> "ArmConfig":
+        """This config with the known arm's defaults filled in (frame, q0, locked joints)."""
+        d = KNOWN_ARMS.get(self.robot)
+        frame, q0, locked = self.frame, self.q0, self.locked_joints
+        if d is not None:
+            frame = frame or d.frame
+            locked = d.locked_joints if locked is None else locked
+            q0 = d.q0 if q0 is None else q0
+        if frame is None:
+            raise ExperimentConfigError(f"robot {self.robot!r} is not one rac knows ({', '.join(KNOWN_ARMS)}): "
+                                        "give the controlled frame (frame=..., --frame)")
+        return replace(self, frame=frame, q0=None if q0 is None else tuple(float(v) for v in q0),
+                       locked_joints=tuple(locked or ()))
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        return {k: (list(v) if isinstance(v, tuple) else (None if isinstance(v, float) and not np.isfinite(v) else v))
+                for k, v in d.items()}
+
+
+@dataclass
+class ArmRun:
+    """The outcome of :func:`run_arm`.
+
+    Attributes:
+        config: the resolved config.   result: the run (partial if it diverged).
+        metrics: the metrics block (keys of ``rac reproduce``'s experiment blocks, plus
+            ``limits`` and, for a diverged run, ``diverged``).
+        failure: the SimulationDivergedError, or None.
+        extras: facts of the set-up (w_max used, plant check errors...).
+    """
+
+    config: ArmConfig
+    result: SimulationResult | None
+    metrics: dict
+    failure: SimulationDivergedError | None = None
+    extras: dict = field(default_factory=dict)
+
+    def save(self, out: str | Path) -> Path:
+        """Write ``out/run.npz`` and ``out/metrics.json``; returns ``out``."""
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        if self.result is not None:
+            self.result.save(out / "run.npz")
+        doc = {"format": METRICS_FORMAT, "config": self.config.to_dict(), "setup": self.extras,
+               "experiments": {"arm": self.metrics}}
+        (out / "metrics.json").write_text(json.dumps(doc, indent=2, default=_json_default) + "\n")
+        return out
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _need(module, name: str, what: str):
+    obj = getattr(module, name, None)
+    if obj is None:
+        raise ExperimentConfigError(f"{what} needs {module.__name__}.{name}, which this version of rac does not have")
+    return obj
+
+
+def _path(cfg: ArmConfig, task, q0: np.ndarray):
+    from .. import trajectories
+
+    x0 = task.value(q0)
+    p0 = np.asarray(x0.translation if cfg.task == "pose" else x0, dtype=float)
+    k = p0.shape[0]
+    if cfg.path == "circle":
+        off = np.zeros(k)
+        off[0] = cfg.radius
+        plane = None if k == 2 else ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
+        pos = Circle(center=tuple(p0 - off), radius=cfg.radius, period=cfg.period, plane=plane)
+    else:
+        disp = np.zeros(k)
+        given = np.asarray(cfg.displacement, dtype=float)[:k]
+        disp[:given.size] = given
+        cls = _need(trajectories, "Line" if cfg.path == "line" else "MinimumJerk", f"path {cfg.path!r}")
+        pos = cls(tuple(p0), tuple(p0 + disp), cfg.move_time)
+    if cfg.task != "pose":
+        return pos
+    R0 = np.array(x0.rotation)
+    pose_path = getattr(trajectories, "PosePath", None)
+    if pose_path is not None:
+        return pose_path(pos, R0)
+    import pinocchio as pin
+
+    def sample(t):  # the position path with the start orientation held
+        p, pd, pdd = pos.sample(t)
+        z = np.zeros(3)
+        return pin.SE3(R0, np.asarray(p)), np.concatenate([pd, z]), np.concatenate([pdd, z])
+
+    return FromCallable(sample)
+
+
+def _objective(cfg: ArmConfig, task, robot, q0):
+    from .. import objectives
+
+    if cfg.objective == "none":
+        return None
+    if cfg.objective == "quadratic":
+        return objectives.Quadratic(q0, cfg.objective_weight)
+    if cfg.objective == "joint-limits":
+        return _need(objectives, "JointLimits", "objective 'joint-limits'").of(robot, cfg.objective_weight)
+    return _need(objectives, "Manipulability", "objective 'manipulability'")(task, cfg.objective_weight)
+
+
+def build(cfg: ArmConfig):
+    """(controller, plant, q0, extras) for a resolved or unresolved config."""
+    cfg = cfg.resolved()
+    robot = load_robot(cfg.robot, locked_joints=cfg.locked_joints)
+    q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, "q0")
+    task = make_task(cfg.task, robot, cfg.frame)  # raises NotRedundantError for m >= n
+    traj = _path(cfg, task, q0)
+    reg = PinocchioRegressor(robot)
+    theta_urdf = reg.parameters_of(robot)
+    M0 = robot.mass_matrix(q0)
+    K_r = cfg.kr * M0
+    extras: dict = {"robot": robot.name, "n": robot.nq, "frame": cfg.frame, "n_params": reg.n_params}
+    weighting = PaperWeighting() if cfg.weighting == "paper" else Constant()
+    w_max = cfg.w_max
+    if w_max == "safe":
+        w_max = None
+        if cfg.rate is not None:
+            probe = AdaptiveController(task, traj, reg, K_r=K_r, Gamma_inv=cfg.gamma_inv, gamma=cfg.gamma, lam=cfg.lam)
+            Y = probe.evaluate(0.0, q0, np.full(robot.nq, 0.5), theta_urdf).Y
+            w_max = safe_w_max(1.0 / cfg.rate, Y, probe.Gamma_inv, M0)
+    if w_max is not None:
+        weighting = Saturated(weighting, w_max=float(w_max))
+    extras["w_max"] = None if w_max is None else float(w_max)
+    ctrl = AdaptiveController(
+        task, traj, reg, K_r=K_r, Gamma_inv=cfg.gamma_inv, gamma=cfg.gamma, lam=cfg.lam,
+        objective=_objective(cfg, task, robot, q0), weighting=weighting, theta_bar=cfg.theta_bar,
+        sigma0=cfg.sigma0, theta_hat0=cfg.theta_scale * theta_urdf, adapt=cfg.adapt,
+    )
+    limits = dict(torque_limits=cfg.torque_limits, torque_rate_limit=cfg.torque_rate_limit)
+    if cfg.plant == "mujoco":
+        from ..sim.mujoco_plant import MuJoCoPlant
+
+        plant = MuJoCoPlant(robot, armature=cfg.armature, damping=cfg.damping, friction=cfg.friction,
+                            payload_mass=cfg.payload, payload_frame=cfg.frame, substeps=cfg.substeps, **limits)
+        extras["plant"] = plant.describe()
+    else:
+        plant = PinocchioPlant(robot, payload_mass=cfg.payload, payload_frame=cfg.frame, friction=cfg.damping,
+                               armature=cfg.armature, substeps=cfg.substeps, **limits)
+        extras["plant"] = {"kind": "pinocchio", "substeps": cfg.substeps}
+    if (cfg.torque_limits or cfg.torque_rate_limit is not None) and cfg.anti_windup:
+        ctrl = Limited(ctrl, effort="urdf" if cfg.torque_limits else None, rate=cfg.torque_rate_limit)
+    return ctrl, plant, q0, extras
+
+
+def arm_metrics(res: SimulationResult, window: float = 5.0) -> dict:
+    """The metrics block of an arm run: the keys of ``rac reproduce``'s ``adaptive`` block
+    (without the RPR-specific ``r1_final``, ``q_final_paper``; with ``q_final``) plus
+    ``limits`` (:func:`rac.sim.limits.limit_report`) and, for a pose task, the position (m)
+    and orientation (rad) parts of the RMS error.
+
+    ``e_rms_last_5s`` is over the last ``window`` s, or the whole run if it is shorter.
+    Lyapunov entries are None where the plant's θ is not in the controller's
+    parameterisation (armature).
+    """
+    en = np.linalg.norm(res.e, axis=1)
+    last = res.t >= res.t[-1] - window
+    thn = np.linalg.norm(res.theta_hat, axis=1)
+    V = res.V
+    known = not np.isnan(V).all()
+    dV = np.diff(V)
+    block = {
+        "e_max": float(en.max()),
+        "e_final": float(en[-1]),
+        "e_rms_last_5s": float(np.sqrt(np.mean(en[last] ** 2))),
+        "q_final": res.q[-1].tolist(),
+        "theta_hat_final": res.theta_hat[-1].tolist(),
+        "theta_true": None if res.theta_true is None else res.theta_true.tolist(),
+        "theta_hat_norm_max": float(thn.max()),
+        "tau_max": float(np.nanmax(np.abs(res.tau))),
+        "lyapunov_initial": float(V[0]) if known else None,
+        "lyapunov_final": float(V[-1]) if known else None,
+        "lyapunov_increase_max": (float(max(0.0, np.nanmax(dV))) if dV.size else 0.0) if known else None,
+        "joint_limit_violations": int(res.joint_limit_violations),
+        "wall_time_s": float(res.info.get("wall_time_s", float("nan"))),
+        "integrator_steps": int(res.info.get("steps_accepted", 0)),
+    }
+    if res.e.shape[1] == 6:
+        block["e_position_rms_last_5s"] = float(np.sqrt(np.mean(np.sum(res.e[last, :3] ** 2, axis=1))))
+        block["e_rotation_rms_last_5s"] = float(np.sqrt(np.mean(np.sum(res.e[last, 3:] ** 2, axis=1))))
+    block["limits"] = res.limits
+    return block
+
+
+def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None) -> ArmRun:
+    """Build and run an arm experiment; with ``out``, also write ``run.npz`` and ``metrics.json``.
+
+    A run that diverges returns its partial result and metrics (with ``diverged``: time
+    and reason) in :attr:`ArmRun.failure` instead of raising, after writing them.
+
+    Raises:
+        RacError subclasses for a bad config (unknown robot or frame, a task the arm is
+        not redundant for, ...).
+    """
+    cfg = (cfg or ArmConfig()).resolved()
+    ctrl, plant, q0, extras = build(cfg)
+    t0 = time.perf_counter()
+    failure, res = None, None
+    try:
+        if cfg.rate is None:
+            res = simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period)
+        else:
+            res = simulate_sampled(ctrl, plant, q0, duration=cfg.duration, period=1.0 / cfg.rate)
+    except SimulationDivergedError as exc:
+        failure, res = exc, exc.partial
+    block = arm_metrics(res) if res is not None and len(res) > 1 else {}
+    if failure is not None:
+        block["diverged"] = {"t": failure.t, "reason": failure.reason}
+    if isinstance(ctrl, Limited):
+        extras["adaptation_frozen_samples"] = ctrl.frozen_samples
+    extras["total_wall_time_s"] = time.perf_counter() - t0
+    run = ArmRun(cfg, res, block, failure, extras)
+    if out is not None:
+        run.save(out)
+    return run

@@ -1,0 +1,132 @@
+import json
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from rac import objectives, trajectories
+from rac.cli import main
+from rac.errors import NotRedundantError
+from rac.experiments.arm import ArmConfig, ExperimentConfigError, arm_metrics, run_arm
+from rac.experiments.paper import adaptive_metrics
+from rac.sim import SimulationResult
+
+
+def _rms_last(res, window):
+    en = np.linalg.norm(res.e, axis=1)
+    return float(np.sqrt(np.mean(en[res.t >= res.t[-1] - window] ** 2)))
+
+
+def test_known_arm_defaults():
+    cfg = ArmConfig("panda").resolved()
+    assert cfg.frame == "panda_hand_tcp" and cfg.locked_joints == ("panda_finger_joint1", "panda_finger_joint2")
+    assert len(cfg.q0) == 7
+    assert ArmConfig("panda", locked_joints=()).resolved().locked_joints == ()
+    with pytest.raises(ExperimentConfigError, match="give the controlled frame"):
+        ArmConfig("rpr").resolved()
+    with pytest.raises(ExperimentConfigError, match="circle, line, minjerk"):
+        ArmConfig("panda", path="spiral")
+    with pytest.raises(ExperimentConfigError, match="plant='mujoco'"):
+        ArmConfig("panda", friction=0.1)
+    with pytest.raises(ExperimentConfigError, match="sampled loop"):
+        ArmConfig("panda", torque_rate_limit=1000.0)
+
+
+def test_pose_on_ur5_is_refused_as_not_redundant(capsys):
+    """6-D pose on a 6-joint arm: m = n, no null space; refused by the library and the CLI."""
+    with pytest.raises(NotRedundantError, match="not redundant"):
+        run_arm(ArmConfig("ur5", task="pose"))
+    assert main(["simulate", "ur5", "--task", "pose"]) == 2
+    err = capsys.readouterr().err
+    assert "not redundant" in err and "m = 6" in err and "n = 6" in err
+
+
+@pytest.mark.slow
+def test_mujoco_payload_setup_beats_non_adaptive():
+    """A shortened benchmark set-up (3 s instead of 10): Panda at 1 kHz on MuJoCo with armature,
+    damping, friction and an unknown 1 kg payload. The adaptive law from the nominal θ̂(0) stays
+    stable and its RMS error over the last second is under a fifth of the non-adaptive one."""
+    base = ArmConfig("panda", plant="mujoco", rate=1000.0, payload=1.0, armature=0.1, damping=0.5, friction=0.05,
+                     duration=3.0, theta_scale=1.0)
+    fixed = run_arm(replace(base, adapt=False))
+    adaptive = run_arm(base)
+    assert fixed.failure is None and adaptive.failure is None
+    assert adaptive.result.info["complete"]
+    e_fixed, e_adapt = _rms_last(fixed.result, 1.0), _rms_last(adaptive.result, 1.0)
+    assert e_fixed > 1e-3  # the payload matters: over a millimetre without adaptation
+    assert e_adapt < 0.2 * e_fixed
+    th = np.linalg.norm(adaptive.result.theta_hat, axis=1)
+    assert th.max() < 2 * th[0]  # θ̂ bounded
+
+
+def test_cli_is_the_experiment(tmp_path):
+    """`rac simulate` writes run.npz and metrics.json with the reproduce block's keys, limits and
+    config, and its numbers are those of run_arm with the same config."""
+    out = tmp_path / "run"
+    assert main(["simulate", "panda", "--rate", "1000", "--duration", "0.3", "--payload", "0.5",
+                 "--out", str(out)]) == 0
+    doc = json.loads((out / "metrics.json").read_text())
+    block = doc["experiments"]["arm"]
+    res = SimulationResult.load(out / "run.npz")
+    rpr_only = {"r1_final", "q_final_paper"}
+    paper_keys = set(_paper_block_keys()) - rpr_only
+    assert paper_keys <= set(block) and "limits" in block
+    assert doc["config"]["robot"] == "panda" and doc["config"]["rate"] == 1000.0 and doc["config"]["payload"] == 0.5
+    direct = run_arm(ArmConfig("panda", rate=1000.0, duration=0.3, payload=0.5, theta_scale=0.8))
+    np.testing.assert_array_equal(res.q, direct.result.q)
+    assert block["e_rms_last_5s"] == direct.metrics["e_rms_last_5s"]
+    assert block["limits"]["position"]["fraction"] == res.limits["position"]["fraction"]
+
+
+def _paper_block_keys():
+    """The keys of `rac reproduce`'s adaptive block, from a tiny fake RPR run."""
+    N = 3
+    res = SimulationResult(t=np.arange(N) * 1.0, q=np.zeros((N, 3)), qd=np.zeros((N, 3)), tau=np.zeros((N, 3)),
+                           theta_hat=np.zeros((N, 5)), x=np.zeros((N, 2)), x_d=np.zeros((N, 2)), e=np.zeros((N, 2)),
+                           signals={"V": np.zeros(N)})
+    return adaptive_metrics(res).keys()
+
+
+def test_diverged_run_keeps_its_partial_result(tmp_path, capsys):
+    """K_r = 5000 M(q0) at 1 kHz is unstable (dt λ(M⁻¹K_r) = 5 > 2): the CLI says so, exits 1
+    and still writes the partial run and its metrics."""
+    out = tmp_path / "bad"
+    assert main(["simulate", "panda", "--rate", "1000", "--kr", "5000", "--duration", "2", "--out", str(out)]) == 1
+    assert "diverged" in capsys.readouterr().err
+    block = json.loads((out / "metrics.json").read_text())["experiments"]["arm"]
+    assert block["diverged"]["t"] < 2.0
+    res = SimulationResult.load(out / "run.npz")
+    assert 1 < len(res) and res.info["complete"] is False
+
+
+def test_minimum_jerk_path_reaches_its_goal():
+    run = run_arm(ArmConfig("panda", path="minjerk", displacement=(0.0, 0.1, -0.05), move_time=1.0, duration=1.5,
+                            theta_scale=1.0))
+    res = run.result
+    np.testing.assert_allclose(res.x[-1] - res.x[0], [0.0, 0.1, -0.05], atol=1e-4)
+    assert np.linalg.norm(res.e[-1]) < 1e-4
+
+
+def test_arm_metrics_of_a_pose_run_split_position_and_rotation():
+    run = run_arm(ArmConfig("panda", task="pose", duration=0.5, rate=1000.0, theta_scale=1.0))
+    m = arm_metrics(run.result)
+    e = run.result.e[run.result.t >= run.result.t[-1] - 5.0]
+    assert m["e_position_rms_last_5s"] == pytest.approx(np.sqrt(np.mean(np.sum(e[:, :3] ** 2, axis=1))))
+    assert m["e_rms_last_5s"] ** 2 == pytest.approx(m["e_position_rms_last_5s"] ** 2 + m["e_rotation_rms_last_5s"] ** 2)
+    assert m["e_position_rms_last_5s"] < 1e-3 and m["e_rotation_rms_last_5s"] < 1e-2
+
+
+@pytest.mark.parametrize("field,value,module,name", [
+    ("objective", "joint-limits", objectives, "JointLimits"),
+    ("objective", "manipulability", objectives, "Manipulability"),
+    ("path", "line", trajectories, "Line"),
+])
+def test_choices_that_need_newer_parts(field, value, module, name):
+    """Where this rac has the part, the choice runs; where not, the error names what is missing."""
+    cfg = ArmConfig("panda", duration=0.2, rate=1000.0, **{field: value})
+    if getattr(module, name, None) is None:
+        with pytest.raises(ExperimentConfigError, match=name):
+            run_arm(cfg)
+    else:
+        run = run_arm(cfg)
+        assert run.failure is None and np.linalg.norm(run.result.e, axis=1).max() < 5e-3
