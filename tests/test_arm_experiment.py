@@ -130,3 +130,36 @@ def test_choices_that_need_newer_parts(field, value, module, name):
     else:
         run = run_arm(cfg)
         assert run.failure is None and np.linalg.norm(run.result.e, axis=1).max() < 5e-3
+
+
+def _script(name):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_example_own_urdf_runs_alike_on_both_plants():
+    """scripts/own_urdf.py: a generated URDF file, loaded by path, tracked on both plants; MuJoCo's
+    compile of the file gives the same run as Pinocchio's (both RK4 at the same sub-steps)."""
+    pytest.importorskip("mujoco")
+    rows = _script("own_urdf").run(verbose=False)
+    assert rows["pinocchio"]["e_max"] < 2e-3
+    assert rows["mujoco"]["e_rms_last_5s"] == pytest.approx(rows["pinocchio"]["e_rms_last_5s"], rel=1e-6)
+
+
+def test_example_ur5_reaches_its_goal():
+    out = _script("ur5_example").run(duration=3.0, verbose=False)
+    np.testing.assert_allclose(out["moved"], [0.0, 0.15, 0.1], atol=1e-3)
+    assert not out["diverged"] and out["e_final"] < 1e-3
+
+
+@pytest.mark.slow
+def test_example_panda_mujoco_payload():
+    rows = _script("panda_mujoco_payload").run(duration=3.0, verbose=False)
+    assert not rows["adaptive"]["diverged"]
+    assert rows["adaptive"]["e_rms_last_2s"] < 0.25 * rows["fixed"]["e_rms_last_2s"]
