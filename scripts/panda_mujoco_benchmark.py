@@ -9,8 +9,9 @@ last 5 s, for
 * non-adaptive (θ̂ frozen at the URDF's values),
 * adaptive from the nominal θ̂(0) (the URDF's values) and from θ̂(0) = 0,
 
-each with the paper's w_t capped at rac.safe_w_max for the 1 ms period (today's
-sampled update), and with the new sampled update when this version of rac has one.
+each with the paper's w_t capped at rac.safe_w_max for the 1 ms period (the explicit
+sampled update), and, where this rac has it, with the implicit update
+(AdaptiveController(update="implicit")) and the paper's w_t uncapped.
 
     python scripts/panda_mujoco_benchmark.py            # ~1 min
     python scripts/panda_mujoco_benchmark.py --duration 4   # shorter
@@ -28,12 +29,25 @@ BASE = ArmConfig(robot="panda", plant="mujoco", rate=1000.0, payload=1.0, armatu
                  path="circle", radius=0.1, period=4.0, duration=10.0)
 
 
+def has_implicit_update() -> bool:
+    """True when this rac's AdaptiveController offers update='implicit'."""
+    import inspect
+
+    from rac.controllers import AdaptiveController
+
+    return "update" in inspect.signature(AdaptiveController).parameters
+
+
 def cases(base: ArmConfig) -> dict:
-    return {
+    rows = {
         "non-adaptive": replace(base, adapt=False, theta_scale=1.0),
         "adaptive, nominal theta_hat(0), safe_w_max cap": replace(base, theta_scale=1.0),
         "adaptive, theta_hat(0) = 0, safe_w_max cap": replace(base, theta_scale=0.0),
     }
+    if has_implicit_update():
+        rows["adaptive, nominal theta_hat(0), implicit update"] = replace(base, theta_scale=1.0, update="implicit")
+        rows["adaptive, theta_hat(0) = 0, implicit update"] = replace(base, theta_scale=0.0, update="implicit")
+    return rows
 
 
 def main(argv=None) -> dict:
@@ -50,8 +64,8 @@ def main(argv=None) -> dict:
         status = f"DIVERGED at {m['diverged']['t']:.3f} s" if "diverged" in m else ""
         rows[name] = m.get("e_rms_last_5s")
         w = run.extras["w_max"]
-        print(f"  {name:<50s} {m['e_rms_last_5s'] * 1e3:8.3f} mm  (w_max {w:.3g}, {time.perf_counter() - t0:.1f} s) "
-              f"{status}")
+        cap = "no cap" if w is None else f"w_max {w:.3g}"
+        print(f"  {name:<50s} {m['e_rms_last_5s'] * 1e3:8.3f} mm  ({cap}, {time.perf_counter() - t0:.1f} s) {status}")
     return rows
 
 

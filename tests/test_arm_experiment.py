@@ -116,15 +116,25 @@ def test_arm_metrics_of_a_pose_run_split_position_and_rotation():
     assert m["e_position_rms_last_5s"] < 1e-3 and m["e_rotation_rms_last_5s"] < 1e-2
 
 
-@pytest.mark.parametrize("field,value,module,name", [
-    ("objective", "joint-limits", objectives, "JointLimits"),
-    ("objective", "manipulability", objectives, "Manipulability"),
-    ("path", "line", trajectories, "Line"),
+def _controller_accepts(name):
+    import inspect
+
+    from rac.controllers import AdaptiveController
+
+    return name in inspect.signature(AdaptiveController).parameters
+
+
+@pytest.mark.parametrize("field,value,available,name", [
+    ("objective", "joint-limits", lambda: hasattr(objectives, "JointLimits"), "JointLimits"),
+    ("objective", "manipulability", lambda: hasattr(objectives, "Manipulability"), "Manipulability"),
+    ("path", "line", lambda: hasattr(trajectories, "Line"), "Line"),
+    ("update", "implicit", lambda: _controller_accepts("update"), "update"),
+    ("singular", "damped", lambda: _controller_accepts("damping"), "damp"),
 ])
-def test_choices_that_need_newer_parts(field, value, module, name):
+def test_choices_that_need_newer_parts(field, value, available, name):
     """Where this rac has the part, the choice runs; where not, the error names what is missing."""
     cfg = ArmConfig("panda", duration=0.2, rate=1000.0, **{field: value})
-    if getattr(module, name, None) is None:
+    if not available():
         with pytest.raises(ExperimentConfigError, match=name):
             run_arm(cfg)
     else:

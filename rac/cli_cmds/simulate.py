@@ -9,7 +9,7 @@ _TAIL = ("Defaults for the arms rac knows (panda, ur5, kinova): frame, q0, locke
 
 
 def add_parser(sub) -> None:
-    from ..experiments.arm import OBJECTIVES, PATHS, PLANTS, TASKS
+    from ..experiments.arm import OBJECTIVES, PATHS, PLANTS, TASKS, UPDATES
 
     p = sub.add_parser("simulate", help="the adaptive law on any arm: a path from its start, on a Pinocchio or "
                        "MuJoCo plant, continuous or sampled", description=_TAIL)
@@ -39,6 +39,10 @@ def add_parser(sub) -> None:
                    help="w_t of section 6.6 (default) or w_t = 1")
     p.add_argument("--w-max", dest="w_max", default="safe",
                    help="cap on w_t: 'safe' (rac.safe_w_max for --rate; default), a number, or 'none'")
+    p.add_argument("--update", choices=UPDATES, default="explicit",
+                   help="sampled theta_hat update: explicit (default) or implicit (no w_t cap needed)")
+    p.add_argument("--singular", choices=["raise", "damped"], default="raise",
+                   help="near a singular J: stop (default) or use the damped pseudo-inverse")
     p.add_argument("--no-adapt", action="store_true", help="freeze theta_hat (section 6.4)")
     p.add_argument("--plant", choices=PLANTS, default="pinocchio")
     p.add_argument("--payload", type=float, default=0.0, help="extra mass at the frame in the plant, kg")
@@ -68,7 +72,7 @@ def _config(a):
         q0=None if a.q0 is None else tuple(a.q0), task=a.task, path=a.path, radius=a.radius, period=a.period,
         displacement=tuple(a.displacement), move_time=a.move_time, duration=a.duration, kr=a.kr,
         gamma_inv=a.gamma_inv, gamma=a.gamma, lam=a.lam, objective=a.objective, objective_weight=a.objective_weight,
-        weighting=a.weighting, w_max=w_max, theta_scale=a.theta_scale, adapt=not a.no_adapt, plant=a.plant,
+        weighting=a.weighting, w_max=w_max, update=a.update, singular=a.singular, theta_scale=a.theta_scale, adapt=not a.no_adapt, plant=a.plant,
         payload=a.payload, armature=a.armature, damping=a.damping, friction=a.friction,
         torque_limits=a.torque_limits, torque_rate_limit=a.torque_rate_limit, anti_windup=a.anti_windup,
         rate=a.rate, substeps=a.substeps,

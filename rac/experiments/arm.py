@@ -70,6 +70,7 @@ TASKS = ("planar", "position", "pose")
 PATHS = ("circle", "line", "minjerk")
 OBJECTIVES = ("quadratic", "joint-limits", "manipulability", "none")
 PLANTS = ("pinocchio", "mujoco")
+UPDATES = ("explicit", "implicit")
 
 
 @dataclass
@@ -95,8 +96,15 @@ class ArmConfig:
         objective: H of the null-space term: ``"quadratic"`` (½ w |q - q0|²),
             ``"joint-limits"``, ``"manipulability"`` or ``"none"``; ``objective_weight`` w.
         weighting: ``"paper"`` (section 6.6) or ``"constant"`` (w = 1).
-        w_max: cap on w_t: ``"safe"`` (:func:`rac.safe_w_max` for the sample period; only
-            for sampled loops, none for the ODE), a number, or None (no cap).
+        w_max: cap on w_t: ``"safe"`` (:func:`rac.safe_w_max` for the sample period, for
+            the explicit update of a sampled loop; no cap for the ODE or the implicit
+            update), a number, or None (no cap).
+        update: how a sampled loop advances θ̂: ``"explicit"`` (θ̂ += T θ̂̇) or
+            ``"implicit"`` (the update of :mod:`rac.controllers.adaptation`, stable without a
+            cap on w_t, where this rac has it).
+        singular: near a singular J, ``"raise"`` (stop the run) or ``"damped"`` (the damped
+            pseudo-inverse of :class:`rac.redundancy.Damping` with its default schedule, where
+            this rac has it).
         theta_scale: θ̂(0) = theta_scale × the URDF's base parameters (0: θ̂(0) = 0).
         adapt: False freezes θ̂ (non-adaptive).
         theta_bar, sigma0: eq. (23)'s σ-modification (default off).
@@ -133,7 +141,9 @@ class ArmConfig:
     objective_weight: float = 1.0
     weighting: str = "paper"
     w_max: float | str | None = "safe"
-    theta_scale: float = 1.0
+    update: str = "explicit"
+    singular: str = "raise"
+    theta_scale: float = 0.8
     adapt: bool = True
     theta_bar: float = float("inf")
     sigma0: float = 0.0
@@ -151,7 +161,8 @@ class ArmConfig:
 
     def __post_init__(self):
         for name, allowed in (("task", TASKS), ("path", PATHS), ("objective", OBJECTIVES), ("plant", PLANTS),
-                              ("weighting", ("paper", "constant"))):
+                              ("weighting", ("paper", "constant")), ("update", UPDATES),
+                              ("singular", ("raise", "damped"))):
             if getattr(self, name) not in allowed:
                 raise ExperimentConfigError(f"{name} = {getattr(self, name)!r}; choose one of {', '.join(allowed)}")
         if self.rate is not None and not (np.isfinite(self.rate) and self.rate > 0):
@@ -276,6 +287,28 @@ def _objective(cfg: ArmConfig, task, robot, q0):
     return _need(objectives, "Manipulability", "objective 'manipulability'")(task, cfg.objective_weight)
 
 
+def _law_options(cfg: ArmConfig) -> dict:
+    """Keyword arguments of AdaptiveController for ``update`` and ``singular`` (checked to exist)."""
+    import inspect
+
+    accepted = inspect.signature(AdaptiveController).parameters
+    opts: dict = {}
+    if cfg.update != "explicit":
+        if "update" not in accepted:
+            raise ExperimentConfigError(f"update = {cfg.update!r} needs AdaptiveController(update=...), which this "
+                                        "version of rac does not have")
+        opts["update"] = cfg.update
+    if cfg.singular == "damped":
+        from .. import redundancy
+
+        damping = _need(redundancy, "Damping", "singular = 'damped'")
+        if "damping" not in accepted:
+            raise ExperimentConfigError("singular = 'damped' needs AdaptiveController(damping=...), which this "
+                                        "version of rac does not have")
+        opts["damping"] = damping()
+    return opts
+
+
 def build(cfg: ArmConfig):
     """(controller, plant, q0, extras) for a resolved or unresolved config."""
     cfg = cfg.resolved()
@@ -289,10 +322,11 @@ def build(cfg: ArmConfig):
     K_r = cfg.kr * M0
     extras: dict = {"robot": robot.name, "n": robot.nq, "frame": cfg.frame, "n_params": reg.n_params}
     weighting = PaperWeighting() if cfg.weighting == "paper" else Constant()
+    law_options = _law_options(cfg)
     w_max = cfg.w_max
     if w_max == "safe":
         w_max = None
-        if cfg.rate is not None:
+        if cfg.rate is not None and cfg.update == "explicit":
             probe = AdaptiveController(task, traj, reg, K_r=K_r, Gamma_inv=cfg.gamma_inv, gamma=cfg.gamma, lam=cfg.lam)
             Y = probe.evaluate(0.0, q0, np.full(robot.nq, 0.5), theta_urdf).Y
             w_max = safe_w_max(1.0 / cfg.rate, Y, probe.Gamma_inv, M0)
@@ -302,7 +336,7 @@ def build(cfg: ArmConfig):
     ctrl = AdaptiveController(
         task, traj, reg, K_r=K_r, Gamma_inv=cfg.gamma_inv, gamma=cfg.gamma, lam=cfg.lam,
         objective=_objective(cfg, task, robot, q0), weighting=weighting, theta_bar=cfg.theta_bar,
-        sigma0=cfg.sigma0, theta_hat0=cfg.theta_scale * theta_urdf, adapt=cfg.adapt,
+        sigma0=cfg.sigma0, theta_hat0=cfg.theta_scale * theta_urdf, adapt=cfg.adapt, **law_options,
     )
     limits = dict(torque_limits=cfg.torque_limits, torque_rate_limit=cfg.torque_rate_limit)
     if cfg.plant == "mujoco":
