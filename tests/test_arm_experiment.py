@@ -173,3 +173,23 @@ def test_example_panda_mujoco_payload():
     rows = _script("panda_mujoco_payload").run(duration=3.0, verbose=False)
     assert not rows["adaptive"]["diverged"]
     assert rows["adaptive"]["e_rms_last_2s"] < 0.25 * rows["fixed"]["e_rms_last_2s"]
+
+
+README = (__import__("pathlib").Path(__file__).resolve().parent.parent / "README.md").read_text()
+
+
+@pytest.mark.slow
+def test_readme_benchmark_figures():
+    """The README's Panda/MuJoCo benchmark table (scripts/panda_mujoco_benchmark.py), pinned to
+    the last digit printed (± 2 units there)."""
+    bench = _script("panda_mujoco_benchmark")
+    rows = bench.cases(bench.BASE)
+    runs = {name: run_arm(cfg) for name, cfg in rows.items() if "implicit" not in name}
+    e = {name: r.metrics["e_rms_last_5s"] for name, r in runs.items()}
+    assert all(r.failure is None for r in runs.values())
+    assert e["non-adaptive"] == pytest.approx(2.86e-3, abs=0.02e-3)
+    assert e["adaptive, nominal theta_hat(0), safe_w_max cap"] == pytest.approx(0.160e-3, abs=0.002e-3)
+    assert e["adaptive, theta_hat(0) = 0, safe_w_max cap"] == pytest.approx(1.32e-3, abs=0.02e-3)
+    assert runs["non-adaptive"].extras["w_max"] == pytest.approx(7.11, abs=0.005)
+    for text in ("| 2.86 mm |", "safe_w_max = 7.11 | 0.160 mm |", "safe_w_max = 7.11 | 1.32 mm |"):
+        assert text in README, f"README.md no longer prints {text!r}"

@@ -11,6 +11,7 @@ from rac.sim import PinocchioPlant, simulate_sampled  # noqa: E402
 from rac.sim.mujoco_plant import MuJoCoPlant  # noqa: E402
 
 Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+README = (__import__("pathlib").Path(__file__).resolve().parent.parent / "README.md").read_text()
 
 
 def test_compiled_model_has_pinocchios_dynamics(panda, rng):
@@ -33,6 +34,7 @@ def test_compiled_model_has_pinocchios_dynamics(panda, rng):
 def test_other_arms_compile_and_agree(name, request):
     plant = MuJoCoPlant(request.getfixturevalue(name), payload_mass=0.5)
     assert max(plant.check_errors.values()) < 1e-12
+    assert "on Panda, UR5 and Kinova they agree to better\nthan 1e-12" in README
 
 
 def test_locked_joints_keep_their_pose():
@@ -109,6 +111,7 @@ def test_same_sampled_run_on_both_plants(panda):
     np.testing.assert_allclose(a.theta_hat, b.theta_hat, atol=1e-9)
     np.testing.assert_allclose(c.q, b.q, atol=1e-4)
     assert np.abs(c.q - b.q).max() > 1e-9  # a different integrator does differ
+    assert "agrees to 1e-9 rad (both RK4 at the same sub-steps; MuJoCo's Euler is\nwithin 1e-4 rad)" in README
     # V is known on both (no armature), and the plants' θ are the same
     np.testing.assert_allclose(a.theta_true, b.theta_true)
 
