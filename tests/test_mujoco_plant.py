@@ -120,3 +120,42 @@ def test_torque_limits_on_mujoco(panda):
     plant = MuJoCoPlant(panda, torque_limits=True)
     plant.advance(0.0, Q0, np.zeros(7), np.full(7, 500.0), 1e-3)
     np.testing.assert_array_equal(plant.last_applied_torque, panda.model.effortLimit[:7])
+
+
+def test_mass_matrix_and_queries_leave_the_stepping_state_alone(panda, rng):
+    plant = MuJoCoPlant(panda, armature=0.1)
+    q = panda.random_configuration(rng)
+    np.testing.assert_allclose(plant.mass_matrix(q), plant.rigid_body_terms(q, np.zeros(7))[0], atol=1e-12)
+    a = plant.advance(0.0, Q0, np.zeros(7), np.zeros(7), 1e-3)
+    b = MuJoCoPlant(panda, armature=0.1)
+    b.mass_matrix(q)
+    b.acceleration(0.0, q, np.ones(7), np.ones(7))
+    np.testing.assert_array_equal(b.advance(0.0, Q0, np.zeros(7), np.zeros(7), 1e-3)[0], a[0])
+
+
+def test_continuous_simulate_on_mujoco_matches_pinocchio(panda):
+    """The ODE driver uses the plant's acceleration(): MuJoCo's forward dynamics and ABA agree."""
+    ctrl = _panda_controller(panda)
+    a = rac.simulate(ctrl, MuJoCoPlant(panda, payload_mass=0.5, payload_frame="panda_hand_tcp"), Q0, duration=0.3)
+    b = rac.simulate(ctrl, PinocchioPlant(panda, payload_mass=0.5, payload_frame="panda_hand_tcp"), Q0, duration=0.3)
+    np.testing.assert_allclose(a.q, b.q, atol=1e-8)
+
+
+def test_enforced_joint_limits_stop_the_joint(panda):
+    """enforce_joint_limits keeps MuJoCo's hard stops: pushed against joint 4's upper limit
+    (-0.0698 rad), the joint stays within a few mrad of it; without, it goes through."""
+    q = Q0.copy()
+    q[3] = -0.1
+    ends = []
+    for enforce in (False, True):
+        plant = MuJoCoPlant(panda, enforce_joint_limits=enforce)
+        g = plant.rigid_body_terms(q, np.zeros(7))[2]
+        push = g.copy()
+        push[3] += 5.0
+        qk, qdk = q, np.zeros(7)
+        for k in range(300):
+            qk, qdk = plant.advance(k * 1e-3, qk, qdk, push, 1e-3)
+        ends.append(qk[3])
+    upper = panda.upper_limits[3]
+    assert ends[0] > upper + 0.1
+    assert ends[1] < upper + 0.01

@@ -234,6 +234,7 @@ class MuJoCoPlant(Plant):
         g_pin = np.array(robot.model.gravity.linear)
         m.opt.gravity[:] = g_pin
         self.mj_model, self.mj_data = m, mujoco.MjData(m)
+        self._query = mujoco.MjData(m)  # for acceleration(), mass_matrix(), the checks
         self.limiter: TorqueLimiter | None = effort_limiter(n, torque_limits, self.effort_limits, torque_rate_limit)
         self.last_applied_torque: np.ndarray | None = None
         if int(check_states) != check_states or check_states < 1:
@@ -249,8 +250,11 @@ class MuJoCoPlant(Plant):
         raise PlantMismatchError(f"MuJoCo's model has no joint {jname!r}")
 
     def rigid_body_terms(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """MuJoCo's M(q) (with armature) (n, n), C(q, q̇) q̇ + g(q) (n,) and g(q) (n,), model order."""
-        mj, m, d = self._mj, self.mj_model, self.mj_data
+        """MuJoCo's M(q) (with armature) (n, n), C(q, q̇) q̇ + g(q) (n,) and g(q) (n,), model order.
+
+        Evaluated on a separate MjData: queries never disturb the stepping state.
+        """
+        mj, m, d = self._mj, self.mj_model, self._query
         d.qpos[self._qadr] = q
         d.qvel[:] = 0.0
         mj.mj_forward(m, d)
@@ -298,8 +302,7 @@ class MuJoCoPlant(Plant):
         """The torque-rate limit (n,) N m/s, or None."""
         return None if self.limiter is None else self.limiter.rate
 
-    def _set(self, t, q, qd, tau):
-        d = self.mj_data
+    def _set(self, d, t, q, qd, tau):
         d.time = t
         d.qpos[self._qadr] = q
         d.qvel[self._vadr] = qd
@@ -310,9 +313,9 @@ class MuJoCoPlant(Plant):
         """q̈ (n,) from MuJoCo's forward dynamics under τ (effort-saturated if enabled), damping and friction."""
         if self.limiter is not None:
             tau = self.limiter.saturate(tau)
-        self._set(t, q, qd, tau)
-        self._mj.mj_forward(self.mj_model, self.mj_data)
-        return self.mj_data.qacc[self._vadr].copy()
+        self._set(self._query, t, q, qd, tau)
+        self._mj.mj_forward(self.mj_model, self._query)
+        return self._query.qacc[self._vadr].copy()
 
     def advance(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
                 dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -322,13 +325,18 @@ class MuJoCoPlant(Plant):
         self.last_applied_torque = np.array(tau, dtype=float)
         m, d = self.mj_model, self.mj_data
         m.opt.timestep = dt / self.substeps
-        self._set(t, q, qd, tau)
+        self._set(d, t, q, qd, tau)
         self._mj.mj_step(m, d, self.substeps)
         return d.qpos[self._qadr].copy(), d.qvel[self._vadr].copy()
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """MuJoCo's M(q) (n, n), armature included."""
-        return self.rigid_body_terms(q, np.zeros(self.n))[0]
+        """MuJoCo's M(q) (n, n), armature included (position stage only, on the query data)."""
+        mj, m, d = self._mj, self.mj_model, self._query
+        d.qpos[self._qadr] = q
+        mj.mj_fwdPosition(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mj.mj_fullM(m, d, M)
+        return M[np.ix_(self._vadr, self._vadr)]
 
     @property
     def lower_limits(self) -> np.ndarray:
