@@ -193,3 +193,31 @@ def test_readme_benchmark_figures():
     assert runs["non-adaptive"].extras["w_max"] == pytest.approx(7.11, abs=0.005)
     for text in ("| 2.86 mm |", "safe_w_max = 7.11 | 0.160 mm |", "safe_w_max = 7.11 | 1.32 mm |"):
         assert text in README, f"README.md no longer prints {text!r}"
+
+
+def test_known_arm_start_configurations_are_well_conditioned():
+    """The defaults' q0 are inside the joint limits, and σ_min of the position Jacobian there is
+    as the docstring of KNOWN_ARMS says."""
+    from rac.experiments.arm import KNOWN_ARMS
+    from rac.robot import load_robot
+    from rac.tasks import Position
+
+    expected = {"panda": 0.28, "ur5": 0.28, "kinova": 0.19}
+    for name, d in KNOWN_ARMS.items():
+        robot = load_robot(name, locked_joints=d.locked_joints)
+        q0 = np.array(d.q0)
+        assert ((q0 > robot.lower_limits) & (q0 < robot.upper_limits)).all()
+        J = Position(robot, d.frame).evaluate(q0, np.zeros(robot.nq)).J
+        assert np.linalg.svd(J, compute_uv=False).min() == pytest.approx(expected[name], abs=0.005)
+
+
+@pytest.mark.slow
+def test_rac_simulate_panda_alone(capsys):
+    """`rac simulate panda` with no options: one lap from θ̂(0) = 0.8 θ_URDF, tracked to within a
+    millimetre after the start-up transient, inside all limits."""
+    assert main(["simulate", "panda"]) == 0
+    out = capsys.readouterr().out
+    assert "position task at panda_hand_tcp, n = 7" in out and "circle path" in out
+    assert "outside position limits: none" in out
+    rms = float(out.split("RMS over the last 5 s ")[1].split(";")[0])
+    assert rms < 1e-3

@@ -17,6 +17,9 @@ constant while clipped, so θ̂ stays where the last unclipped sample left it.
 
 The wrapper changes neither the wrapped controller's equations nor its files: it
 restores θ̂ after the wrapped ``step``, so it works with any update rule ``step`` uses.
+(With an update whose torque already uses the new estimate, such as an implicit one,
+the torque of a frozen sample was computed with the candidate θ̂; only the stored θ̂
+is rolled back.)
 """
 
 from __future__ import annotations

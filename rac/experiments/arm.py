@@ -57,8 +57,9 @@ class ArmDefaults:
     locked_joints: tuple = ()
 
 
-#: Defaults by robot name. The q0 keep σ_min of the position Jacobian at 0.19 m (Panda,
-#: Kinova) and 0.28 m (UR5), away from the arms' singular sets.
+#: Defaults by robot name. At these q0 (inside the joint limits) the smallest singular value
+#: of the position Jacobian is 0.28 m (Panda, UR5) and 0.19 m (Kinova): away from the arms'
+#: singular sets.
 KNOWN_ARMS = {
     "panda": ArmDefaults("panda_hand_tcp", (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8),
                          ("panda_finger_joint1", "panda_finger_joint2")),
