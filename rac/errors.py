@@ -71,3 +71,7 @@ class LimitError(RacError, ValueError):
 
 class PlantMismatchError(RacError, ValueError):
     """A simulator's compiled model does not have the dynamics of the Pinocchio model it was built from."""
+
+
+class PlantOptionError(RacError, ValueError):
+    """A plant option (armature, damping, friction, payload, integrator...) is not valid."""

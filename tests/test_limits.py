@@ -144,3 +144,12 @@ def test_continuous_simulate_saturates_too(panda):
     tau = np.full(7, 200.0)
     np.testing.assert_allclose(plant.acceleration(0.0, Q0, np.zeros(7), tau),
                                PinocchioPlant(panda).acceleration(0.0, Q0, np.zeros(7), np.minimum(tau, panda.model.effortLimit[:7])))
+
+
+def test_bad_limit_arguments_name_themselves(panda):
+    with pytest.raises(LimitError, match="'urdf'"):
+        Limited(_hold(panda), effort="max")
+    from rac.errors import PlantOptionError
+
+    with pytest.raises(PlantOptionError, match="armature"):
+        PinocchioPlant(panda, armature=-1.0)

@@ -5,7 +5,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 import rac  # noqa: E402
-from rac.errors import PlantMismatchError, RobotLoadError  # noqa: E402
+from rac.errors import PlantMismatchError, PlantOptionError, RobotLoadError  # noqa: E402
 from rac.robot import Robot, load_robot  # noqa: E402
 from rac.sim import PinocchioPlant, simulate_sampled  # noqa: E402
 from rac.sim.mujoco_plant import MuJoCoPlant  # noqa: E402
@@ -59,11 +59,11 @@ def test_refuses_an_inertia_mujoco_cannot_hold(rpr):
 
 
 def test_bad_options(panda):
-    with pytest.raises(ValueError, match="payload_mass"):
+    with pytest.raises(PlantOptionError, match="payload_mass"):
         MuJoCoPlant(panda, payload_mass=-1.0)
-    with pytest.raises(ValueError, match="damping"):
+    with pytest.raises(PlantOptionError, match="damping"):
         MuJoCoPlant(panda, damping=-0.1)
-    with pytest.raises(ValueError, match="integrator"):
+    with pytest.raises(PlantOptionError, match="integrator"):
         MuJoCoPlant(panda, integrator="leapfrog")
 
 

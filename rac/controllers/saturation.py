@@ -28,6 +28,7 @@ import dataclasses
 
 import numpy as np
 
+from ..errors import LimitError
 from ..sim.limits import TorqueLimiter
 from .base import Controller, ControllerOutput
 
@@ -52,7 +53,9 @@ class Limited(Controller):
         self.inner = controller
         self.robot = controller.robot
         self.n, self.p = controller.n, controller.p
-        if isinstance(effort, str) and effort == "urdf":
+        if isinstance(effort, str) and effort != "urdf":
+            raise LimitError(f"effort must be 'urdf', a number, an (n,) array or None, got {effort!r}")
+        if isinstance(effort, str):
             e = np.array(controller.robot.model.effortLimit, dtype=float)
             effort = np.where(e > 0, e, np.inf)
         self.limiter = TorqueLimiter(self.n, effort=effort, rate=rate)

@@ -310,8 +310,8 @@ def _law_options(cfg: ArmConfig) -> dict:
     return opts
 
 
-def build(cfg: ArmConfig):
-    """(controller, plant, q0, extras) for a resolved or unresolved config."""
+def build(cfg: ArmConfig) -> tuple:
+    """(controller, plant, q0 (n,), extras dict) for a resolved or unresolved config."""
     cfg = cfg.resolved()
     robot = load_robot(cfg.robot, locked_joints=cfg.locked_joints)
     q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, "q0")

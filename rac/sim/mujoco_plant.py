@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._checks import as_vector
-from ..errors import PlantMismatchError, RobotLoadError
+from ..errors import PlantMismatchError, PlantOptionError, RobotLoadError
 from ..robot import Robot
 from .limits import TorqueLimiter, effort_limiter
 from .pinocchio_plant import PinocchioPlant
@@ -66,7 +66,7 @@ def _vector(value, n: int, name: str) -> np.ndarray:
     a = np.asarray(value, dtype=float)
     a = np.full(n, float(a)) if a.ndim == 0 else as_vector(a, n, name)
     if not np.isfinite(a).all() or (a < 0).any():
-        raise ValueError(f"{name} must be finite and >= 0, got {a}")
+        raise PlantOptionError(f"{name} must be finite and >= 0, got {a}")
     return a
 
 
@@ -155,7 +155,7 @@ class MuJoCoPlant(Plant):
     Raises:
         RobotLoadError: no URDF, or MuJoCo's compiler rejects it (say, a singular inertia).
         PlantMismatchError: MuJoCo's dynamics differ from Pinocchio's.
-        ValueError: a negative option, a payload <= 0 or an unknown integrator.
+        PlantOptionError: a negative option, a negative payload or an unknown integrator.
     """
 
     def __init__(
@@ -183,16 +183,16 @@ class MuJoCoPlant(Plant):
         self.robot = robot
         self.joint_names = list(robot.joint_names)
         if int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps}")
+            raise PlantOptionError(f"substeps must be an integer >= 1, got {substeps}")
         self.substeps = int(substeps)
         if integrator not in INTEGRATORS:
-            raise ValueError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
+            raise PlantOptionError(f"integrator must be one of {', '.join(INTEGRATORS)}, got {integrator!r}")
         self.integrator = integrator
         self.armature = _vector(armature, n, "armature")
         self.damping = _vector(damping, n, "damping")
         self.friction = _vector(friction, n, "friction")
         if payload_mass < 0 or not np.isfinite(payload_mass):
-            raise ValueError(f"payload_mass must be >= 0 on the MuJoCo plant (it adds a body), got {payload_mass}")
+            raise PlantOptionError(f"payload_mass must be >= 0 on the MuJoCo plant (it adds a body), got {payload_mass}")
         self.payload_mass = float(payload_mass)
         self.reference = PinocchioPlant(robot, payload_mass=payload_mass, payload_frame=payload_frame,
                                         armature=self.armature)
@@ -238,7 +238,7 @@ class MuJoCoPlant(Plant):
         self.limiter: TorqueLimiter | None = effort_limiter(n, torque_limits, self.effort_limits, torque_rate_limit)
         self.last_applied_torque: np.ndarray | None = None
         if int(check_states) != check_states or check_states < 1:
-            raise ValueError(f"check_states must be an integer >= 1, got {check_states}")
+            raise PlantOptionError(f"check_states must be an integer >= 1, got {check_states}")
         self.check_errors = self._check_against_pinocchio(int(check_states), float(check_rtol), seed)
 
     # -- construction helpers ------------------------------------------------------------

@@ -19,6 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._checks import as_vector
+from ..errors import PlantOptionError
 from ..robot import Robot
 from .limits import TorqueLimiter, effort_limiter
 from .plant import Plant
@@ -83,7 +84,7 @@ class PinocchioPlant(Plant):
         arm = np.asarray(armature, dtype=float)
         arm = np.full(robot.nq, float(arm)) if arm.ndim == 0 else as_vector(arm, robot.nq, "armature")
         if (arm < 0).any() or not np.isfinite(arm).all():
-            raise ValueError(f"armature must be finite and >= 0, got {arm}")
+            raise PlantOptionError(f"armature must be finite and >= 0, got {arm}")
         model.armature = arm
         self.robot = Robot(model=model, data=model.createData(), name=robot.name + "-plant", source=robot.source,
                            urdf_path=robot.urdf_path, unbounded_joints=robot.unbounded_joints)
