@@ -39,7 +39,7 @@ def four_link_urdf(folder: Path) -> Path:
     <limit lower="-2.8" upper="2.8" effort="50" velocity="3"/></joint>""")
         parts.append(_link(f"l{k + 1}", 0.3, 1.0))
         parent, offset = f"l{k + 1}", 0.3
-    parts.append(f"""  <joint name="tip_joint" type="fixed"><parent link="l4"/><child link="tip"/>
+    parts.append("""  <joint name="tip_joint" type="fixed"><parent link="l4"/><child link="tip"/>
     <origin xyz="0.3 0 0"/></joint>
   <link name="tip"/>
 </robot>""")

@@ -142,8 +142,9 @@ def test_torque_rate_limit(panda):
 def test_continuous_simulate_saturates_too(panda):
     plant = PinocchioPlant(panda, torque_limits=True)
     tau = np.full(7, 200.0)
+    clipped = np.minimum(tau, panda.model.effortLimit[:7])
     np.testing.assert_allclose(plant.acceleration(0.0, Q0, np.zeros(7), tau),
-                               PinocchioPlant(panda).acceleration(0.0, Q0, np.zeros(7), np.minimum(tau, panda.model.effortLimit[:7])))
+                               PinocchioPlant(panda).acceleration(0.0, Q0, np.zeros(7), clipped))
 
 
 def test_bad_limit_arguments_name_themselves(panda):

@@ -120,14 +120,14 @@ def _json_limits(a: np.ndarray) -> list:
 
 def _excursions(t: np.ndarray, excess: np.ndarray) -> dict:
     """Per-joint figures of a limit excursion; ``excess`` (N, n) > 0 where outside."""
-    N = len(t)
+    N, n = excess.shape
     out = excess > 1e-12
     anyrow = out.any(axis=1)
     return {
-        "fraction": (out.sum(axis=0) / N).tolist() if N else [0.0] * excess.shape[1],
-        "first_t": _first_times(t, out) if N else [None] * excess.shape[1],
-        "max_excess": np.where(out, excess, 0.0).max(axis=0).tolist() if N else [0.0] * excess.shape[1],
-        "entries": (out[:1].sum(axis=0) + (out[1:] & ~out[:-1]).sum(axis=0)).astype(int).tolist() if N else [0] * excess.shape[1],
+        "fraction": (out.sum(axis=0) / N).tolist() if N else [0.0] * n,
+        "first_t": _first_times(t, out) if N else [None] * n,
+        "max_excess": np.where(out, excess, 0.0).max(axis=0).tolist() if N else [0.0] * n,
+        "entries": (out[:1].sum(axis=0) + (out[1:] & ~out[:-1]).sum(axis=0)).astype(int).tolist() if N else [0] * n,
         "fraction_any": float(anyrow.mean()) if N else 0.0,
         "first_t_any": float(t[anyrow.argmax()]) if anyrow.any() else None,
     }
@@ -164,7 +164,8 @@ def limit_report(t: np.ndarray, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, 
         eff = np.abs(tau) - emax
     limiter = getattr(plant, "limiter", None)
     report = {
-        "position": {"lower": _json_limits(lo), "upper": _json_limits(hi), **_excursions(t, np.nan_to_num(pos, nan=0.0))},
+        "position": {"lower": _json_limits(lo), "upper": _json_limits(hi),
+                     **_excursions(t, np.nan_to_num(pos, nan=0.0))},
         "velocity": {"limit": _json_limits(vmax), **_excursions(t, np.nan_to_num(vel, nan=0.0))},
         "effort": {"limit": _json_limits(emax), "enforced": bool(limiter is not None and limiter.effort is not None),
                    **_excursions(t, np.nan_to_num(eff, nan=0.0))},

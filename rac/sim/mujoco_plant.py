@@ -192,7 +192,8 @@ class MuJoCoPlant(Plant):
         self.damping = _vector(damping, n, "damping")
         self.friction = _vector(friction, n, "friction")
         if payload_mass < 0 or not np.isfinite(payload_mass):
-            raise PlantOptionError(f"payload_mass must be >= 0 on the MuJoCo plant (it adds a body), got {payload_mass}")
+            raise PlantOptionError(f"payload_mass must be >= 0 on the MuJoCo plant (it adds a body), "
+                                   f"got {payload_mass}")
         self.payload_mass = float(payload_mass)
         self.reference = PinocchioPlant(robot, payload_mass=payload_mass, payload_frame=payload_frame,
                                         armature=self.armature)
