@@ -23,6 +23,10 @@ def test_limiter_effort_then_rate():
     np.testing.assert_array_equal(lim.last_rate_limited, [True, True])
     lim.reset()
     np.testing.assert_array_equal(lim.apply(np.array([0.0, 3.0]), 1e-3), [0.0, 3.0])
+    ramp = TorqueLimiter(2, rate=1000.0, initial=[0.0, 0.0])  # from a known torque
+    np.testing.assert_allclose(ramp.apply(np.array([20.0, -0.5]), 1e-3), [1.0, -0.5])
+    ramp.reset()
+    np.testing.assert_allclose(ramp.apply(np.array([20.0, -0.5]), 1e-3), [1.0, -0.5])
     with pytest.raises(LimitError, match="effort limit"):
         TorqueLimiter(2, effort=[1.0, -1.0])
     with pytest.raises(LimitError, match="shape"):
@@ -154,3 +158,19 @@ def test_bad_limit_arguments_name_themselves(panda):
 
     with pytest.raises(PlantOptionError, match="armature"):
         PinocchioPlant(panda, armature=-1.0)
+
+
+def test_controller_side_rate_limit_freezes_while_ramping(panda):
+    """Limited(rate=1000): the sent torque ramps at most 1 N m per 1 ms sample from the first
+    command, and θ̂ is held exactly in the samples where the ramp acted."""
+    g0 = panda.gravity(Q0)
+    ctrl = Limited(_hold(panda), rate=1000.0, initial_torque=g0)
+    res = simulate_sampled(ctrl, PinocchioPlant(panda), Q0, duration=0.2)
+    sent = res.tau[:-1]
+    assert np.abs(np.diff(sent, axis=0)).max() <= 1.0 + 1e-9
+    assert np.abs(sent[0] - g0).max() <= 1.0 + 1e-9
+    limited = res.signal("limited")[:-1].astype(bool)
+    assert limited.any() and not limited.all()
+    moved = np.any(res.theta_hat[1:] != res.theta_hat[:-1], axis=1)
+    np.testing.assert_array_equal(moved[limited], False)
+    assert moved[~limited].all()

@@ -43,13 +43,16 @@ class Limited(Controller):
         rate: |τ̇_i| ≤ rate_i, N m/s; scalar or (n,); None for none (libfranka: 1000).
         freeze_adaptation: apply the anti-windup rule of the module docstring (default);
             False keeps adapting through saturation (to show the wind-up).
+        initial_torque: the torque (n,) the rate limit starts from (the arm's torque when
+            the loop starts); None: the first command passes unchanged.
 
     Recorded signals (besides the wrapped controller's): ``tau_unlimited`` (n,) the
     torque before the limits, ``limited`` (1.0 in samples where a limit acted, else 0.0).
     ``frozen_samples`` counts the samples whose update was skipped.
     """
 
-    def __init__(self, controller: Controller, effort=None, rate=None, freeze_adaptation: bool = True):
+    def __init__(self, controller: Controller, effort=None, rate=None, freeze_adaptation: bool = True,
+                 initial_torque=None):
         self.inner = controller
         self.robot = controller.robot
         self.n, self.p = controller.n, controller.p
@@ -58,7 +61,7 @@ class Limited(Controller):
         if isinstance(effort, str):
             e = np.array(controller.robot.model.effortLimit, dtype=float)
             effort = np.where(e > 0, e, np.inf)
-        self.limiter = TorqueLimiter(self.n, effort=effort, rate=rate)
+        self.limiter = TorqueLimiter(self.n, effort=effort, rate=rate, initial=initial_torque)
         self.freeze_adaptation = bool(freeze_adaptation)
         self.frozen_samples = 0
         self.last_output = None

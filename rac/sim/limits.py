@@ -4,8 +4,9 @@ A :class:`TorqueLimiter` maps a commanded torque τ_c (n,) to the torque an arm
 applies, one sample at a time:
 
 1. rate limit (if ``rate`` is set): τ_r,i = τ_prev,i + clip(τ_c,i - τ_prev,i, -r_i dt, r_i dt),
-   where τ_prev is the previous *output* (the first call after :meth:`reset` passes
-   τ_c unchanged); libfranka's limit is 1000 N m/s on every joint;
+   where τ_prev is the previous *output* (after :meth:`reset`, the ``initial`` torque
+   if one was given, else the first call passes τ_c unchanged); libfranka's limit is
+   1000 N m/s on every joint;
 2. effort saturation (if ``effort`` is set): τ_i = clip(τ_r,i, -e_i, e_i).
 
 It records which joints were changed by each step. Plants use one to model the
@@ -39,16 +40,24 @@ class TorqueLimiter:
         n: number of joints.
         effort: |τ_i| ≤ effort_i, N m (or N); scalar or (n,); None for none (inf entries allowed).
         rate: |τ̇_i| ≤ rate_i, N m/s; scalar or (n,); None for none.
+        initial: the torque (n,) the rate limit starts from after :meth:`reset` (for
+            instance what the arm applies when the loop starts); None: the first command.
 
     Attributes:
         last_clipped: (n,) bool, joints changed by the last :meth:`apply`.
         last_rate_limited: (n,) bool, joints whose rate was limited by the last :meth:`apply`.
     """
 
-    def __init__(self, n: int, effort=None, rate=None):
+    def __init__(self, n: int, effort=None, rate=None, initial=None):
         self.n = int(n)
         self.effort = None if effort is None else _limit_vector(effort, self.n, "effort limit")
         self.rate = None if rate is None else _limit_vector(rate, self.n, "torque-rate limit")
+        self.initial = None
+        if initial is not None:
+            a = np.asarray(initial, dtype=float)
+            if a.shape != (self.n,) or not np.isfinite(a).all():
+                raise LimitError(f"initial torque must be finite with shape ({self.n},), got {a}")
+            self.initial = a
         self.reset()
 
     @property
@@ -58,7 +67,7 @@ class TorqueLimiter:
 
     def reset(self) -> None:
         """Forget the previous output (the next call starts the rate limit afresh)."""
-        self._prev: np.ndarray | None = None
+        self._prev: np.ndarray | None = None if self.initial is None else self.initial.copy()
         self.last_clipped = np.zeros(self.n, dtype=bool)
         self.last_rate_limited = np.zeros(self.n, dtype=bool)
 
