@@ -394,11 +394,13 @@ def arm_metrics(res: SimulationResult, window: float = 5.0) -> dict:
     return block
 
 
-def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None) -> ArmRun:
+def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None, on_sample=None) -> ArmRun:
     """Build and run an arm experiment; with ``out``, also write ``run.npz`` and ``metrics.json``.
 
     A run that diverges returns its partial result and metrics (with ``diverged``: time
-    and reason) in :attr:`ArmRun.failure` instead of raising, after writing them.
+    and reason) in :attr:`ArmRun.failure` instead of raising, after writing them. An
+    interrupted run (Ctrl-C) writes what it computed, where the simulator kept it, and
+    re-raises. ``on_sample(t, sample)`` is handed to the simulator (progress, a viewer).
 
     Raises:
         RacError subclasses for a bad config (unknown robot or frame, a task the arm is
@@ -410,11 +412,20 @@ def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None) -> ArmR
     failure, res = None, None
     try:
         if cfg.rate is None:
-            res = simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period)
+            res = simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
+                           on_sample=on_sample)
         else:
-            res = simulate_sampled(ctrl, plant, q0, duration=cfg.duration, period=1.0 / cfg.rate)
+            res = simulate_sampled(ctrl, plant, q0, duration=cfg.duration, period=1.0 / cfg.rate,
+                                   on_sample=on_sample)
     except SimulationDivergedError as exc:
         failure, res = exc, exc.partial
+    except KeyboardInterrupt as exc:
+        partial = getattr(exc, "partial", None)
+        if out is not None and partial is not None and len(partial) > 1:
+            block = arm_metrics(partial)
+            block["interrupted"] = {"t": float(partial.t[-1])}
+            ArmRun(cfg, partial, block, None, extras).save(out)
+        raise
     block = arm_metrics(res) if res is not None and len(res) > 1 else {}
     if failure is not None:
         block["diverged"] = {"t": failure.t, "reason": failure.reason}
