@@ -408,6 +408,14 @@ def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None, on_samp
     """
     cfg = (cfg or ArmConfig()).resolved()
     ctrl, plant, q0, extras = build(cfg)
+    return execute(cfg, ctrl, plant, q0, extras, out=out, on_sample=on_sample)
+
+
+def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str | Path | None = None,
+            on_sample=None) -> ArmRun:
+    """Run what :func:`build` made (the second half of :func:`run_arm`, for callers that need the
+    controller or robot before the run, such as a live viewer)."""
+    cfg = cfg.resolved()
     t0 = time.perf_counter()
     failure, res = None, None
     try:
