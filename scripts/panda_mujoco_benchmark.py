@@ -65,7 +65,7 @@ def main(argv=None) -> dict:
         rows[name] = m.get("e_rms_last_5s")
         w = run.extras["w_max"]
         cap = "no cap" if w is None else f"w_max {w:.3g}"
-        print(f"  {name:<50s} {m['e_rms_last_5s'] * 1e3:8.3f} mm  ({cap}, {time.perf_counter() - t0:.1f} s) {status}")
+        print(f"  {name:<50s} {m['e_rms_last_5s'] * 1e3:9.3g} mm  ({cap}, {time.perf_counter() - t0:.1f} s) {status}")
     return rows
 
 

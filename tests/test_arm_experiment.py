@@ -88,12 +88,15 @@ def _paper_block_keys():
 
 
 def test_diverged_run_keeps_its_partial_result(tmp_path, capsys):
-    """K_r = 5000 M(q0) at 1 kHz is unstable (dt λ(M⁻¹K_r) = 5 > 2): the CLI says so, exits 1
+    """K_r = 5000 M(q0) at 1 kHz is unstable (dt λ(M⁻¹K_r) = 5 > 2): the CLI says so, exits 3
     and still writes the partial run and its metrics."""
     out = tmp_path / "bad"
-    assert main(["simulate", "panda", "--rate", "1000", "--kr", "5000", "--duration", "2", "--out", str(out)]) == 1
-    assert "diverged" in capsys.readouterr().err
-    block = json.loads((out / "metrics.json").read_text())["experiments"]["arm"]
+    assert main(["simulate", "panda", "--rate", "1000", "--kr", "5000", "--duration", "2", "--out", str(out)]) == 3
+    err = capsys.readouterr().err
+    assert "diverged" in err and f"wrote what it computed to {out}" in err
+    doc = json.loads((out / "metrics.json").read_text())
+    assert doc["complete"] is False
+    block = doc["experiments"]["arm"]
     assert block["diverged"]["t"] < 2.0
     res = SimulationResult.load(out / "run.npz")
     assert 1 < len(res) and res.info["complete"] is False

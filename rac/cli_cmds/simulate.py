@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import sys
+from ._args import finite_float, nonnegative_float, nonzero_float, positive_float, positive_int
 
 _TAIL = ("Defaults for the arms rac knows (panda, ur5, kinova): frame, q0, locked fingers; "
          "`rac simulate panda` alone runs one lap of a 0.1 m circle with theta_hat(0) = 0.8 x the URDF's values.")
@@ -20,20 +20,20 @@ def add_parser(sub) -> None:
     p.add_argument("--path", choices=PATHS, default="circle",
                    help="circle (--radius, --period), line or minjerk (--displacement in --move-time)")
     p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position (default for known arms)")
-    p.add_argument("--q0", type=float, nargs="*", help="initial joint positions (default: the arm's, else neutral)")
-    p.add_argument("--radius", type=float, default=0.1, help="circle radius, m (default 0.1)")
-    p.add_argument("--period", type=float, default=4.0, help="circle period, s (default 4)")
-    p.add_argument("--displacement", type=float, nargs="+", default=[0.1, 0.0, 0.0],
+    p.add_argument("--q0", type=finite_float, nargs="*", help="initial joint positions (default: the arm's, else neutral)")
+    p.add_argument("--radius", type=positive_float, default=0.1, help="circle radius, m (default 0.1)")
+    p.add_argument("--period", type=positive_float, default=4.0, help="circle period, s (default 4)")
+    p.add_argument("--displacement", type=finite_float, nargs="+", default=[0.1, 0.0, 0.0],
                    help="line/minjerk: goal - start, m (default 0.1 0 0)")
-    p.add_argument("--move-time", dest="move_time", type=float, default=2.0, help="line/minjerk time, s (default 2)")
-    p.add_argument("--duration", type=float, default=4.0, help="simulated time, s (default 4)")
-    p.add_argument("--kr", type=float, default=100.0, help="K_r = kr * M(q0), 1/s (default 100)")
-    p.add_argument("--gamma-inv", dest="gamma_inv", type=float, default=0.02, help="Gamma^-1 (scalar, default 0.02)")
-    p.add_argument("--gamma", type=float, default=10.0, help="gamma of eq. (9), 1/s (default 10)")
-    p.add_argument("--lam", type=float, default=-1.0, help="lambda of eq. (9) (default -1)")
+    p.add_argument("--move-time", dest="move_time", type=positive_float, default=2.0, help="line/minjerk time, s (default 2)")
+    p.add_argument("--duration", type=positive_float, default=4.0, help="simulated time, s (default 4)")
+    p.add_argument("--kr", type=positive_float, default=100.0, help="K_r = kr * M(q0), 1/s (default 100)")
+    p.add_argument("--gamma-inv", dest="gamma_inv", type=positive_float, default=0.02, help="Gamma^-1 (scalar, default 0.02)")
+    p.add_argument("--gamma", type=positive_float, default=10.0, help="gamma of eq. (9), 1/s (default 10)")
+    p.add_argument("--lam", type=nonzero_float, default=-1.0, help="lambda of eq. (9) (default -1)")
     p.add_argument("--objective", choices=OBJECTIVES, default="quadratic", help="null-space H (default quadratic)")
-    p.add_argument("--objective-weight", dest="objective_weight", type=float, default=1.0)
-    p.add_argument("--theta-scale", dest="theta_scale", type=float, default=0.8,
+    p.add_argument("--objective-weight", dest="objective_weight", type=positive_float, default=1.0)
+    p.add_argument("--theta-scale", dest="theta_scale", type=finite_float, default=0.8,
                    help="theta_hat(0) = scale * the URDF's base parameters (default 0.8; 0: from zero)")
     p.add_argument("--weighting", choices=["paper", "constant"], default="paper",
                    help="w_t of section 6.6 (default) or w_t = 1")
@@ -45,18 +45,18 @@ def add_parser(sub) -> None:
                    help="near a singular J: stop (default) or use the damped pseudo-inverse")
     p.add_argument("--no-adapt", action="store_true", help="freeze theta_hat (section 6.4)")
     p.add_argument("--plant", choices=PLANTS, default="pinocchio")
-    p.add_argument("--payload", type=float, default=0.0, help="extra mass at the frame in the plant, kg")
-    p.add_argument("--armature", type=float, default=0.0, help="plant rotor inertia, kg m^2")
-    p.add_argument("--damping", type=float, default=0.0, help="plant joint damping, N m s/rad")
-    p.add_argument("--friction", type=float, default=0.0, help="plant Coulomb friction, N m (--plant mujoco)")
+    p.add_argument("--payload", type=nonnegative_float, default=0.0, help="extra mass at the frame in the plant, kg")
+    p.add_argument("--armature", type=nonnegative_float, default=0.0, help="plant rotor inertia, kg m^2")
+    p.add_argument("--damping", type=nonnegative_float, default=0.0, help="plant joint damping, N m s/rad")
+    p.add_argument("--friction", type=nonnegative_float, default=0.0, help="plant Coulomb friction, N m (--plant mujoco)")
     p.add_argument("--torque-limits", dest="torque_limits", action="store_true",
                    help="the plant saturates tau at the URDF effort limits")
-    p.add_argument("--torque-rate-limit", dest="torque_rate_limit", type=float,
+    p.add_argument("--torque-rate-limit", dest="torque_rate_limit", type=positive_float,
                    help="torque-rate limit, N m/s (libfranka: 1000; needs --rate)")
     p.add_argument("--no-anti-windup", dest="anti_windup", action="store_false",
                    help="with limits, keep adapting while the torque is clipped (default: freeze theta_hat)")
-    p.add_argument("--rate", type=float, help="sampled loop at this rate, Hz (default: the continuous ODE)")
-    p.add_argument("--substeps", type=int, default=10, help="plant steps per sample period (default 10)")
+    p.add_argument("--rate", type=positive_float, help="sampled loop at this rate, Hz (default: the continuous ODE)")
+    p.add_argument("--substeps", type=positive_int, default=10, help="plant steps per sample period (default 10)")
     p.add_argument("--out", help="output directory: run.npz and metrics.json")
     p.set_defaults(func=run)
 
@@ -66,7 +66,7 @@ def _config(a):
 
     w_max = a.w_max
     if w_max not in ("safe", None):
-        w_max = None if str(w_max).lower() == "none" else float(w_max)
+        w_max = None if w_max == "none" else float(w_max)
     return ArmConfig(
         robot=a.robot, frame=a.frame, locked_joints=None if a.lock is None else tuple(a.lock),
         q0=None if a.q0 is None else tuple(a.q0), task=a.task, path=a.path, radius=a.radius, period=a.period,
@@ -86,19 +86,25 @@ def _names(names, fractions, first):
 
 
 def run(a) -> int:
-    from ..experiments.arm import run_arm
+    from ..experiments.arm import ExperimentConfigError, build, execute
+    from ..io import check_output_dir
+    from ..progress import Progress
+    from ..sim.excursions import limit_excursions, summary
 
-    try:
-        w_max_ok = a.w_max in ("safe",) or str(a.w_max).lower() == "none" or float(a.w_max) > 0
-    except ValueError:
-        w_max_ok = False
-    if not w_max_ok:
-        from ..experiments.arm import ExperimentConfigError
-
+    if not (a.w_max in ("safe", "none") or _positive_number(a.w_max)):
         raise ExperimentConfigError(f"--w-max must be 'safe', 'none' or a number > 0, got {a.w_max!r}")
+    out = check_output_dir(a.out, "--out") if a.out else None  # before any work
     cfg = _config(a).resolved()
+    ctrl, plant, q0, extras = build(cfg, names={"q0": "--q0"})  # bad robots, frames, tasks fail here, before the run
     loop = "continuous (ODE)" if cfg.rate is None else f"sampled at {cfg.rate:g} Hz"
-    run_ = run_arm(cfg, out=a.out)
+    quiet = getattr(a, "quiet", False)
+    with Progress(f"simulate {extras['robot']}", cfg.duration, enabled=False if quiet else None) as progress:
+        try:
+            run_ = execute(cfg, ctrl, plant, q0, extras, out=out, on_sample=progress)
+        except KeyboardInterrupt as exc:
+            if out is not None and getattr(exc, "partial", None) is not None:
+                exc.rac_note = f"wrote what it computed to {out} (info \"complete\": false)"
+            raise
     ex, m = run_.extras, run_.metrics
     print(f"{ex['robot']}: {cfg.task} task at {cfg.frame}, n = {ex['n']}, {ex['n_params']} base parameters; "
           f"{cfg.path} path; {cfg.plant} plant, {loop}")
@@ -107,14 +113,24 @@ def run(a) -> int:
         print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, RMS over the last 5 s {m['e_rms_last_5s']:.3e}"
               f"{V}; {m['wall_time_s']:.1f} s wall")
         lim, names = m["limits"], run_.result.joint_names
+        print(f"limits: {summary(limit_excursions(run_.result, plant))}")
         print(f"outside position limits: {_names(names, lim['position']['fraction'], lim['position']['first_t'])}")
         print(f"above velocity limits: {_names(names, lim['velocity']['fraction'], lim['velocity']['first_t'])}")
         eff = lim["effort"].get("requested", lim["effort"])
         print(f"torque above effort limits{' (clipped)' if lim['effort']['enforced'] else ''}: "
               f"{_names(names, eff['fraction'], eff['first_t'])}")
-    if a.out:
-        print(f"wrote {a.out}/run.npz and {a.out}/metrics.json")
     if run_.failure is not None:
-        print(f"rac: {run_.failure}" + (f"; the partial result is in {a.out}" if a.out else ""), file=sys.stderr)
-        return 1
+        if out is not None:
+            run_.failure.rac_note = f"wrote what it computed to {out} (info \"complete\": false)"
+        raise run_.failure
+    if out is not None:
+        print(f"wrote {out / 'run.npz'} and {out / 'metrics.json'}")
     return 0
+
+
+def _positive_number(text) -> bool:
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        return False
+    return v > 0 and v < float("inf")

@@ -37,7 +37,8 @@ from ..controllers.saturation import Limited
 from ..errors import RacError, SimulationDivergedError
 from ..regressor import PinocchioRegressor
 from ..robot import load_robot
-from ..sim import PinocchioPlant, SimulationResult, simulate, simulate_sampled
+from .. import sim as _sim
+from ..sim import PinocchioPlant, SimulationResult
 from ..tasks import make_task
 from ..trajectories import Circle, FromCallable
 from ..weighting import Constant, PaperWeighting, Saturated, safe_w_max
@@ -217,14 +218,19 @@ class ArmRun:
     extras: dict = field(default_factory=dict)
 
     def save(self, out: str | Path) -> Path:
-        """Write ``out/run.npz`` and ``out/metrics.json``; returns ``out``."""
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
+        """Write ``out/run.npz`` and ``out/metrics.json`` (each atomically); returns ``out``.
+
+        ``metrics.json`` has ``complete``: false for a diverged or interrupted run.
+        """
+        from ..io import atomic_write_text, make_output_dir
+
+        out = make_output_dir(out, "out")
         if self.result is not None:
             self.result.save(out / "run.npz")
-        doc = {"format": METRICS_FORMAT, "config": self.config.to_dict(), "setup": self.extras,
-               "experiments": {"arm": self.metrics}}
-        (out / "metrics.json").write_text(json.dumps(doc, indent=2, default=_json_default) + "\n")
+        complete = self.failure is None and "interrupted" not in self.metrics
+        doc = {"format": METRICS_FORMAT, "complete": complete, "config": self.config.to_dict(),
+               "setup": self.extras, "experiments": {"arm": self.metrics}}
+        atomic_write_text(out / "metrics.json", json.dumps(doc, indent=2, default=_json_default) + "\n")
         return out
 
 
@@ -310,11 +316,15 @@ def _law_options(cfg: ArmConfig) -> dict:
     return opts
 
 
-def build(cfg: ArmConfig) -> tuple:
-    """(controller, plant, q0 (n,), extras dict) for a resolved or unresolved config."""
+def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
+    """(controller, plant, q0 (n,), extras dict) for a resolved or unresolved config.
+
+    ``names`` maps field names to what error messages call them (the CLI: ``{"q0": "--q0"}``).
+    """
     cfg = cfg.resolved()
+    names = names or {}
     robot = load_robot(cfg.robot, locked_joints=cfg.locked_joints)
-    q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, "q0")
+    q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, names.get("q0", "q0"))
     task = make_task(cfg.task, robot, cfg.frame)  # raises NotRedundantError for m >= n
     traj = _path(cfg, task, q0)
     reg = PinocchioRegressor(robot)
@@ -420,11 +430,11 @@ def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str 
     failure, res = None, None
     try:
         if cfg.rate is None:
-            res = simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
-                           on_sample=on_sample)
+            res = _sim.simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
+                                on_sample=on_sample)
         else:
-            res = simulate_sampled(ctrl, plant, q0, duration=cfg.duration, period=1.0 / cfg.rate,
-                                   on_sample=on_sample)
+            res = _sim.simulate_sampled(ctrl, plant, q0, duration=cfg.duration, period=1.0 / cfg.rate,
+                                        on_sample=on_sample)
     except SimulationDivergedError as exc:
         failure, res = exc, exc.partial
     except KeyboardInterrupt as exc:

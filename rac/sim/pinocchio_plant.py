@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
+from .. import _checks as chk
 from .._checks import as_vector
 from ..errors import PlantOptionError
 from ..robot import Robot
@@ -31,7 +32,7 @@ def add_payload(model: pin.Model, robot: Robot, mass: float, frame: str | None) 
     Returns the frame name used (default: the model's last frame).
 
     Raises:
-        ValueError: the body would be left with non-positive mass.
+        ArgumentError: the body would be left with non-positive mass.
     """
     fname = frame or robot.model.frames[len(robot.model.frames) - 1].name
     fid = robot.frame_id(fname)
@@ -40,7 +41,8 @@ def add_payload(model: pin.Model, robot: Robot, mass: float, frame: str | None) 
     added = frm.placement.act(pin.Inertia.FromSphere(float(mass), 0.0))
     model.inertias[joint] = model.inertias[joint] + added
     if model.inertias[joint].mass <= 0:
-        raise ValueError(f"payload {mass} kg leaves body {model.names[joint]} with non-positive mass")
+        raise chk.bad("payload_mass", mass, f"> -{model.inertias[joint].mass - mass:.4g} kg: "
+                      f"it leaves body {model.names[joint]} with non-positive mass")
     return fname
 
 
@@ -78,6 +80,11 @@ class PinocchioPlant(Plant):
         torque_limits=False,
         torque_rate_limit=None,
     ):
+        if not isinstance(robot, Robot):
+            raise chk.bad("robot", robot, "a rac.Robot (rac.load_robot)")
+        payload_mass = chk.finite(payload_mass, "payload_mass")
+        if disturbance is not None:
+            chk.callable_arg(disturbance, "disturbance", "(t, q, qd) -> (n,) torque")
         model = robot.model.copy()
         if payload_mass:
             add_payload(model, robot, payload_mass, payload_frame)
@@ -89,14 +96,14 @@ class PinocchioPlant(Plant):
         self.robot = Robot(model=model, data=model.createData(), name=robot.name + "-plant", source=robot.source,
                            urdf_path=robot.urdf_path, unbounded_joints=robot.unbounded_joints)
         n = robot.nq
-        f = np.asarray(friction, dtype=float)
-        self.friction = np.full(n, float(f)) if f.ndim == 0 else as_vector(f, n, "friction")
+        f = chk.as_array(friction, "friction")
+        self.friction = np.full(n, chk.finite(f, "friction")) if f.ndim == 0 else as_vector(f, n, "friction")
+        if (self.friction < 0).any():
+            raise chk.bad("friction", friction, "finite and >= 0 (N m s/rad; a negative coefficient adds energy)")
         self.disturbance = disturbance
         self.n = n
         self.joint_names = self.robot.joint_names
-        if int(substeps) != substeps or substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {substeps}")
-        self.substeps = int(substeps)
+        self.substeps = chk.integer(substeps, "substeps", 1)
         self.armature = arm
         self.limiter: TorqueLimiter | None = effort_limiter(n, torque_limits, self.effort_limits, torque_rate_limit)
         self.last_applied_torque: np.ndarray | None = None
