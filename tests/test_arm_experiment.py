@@ -45,7 +45,8 @@ def test_pose_on_ur5_is_refused_as_not_redundant(capsys):
 def test_mujoco_payload_setup_beats_non_adaptive():
     """A shortened benchmark set-up (3 s instead of 10): Panda at 1 kHz on MuJoCo with armature,
     damping, friction and an unknown 1 kg payload. The adaptive law from the nominal θ̂(0) stays
-    stable and its RMS error over the last second is under a fifth of the non-adaptive one."""
+    stable and its RMS error over the last second is under a fifth of the non-adaptive one; so is the
+    implicit update's from θ̂(0) = 0 without a cap on w_t."""
     base = ArmConfig("panda", plant="mujoco", rate=1000.0, payload=1.0, armature=0.1, damping=0.5, friction=0.05,
                      duration=3.0, theta_scale=1.0)
     fixed = run_arm(replace(base, adapt=False))
@@ -57,6 +58,10 @@ def test_mujoco_payload_setup_beats_non_adaptive():
     assert e_adapt < 0.2 * e_fixed
     th = np.linalg.norm(adaptive.result.theta_hat, axis=1)
     assert th.max() < 2 * th[0]  # θ̂ bounded
+    # the implicit update, from θ̂(0) = 0 and with the paper's w_t uncapped, as well
+    implicit = run_arm(replace(base, theta_scale=0.0, update="implicit"))
+    assert implicit.failure is None and implicit.extras["w_max"] is None
+    assert _rms_last(implicit.result, 1.0) < 0.2 * e_fixed
 
 
 def test_cli_is_the_experiment(tmp_path):
@@ -187,14 +192,18 @@ def test_readme_benchmark_figures():
     the last digit printed (± 2 units there)."""
     bench = _script("panda_mujoco_benchmark")
     rows = bench.cases(bench.BASE)
-    runs = {name: run_arm(cfg) for name, cfg in rows.items() if "implicit" not in name}
+    runs = {name: run_arm(cfg) for name, cfg in rows.items()}
     e = {name: r.metrics["e_rms_last_5s"] for name, r in runs.items()}
     assert all(r.failure is None for r in runs.values())
     assert e["non-adaptive"] == pytest.approx(2.86e-3, abs=0.02e-3)
     assert e["adaptive, nominal theta_hat(0), safe_w_max cap"] == pytest.approx(0.160e-3, abs=0.002e-3)
     assert e["adaptive, theta_hat(0) = 0, safe_w_max cap"] == pytest.approx(1.32e-3, abs=0.02e-3)
+    assert e["adaptive, nominal theta_hat(0), implicit update"] == pytest.approx(1.2e-6, abs=0.1e-6)
+    assert e["adaptive, theta_hat(0) = 0, implicit update"] == pytest.approx(1.6e-6, abs=0.1e-6)
+    assert runs["adaptive, theta_hat(0) = 0, implicit update"].extras["w_max"] is None  # no cap
     assert runs["non-adaptive"].extras["w_max"] == pytest.approx(7.11, abs=0.005)
-    for text in ("| 2.86 mm |", "safe_w_max = 7.11 | 0.160 mm |", "safe_w_max = 7.11 | 1.32 mm |"):
+    for text in ("| 2.86 mm |", "safe_w_max = 7.11 | 0.160 mm |", "safe_w_max = 7.11 | 1.32 mm |",
+                 "(no cap) | 1.2 µm |", "(no cap) | 1.6 µm |"):
         assert text in README, f"README.md no longer prints {text!r}"
 
 
