@@ -174,3 +174,15 @@ def test_controller_side_rate_limit_freezes_while_ramping(panda):
     moved = np.any(res.theta_hat[1:] != res.theta_hat[:-1], axis=1)
     np.testing.assert_array_equal(moved[limited], False)
     assert moved[~limited].all()
+
+
+def test_limited_step_does_not_warn_about_a_torque_it_clamps(panda):
+    import warnings
+
+    from rac.errors import EffortLimitWarning
+
+    ctrl = Limited(_hold(panda), effort=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", EffortLimitWarning)
+        tau = ctrl.step(0.0, Q0, np.zeros(7), 1e-3)
+    assert np.abs(tau).max() == 1.0

@@ -25,10 +25,11 @@ is rolled back.)
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 
-from ..errors import LimitError
+from ..errors import EffortLimitWarning, LimitError
 from ..sim.limits import TorqueLimiter
 from .base import Controller, ControllerOutput
 
@@ -104,7 +105,10 @@ class Limited(Controller):
     def step(self, t: float, q, qd, dt: float) -> np.ndarray:
         """One sample: the wrapped ``step``, then the limits; θ̂'s update undone where they acted."""
         before = self.inner.theta_hat.copy()
-        self.inner.step(t, q, qd, dt)
+        with warnings.catch_warnings():
+            if self.limiter.effort is not None:  # the command is clamped here: no "not clamped" warning
+                warnings.simplefilter("ignore", EffortLimitWarning)
+            self.inner.step(t, q, qd, dt)
         out = self.inner.last_output
         tau = self.limiter.apply(out.tau, dt)
         acted = bool(self.limiter.last_clipped.any())
