@@ -181,8 +181,11 @@ def test_limited_step_does_not_warn_about_a_torque_it_clamps(panda):
 
     from rac.errors import EffortLimitWarning
 
-    ctrl = Limited(_hold(panda), effort=1.0)
+    qd = np.full(7, 20.0)  # K_r (q̇ - v) far beyond the URDF's effort limits
+    with pytest.warns(EffortLimitWarning):  # the bare law warns: it does not clamp
+        _hold(panda).step(0.0, Q0, qd, 1e-3)
+    ctrl = Limited(_hold(panda), effort="urdf")
     with warnings.catch_warnings():
         warnings.simplefilter("error", EffortLimitWarning)
-        tau = ctrl.step(0.0, Q0, np.zeros(7), 1e-3)
-    assert np.abs(tau).max() == 1.0
+        tau = ctrl.step(0.0, Q0, qd, 1e-3)
+    assert (np.abs(tau) <= panda.model.effortLimit[:7]).all() and ctrl.last_output.signals["limited"] == 1.0
