@@ -74,7 +74,7 @@ def test_cli_is_the_experiment(tmp_path):
     block = doc["experiments"]["arm"]
     res = SimulationResult.load(out / "run.npz")
     rpr_only = {"r1_final", "q_final_paper"}
-    paper_keys = set(_paper_block_keys()) - rpr_only
+    paper_keys = (set(_paper_block_keys()) | {"limit_excursions"}) - rpr_only
     assert paper_keys <= set(block) and "limits" in block
     assert doc["config"]["robot"] == "panda" and doc["config"]["rate"] == 1000.0 and doc["config"]["payload"] == 0.5
     direct = run_arm(ArmConfig("panda", rate=1000.0, duration=0.3, payload=0.5, theta_scale=0.8))
@@ -100,7 +100,7 @@ def test_diverged_run_keeps_its_partial_result(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "diverged" in err and f"wrote what it computed to {out}" in err
     doc = json.loads((out / "metrics.json").read_text())
-    assert doc["complete"] is False
+    assert doc["complete"] is False and "diverged" in doc["reason"]
     block = doc["experiments"]["arm"]
     assert block["diverged"]["t"] < 2.0
     res = SimulationResult.load(out / "run.npz")

@@ -230,6 +230,8 @@ class ArmRun:
         complete = self.failure is None and "interrupted" not in self.metrics
         doc = {"format": METRICS_FORMAT, "complete": complete, "config": self.config.to_dict(),
                "setup": self.extras, "experiments": {"arm": self.metrics}}
+        if not complete:
+            doc["reason"] = str(self.failure) if self.failure is not None else "interrupted (KeyboardInterrupt)"
         atomic_write_text(out / "metrics.json", json.dumps(doc, indent=2, default=_json_default) + "\n")
         return out
 
@@ -445,6 +447,10 @@ def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str 
             ArmRun(cfg, partial, block, None, extras).save(out)
         raise
     block = arm_metrics(res) if res is not None and len(res) > 1 else {}
+    if block:
+        from ..sim.excursions import limit_excursions
+
+        block["limit_excursions"] = limit_excursions(res, plant)  # as in rac reproduce's block
     if failure is not None:
         block["diverged"] = {"t": failure.t, "reason": failure.reason}
     if isinstance(ctrl, Limited):
