@@ -4,6 +4,11 @@ from __future__ import annotations
 
 from ._args import finite_float, nonnegative_float, nonzero_float, positive_float, positive_int
 
+try:  # the live viewer (--view), where this rac has it
+    from ..viz.live import add_view_argument, start_view
+except ImportError:
+    add_view_argument = start_view = None
+
 _TAIL = ("Defaults for the arms rac knows (panda, ur5, kinova): frame, q0, locked fingers; "
          "`rac simulate panda` alone runs one lap of a 0.1 m circle with theta_hat(0) = 0.8 x the URDF's values.")
 
@@ -58,6 +63,8 @@ def add_parser(sub) -> None:
     p.add_argument("--rate", type=positive_float, help="sampled loop at this rate, Hz (default: the continuous ODE)")
     p.add_argument("--substeps", type=positive_int, default=10, help="plant steps per sample period (default 10)")
     p.add_argument("--out", help="output directory: run.npz and metrics.json")
+    if add_view_argument is not None:
+        add_view_argument(p)
     p.set_defaults(func=run)
 
 
@@ -98,13 +105,20 @@ def run(a) -> int:
     ctrl, plant, q0, extras = build(cfg, names={"q0": "--q0"})  # bad robots, frames, tasks fail here, before the run
     loop = "continuous (ODE)" if cfg.rate is None else f"sampled at {cfg.rate:g} Hz"
     quiet = getattr(a, "quiet", False)
+    view = None
+    if start_view is not None:
+        view = start_view(a, ctrl.robot, trajectory=ctrl.trajectory, duration=cfg.duration, q0=q0, frame=cfg.frame)
     with Progress(f"simulate {extras['robot']}", cfg.duration, enabled=False if quiet else None) as progress:
         try:
-            run_ = execute(cfg, ctrl, plant, q0, extras, out=out, on_sample=progress)
+            on_sample = progress if view is None else view.chain(progress)
+            run_ = execute(cfg, ctrl, plant, q0, extras, out=out, on_sample=on_sample)
         except KeyboardInterrupt as exc:
             if out is not None and getattr(exc, "partial", None) is not None:
                 exc.rac_note = f"wrote what it computed to {out} (info \"complete\": false)"
             raise
+        finally:
+            if view is not None:
+                view.finish()
     ex, m = run_.extras, run_.metrics
     print(f"{ex['robot']}: {cfg.task} task at {cfg.frame}, n = {ex['n']}, {ex['n_params']} base parameters; "
           f"{cfg.path} path; {cfg.plant} plant, {loop}")
