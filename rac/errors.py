@@ -118,3 +118,11 @@ class PlantMismatchError(RacError, ValueError):
 
 class PlantOptionError(RacError, ValueError):
     """A plant option (armature, damping, friction, payload, integrator...) is not valid."""
+
+
+class NativeUnavailableError(RacError, ImportError):
+    """The native controller step was requested but the extension is not built."""
+
+
+class NativeFallbackWarning(RacWarning):
+    """The native step was requested, but part of the controller (a user callable) runs in Python."""
