@@ -109,10 +109,12 @@ def test_no_windup_while_saturated(panda):
     assert d_plain[-1] > 1e3 and d_plain[-1] > 2 * d_plain[1000]  # still growing
     assert d_frozen.max() < 1.0
     # the README's figures
-    assert d_plain[-1] == pytest.approx(2.2e4, rel=0.03) and d_frozen[-1] == pytest.approx(0.38, abs=0.006)
+    # the README's figures (the plain run's exact value is round-off sensitive: only its order)
+    assert d_plain[-1] > 1e4 and d_frozen[-1] == pytest.approx(0.38, abs=0.006)
     assert np.linalg.norm(th0) == pytest.approx(4.4, abs=0.05)
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    assert "1 kHz is 2.2e4 without the rule (‖θ̂(0)‖ = 4.4) and 0.38 with it" in readme
+    readme = " ".join((Path(__file__).resolve().parent.parent / "README.md").read_text().split())
+    assert "1 kHz is above 1e4 and still growing without the rule (‖θ̂(0)‖ = 4.4;" in readme
+    assert "chaotic) and 0.38 with it." in readme
     limited = frozen.signal("limited")[:-1]
     assert limited[1000:].min() == 1.0  # saturated throughout the second half...
     assert d_frozen[-1] == d_frozen[1000]  # ...and θ̂ did not move there
