@@ -45,16 +45,18 @@ class SingularJacobianError(RacError, ArithmeticError):
     """J J^T is (numerically) singular, so J^+ = J^T (J J^T)^-1 does not exist."""
 
 
-class TrajectoryError(RacError, ValueError):
-    """A desired path is ill-defined (non-positive duration or radius, mismatched shapes...)."""
-
-
 class GainError(RacError, ValueError):
     """A gain is not valid (not symmetric positive definite, wrong sign...)."""
 
 
 class ArgumentError(RacError, ValueError):
     """An argument has a value that is not allowed (the message names it, the value and what is allowed)."""
+
+
+class TrajectoryError(ArgumentError):
+    """A desired path is ill-defined beyond a bad number (an orientation that is not a rotation,
+    a slerp of a half turn, a missing rotation_duration); numbers and shapes raise
+    ArgumentError / ShapeError as everywhere."""
 
 
 class NonFiniteError(RacError, ArithmeticError):
@@ -126,3 +128,23 @@ class NativeUnavailableError(RacError, ImportError):
 
 class NativeFallbackWarning(RacWarning):
     """The native step was requested, but part of the controller (a user callable) runs in Python."""
+
+
+class ViewerError(RacError, RuntimeError):
+    """The meshcat viewer could not start, or a scene could not be built or exported."""
+
+
+class ViewerDisconnectedError(ViewerError):
+    """The meshcat server stopped answering (closed, killed or too slow)."""
+
+
+class ViewerUnavailableError(ViewerError, ImportError):
+    """The optional viewer dependencies (meshcat) are not installed."""
+
+
+class RunFileError(ResultFileError):
+    """A saved run (.npz) is corrupt, not a rac result, or does not belong to the robot given."""
+
+
+class RunFileNotFoundError(RunFileError, FileNotFoundError):
+    """A saved run (.npz) does not exist."""

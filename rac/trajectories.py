@@ -25,10 +25,6 @@ from . import _checks as chk
 from .errors import RacError, ShapeError, TrajectoryError
 
 
-def _positive(value: float, name: str, cls: str) -> float:
-    return chk.positive(value, f"{cls} {name}", what=" (s)" if "duration" in name else "")
-
-
 def minimum_jerk_law(t: float, duration: float) -> tuple[float, float, float]:
     """s(t) = 10τ³ - 15τ⁴ + 6τ⁵, τ = t / duration clipped to [0, 1], with ṡ and s̈ (1/s, 1/s²).
 
@@ -166,7 +162,8 @@ class Line:
 
     def __post_init__(self):
         p0, p1 = _endpoints(self.start, self.goal, "Line")
-        T = _positive(self.duration, "duration", "Line")
+        T = chk.positive(self.duration, "Line duration", what=" (s)")
+        object.__setattr__(self, "duration", T)
         object.__setattr__(self, "_p0", p0)
         object.__setattr__(self, "_d", p1 - p0)
         object.__setattr__(self, "_T", T)
@@ -192,7 +189,7 @@ class MinimumJerk:
 
     def __post_init__(self):
         p0, p1 = _endpoints(self.start, self.goal, "MinimumJerk")
-        _positive(self.duration, "duration", "MinimumJerk")
+        object.__setattr__(self, "duration", chk.positive(self.duration, "MinimumJerk duration", what=" (s)"))
         object.__setattr__(self, "_p0", p0)
         object.__setattr__(self, "_d", p1 - p0)
 
@@ -207,7 +204,7 @@ def _rotation(R, name: str) -> np.ndarray:
         R = R.rotation
     R = np.asarray(R, dtype=float)
     if R.shape != (3, 3) or not np.allclose(R.T @ R, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
-        raise TrajectoryError(f"{name} must be a rotation matrix (3, 3) or an SE3, got {R!r}")
+        raise chk.bad(name, R, "a rotation matrix (3, 3) or a pinocchio.SE3", TrajectoryError)
     return R
 
 
@@ -243,16 +240,20 @@ class PosePath:
         R0 = _rotation(self.rotation, "rotation")
         p, pd, pdd = (np.asarray(a, dtype=float) for a in self.position.sample(0.0))
         if p.shape != (3,) or pd.shape != (3,) or pdd.shape != (3,):
-            raise TrajectoryError(f"PosePath needs a 3-D position path, got samples of shape {p.shape}")
+            raise chk.bad("PosePath position", self.position, "a path with 3-D samples (got shape "
+                          f"{p.shape})", ShapeError)
         phi = np.zeros(3)
         if self.goal_rotation is not None:
             R1 = _rotation(self.goal_rotation, "goal_rotation")
             if self.rotation_duration is None:
-                raise TrajectoryError("PosePath with a goal_rotation needs rotation_duration (s)")
-            _positive(self.rotation_duration, "rotation_duration", "PosePath")
+                raise chk.bad("PosePath rotation_duration", None, "a duration > 0 (s) when goal_rotation is given",
+                              TrajectoryError)
+            object.__setattr__(self, "rotation_duration",
+                               chk.positive(self.rotation_duration, "PosePath rotation_duration", what=" (s)"))
             phi = pin.log3(R1 @ R0.T)
             if np.linalg.norm(phi) > math.pi - 1e-6:
-                raise TrajectoryError("PosePath: goal_rotation is a half turn from rotation; the slerp axis is undefined")
+                raise chk.bad("PosePath goal_rotation", R1, "less than a half turn from rotation (the slerp axis is "
+                              "undefined at π)", TrajectoryError)
         object.__setattr__(self, "_R0", R0)
         object.__setattr__(self, "_phi", phi)
 

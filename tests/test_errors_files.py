@@ -160,7 +160,7 @@ def test_manifest_clears_the_previous_run(tmp_path):
 def test_reproduce_reusing_a_directory_never_mixes_runs(tmp_path, monkeypatch, capsys):
     """A run that fails after an earlier complete one leaves no file of the old run behind."""
     out = tmp_path / "out"
-    assert main(["reproduce", "--out", str(out), "--duration", "0.05", "--quiet"]) == 0
+    assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--duration", "0.05", "--quiet"]) == 0
     assert json.loads((out / "run.json").read_text())["complete"] is True
     assert (out / "adaptive.npz").is_file()
 
@@ -168,11 +168,11 @@ def test_reproduce_reusing_a_directory_never_mixes_runs(tmp_path, monkeypatch, c
         raise SimulationDivergedError(0.0, "a failure before any sample", partial=None)
 
     monkeypatch.setattr(paper_mod, "run_adaptive", fails)
-    assert main(["reproduce", "--out", str(out), "--duration", "0.05", "--quiet"]) == 3
+    assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--duration", "0.05", "--quiet"]) == 3
     assert not (out / "adaptive.npz").exists()  # the old run's result is gone, not passed off as this one's
     manifest = json.loads((out / "run.json").read_text())
     assert manifest["complete"] is False and "a failure before any sample" in manifest["reason"]
-    assert manifest["files"] == ["metrics.json"]
+    assert manifest["files"] == ["metrics.json", "report.md"]  # the report says the run failed
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["complete"] is False and "a failure before any sample" in metrics["reason"]
     assert _no_temp_files(out)

@@ -44,7 +44,7 @@ def test_cli_ctrl_c_is_one_line_and_130(tmp_path, capsys, monkeypatch):
     real = paper_mod.run_adaptive
     monkeypatch.setattr(paper_mod, "run_adaptive", lambda cfg, on_sample=None: real(cfg, _interrupt_at(0.02)))
     out = tmp_path / "o"
-    assert main(["reproduce", "--out", str(out), "--duration", "1"]) == 130
+    assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--duration", "1"]) == 130
     err = capsys.readouterr().err
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("rac: interrupted; what it computed is in") and "Traceback" not in err
@@ -57,7 +57,8 @@ def test_sigint_to_reproduce_leaves_a_directory_marked_incomplete(tmp_path):
     """A real Ctrl-C (SIGINT to the process) in the middle of a 30 s run of the paper's experiment."""
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    p = subprocess.Popen([sys.executable, "-m", "rac.cli", "reproduce", "--out", str(out), "--duration", "30"], cwd=ROOT, env=env,
+    p = subprocess.Popen([sys.executable, "-m", "rac.cli", "reproduce", "--out", str(out), "--only", "adaptive",
+                          "--duration", "30"], cwd=ROOT, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (out / "run.json").exists() and time.monotonic() < deadline and p.poll() is None:

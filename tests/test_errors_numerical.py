@@ -41,7 +41,7 @@ def test_rk4_blow_up_is_named_a_state_blow_up(paper):
 @pytest.mark.slow
 def test_paper_rk4_blow_up_at_1ms(paper, capsys, tmp_path):
     """The issue's case: `rac reproduce --method rk4` (1 ms) diverges at t ~ 7.9 s, exit 3, named a blow-up."""
-    assert main(["reproduce", "--out", str(tmp_path / "o"), "--method", "rk4", "--quiet"]) == 3
+    assert main(["reproduce", "--out", str(tmp_path / "o"), "--only", "adaptive", "--method", "rk4", "--quiet"]) == 3
     line = capsys.readouterr().err.strip().splitlines()[-1]
     assert line.startswith("rac: error: simulation diverged at t = 7.9") and "state blow-up" in line
     assert "near-singular" not in line

@@ -1,0 +1,224 @@
+"""`rac reproduce`: all of section 6 on a short run (--quick), the figures, the report, metrics.json's blocks."""
+
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from rac.cli import main
+from rac.experiments import report as report_mod
+from rac.experiments.section6 import EXPERIMENTS
+
+RUN_KEYS = {"e_max", "e_final", "e_rms_last_5s", "r1_final", "q_final_paper", "theta_hat_final", "theta_true",
+            "theta_hat_norm_max", "tau_max", "lyapunov_initial", "lyapunov_final", "lyapunov_increase_max",
+            "joint_limit_violations", "wall_time_s", "integrator_steps"}
+FIGURES = ["fig02", "fig03", "fig04", "fig05", "fig06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12",
+           "fig13a", "fig13b", "fig13c", "fig14"]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory):
+    out = tmp_path_factory.mktemp("section6")
+    assert main(["reproduce", "--out", str(out), "--quick"]) == 0
+    return out, json.loads((out / "metrics.json").read_text())
+
+
+@pytest.mark.slow
+def test_every_experiment_has_its_block(quick):
+    out, m = quick
+    assert m["format"] == "rac.metrics/2" and m["quick"] is True
+    ex = m["experiments"]
+    for name in ("adaptive", "nonadaptive", "ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed",
+                 "adaptive_no_sigma"):
+        assert RUN_KEYS <= set(ex[name]), name
+        assert "gains" in ex[name]
+        assert (out / f"{name}.npz").is_file()
+    assert ex["ns_p5"]["gains"]["P"] == 5.0 and ex["ns_p200"]["gains"]["P"] == 200.0
+    assert ex["ns_p5_printed"]["gains"]["lambda_s"] == 50.0 and ex["ns_p5"]["gains"]["lambda_s"] == 5.0
+    assert ex["nonadaptive"]["gains"]["w_t"] == 1.0 and ex["nonadaptive"]["theta_hat_final"] == [1.0] * 5
+    # the printed sign of x_r diverges, and the divergence is a result with its time and reason
+    assert 0 < ex["ns_printed_sign"]["diverged"]["t"] < 3.0 and ex["ns_printed_sign"]["diverged"]["reason"]
+    z = m["zero_dynamics"]
+    assert z["h_center"] == 0.6 and set(z["by_h_center"]) == {"0.6", "0.8"}
+    for e in z["equilibria"]:
+        assert set(e["q"]) == {"r1", "phi1", "phi2"} and isinstance(e["stable"], bool)
+        assert e["v_s_abs"] < 1e-9 and e["simulated_stable"] is e["stable"]
+    assert z["residual_max"] < 1e-8
+    with np.load(out / "zero_dynamics.npz") as d:
+        assert d["s"].shape[0] == d["q"].shape[0] and d["q"].shape[1] == 3
+
+
+@pytest.mark.slow
+def test_tracking_error_ordering_and_nonadaptive_steady_error(quick):
+    """On a 2 s run already: ours < Niemeyer–Slotine P = 200I < P = 5I, and the non-adaptive error stays."""
+    _, m = quick
+    ex = m["experiments"]
+    last = {k: ex[k]["e_rms_per_s"][-1] for k in ("adaptive", "ns_p200", "ns_p5", "nonadaptive",
+                                                   "nonadaptive_true_theta")}
+    assert last["adaptive"] < last["ns_p200"] < last["ns_p5"]
+    assert last["nonadaptive"] > 1e-3                       # millimetres, not converging to zero
+    assert last["nonadaptive_true_theta"] < 0.1 * last["nonadaptive"]  # with the true θ it dies out
+
+
+@pytest.mark.slow
+def test_figures_are_valid_non_blank_pngs(quick):
+    import matplotlib.image as mpimg
+
+    out, m = quick
+    names = m["figures"]["files"]
+    for prefix in FIGURES:
+        match = [n for n in names if n.startswith(prefix + "_")]
+        assert len(match) == 1, prefix
+        f = out / match[0]
+        assert f.read_bytes()[:8] == PNG_MAGIC
+        img = mpimg.imread(f)
+        assert img.shape[0] > 100 and img.shape[1] > 100
+        assert img[..., :3].std() > 0.05  # not a blank canvas
+
+
+@pytest.mark.slow
+def test_report_has_a_row_for_every_claim(quick):
+    out, _ = quick
+    text = (out / "report.md").read_text()
+    claims = text.split("## Claims", 1)[1].split("\n## ", 1)[0]
+    rows = [ln for ln in claims.splitlines() if ln.startswith("| ") and ln[2].isdigit()]
+    assert len(rows) >= 25
+    joined = "\n".join(rows)
+    for needle in ("A1–A3", "r1 ≈ 0.6", "non-adaptive law (θ̂ = (1,1,1,1,1), w_t = 1): a steady-state",
+                   "P = 5I", "bounded and does not converge", "P = 200I", "converge to zero, slowly",
+                   "closer to their actual values", "tend to zero", "never reaches", "remain bounded",
+                   "almost immediately", "joint positions remain bounded", "ours < Niemeyer–Slotine",
+                   "much larger gains", "without the σ term", "holds the prismatic joint"):
+        assert needle in joined, needle
+    for row in rows:
+        assert any(f"**{v}**" in row for v in ("agrees", "partly", "disagrees", "not run")), row
+    assert "Quick run" in text
+    errata = text.split("## Errata", 1)[1]
+    assert errata.count("*Check:*") == len(report_mod.ERRATA) >= 9
+    for f in (out / "report.md").parent.glob("fig*.png"):
+        assert f"]({f.name})" in text
+
+
+def test_without_matplotlib_metrics_and_report_are_still_written(tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.setitem(sys.modules, "rac.viz.figures", None)
+    out = tmp_path / "nompl"
+    assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--duration", "0.2"]) == 0
+    err = capsys.readouterr().err
+    assert "figures skipped" in err and "rac[plots]" in err
+    m = json.loads((out / "metrics.json").read_text())
+    assert "skipped" in m["figures"] and not list(out.glob("*.png"))
+    assert "Figures skipped" in (out / "report.md").read_text()
+
+
+def test_no_progress_off_a_terminal_and_unknown_experiment(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path / "p"), "--only", "nonadaptive", "--duration", "0.2",
+                 "--no-figures"]) == 0
+    err = capsys.readouterr().err
+    assert "[1/1]" not in err and "simulated" not in err  # progress is for a terminal only (see the live test)
+    assert main(["reproduce", "--out", str(tmp_path / "u"), "--only", "no_such_run"]) == 2
+    err = capsys.readouterr().err
+    assert "no_such_run" in err and all(name in err for name in EXPERIMENTS)
+
+
+@pytest.mark.slow
+def test_the_numbers_the_readme_publishes(tmp_path):
+    """README, 'Section 6 reproduced': the full-length baselines and the zero dynamics, with tolerances."""
+    from rac.experiments.section6 import reproduce_all
+
+    m = reproduce_all(tmp_path, only=["zero_dynamics", "nonadaptive", "nonadaptive_true_theta", "ns_p5", "ns_p200",
+                                      "ns_p5_printed", "ns_p200_printed", "ns_printed_sign"],
+                      figures=False, report=False, save_results=False)
+    ex = m["experiments"]
+    assert ex["ns_p5_printed"]["tau_max"] == pytest.approx(4.9e3, rel=0.02)
+    assert ex["ns_p200_printed"]["tau_max"] == pytest.approx(21e3, rel=0.03)
+    assert ex["ns_printed_sign"]["diverged"]["t"] == pytest.approx(1.1, abs=0.05)
+    assert max(ex[k]["r1_min"] for k in ("ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed")) < -0.14
+    assert ex["nonadaptive"]["e_rms_last_5s"] == pytest.approx(2.2e-3, rel=0.05)
+    assert ex["nonadaptive_true_theta"]["e_rms_last_5s"] < 5e-8
+    assert ex["ns_p5"]["e_rms_last_5s"] == pytest.approx(3.0e-3, rel=0.05)
+    per = np.array(ex["ns_p5"]["e_rms_per_s"])
+    assert np.sqrt(np.mean(per[1:5] ** 2)) == pytest.approx(np.sqrt(np.mean(per[5:] ** 2)), rel=0.1)
+    assert ex["ns_p200"]["e_rms_last_5s"] == pytest.approx(0.52e-3, rel=0.05)
+    assert ex["ns_p5"]["theta_error_final"] == pytest.approx(6.3, abs=0.1)
+    assert ex["ns_p200"]["theta_error_final"] == pytest.approx(1.9, abs=0.1)
+    assert ex["ns_p5"]["tau_max"] == pytest.approx(215, rel=0.02)
+    assert ex["ns_p5"]["r1_min"] == pytest.approx(-0.15, abs=0.01)
+    z = m["zero_dynamics"]
+    att = sorted(round(e["q"]["r1"], 3) for e in z["equilibria"] if e["stable"])
+    rep = sorted(round(e["q"]["r1"], 3) for e in z["equilibria"] if not e["stable"])
+    assert att[0] == pytest.approx(0.572, abs=2e-3) and att[-1] == pytest.approx(0.671, abs=2e-3)
+    assert rep[0] == pytest.approx(0.252, abs=2e-3) and rep[-1] == pytest.approx(1.451, abs=2e-3)
+    assert z["flow_from_q0"]["q_final"]["r1"] == pytest.approx(0.572, abs=2e-3)
+    assert z["by_h_center"]["0.8"]["flow_from_q0"]["q_final"]["r1"] == pytest.approx(0.778, abs=2e-3)
+
+
+def test_committed_report_stands_on_its_own():
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    readme = (root / "README.md").read_text()
+    assert "docs/reproduction.md" in readme and "../shared" not in readme
+    doc = (root / "docs" / "reproduction.md").read_text()
+    assert "Quick run" not in doc and "## Errata" in doc
+    links = [ln.split("](", 1)[1].rstrip(")") for ln in doc.splitlines() if ln.startswith("![")]
+    assert len(links) == len(FIGURES)
+    for link in links:
+        f = root / "docs" / link
+        assert f.is_file() and f.read_bytes()[:8] == PNG_MAGIC and f.stat().st_size < 100_000
+
+
+def test_live_progress_reports_simulated_time(tmp_path, monkeypatch):
+    """Each experiment gets a start and an end line; on a terminal the simulated time is shown as it runs."""
+    import io
+
+    from rac.experiments.paper import PaperConfig
+    from rac.experiments.section6 import reproduce_all
+
+    class Tty(io.StringIO):
+        def isatty(self):
+            return True
+
+    tty = Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
+    monkeypatch.setattr("rac.progress.time.monotonic", iter(np.arange(0.0, 1e4, 1.0)).__next__)  # always redraw
+    lines, samples = [], []
+    reproduce_all(tmp_path, PaperConfig(duration=0.5), only=["ns_p5"], figures=False, report=False,
+                  save_results=False, say=lines.append, live=True, on_sample=lambda t, s: samples.append(t))
+    assert lines[0].startswith("[1/1] ns_p5") and "done in" in lines[-1]
+    assert "[1/1] ns_p5: t = 0.500 / 0.5 s simulated (100%)" in tty.getvalue()
+    assert len(samples) == 501
+
+
+
+def test_every_check_the_errata_cite_exists():
+    """The report's errata name tests as their checks: each named test must exist in that file."""
+    import re
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cited = 0
+    for _, _, _, check in report_mod.ERRATA:
+        current = None
+        for m in re.finditer(r"`(tests/\w+\.py)::(\w+)`|`(test_\w+)`", check):
+            if m.group(1):
+                current = (root / m.group(1)).read_text()
+                name = m.group(2)
+            else:
+                name = m.group(3)
+            assert current is not None and f"def {name}(" in current, (check, name)
+            cited += 1
+    assert cited >= 10
+
+
+@pytest.mark.slow
+def test_publish_copies_the_report_and_figures_for_docs(quick, tmp_path):
+    out, m = quick
+    page = report_mod.publish(out, tmp_path / "docs")
+    assert page == tmp_path / "docs" / "reproduction.md"
+    text = page.read_text()
+    for name in m["figures"]["files"]:
+        assert f"](figures/{name})" in text
+        assert (tmp_path / "docs" / "figures" / name).read_bytes() == (out / name).read_bytes()
