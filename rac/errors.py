@@ -110,6 +110,18 @@ class EffortLimitWarning(RacWarning, RuntimeWarning):
     """A controller commanded a torque beyond the model's effort limit (it is not clamped)."""
 
 
+class LimitError(RacError, ValueError):
+    """A torque, rate or joint limit given is not valid (not > 0, wrong shape)."""
+
+
+class PlantMismatchError(RacError, ValueError):
+    """A simulator's compiled model does not have the dynamics of the Pinocchio model it was built from."""
+
+
+class PlantOptionError(RacError, ValueError):
+    """A plant option (armature, damping, friction, payload, integrator...) is not valid."""
+
+
 class NativeUnavailableError(RacError, ImportError):
     """The native controller step was requested but the extension is not built."""
 

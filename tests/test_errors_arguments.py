@@ -44,7 +44,7 @@ BAD_OPTIONS = [
     (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--q0", "0", "0.5"], "--q0 must have shape (3,), got (2,)"),
     (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--q0", "0", "nan", "0"], "--q0: must be a finite number"),
     (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--out", "{tmp}/file/x.npz"], "is a file, not a directory"),
-    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--out", "{tmp}"], "must be a file name, got"),
+    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--out", "{tmp}/file"], "--out must be a directory, got"),
     (["simulate", "rpr", "--frame", "tip", "--task", "planar"], "no frame 'tip'"),
     (["simulate", "no_such_robot", "--frame", "ee"], "no_such_robot"),
     (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--no-such-option"], "unrecognized arguments"),

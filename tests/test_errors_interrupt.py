@@ -127,9 +127,9 @@ def test_cli_simulate_keeps_the_partial_run(tmp_path, capsys, monkeypatch, fault
             raise SimulationDivergedError(0.05, "a test divergence", partial=exc.partial) from None
 
     monkeypatch.setattr(rac.sim, "simulate", failing)
-    out = tmp_path / "run.npz"
+    out = tmp_path / "run"  # --out is a directory: run.npz and metrics.json
     assert main(["simulate", "rpr", "--frame", "ee", "--task", "planar", "--out", str(out)]) == status
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and f"wrote what it computed to {out}" in lines[0]
-    res = SimulationResult.load(out)
+    res = SimulationResult.load(out / "run.npz")
     assert res.info["complete"] is False and res.t[-1] == pytest.approx(0.05, abs=2e-3)

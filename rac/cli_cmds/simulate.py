@@ -1,91 +1,150 @@
-"""The ``rac simulate`` command."""
+"""The ``rac simulate`` command: a thin layer over :mod:`rac.experiments.arm`."""
 
 from __future__ import annotations
 
-from ..viz.live import add_view_argument, start_view
-from ._args import finite_float, nonnegative_float, nonzero_float, positive_float
+from ._args import finite_float, nonnegative_float, nonzero_float, positive_float, positive_int
+
+try:  # the live viewer (--view), where this rac has it
+    from ..viz.live import add_view_argument, start_view
+except ImportError:
+    add_view_argument = start_view = None
+
+_TAIL = ("Defaults for the arms rac knows (panda, ur5, kinova): frame, q0, locked fingers; "
+         "`rac simulate panda` alone runs one lap of a 0.1 m circle with theta_hat(0) = 0.8 x the URDF's values.")
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("simulate", help="the adaptive law on any arm, tracking a circle around its start")
-    p.add_argument("robot", help="'rpr', a URDF path or an example-robot-data name")
-    p.add_argument("--frame", required=True, help="controlled frame, e.g. panda_hand_tcp")
-    p.add_argument("--task", choices=["planar", "position"], default="position")
-    p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position")
-    p.add_argument("--q0", type=finite_float, nargs="*", help="initial joint positions (default: neutral)")
-    p.add_argument("--radius", type=positive_float, default=0.05, help="circle radius, m (default 0.05)")
+    from ..experiments.arm import OBJECTIVES, PATHS, PLANTS, TASKS, UPDATES
+
+    p = sub.add_parser("simulate", help="the adaptive law on any arm: a path from its start, on a Pinocchio or "
+                       "MuJoCo plant, continuous or sampled", description=_TAIL)
+    p.add_argument("robot", help="panda, ur5, kinova (defaults known), rpr, another example-robot-data name, "
+                   "or a URDF path")
+    p.add_argument("--frame", help="controlled frame (default for known arms, e.g. panda_hand_tcp)")
+    p.add_argument("--task", choices=TASKS, default="position")
+    p.add_argument("--path", choices=PATHS, default="circle",
+                   help="circle (--radius, --period), line or minjerk (--displacement in --move-time)")
+    p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position (default for known arms)")
+    p.add_argument("--q0", type=finite_float, nargs="*", help="initial joint positions (default: the arm's, else neutral)")
+    p.add_argument("--radius", type=positive_float, default=0.1, help="circle radius, m (default 0.1)")
     p.add_argument("--period", type=positive_float, default=4.0, help="circle period, s (default 4)")
-    p.add_argument("--duration", type=positive_float, default=2.0, help="simulated time, s (default 2)")
+    p.add_argument("--displacement", type=finite_float, nargs="+", default=[0.1, 0.0, 0.0],
+                   help="line/minjerk: goal - start, m (default 0.1 0 0)")
+    p.add_argument("--move-time", dest="move_time", type=positive_float, default=2.0, help="line/minjerk time, s (default 2)")
+    p.add_argument("--duration", type=positive_float, default=4.0, help="simulated time, s (default 4)")
     p.add_argument("--kr", type=positive_float, default=100.0, help="K_r = kr * M(q0), 1/s (default 100)")
-    p.add_argument("--gamma-inv", dest="gamma_inv", type=positive_float, default=0.02,
-                   help="Gamma^-1 (scalar, default 0.02)")
+    p.add_argument("--gamma-inv", dest="gamma_inv", type=positive_float, default=0.02, help="Gamma^-1 (scalar, default 0.02)")
     p.add_argument("--gamma", type=positive_float, default=10.0, help="gamma of eq. (9), 1/s (default 10)")
     p.add_argument("--lam", type=nonzero_float, default=-1.0, help="lambda of eq. (9) (default -1)")
+    p.add_argument("--objective", choices=OBJECTIVES, default="quadratic", help="null-space H (default quadratic)")
+    p.add_argument("--objective-weight", dest="objective_weight", type=positive_float, default=1.0)
     p.add_argument("--theta-scale", dest="theta_scale", type=finite_float, default=0.8,
-                   help="theta_hat(0) = scale * the URDF's base parameters (default 0.8)")
-    p.add_argument("--payload", type=nonnegative_float, default=0.0, help="extra mass at the frame in the plant, kg")
+                   help="theta_hat(0) = scale * the URDF's base parameters (default 0.8; 0: from zero)")
     p.add_argument("--weighting", choices=["paper", "constant"], default="paper",
                    help="w_t of section 6.6 (default) or w_t = 1")
+    p.add_argument("--w-max", dest="w_max", default="safe",
+                   help="cap on w_t: 'safe' (rac.safe_w_max for --rate; default), a number, or 'none'")
+    p.add_argument("--update", choices=UPDATES, default="explicit",
+                   help="sampled theta_hat update: explicit (default) or implicit (no w_t cap needed)")
+    p.add_argument("--singular", choices=["raise", "damped"], default="raise",
+                   help="near a singular J: stop (default) or use the damped pseudo-inverse")
     p.add_argument("--no-adapt", action="store_true", help="freeze theta_hat (section 6.4)")
-    p.add_argument("--out", help="save the run as .npz")
-    add_view_argument(p)
+    p.add_argument("--plant", choices=PLANTS, default="pinocchio")
+    p.add_argument("--payload", type=nonnegative_float, default=0.0, help="extra mass at the frame in the plant, kg")
+    p.add_argument("--armature", type=nonnegative_float, default=0.0, help="plant rotor inertia, kg m^2")
+    p.add_argument("--damping", type=nonnegative_float, default=0.0, help="plant joint damping, N m s/rad")
+    p.add_argument("--friction", type=nonnegative_float, default=0.0, help="plant Coulomb friction, N m (--plant mujoco)")
+    p.add_argument("--torque-limits", dest="torque_limits", action="store_true",
+                   help="the plant saturates tau at the URDF effort limits")
+    p.add_argument("--torque-rate-limit", dest="torque_rate_limit", type=positive_float,
+                   help="torque-rate limit, N m/s (libfranka: 1000; needs --rate)")
+    p.add_argument("--no-anti-windup", dest="anti_windup", action="store_false",
+                   help="with limits, keep adapting while the torque is clipped (default: freeze theta_hat)")
+    p.add_argument("--rate", type=positive_float, help="sampled loop at this rate, Hz (default: the continuous ODE)")
+    p.add_argument("--substeps", type=positive_int, default=10, help="plant steps per sample period (default 10)")
+    p.add_argument("--out", help="output directory: run.npz and metrics.json")
+    if add_view_argument is not None:
+        add_view_argument(p)
     p.set_defaults(func=run)
 
 
+def _config(a):
+    from ..experiments.arm import ArmConfig
+
+    w_max = a.w_max
+    if w_max not in ("safe", None):
+        w_max = None if w_max == "none" else float(w_max)
+    return ArmConfig(
+        robot=a.robot, frame=a.frame, locked_joints=None if a.lock is None else tuple(a.lock),
+        q0=None if a.q0 is None else tuple(a.q0), task=a.task, path=a.path, radius=a.radius, period=a.period,
+        displacement=tuple(a.displacement), move_time=a.move_time, duration=a.duration, kr=a.kr,
+        gamma_inv=a.gamma_inv, gamma=a.gamma, lam=a.lam, objective=a.objective, objective_weight=a.objective_weight,
+        weighting=a.weighting, w_max=w_max, update=a.update, singular=a.singular,
+        theta_scale=a.theta_scale, adapt=not a.no_adapt, plant=a.plant,
+        payload=a.payload, armature=a.armature, damping=a.damping, friction=a.friction,
+        torque_limits=a.torque_limits, torque_rate_limit=a.torque_rate_limit, anti_windup=a.anti_windup,
+        rate=a.rate, substeps=a.substeps,
+    )
+
+
+def _names(names, fractions, first):
+    hits = [f"{nm} {fr:.0%} from {t:.3g} s" for nm, fr, t in zip(names, fractions, first) if fr > 0]
+    return ", ".join(hits) if hits else "none"
+
+
 def run(a) -> int:
-    import numpy as np
-
-    from ..controllers import AdaptiveController
-    from ..objectives import Quadratic
-    from ..sim import PinocchioPlant
-    from ..regressor import PinocchioRegressor
-    from ..robot import load_robot
-    from ..sim import simulate
-    from ..tasks import make_task
-    from ..trajectories import Circle
-    from ..weighting import Constant, PaperWeighting
-
-    from ..errors import SimulationDivergedError
-    from ..io import check_output_file
+    from ..experiments.arm import ExperimentConfigError, build, execute
+    from ..io import check_output_dir
     from ..progress import Progress
     from ..sim.excursions import limit_excursions, summary
 
-    out = check_output_file(a.out, "--out", suffix=".npz") if a.out else None  # before any work
-    robot = load_robot(a.robot, locked_joints=a.lock or ())
-    q0 = robot.neutral() if a.q0 is None else robot.check_q(a.q0, "--q0")
-    task = make_task(a.task, robot, a.frame)
-    if a.task == "pose":
-        raise SystemExit("rac simulate: the pose task needs an SE3 path; use the Python API (rac.FromCallable)")
-    x0 = task.value(q0)
-    offset = np.zeros_like(x0)
-    offset[0] = a.radius
-    traj = Circle(center=tuple(x0 - offset), radius=a.radius, period=a.period)
-    reg = PinocchioRegressor(robot)
-    theta = reg.parameters_of(robot)
-    ctrl = AdaptiveController(
-        task, traj, reg, K_r=a.kr * robot.mass_matrix(q0), Gamma_inv=a.gamma_inv, gamma=a.gamma, lam=a.lam,
-        objective=Quadratic(q0, 1.0), weighting=PaperWeighting() if a.weighting == "paper" else Constant(),
-        theta_hat0=a.theta_scale * theta, adapt=not a.no_adapt,
-    )
-    plant = PinocchioPlant(robot, payload_mass=a.payload, payload_frame=a.frame)
+    if not (a.w_max in ("safe", "none") or _positive_number(a.w_max)):
+        raise ExperimentConfigError(f"--w-max must be 'safe', 'none' or a number > 0, got {a.w_max!r}")
+    out = check_output_dir(a.out, "--out") if a.out else None  # before any work
+    cfg = _config(a).resolved()
+    ctrl, plant, q0, extras = build(cfg, names={"q0": "--q0"})  # bad robots, frames, tasks fail here, before the run
+    loop = "continuous (ODE)" if cfg.rate is None else f"sampled at {cfg.rate:g} Hz"
     quiet = getattr(a, "quiet", False)
-    failure = None
-    view = start_view(a, robot, trajectory=traj, duration=a.duration, q0=q0, frame=a.frame)
-    with Progress(f"simulate {robot.name}", a.duration, enabled=False if quiet else None) as progress:
+    view = None
+    if start_view is not None:
+        view = start_view(a, ctrl.robot, trajectory=ctrl.trajectory, duration=cfg.duration, q0=q0, frame=cfg.frame)
+    with Progress(f"simulate {extras['robot']}", cfg.duration, enabled=False if quiet else None) as progress:
         try:
-            res = simulate(ctrl, plant, q0, duration=a.duration, on_sample=view.chain(progress))
-        except (SimulationDivergedError, KeyboardInterrupt) as exc:
-            failure, res = exc, getattr(exc, "partial", None)
-    if failure is not None:
-        if out is not None and res is not None:
-            failure.rac_note = f"wrote what it computed to {res.save(out)} (info \"complete\": false)"
-        raise failure
-    view.finish()
-    en = np.linalg.norm(res.e, axis=1)
-    print(f"{robot.name}: {a.task} task at {a.frame}, n = {robot.nq}, {reg.n_params} base parameters")
-    print(f"|e| max {en.max():.3e} m, final {en[-1]:.3e} m; V {res.V[0]:.4g} -> {res.V[-1]:.4g}; "
-          f"{res.info['wall_time_s']:.1f} s wall")
-    print(f"limits: {summary(limit_excursions(res, plant))}")
+            on_sample = progress if view is None else view.chain(progress)
+            run_ = execute(cfg, ctrl, plant, q0, extras, out=out, on_sample=on_sample)
+        except KeyboardInterrupt as exc:
+            if out is not None and getattr(exc, "partial", None) is not None:
+                exc.rac_note = f"wrote what it computed to {out} (info \"complete\": false)"
+            raise
+        finally:
+            if view is not None:
+                view.finish()
+    ex, m = run_.extras, run_.metrics
+    print(f"{ex['robot']}: {cfg.task} task at {cfg.frame}, n = {ex['n']}, {ex['n_params']} base parameters; "
+          f"{cfg.path} path; {cfg.plant} plant, {loop}")
+    if m:
+        V = "" if m["lyapunov_initial"] is None else f"; V {m['lyapunov_initial']:.4g} -> {m['lyapunov_final']:.4g}"
+        print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, RMS over the last 5 s {m['e_rms_last_5s']:.3e}"
+              f"{V}; {m['wall_time_s']:.1f} s wall")
+        lim, names = m["limits"], run_.result.joint_names
+        print(f"limits: {summary(limit_excursions(run_.result, plant))}")
+        print(f"outside position limits: {_names(names, lim['position']['fraction'], lim['position']['first_t'])}")
+        print(f"above velocity limits: {_names(names, lim['velocity']['fraction'], lim['velocity']['first_t'])}")
+        eff = lim["effort"].get("requested", lim["effort"])
+        print(f"torque above effort limits{' (clipped)' if lim['effort']['enforced'] else ''}: "
+              f"{_names(names, eff['fraction'], eff['first_t'])}")
+    if run_.failure is not None:
+        if out is not None:
+            run_.failure.rac_note = f"wrote what it computed to {out} (info \"complete\": false)"
+        raise run_.failure
     if out is not None:
-        print(f"wrote {res.save(out)}")
+        print(f"wrote {out / 'run.npz'} and {out / 'metrics.json'}")
     return 0
+
+
+def _positive_number(text) -> bool:
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        return False
+    return v > 0 and v < float("inf")
