@@ -66,7 +66,8 @@ def _hold(robot, duration=1.0):
     reg = rac.PinocchioRegressor(robot)
     return rac.AdaptiveController(task, traj, reg, K_r=100 * robot.mass_matrix(Q0), Gamma_inv=0.02, gamma=10.0,
                                   lam=-1.0, objective=rac.Quadratic(Q0, 1.0), theta_hat0=reg.parameters_of(robot),
-                                  weighting=rac.Saturated(rac.PaperWeighting(), 7.0))
+                                  weighting=rac.Saturated(rac.PaperWeighting(), 7.0),
+                                  backend="python")  # the README's figures are the Python path's (chaotic run)
 
 
 @pytest.mark.parametrize("kind", ["pinocchio", "mujoco"])
@@ -114,7 +115,7 @@ def test_no_windup_while_saturated(panda):
     assert np.linalg.norm(th0) == pytest.approx(4.4, abs=0.05)
     readme = " ".join((Path(__file__).resolve().parent.parent / "README.md").read_text().split())
     assert "1 kHz is above 1e4 and still growing without the rule (‖θ̂(0)‖ = 4.4;" in readme
-    assert "chaotic) and 0.38 with it." in readme
+    assert "chaotic) and 0.38 with it (Python backend;" in readme
     limited = frozen.signal("limited")[:-1]
     assert limited[1000:].min() == 1.0  # saturated throughout the second half...
     assert d_frozen[-1] == d_frozen[1000]  # ...and θ̂ did not move there

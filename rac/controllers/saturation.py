@@ -24,7 +24,7 @@ is rolled back.)
 
 from __future__ import annotations
 
-import dataclasses
+import copy
 import warnings
 
 import numpy as np
@@ -92,7 +92,10 @@ class Limited(Controller):
         kw = {"tau": tau, "signals": signals}
         if thd is not None:
             kw["theta_hat_dot"] = thd
-        return dataclasses.replace(out, **kw)
+        new = copy.copy(out)  # not dataclasses.replace: outputs may be lazy subclasses (the native path's)
+        for k, v in kw.items():
+            setattr(new, k, v)
+        return new
 
     def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControllerOutput:
         """The wrapped evaluation with τ effort-saturated and θ̂̇ = 0 where it is (the rule above)."""
