@@ -23,6 +23,9 @@ from rac.tasks import PlanarPosition, Pose, Position
 from rac.trajectories import Circle, Fixed, FromCallable, MinimumJerk
 from rac.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 
+# random states at the paper gains ask for torques beyond URDF effort limits: the warning is expected here
+pytestmark = pytest.mark.filterwarnings("ignore::rac.errors.EffortLimitWarning")
+
 Q0_PANDA = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
 Q0_UR5 = np.array([0.3, -1.2, 1.5, -1.0, 1.2, 0.4])
 Q0_KINOVA = np.array([0.2, 2.9, 1.3, -2.0, 1.4, 0.3])
