@@ -60,7 +60,7 @@ def velocity_gain(M: np.ndarray, period: float, kappa: float = KAPPA) -> np.ndar
     kappa = chk.as_float(kappa, "kappa")
     if not (np.isfinite(kappa) and 0 < kappa < 2):
         raise GainError(f"kappa must be in (0, 2) (a sampled velocity loop is unstable at κ >= 2), got {kappa}")
-    M = np.asarray(M, dtype=float)
+    M = chk.as_array(M, "M")
     if M.ndim != 2 or M.shape[0] != M.shape[1]:
         raise ShapeError(f"M must be a square matrix, got shape {M.shape}")
     M = chk.gain_matrix(M, M.shape[0], "M")
