@@ -356,3 +356,19 @@ class Controller(abc.ABC):
             self.last_output = out
         if self.p:
             self.theta_hat = self._advanced(t, out.theta_hat_dot, dt)
+
+
+def check_regressor_fits(regressor, robot, p: int) -> None:
+    """Raise ShapeError unless ``regressor.compute`` gives Y of shape (n, p) for ``robot``.
+
+    One probe at the neutral configuration with zero velocities; shared by the
+    controllers that take a regressor (the adaptive law, Niemeyer–Slotine).
+    """
+    n = robot.nq
+    z = np.zeros(n)
+    try:
+        Y0 = np.asarray(regressor.compute(robot.neutral(), z, z, z))
+    except (ValueError, TypeError, RuntimeError) as exc:
+        raise ShapeError(f"the regressor does not fit {robot.name} (n = {n}): {exc}") from exc
+    if Y0.shape != (n, p):
+        raise ShapeError(f"regressor returns Y of shape {Y0.shape}, expected ({n}, {p}) for {robot.name}")

@@ -38,7 +38,6 @@ a change to the law goes into both, through the shared :meth:`_torque` (eq. (18)
 
 from __future__ import annotations
 
-import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -48,7 +47,7 @@ import numpy as np
 import pinocchio as pin
 
 from .._checks import as_vector, gain_matrix
-from ..errors import (GainError, NativeFallbackWarning, NativeUnavailableError, NonFiniteError, ShapeError,
+from ..errors import (GainError, NativeFallbackWarning, NativeUnavailableError, NonFiniteError,
                       SingularJacobianError)
 from ..objectives import Quadratic, Zero, check_objective
 from ..redundancy import MIN_SINGULAR_VALUE, Damping, gram_inverse
@@ -57,7 +56,7 @@ from ..robot import Robot
 from ..tasks import Pose, Task, TaskState
 from ..weighting import Constant, Weighting
 from .adaptation import check_update, implicit_step
-from .base import Controller, ControllerOutput, _checked, check_parts, numbers
+from .base import Controller, ControllerOutput, _checked, check_parts, check_regressor_fits, numbers
 from .lyapunov import lyapunov
 
 
@@ -235,13 +234,7 @@ class AdaptiveController(Controller):
         self.last_output = None
         # the trajectory must match the task, the regressor the robot
         task.check_target(*trajectory.sample(0.0))
-        z = np.zeros(n)
-        try:
-            Y0 = np.asarray(regressor.compute(self.robot.neutral(), z, z, z))
-        except (ValueError, TypeError, RuntimeError) as exc:
-            raise ShapeError(f"the regressor does not fit {self.robot.name} (n = {n}): {exc}") from exc
-        if Y0.shape != (n, p):
-            raise ShapeError(f"regressor returns Y of shape {Y0.shape}, expected ({n}, {p}) for {self.robot.name}")
+        check_regressor_fits(regressor, self.robot, p)
         self._last_rec = None
         self._requested_backend = backend
         self.prepare()

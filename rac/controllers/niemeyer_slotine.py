@@ -47,12 +47,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from .._checks import as_vector, gain_matrix
-from ..errors import GainError, RacError, ShapeError
+from ..errors import GainError, RacError
 from ..objectives import Quadratic, check_objective
 from ..redundancy import MIN_SINGULAR_VALUE, redundancy
 from ..robot import Robot
 from ..tasks import Pose, Task, TaskState
-from .base import Controller, ControllerOutput
+from .base import Controller, ControllerOutput, check_regressor_fits
 
 #: allowed values of ``error_sign``
 ERROR_SIGNS = ("usual", "printed")
@@ -139,13 +139,7 @@ class NiemeyerSlotineController(Controller):
         self.theta_hat = self.theta_hat0.copy()
         self.last_output = None
         task.check_target(*trajectory.sample(0.0))
-        z = np.zeros(n)
-        try:
-            Y0 = np.asarray(regressor.compute(self.robot.neutral(), z, z, z))
-        except (ValueError, TypeError, RuntimeError) as exc:
-            raise ShapeError(f"the regressor does not fit {self.robot.name} (n = {n}): {exc}") from exc
-        if Y0.shape != (n, p):
-            raise ShapeError(f"regressor returns Y of shape {Y0.shape}, expected ({n}, {p}) for {self.robot.name}")
+        check_regressor_fits(regressor, self.robot, p)
 
     def reference(self, t: float, q: np.ndarray, qd: np.ndarray):
         """The reference signals at one state; q̈_r is the exact time derivative of q̇_r.
