@@ -75,6 +75,56 @@ static inline pin::Force inertia_apply(const double* th, const pin::Motion& w) {
   return pin::Force(th[0] * wl - h.cross(wa), h.cross(wl) + Iw);
 }
 
+// Sizes of the task part for a task of dimension M (Dynamic: any m ≤ 6).
+template <int M>
+struct Dims {
+  static constexpr int MX = M == Eigen::Dynamic ? 6 : M;
+  typedef Eigen::Matrix<double, M, 1, 0, MX, 1> Vec;
+  typedef Eigen::Matrix<double, M, M, 0, MX, MX> Mat;
+  typedef Eigen::Matrix<double, M, Eigen::Dynamic, M == 1 ? Eigen::RowMajor : Eigen::ColMajor, MX, NMAX> JMat;
+};
+
+// A = G⁻¹ and tr = trace(A) of a symmetric G (k ≤ 6) by Cholesky, G = L Lᵀ, A = L⁻ᵀ L⁻¹ (only
+// G's lower triangle is read). False, with A and tr untouched, when a pivot is not > 0: G is then
+// not numerically positive definite and the caller decides with a pivoting LU.
+template <class Mat>
+static inline bool chol_inverse(const Mat& G, Mat& A, double& tr) {
+  const int k = Mat::RowsAtCompileTime > 0 ? int(Mat::RowsAtCompileTime) : int(G.rows());
+  double L[6][6], W[6][6];
+  for (int j = 0; j < k; ++j) {
+    double d = G(j, j);
+    for (int p = 0; p < j; ++p) d -= L[j][p] * L[j][p];
+    if (!(d > 0.0)) return false;  // also a NaN
+    const double ljj = std::sqrt(d), inv = 1.0 / ljj;
+    L[j][j] = ljj;
+    for (int i = j + 1; i < k; ++i) {
+      double x = G(i, j);
+      for (int p = 0; p < j; ++p) x -= L[i][p] * L[j][p];
+      L[i][j] = x * inv;
+    }
+  }
+  for (int j = 0; j < k; ++j) {  // W = L⁻¹, lower triangular
+    W[j][j] = 1.0 / L[j][j];
+    for (int i = j + 1; i < k; ++i) {
+      double x = 0.0;
+      for (int p = j; p < i; ++p) x -= L[i][p] * W[p][j];
+      W[i][j] = x / L[i][i];
+    }
+  }
+  A.resize(k, k);
+  double trace = 0.0;
+  for (int i = 0; i < k; ++i)
+    for (int j = 0; j <= i; ++j) {  // (Wᵀ W)_ij = Σ_{p ≥ i} W_pi W_pj for j ≤ i
+      double x = 0.0;
+      for (int p = i; p < k; ++p) x += W[p][i] * W[p][j];
+      A(i, j) = x;
+      A(j, i) = x;
+      if (i == j) trace += x;
+    }
+  tr = trace;
+  return true;
+}
+
 enum Code { OK = 0, SHAPE = 1, NONFINITE = 2, TOO_LARGE = 3, BAD_DT = 4, SINGULAR = 5, BAD_TORQUE = 6,
             BAD_THETA = 7, BAD_INPUT = 8, EFFORT = 9 };
 enum JointType { RX = 0, RY, RZ, PX, PY, PZ, RU, PU };
@@ -111,7 +161,6 @@ struct Core {
   VectorXi idx;
   // work arrays
   pin::Data::Matrix6x J6, dJ6;
-  MatMN J, Jd;
   VectorXd th_std, g_std, g;
   VecN lg, lhqd, v, vdot, a, s, xv, yv, tau_w;
   std::vector<pin::Motion> vx, ax, vy;  // ax holds a_x - a_y
@@ -289,43 +338,53 @@ struct Core {
     return sigma0 * std::min((std::sqrt(nsq) - lo) / (sigma_width * tb), 1.0);
   }
 
-  // τ into tau, θ̂̇ into thd. Returns a Code.
-  int compute(double t, const double* q_, const double* qd_, const double* th_, double* tau_, double* thd_) {
-    Eigen::Map<const VectorXd> q(q_, n), qd(qd_, n), th(th_, p);
-    Eigen::Map<VectorXd> tau(tau_, n), thd(thd_, p);
-    sample(t);
+  // The task part of the step for a task of dimension M (1, 2, 3 position rows or the 6-D pose;
+  // Dynamic for any other m ≤ 6): error, weighting, (J Jᵀ)⁻¹ with its singularity test, and the
+  // references v, v̇, a and s. Fixed sizes let Eigen unroll the m×m algebra (no allocation, no
+  // kernel dispatch); the products are coefficient-based (lazyProduct) for the same reason.
+  template <int M>
+  int task_refs(double t, const Eigen::Map<const VectorXd>& q, const Eigen::Map<const VectorXd>& qd,
+                const pin::SE3& oMf) {
+    typedef Dims<M> D;
+    typedef typename D::Vec Vec;
+    typedef typename D::Mat Mat;
+    const int mm = m;
+    const typename D::JMat J = J6.middleRows(row0, mm), Jd = dJ6.middleRows(row0, mm);
+    const Vec xd_ = xd, xdd_ = xdd;
+    const Vec xdot = J.lazyProduct(qd);
+    Vec e_, edot_;
     // task kinematics (eq. (1), eq. (2)) and error (eq. (8))
-    pin::computeJointJacobiansTimeVariation(model, data, q, qd);
-    const pin::SE3& oMf = pin::updateFramePlacement(model, data, fid);
-    pin::getFrameJacobian(model, data, fid, pin::LOCAL_WORLD_ALIGNED, J6);
-    pin::getFrameJacobianTimeVariation(model, data, fid, pin::LOCAL_WORLD_ALIGNED, dJ6);
-    VecM xdot(m);
-    if (task_kind == 0) {
-      J = J6.middleRows(row0, m);
-      Jd = dJ6.middleRows(row0, m);
-      xpos = oMf.translation().segment(row0, m);
-      e = xpos - xdes;
-      xdot.noalias() = J * qd;
-      edot = xdot - xd;
+    auto position = [&]() {
+      xpos = oMf.translation().segment(row0, mm);
+      e_ = xpos - xdes;
+      edot_ = xdot - xd_;
+    };
+    if constexpr (M == 6 || M == Eigen::Dynamic) {
+      if (task_kind == 1) {
+        const Eigen::Matrix3d Em = oMf.rotation() * target.rotation().transpose();
+        double theta;
+        const Eigen::Vector3d lg3 = pin::log3(Em, theta);
+        Eigen::Matrix3d Jl;
+        pin::Jlog3(theta, lg3, Jl);  // = pin::Jlog3(Em, Jl), without computing log3 twice
+        e_.resize(6);
+        e_.template head<3>() = oMf.translation() - target.translation();
+        e_.template tail<3>() = lg3;
+        edot_ = xdot - xd_;
+        edot_.template tail<3>() = Jl * (Em.transpose() * xdot.template tail<3>() - xd_.template tail<3>());
+        xpos = oMf.translation();
+      } else {
+        position();
+      }
     } else {
-      J = J6;
-      Jd = dJ6;
-      Eigen::Matrix3d Em = oMf.rotation() * target.rotation().transpose();
-      e.resize(6);
-      e.head<3>() = oMf.translation() - target.translation();
-      e.tail<3>() = pin::log3(Em);
-      xdot.noalias() = J * qd;
-      edot = xdot - xd;
-      Eigen::Matrix3d Jl;
-      pin::Jlog3(Em, Jl);
-      edot.tail<3>() = Jl * (Em.transpose() * xdot.tail<3>() - xd.tail<3>());
-      xpos = oMf.translation();
+      position();
     }
+    e = e_;
+    edot = edot_;
     // objective and weighting
     if (quad) {
       tau_w = q - center;
-      lg.noalias() = lamM * tau_w;
-      lhqd.noalias() = lamM * qd;
+      lg = lamM.lazyProduct(tau_w);
+      lhqd = lamM.lazyProduct(qd);
     }
     double rb;
     w = base_w(t, rb);
@@ -334,31 +393,32 @@ struct Core {
       if (w >= w_max) { w = w_max; wr = 0.0; }
     }
     // (J Jᵀ)⁻¹ with rac.redundancy's test: no inverse, or trace((J Jᵀ)⁻¹) σ² > 1
-    MatM JJt(m, m);
-    JJt.noalias() = J * J.transpose();
-    MatM A(m, m);
-    bool ok = true;
-    if (m == 3) {
-      Eigen::Matrix3d G = JJt;
-      ok = G.determinant() > 0;
-      if (ok) A = G.inverse();
-    } else if (m == 2) {
-      Eigen::Matrix2d G = JJt;
-      ok = G.determinant() > 0;
-      if (ok) A = G.inverse();
-    } else if (m <= 3) {
-      double det = JJt.determinant();
-      ok = det > 0;
-      if (ok) A = JJt.inverse();
+    const Mat JJt = J.lazyProduct(J.transpose());
+    Mat A;
+    double tr = INFINITY;
+    bool ok;
+    if constexpr (M != Eigen::Dynamic && M <= 3) {  // closed form, as rac.redundancy.gram_inverse
+      ok = JJt.determinant() > 0;
+      if (ok) {
+        A = JJt.inverse();
+        tr = A.trace();
+      }
     } else {
-      Eigen::FullPivLU<MatM> lu(JJt);
-      ok = lu.isInvertible();
-      if (ok) A = lu.inverse();
+      ok = chol_inverse(JJt, A, tr);
+      if (!ok) {  // not numerically positive definite: a pivoting LU decides whether an inverse exists
+        const MatM G = JJt;
+        Eigen::FullPivLU<MatM> lu(G);
+        ok = lu.isInvertible();
+        if (ok) {
+          A = lu.inverse();
+          tr = A.trace();
+        }
+      }
     }
-    double tr = ok ? A.trace() : INFINITY;
     if (!ok || !std::isfinite(tr) || tr <= 0 || tr * msv * msv > 1.0) {
-      if (JJt.allFinite()) {
-        Eigen::SelfAdjointEigenSolver<MatM> es(JJt, Eigen::EigenvaluesOnly);
+      const MatM G = JJt;
+      if (G.allFinite()) {
+        Eigen::SelfAdjointEigenSolver<MatM> es(G, Eigen::EigenvaluesOnly);
         smin = std::sqrt(std::max(es.eigenvalues()[0], 0.0));
       } else {
         smin = NAN;
@@ -366,29 +426,45 @@ struct Core {
       return SINGULAR;
     }
     // references: eq. (28), eq. (29), eq. (27) (rac.references.fused_references)
-    VecM u = xd - gamma * e, b(m), c(m);
-    VecM ud = xdd - gamma * edot;
+    const Vec u = xd_ - gamma * e_, ud = xdd_ - gamma * edot_;
+    Vec b;
     if (quad) {
-      VecM Jlg(m);
-      Jlg.noalias() = J * lg;
-      b.noalias() = A * (u - Jlg);
-      v.noalias() = J.transpose() * b;
-      v += lg;
-      vdot.noalias() = Jd.transpose() * b;
-      vdot += lhqd;  // z
+      const Vec Jlg = J.lazyProduct(lg);
+      b = A.lazyProduct(u - Jlg);
+      v = J.transpose().lazyProduct(b) + lg;
+      vdot = Jd.transpose().lazyProduct(b) + lhqd;  // z
     } else {
-      b.noalias() = A * u;
-      v.noalias() = J.transpose() * b;
-      vdot.noalias() = Jd.transpose() * b;
+      b = A.lazyProduct(u);
+      v = J.transpose().lazyProduct(b);
+      vdot = Jd.transpose().lazyProduct(b);
     }
-    VecM r = ud;
-    r.noalias() -= Jd * v;
-    r.noalias() -= J * vdot;
-    c.noalias() = A * r;
-    vdot.noalias() += J.transpose() * c;
+    const Vec r = ud - Jd.lazyProduct(v) - J.lazyProduct(vdot);
+    const Vec c = A.lazyProduct(r);
+    vdot += J.transpose().lazyProduct(c);
     s = qd - v;
     a = vdot;
     if (wr != 0.0) a -= wr * s;
+    return OK;
+  }
+
+  // τ into tau, θ̂̇ into thd. Returns a Code.
+  int compute(double t, const double* q_, const double* qd_, const double* th_, double* tau_, double* thd_) {
+    Eigen::Map<const VectorXd> q(q_, n), qd(qd_, n), th(th_, p);
+    Eigen::Map<VectorXd> tau(tau_, n), thd(thd_, p);
+    sample(t);
+    pin::computeJointJacobiansTimeVariation(model, data, q, qd);
+    const pin::SE3& oMf = pin::updateFramePlacement(model, data, fid);
+    pin::getFrameJacobian(model, data, fid, pin::LOCAL_WORLD_ALIGNED, J6);
+    pin::getFrameJacobianTimeVariation(model, data, fid, pin::LOCAL_WORLD_ALIGNED, dJ6);
+    int code;
+    switch (m) {
+      case 1: code = task_refs<1>(t, q, qd, oMf); break;
+      case 2: code = task_refs<2>(t, q, qd, oMf); break;
+      case 3: code = task_refs<3>(t, q, qd, oMf); break;
+      case 6: code = task_refs<6>(t, q, qd, oMf); break;
+      default: code = task_refs<Eigen::Dynamic>(t, q, qd, oMf);
+    }
+    if (code) return code;
     // Y θ and Yᵀ s without forming Y
     if (selection) {
       for (int j = 0; j < p; ++j) th_std[idx[j]] = th[j];
@@ -425,7 +501,7 @@ struct Core {
       if (parent[i] > 0) f[parent[i]] += data.liMi[i].act(f[i]);
     }
     tau = tau_w;
-    tau.noalias() -= Kr * s;  // eq. (18)
+    tau -= Kr.lazyProduct(s);  // eq. (18)
     sigma = 0.0;
     if (adapt) {
       if (selection) {
