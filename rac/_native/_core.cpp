@@ -23,6 +23,11 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+// The step's vectors are read through NumPy's C API: a few flag tests per argument, where
+// nanobind's ndarray caster costs ~1000 instructions each (a quarter of a Panda step).
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/spatial.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
@@ -44,8 +49,6 @@ constexpr int NMAX = 16;
 typedef Eigen::Matrix<double, Eigen::Dynamic, 1, 0, NMAX, 1> VecN;
 typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, NMAX, NMAX> MatNN;
 typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, NMAX> MatMN;
-typedef nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu> In;
-typedef nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> Out;
 
 // θ-coefficients of the bilinear form uᵀ I(θ) w of a spatial inertia with Pinocchio's dynamic
 // parameters θ = (m, h = m c, Ixx, Ixy, Iyy, Ixz, Iyz, Izz) about the body frame origin:
@@ -522,12 +525,25 @@ struct Core {
   static void reset_ax0(Core& c) { c.ax[0] = -c.model.gravity; }
 };
 
-static bool sizes_ok(const Core& c, const In& q, const In& qd, const In& th) {
-  return (int)q.shape(0) == c.n && (int)qd.shape(0) == c.n && (int)th.shape(0) == c.p;
+// A float64 vector argument: its data and length, or TypeError for anything but an aligned,
+// native-endian, C-contiguous 1-D float64 ndarray (writable for outputs). The Python side then
+// converts its inputs (and checks them) and calls again, as it did for nanobind's casters.
+static inline double* vec_arg(nb::handle h, int& len, bool out) {
+  PyObject* o = h.ptr();
+  if (PyArray_Check(o)) {
+    PyArrayObject* a = reinterpret_cast<PyArrayObject*>(o);
+    if (PyArray_NDIM(a) == 1 && PyArray_TYPE(a) == NPY_DOUBLE && PyArray_ISNOTSWAPPED(a) &&
+        (out ? PyArray_ISCARRAY(a) : PyArray_ISCARRAY_RO(a))) {
+      len = (int)PyArray_DIM(a, 0);
+      return static_cast<double*>(PyArray_DATA(a));
+    }
+  }
+  throw nb::type_error(out ? "expected a writable contiguous float64 vector" : "expected a contiguous float64 vector");
 }
 
 NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
+  if (_import_array() < 0) throw nb::python_error();
   nb::class_<Core>(mod, "Core")
       .def("__init__",
            [](Core* self, const VectorXi& types, const MatrixXd& axes, const VectorXi& parents,
@@ -543,10 +559,15 @@ NB_MODULE(_core, mod) {
              Core::reset_ax0(*self);
            })
       .def("step",
-           [](Core& c, double t, In q, In qd, double dt, In th, Out tau, Out th_new) -> int {
-             if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)th_new.shape(0) != c.p) return SHAPE;
-             const double* qp = q.data();
-             const double* qdp = qd.data();
+           [](Core& c, double t, nb::handle q_, nb::handle qd_, double dt, nb::handle th_, nb::handle tau_,
+              nb::handle thn_) -> int {
+             int nq, nqd, nth, ntau, nthn;
+             const double* qp = vec_arg(q_, nq, false);
+             const double* qdp = vec_arg(qd_, nqd, false);
+             const double* thp = vec_arg(th_, nth, false);
+             double* taup = vec_arg(tau_, ntau, true);
+             double* thn = vec_arg(thn_, nthn, true);
+             if (nq != c.n || nqd != c.n || nth != c.p || ntau != c.n || nthn != c.p) return SHAPE;
              double ss = 0;
              for (int i = 0; i < c.n; ++i) ss += qp[i] + qdp[i];  // as Controller._check_inputs: a sum
              if (!std::isfinite(ss)) {
@@ -557,41 +578,45 @@ NB_MODULE(_core, mod) {
              if (!(dt > 0) || !std::isfinite(dt)) return BAD_DT;
              if (!std::isfinite(t)) return BAD_INPUT;
              double st = 0;
-             for (int j = 0; j < c.p; ++j) st += th.data()[j];
+             for (int j = 0; j < c.p; ++j) st += thp[j];
              if (!std::isfinite(st)) return BAD_INPUT;
-             double* thn = th_new.data();
-             int code = c.compute(t, qp, qdp, th.data(), tau.data(), thn);  // θ̂̇ into th_new
+             int code = c.compute(t, qp, qdp, thp, taup, thn);  // θ̂̇ into th_new
              if (code) return code;
              double tt = 0;
-             for (int i = 0; i < c.n; ++i) tt += tau.data()[i] * tau.data()[i];
+             for (int i = 0; i < c.n; ++i) tt += taup[i] * taup[i];
              if (!std::isfinite(tt)) return BAD_TORQUE;
              c.last_t = t;
              c.last_q = Eigen::Map<const VectorXd>(qp, c.n);
              c.last_qd = Eigen::Map<const VectorXd>(qdp, c.n);
-             const double* thp = th.data();
              c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
-             c.snapshot(c.step_sig, tau.data(), thn);
+             c.snapshot(c.step_sig, taup, thn);
              double sn = 0;
              for (int j = 0; j < c.p; ++j) sn += thp[j] + dt * thn[j];
              if (!std::isfinite(sn)) return BAD_THETA;  // θ̂ left unchanged: th_new is discarded
              for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];  // explicit Euler
              for (int i = 0; i < c.n; ++i)
-               if (std::abs(tau.data()[i]) > c.effort[i]) return EFFORT;  // computed, returned, warned
+               if (std::abs(taup[i]) > c.effort[i]) return EFFORT;  // computed, returned, warned
              return OK;
            })
       .def("rates",
-           [](Core& c, double t, In q, In qd, In th, Out tau, Out thd) -> int {
-             if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)thd.shape(0) != c.p) return SHAPE;
+           [](Core& c, double t, nb::handle q_, nb::handle qd_, nb::handle th_, nb::handle tau_, nb::handle thd_) -> int {
+             int nq, nqd, nth, ntau, nthd;
+             const double* qp = vec_arg(q_, nq, false);
+             const double* qdp = vec_arg(qd_, nqd, false);
+             const double* thp = vec_arg(th_, nth, false);
+             double* taup = vec_arg(tau_, ntau, true);
+             double* thdp = vec_arg(thd_, nthd, true);
+             if (nq != c.n || nqd != c.n || nth != c.p || ntau != c.n || nthd != c.p) return SHAPE;
              // Controller's checks, as sums: finite inputs, finite outputs
              double si = t;
-             for (int i = 0; i < c.n; ++i) si += q.data()[i] + qd.data()[i];
-             for (int j = 0; j < c.p; ++j) si += th.data()[j];
+             for (int i = 0; i < c.n; ++i) si += qp[i] + qdp[i];
+             for (int j = 0; j < c.p; ++j) si += thp[j];
              if (!std::isfinite(si)) return BAD_INPUT;
-             int code = c.compute(t, q.data(), qd.data(), th.data(), tau.data(), thd.data());
+             int code = c.compute(t, qp, qdp, thp, taup, thdp);
              if (code) return code;
              double so = 0;
-             for (int i = 0; i < c.n; ++i) so += tau.data()[i];
-             for (int j = 0; j < c.p; ++j) so += thd.data()[j];
+             for (int i = 0; i < c.n; ++i) so += taup[i];
+             for (int j = 0; j < c.p; ++j) so += thdp[j];
              return std::isfinite(so) ? OK : BAD_TORQUE;
            })
       .def("set_effort", [](Core& c, const VectorXd& lim) { if ((int)lim.size() == c.n) c.effort = lim; })

@@ -4,8 +4,8 @@ Compiles ``_core.cpp`` (and nanobind's support library) into an extension module
 to this file. Needs a C++17 compiler and the ``native`` extra
 (``pip install -e ".[native]"``: nanobind and the Eigen headers of ``cmeel-eigen``);
 Pinocchio's headers come with the ``pin`` wheel (under ``site-packages/cmeel.prefix``)
-and are used header-only, so nothing links to Pinocchio's libraries. Without the
-extension rac runs its pure-Python path.
+and are used header-only, so nothing links to Pinocchio's libraries; NumPy's C API
+headers come with ``numpy``. Without the extension rac runs its pure-Python path.
 """
 
 from __future__ import annotations
@@ -50,9 +50,11 @@ def include_dirs() -> list[str]:
     eigen = inc / "eigen3"
     if not (eigen / "Eigen" / "Core").is_file():
         raise BuildError(f"Eigen headers not found in {eigen}: pip install -e \".[native]\" (cmeel-eigen)")
+    import numpy  # the step reads its vectors through NumPy's C API (numpy/arrayobject.h)
+
     nb = Path(nanobind.include_dir()).parent
     return [nanobind.include_dir(), str(nb / "ext" / "robin_map" / "include"), sysconfig.get_paths()["include"],
-            str(inc), str(eigen)]
+            numpy.get_include(), str(inc), str(eigen)]
 
 
 def build(cxx: str | None = None, opt: str = "-O2", verbose: bool = True) -> Path:
