@@ -525,21 +525,42 @@ struct Core {
   static void reset_ax0(Core& c) { c.ax[0] = -c.model.gravity; }
 };
 
-// A float64 vector argument: its data and length, or TypeError for anything but an aligned,
-// native-endian, C-contiguous 1-D float64 ndarray (writable for outputs). The Python side then
-// converts its inputs (and checks them) and calls again, as it did for nanobind's casters.
-static inline double* vec_arg(nb::handle h, int& len, bool out) {
-  PyObject* o = h.ptr();
-  if (PyArray_Check(o)) {
-    PyArrayObject* a = reinterpret_cast<PyArrayObject*>(o);
-    if (PyArray_NDIM(a) == 1 && PyArray_TYPE(a) == NPY_DOUBLE && PyArray_ISNOTSWAPPED(a) &&
-        (out ? PyArray_ISCARRAY(a) : PyArray_ISCARRAY_RO(a))) {
-      len = (int)PyArray_DIM(a, 0);
-      return static_cast<double*>(PyArray_DATA(a));
+// A float64 vector argument: its data and length. An aligned, native-endian, C-contiguous 1-D
+// float64 ndarray (writable for outputs) is read in place; another ndarray input is converted
+// (a contiguous float64 copy, held until the call returns), as nanobind's casters did; anything
+// else raises TypeError, and the Python side then converts and checks its inputs and calls again.
+struct VecArg {
+  double* data = nullptr;
+  int len = 0;
+  PyObject* owned = nullptr;
+  VecArg(nb::handle h, bool out) {
+    PyObject* o = h.ptr();
+    if (PyArray_Check(o)) {
+      PyArrayObject* a = reinterpret_cast<PyArrayObject*>(o);
+      if (PyArray_NDIM(a) == 1 && PyArray_TYPE(a) == NPY_DOUBLE && PyArray_ISNOTSWAPPED(a) &&
+          (out ? PyArray_ISCARRAY(a) : PyArray_ISCARRAY_RO(a))) {
+        set(a);
+        return;
+      }
+      if (!out && PyArray_NDIM(a) == 1) {
+        owned = PyArray_FromAny(o, PyArray_DescrFromType(NPY_DOUBLE), 1, 1, NPY_ARRAY_CARRAY_RO, nullptr);
+        if (owned) {
+          set(reinterpret_cast<PyArrayObject*>(owned));
+          return;
+        }
+        PyErr_Clear();
+      }
     }
+    throw nb::type_error(out ? "expected a writable contiguous float64 vector" : "expected a float64 vector");
   }
-  throw nb::type_error(out ? "expected a writable contiguous float64 vector" : "expected a contiguous float64 vector");
-}
+  void set(PyArrayObject* a) {
+    len = (int)PyArray_DIM(a, 0);
+    data = static_cast<double*>(PyArray_DATA(a));
+  }
+  ~VecArg() { Py_XDECREF(owned); }
+  VecArg(const VecArg&) = delete;
+  VecArg& operator=(const VecArg&) = delete;
+};
 
 NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
@@ -561,13 +582,10 @@ NB_MODULE(_core, mod) {
       .def("step",
            [](Core& c, double t, nb::handle q_, nb::handle qd_, double dt, nb::handle th_, nb::handle tau_,
               nb::handle thn_) -> int {
-             int nq, nqd, nth, ntau, nthn;
-             const double* qp = vec_arg(q_, nq, false);
-             const double* qdp = vec_arg(qd_, nqd, false);
-             const double* thp = vec_arg(th_, nth, false);
-             double* taup = vec_arg(tau_, ntau, true);
-             double* thn = vec_arg(thn_, nthn, true);
-             if (nq != c.n || nqd != c.n || nth != c.p || ntau != c.n || nthn != c.p) return SHAPE;
+             VecArg q(q_, false), qd(qd_, false), th(th_, false), tau(tau_, true), thn_a(thn_, true);
+             if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thn_a.len != c.p) return SHAPE;
+             const double *qp = q.data, *qdp = qd.data, *thp = th.data;
+             double *taup = tau.data, *thn = thn_a.data;
              double ss = 0;
              for (int i = 0; i < c.n; ++i) ss += qp[i] + qdp[i];  // as Controller._check_inputs: a sum
              if (!std::isfinite(ss)) {
@@ -600,13 +618,10 @@ NB_MODULE(_core, mod) {
            })
       .def("rates",
            [](Core& c, double t, nb::handle q_, nb::handle qd_, nb::handle th_, nb::handle tau_, nb::handle thd_) -> int {
-             int nq, nqd, nth, ntau, nthd;
-             const double* qp = vec_arg(q_, nq, false);
-             const double* qdp = vec_arg(qd_, nqd, false);
-             const double* thp = vec_arg(th_, nth, false);
-             double* taup = vec_arg(tau_, ntau, true);
-             double* thdp = vec_arg(thd_, nthd, true);
-             if (nq != c.n || nqd != c.n || nth != c.p || ntau != c.n || nthd != c.p) return SHAPE;
+             VecArg q(q_, false), qd(qd_, false), th(th_, false), tau(tau_, true), thd(thd_, true);
+             if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thd.len != c.p) return SHAPE;
+             const double *qp = q.data, *qdp = qd.data, *thp = th.data;
+             double *taup = tau.data, *thdp = thd.data;
              // Controller's checks, as sums: finite inputs, finite outputs
              double si = t;
              for (int i = 0; i < c.n; ++i) si += qp[i] + qdp[i];
