@@ -13,6 +13,7 @@
 // the Python path, whose Y comes from pinocchio.computeJointTorqueRegressor). Errors are returned as codes that the Python
 // side turns into rac's exceptions.
 #include <cmath>
+#include <cstring>
 #include <vector>
 
 #include <Eigen/Eigenvalues>
@@ -562,6 +563,17 @@ struct VecArg {
   VecArg& operator=(const VecArg&) = delete;
 };
 
+// A new NumPy float64 vector holding a copy of v (NumPy's C API: nanobind's Eigen caster costs
+// ~1 µs per array, and a sample reads a dozen).
+template <class V>
+static nb::object np_vec(const V& v) {
+  npy_intp dim = (npy_intp)v.size();
+  PyObject* a = PyArray_SimpleNew(1, &dim, NPY_DOUBLE);
+  if (!a) throw nb::python_error();
+  if (dim) std::memcpy(PyArray_DATA(reinterpret_cast<PyArrayObject*>(a)), v.data(), sizeof(double) * dim);
+  return nb::steal(a);
+}
+
 NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
   if (_import_array() < 0) throw nb::python_error();
@@ -638,23 +650,29 @@ NB_MODULE(_core, mod) {
       .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
       .def("signals",
            [](Core& c, bool of_step) {
-             Core::Signals g;
-             if (of_step) g = c.step_sig; else c.snapshot(g, c.tau_w.data(), c.g.data());
+             const Core::Signals* gp = &c.step_sig;
+             Core::Signals live;
+             if (!of_step) {
+               c.snapshot(live, c.tau_w.data(), c.g.data());
+               gp = &live;
+             }
+             const Core::Signals& g = *gp;
+             const VecN rho = g.w * g.s;
              nb::dict d;
-             d["x"] = VectorXd(g.xpos);
-             d["x_d"] = VectorXd(g.xdes);
-             d["e"] = VectorXd(g.e);
-             d["edot"] = VectorXd(g.edot);
-             d["v"] = VectorXd(g.v);
-             d["vdot"] = VectorXd(g.vdot);
-             d["a"] = VectorXd(g.a);
-             d["rho"] = VectorXd(g.w * g.s);
+             d["x"] = np_vec(g.xpos);
+             d["x_d"] = np_vec(g.xdes);
+             d["e"] = np_vec(g.e);
+             d["edot"] = np_vec(g.edot);
+             d["v"] = np_vec(g.v);
+             d["vdot"] = np_vec(g.vdot);
+             d["a"] = np_vec(g.a);
+             d["rho"] = np_vec(rho);
              d["w"] = g.w;
              d["w_ratio"] = g.wr;
              d["sigma"] = g.sigma;
              if (of_step) {
-               d["tau"] = VectorXd(g.tau);
-               d["theta_hat_dot"] = g.thd;
+               d["tau"] = np_vec(g.tau);
+               d["theta_hat_dot"] = np_vec(g.thd);
              }
              return d;
            },

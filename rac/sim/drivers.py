@@ -22,7 +22,6 @@ see :func:`rac.sim.limits.limit_report`).
 
 from __future__ import annotations
 
-import math
 import time
 import warnings
 from dataclasses import dataclass
@@ -144,13 +143,24 @@ class _Checks:
     def __init__(self, n: int, qd_max: float, theta_max: float, hint: str = ""):
         self.n, self.qd_max, self.theta_max = n, qd_max, theta_max
         self.hint = hint  # appended to a state blow-up's reason (what to do)
+        self._bounds: np.ndarray | None = None  # |y| <= bounds: the usual case (sized on the first call)
+
+    def _bounds_for(self, size: int) -> np.ndarray:
+        """(|q| < inf, |q̇| <= qd_max, |θ̂| <= theta_max) as one bound per component of y (|q_i| < inf is
+        |q_i| <= the largest float)."""
+        n = self.n
+        b = np.full(size, self.theta_max)
+        b[:n], b[n:2 * n] = np.finfo(float).max, self.qd_max
+        self._bounds = b
+        return b
 
     def __call__(self, t: float, y: np.ndarray) -> None:
-        n = self.n
-        a = np.abs(y)  # the usual case, quickly: every comparison with a NaN is False
-        if a[:n].max() < math.inf and a[n:2 * n].max() <= self.qd_max and (
-                y.size == 2 * n or a[2 * n:].max() <= self.theta_max):
+        b = self._bounds
+        if b is None or b.size != y.size:
+            b = self._bounds_for(y.size)
+        if (abs(y) <= b).all():  # the usual case, in one comparison (False for a NaN)
             return
+        n = self.n
         if not np.isfinite(y).all():
             bad = np.flatnonzero(~np.isfinite(y))
             raise SimulationDivergedError(t, f"state blow-up: non-finite state component(s) {self._names(bad)}"
@@ -176,17 +186,36 @@ def _singular(t: float, q: np.ndarray, exc: SingularJacobianError) -> Simulation
     return SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}")
 
 
+#: the controller failures a simulator turns into SimulationDivergedError
+_FAILURES = (SingularJacobianError, NonFiniteError, ArgumentError)
+
+
 def _evaluate(controller: Controller, t: float, q, qd, th, check=None, y=None, method: str = "evaluate"):
     """The controller's ``evaluate`` (or ``rates``, ``output``) at one state; a failure is reported as a
     state blow-up first if the state is one."""
     try:
         return getattr(controller, method)(t, q, qd, th)
-    except (SingularJacobianError, NonFiniteError, ArgumentError) as exc:
-        if check is not None:  # a blown-up state trips the Jacobian first: name the real fault
-            check(t, np.concatenate([q, qd, th]) if y is None else y)
-        if isinstance(exc, SingularJacobianError):
-            raise _singular(t, q, exc) from exc
-        raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
+    except _FAILURES as exc:
+        _failed(t, q, qd, th, exc, check, y)
+
+
+def _failed(t: float, q, qd, th, exc: Exception, check=None, y=None):
+    """Raise SimulationDivergedError for the controller failure ``exc`` at this state (a state blow-up
+    first if the state is one)."""
+    if check is not None:  # a blown-up state trips the Jacobian first: name the real fault
+        check(t, np.concatenate([q, qd, th]) if y is None else y)
+    if isinstance(exc, SingularJacobianError):
+        raise _singular(t, q, exc) from exc
+    raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
+
+
+def _acceleration(plant: Plant):
+    """``plant.acceleration`` for the closed-loop right-hand side, or the plant's own faster equivalent
+    (``plant._rhs_acceleration()``: the same q̈, possibly in a buffer the next call reuses, which the
+    right-hand side copies at once)."""
+    fast = getattr(plant, "_rhs_acceleration", None)
+    f = fast() if fast is not None else None
+    return plant.acceleration if f is None else f
 
 
 def _joints(controller) -> int:
@@ -284,19 +313,26 @@ def simulate(
     rec = _Recorder(controller, plant, times, theta_true, on_sample)
     stats = {"steps": 0, "nfev": 0}
 
-    def rhs(t, y):
-        q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
-        tau, thd = _evaluate(controller, t, q, qd, th, check, y, "rates")  # the lean path
-        stats["nfev"] += 1
-        qdd = plant.acceleration(t, q, qd, tau)
-        return np.concatenate([qd, qdd, thd])
+    # the right-hand side runs ~5000 times per simulated second: bound once, no per-call look-ups
+    rates, accel, concat, n2 = controller.rates, _acceleration(plant), np.concatenate, 2 * n
 
-    def sample(i, y):
-        """Record sample i at state y; returns ẏ there (the controller's output reused)."""
-        q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
+    def rhs(t, y):
+        q, qd, th = y[:n], y[n:n2], y[n2:]
+        try:
+            tau, thd = rates(t, q, qd, th)  # the lean path
+        except _FAILURES as exc:
+            _failed(t, q, qd, th, exc, check, y)
+        stats["nfev"] += 1
+        return concat((qd, accel(t, q, qd, tau), thd))
+
+    def sample(i, y, rate: bool = True):
+        """Record sample i at state y; returns ẏ there (the controller's output reused) if ``rate``."""
+        q, qd, th = y[:n], y[n:n2], y[n2:]
         out = _evaluate(controller, times[i], q, qd, th, check, y, "output")  # evaluate's values, fast
         rec.record(times[i], q, qd, th, out)
-        return np.concatenate([qd, plant.acceleration(times[i], q, qd, out.tau), out.theta_hat_dot])
+        if rate:
+            return concat((qd, accel(times[i], q, qd, out.tau), out.theta_hat_dot))
+        return None
 
     wall0 = time.perf_counter()
     y = np.concatenate([q0, qd0, controller.theta_hat0])
@@ -355,10 +391,10 @@ def _scipy_loop(method, rhs, y0, times, rtol, atol, max_step, max_steps, check, 
             dense = solver.dense_output()
             while i < len(times) and times[i] <= solver.t:
                 yi = solver.y if times[i] == solver.t else dense(times[i])
-                sample(i, yi)
+                sample(i, yi, False)
                 i += 1
         if solver.status == "finished" and i < len(times):  # round-off at the end
-            sample(i, solver.y)
+            sample(i, solver.y, False)
             i += 1
 
 

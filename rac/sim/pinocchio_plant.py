@@ -145,6 +145,21 @@ class PinocchioPlant(Plant):
         z = rk4_steps(f, t, np.concatenate([q, qd]), t + dt, self.substeps)
         return z[:n], z[n:]
 
+    def _rhs_acceleration(self):
+        """:meth:`acceleration` as the simulators' closed-loop right-hand side calls it, bound once:
+        ``(t, q, qd, tau) -> q̈``, the same values without the per-call look-ups (and without
+        friction when there is none). None with a torque limiter or a disturbance, or in a subclass
+        that overrides the dynamics: the right-hand side then calls :meth:`acceleration`."""
+        cls = type(self)
+        if (self.limiter is not None or self.disturbance is not None
+                or cls.acceleration is not PinocchioPlant.acceleration
+                or cls._acceleration is not PinocchioPlant._acceleration):
+            return None
+        aba, model, data, friction = pin.aba, self.robot.model, self.robot.data, self.friction
+        if not friction.any():  # τ - 0 q̇ is τ
+            return lambda t, q, qd, tau: aba(model, data, q, qd, tau)
+        return lambda t, q, qd, tau: aba(model, data, q, qd, tau - friction * qd)
+
     def _acceleration(self, t, q, qd, tau):
         u = tau - self.friction * qd
         if self.disturbance is not None:
