@@ -6,6 +6,7 @@ agree to 1e-12 (relative to each quantity's size) on every configuration the tes
 suite uses, including the fallbacks for user-defined tasks, objectives and regressors.
 """
 
+import warnings
 import zlib
 
 import numpy as np
@@ -13,7 +14,7 @@ import pinocchio as pin
 import pytest
 
 from rac.controllers import AdaptiveController, Controller
-from rac.errors import ShapeError, SingularJacobianError
+from rac.errors import EffortLimitWarning, ShapeError, SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.objectives import Quadratic, Zero, paper_objective
 from rac.regressor import PinocchioRegressor, base_parameters
@@ -259,6 +260,55 @@ def test_hot_path_input_checks(robots):
         rpr_ctrl.step(0.0, q_sing, np.zeros(3), 1e-3)
     with pytest.raises(SingularJacobianError):
         rpr_ctrl.rates(0.0, q_sing, np.zeros(3), np.zeros(5))
+
+
+def test_lean_checks_take_every_other_input_to_the_full_checks(robots):
+    """step and rates test float64 (n,) arrays cheaply; lists, other dtypes and shapes go through
+    the full checks, which convert or refuse exactly as before (same τ, same errors)."""
+    ctrl, q0 = _controller(robots, ("panda", "position", {}))
+    rng = np.random.default_rng(11)
+    qd = 0.3 * rng.standard_normal(7)
+    th = 0.5 * rng.standard_normal(ctrl.p)
+    for conv in (list, lambda a: a.astype(np.float32), lambda a: a[::-1].copy()[::-1]):  # last: a strided view
+        f = lambda a: np.asarray(conv(a), dtype=float)  # noqa: E731 - what the full checks convert to
+        ref = ctrl.evaluate(0.2, f(q0), f(qd), f(th))
+        ctrl.reset(f(th))
+        _close(ctrl.step(0.2, conv(q0), conv(qd), 1e-3), ref.tau, "step tau from converted inputs")
+        _close(ctrl.rates(0.2, conv(q0), conv(qd), conv(th))[0], ref.tau, "rates tau from converted inputs")
+    q_int = np.round(q0).astype(int)  # an integer array is converted, not refused
+    ctrl.reset(th)
+    _close(ctrl.step(0.2, q_int, qd, 1e-3), ctrl.evaluate(0.2, q_int.astype(float), qd, th).tau, "int q")
+    with pytest.raises(ShapeError):
+        ctrl.step(0.2, q0.reshape(7, 1), qd, 1e-3)  # a column would broadcast if it got through
+    with pytest.raises(ShapeError):
+        ctrl.rates(0.2, q0, qd.reshape(1, 7), th)
+    with pytest.raises(ShapeError):
+        ctrl.rates(0.2, q0, qd, th[:-1])
+    with pytest.raises(ValueError, match="non-finite measurement.*theta_hat"):
+        ctrl.rates(0.2, q0, qd, np.where(np.arange(ctrl.p) == 5, np.nan, th))
+    with pytest.raises(ValueError, match="t must be a finite number"):
+        ctrl.rates(np.inf, q0, qd, th)
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        ctrl.step(0.2, q0, qd, np.array([1e-3, 1e-3]))
+    ctrl.reset(th)
+    before = ctrl.theta_hat.copy()
+    ctrl.theta_hat[3] = np.nan  # a user writing into the estimate is caught before anything changes
+    with pytest.raises(ValueError, match="theta_hat"):
+        ctrl.step(0.2, q0, qd, 1e-3)
+    assert np.isnan(ctrl.theta_hat[3]) and np.array_equal(np.delete(ctrl.theta_hat, 3), np.delete(before, 3))
+
+
+def test_python_step_warns_once_above_effort_limits(robots):
+    """The lean step's effort pre-test still gives the EffortLimitWarning once, τ unclamped."""
+    ctrl, q0 = _controller(robots, ("panda", "position", {}))
+    ctrl.reset(np.full(ctrl.p, 50.0))  # a heavy estimate: |τ| far above Panda's 87 N m
+    qd = np.full(7, 2.0)
+    with pytest.warns(EffortLimitWarning):
+        tau = ctrl.step(0.1, q0, qd, 1e-3)
+    assert np.abs(tau).max() > 87.0  # returned as computed
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", EffortLimitWarning)
+        ctrl.step(0.1, q0, qd, 1e-3)  # warned once until reset()
 
 
 def test_last_output_lifecycle(robots):

@@ -38,6 +38,7 @@ a change to the law goes into both, through the shared :meth:`_torque` (eq. (18)
 
 from __future__ import annotations
 
+import math
 import os
 import warnings
 from dataclasses import dataclass
@@ -88,6 +89,7 @@ class ControlOutput(ControllerOutput):
     target: object
 
 
+_F8 = np.dtype(float)
 _empty = np.empty  # bound once: the native step's output buffers are allocated per call
 
 
@@ -236,6 +238,9 @@ class AdaptiveController(Controller):
         task.check_target(*trajectory.sample(0.0))
         check_regressor_fits(regressor, self.robot, p)
         self._last_rec = None
+        self._effort_warned = False
+        self._shape, self._pshape = (n,), (p,)
+        self._effort_limits()  # cached: the lean step's effort pre-test reads _effort_min
         self._requested_backend = backend
         self.prepare()
 
@@ -426,7 +431,28 @@ class AdaptiveController(Controller):
         tau, thd, _ = self._fast(t, q, qd, theta_hat)
         return tau, thd
 
-    _rates_python = _checked(_rates_python_unchecked, "rates")
+    _rates_python_checked = _checked(_rates_python_unchecked, "rates")
+
+    def _rates_python(self, t, q, qd, theta_hat):
+        """:meth:`_rates_python_checked`'s values and errors, with its checks made cheaply on the
+        simulators' usual arguments (float64 vectors of the right shapes, finite sums); anything
+        else, and any failure, goes through the checked version, which names the fault."""
+        try:
+            ok = (q.dtype is _F8 and qd.dtype is _F8 and theta_hat.dtype is _F8 and q.shape == self._shape
+                  and qd.shape == self._shape and theta_hat.shape == self._pshape
+                  and math.isfinite(t + sum(q.tolist()) + sum(qd.tolist()) + sum(theta_hat.tolist())))
+        except (AttributeError, TypeError, ValueError):
+            ok = False
+        if ok:
+            try:
+                tau, thd, _ = self._fast(t, q, qd, theta_hat)
+            except (OverflowError, ZeroDivisionError, FloatingPointError, ValueError):
+                ok = False
+            else:
+                ok = math.isfinite(sum(tau.tolist()) + sum(thd.tolist()))
+        if not ok:
+            return self._rates_python_checked(t, q, qd, theta_hat)
+        return tau, thd
 
     def step(self, t: float, q, qd, dt: float) -> np.ndarray:
         """One sample of a torque loop by the hot path: τ (n,), θ̂ ← θ̂ + dt θ̂̇ (explicit Euler).
@@ -463,9 +489,25 @@ class AdaptiveController(Controller):
             self._last_out, self._last_rec = None, nat
             self.theta_hat = th_new
             return tau
-        q, qd = self._check_measurement(t, q, qd, dt)
-        tau, thd, rec = self._fast(t, q, qd, self.theta_hat)
-        self._finish_step(t, tau, thd, dt)  # finite τ, effort warning, θ̂ ← θ̂ + dt θ̂̇ (finite)
+        # The checks of Controller.step, cheaply: float64 (n,) arrays with a finite sum pass at
+        # once; anything else goes through _check_measurement (which converts or names the fault).
+        try:
+            ok = (q.dtype is _F8 and qd.dtype is _F8 and q.shape == self._shape and qd.shape == self._shape
+                  and dt > 0 and math.isfinite(t + dt + sum(q.tolist()) + sum(qd.tolist())))
+        except (AttributeError, TypeError, ValueError):
+            ok = False
+        if not ok:
+            q, qd = self._check_measurement(t, q, qd, dt)
+        th = self.theta_hat
+        tau, thd, rec = self._fast(t, q, qd, th)
+        new = th + dt * thd if self.p else th
+        tl = tau.tolist()
+        if not math.isfinite(sum(tl) + sum(new.tolist())):  # name the fault: a bad θ̂, τ or new θ̂
+            self._check_inputs(t, q, qd, th)
+            self._finish_step(t, tau, thd, dt)
+        if not self._effort_warned and max(map(abs, tl), default=0.0) > self._effort_min:
+            self._check_effort(t, tau, stacklevel=3)  # the warning, once (never a clamp)
+        self.theta_hat = new
         self._last_out, self._last_rec = None, rec
         return tau
 
