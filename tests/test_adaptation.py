@@ -200,3 +200,97 @@ def test_readme_noise_figures():
     _in_readme("implicit update tracks Panda to 0.0067 mm RMS (the cap: 0.109 mm); at 0.01 rad/s it\n"
                "diverges at t = 4.04 s")
     _in_readme("(θ̄ = 1.2 ‖θ̂(0)‖, σ0 = 1e4: 0.104 mm RMS; the cap: 0.126 mm)")
+
+
+def _twins(make):
+    """(hot, reference) controllers of one configuration; the reference steps by evaluate."""
+    return make(), make()
+
+
+def _reference_implicit_step(ctrl, t, q, qd, dt):
+    from rac.controllers.adaptation import implicit_step
+
+    out = implicit_step(ctrl, t, q, qd, dt, ctrl.inertia)
+    ctrl._accept(t, out, dt)
+    return out
+
+
+@pytest.mark.parametrize("config", ["rpr-closed-form", "rpr-transform", "panda-base", "panda-fixed-c-user-inertia",
+                                    "panda-frozen"])
+def test_hot_path_implicit_step_equals_the_evaluate_version(config, rpr, panda, rng):
+    """step with update="implicit" runs on the hot path's intermediates; τ, θ̂ and last_output
+    equal the evaluate-based implicit_step to 1e-12 over 45 samples (the automatic c is refreshed
+    every AUTO_REFRESH = 20 samples and after a reset, which happens at sample 30)."""
+    from rac.controllers import AdaptiveController
+    from rac.objectives import Quadratic
+    from rac.regressor import PinocchioRegressor, base_parameters
+    from rac.rpr import paper_transform
+    from rac.tasks import Position
+    from rac.trajectories import Circle
+
+    if config.startswith("rpr"):
+        def make():
+            ctrl, _, _ = build_adaptive(PaperConfig())
+            if config == "rpr-transform":
+                bp = base_parameters(rpr)
+                reg = PinocchioRegressor(rpr, base_params=bp, transform=paper_transform(rpr, bp))
+                ctrl = AdaptiveController(ctrl.task, ctrl.trajectory, reg, K_r=ctrl.K_r, Gamma_inv=ctrl.Gamma_inv,
+                                          gamma=ctrl.gamma, lam=ctrl.lam, objective=ctrl.objective,
+                                          weighting=ctrl.weighting, theta_hat0=ctrl.theta_hat0, update="implicit",
+                                          backend="python")
+            ctrl.update = "implicit"
+            ctrl.set_backend("python")
+            return ctrl
+        q0 = build_adaptive(PaperConfig())[2]
+    else:
+        q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+
+        def make():
+            task = Position(panda, "panda_hand_tcp")
+            x0 = task.value(q0)
+            reg = PinocchioRegressor(panda)
+            extra = {}
+            if config == "panda-fixed-c-user-inertia":
+                extra = dict(inertia_scale=0.7, inertia=lambda q: 1.3 * panda.mass_matrix(q))
+            return AdaptiveController(task, Circle(center=tuple(x0 - [0.1, 0, 0]), radius=0.1, period=4.0), reg,
+                                      K_r=20.0, Gamma_inv=np.linspace(0.5, 2.0, reg.n_params), gamma=10.0, lam=-1.0,
+                                      objective=Quadratic(q0, 1.0), theta_hat0=reg.parameters_of(panda),
+                                      update="implicit", adapt=config != "panda-frozen", backend="python", **extra)
+    hot, ref = _twins(make)
+    assert hot.backend == "python"
+    n, dt = hot.n, 1e-3
+    for k in range(45):
+        if k == 30:
+            hot.reset()
+            ref.reset()
+        t = 0.05 + k * dt
+        q = q0 + 0.05 * rng.standard_normal(n)
+        if config.startswith("rpr"):
+            q[1] = abs(q[1]) + 0.3
+        qd = rng.standard_normal(n)
+        tau = hot.step(t, q, qd, dt)
+        out = _reference_implicit_step(ref, t, q, qd, dt)
+        scale = max(1.0, np.abs(out.tau).max())
+        np.testing.assert_allclose(tau, out.tau, rtol=1e-12, atol=1e-12 * scale, err_msg=f"tau at sample {k}")
+        np.testing.assert_allclose(hot.theta_hat, ref.theta_hat, rtol=1e-12, atol=1e-12, err_msg=f"theta at {k}")
+        if k % 7 == 0:
+            hl = hot.last_output
+            np.testing.assert_allclose(hl.tau, out.tau, rtol=1e-12, atol=1e-12 * scale)
+            np.testing.assert_allclose(hl.theta_hat_dot, out.theta_hat_dot, rtol=1e-12,
+                                       atol=1e-12 * max(1.0, np.abs(out.theta_hat_dot).max()))
+        assert getattr(hot, "_auto_c", None) == getattr(ref, "_auto_c", None)  # same refresh schedule
+    if config == "panda-frozen":
+        np.testing.assert_array_equal(hot.theta_hat, hot.theta_hat0)
+
+
+def test_increment_falls_back_to_lu_when_the_system_is_not_spd(rng):
+    """A user inertia that is not SPD makes S indefinite: the Cholesky solve fails and the LU
+    solve gives update (I) as the formula says (no error, no silent change of the result)."""
+    Y, P, D, s, th = _random_problem(rng)
+    D_bad = np.diag([1.0, -0.4, 2.0, 0.7])  # indefinite
+    T, w, c = 1e-3, 3.0, 1.0
+    d = implicit_increment(Y, s, w, P, D_bad, T, 0.0, th, c)
+    S = c * D_bad + T * T * w * w * Y @ P @ Y.T
+    assert np.linalg.eigvalsh(S)[0] < 0  # the case under test
+    expected = -T * w * w * (P @ Y.T @ np.linalg.solve(S, c * D_bad @ s))
+    np.testing.assert_allclose(d, expected, rtol=1e-12)

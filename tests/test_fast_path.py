@@ -364,8 +364,9 @@ def test_recorded_output_equals_evaluate(robots, case):
 
 
 def test_damped_mode_and_implicit_update_take_the_reference_path(rpr):
-    """The damped mode and the implicit update are not on the hot path: rates, output and step
-    then give evaluate's values (and the native step is not used, with the reason)."""
+    """The damped mode is not on the hot path: rates, output and step then give evaluate's values;
+    neither it nor the implicit update uses the native step (with the reason). (The implicit
+    update's Python step is pinned to its evaluate version in tests/test_adaptation.py.)"""
     from rac.redundancy import Damping
 
     base = dict(K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=paper_objective())

@@ -69,6 +69,7 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
+from scipy.linalg.lapack import dposv as _posv
 
 from ..errors import GainError
 
@@ -124,7 +125,11 @@ def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.nda
     cD = inertia_scale * D_hat
     Tw2 = period * w * w
     S = cD + (period * Tw2) * (Y @ PYt)  # c D̂ + T² w² Y Γ⁻¹ Yᵀ, SPD
-    d = -Tw2 * (PYt @ np.linalg.solve(S, cD @ s))
+    r = cD @ s
+    _, x, info = _posv(S, r)  # Cholesky solve, ~1 µs (numpy's solve: ~4 µs of Python around LAPACK)
+    if info != 0:  # S not numerically SPD (a user inertia function that is not): LU as before
+        x = np.linalg.solve(S, r)
+    d = -Tw2 * (PYt @ x)
     if sigma:
         d -= (period * sigma) * (Gamma_inv @ theta_hat)
     return d
@@ -133,6 +138,9 @@ def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.nda
 def implicit_step(ctrl, t: float, q: np.ndarray, qd: np.ndarray, dt: float,
                   inertia: Callable[[np.ndarray], np.ndarray] | None = None):
     """One sample with the implicit update: evaluate at θ̂_k, solve (I), apply τ with θ̂_{k+1}.
+
+    The readable reference, and the damped mode's path; :meth:`AdaptiveController.step` runs the
+    same update on its hot path's intermediates (``tests/test_adaptation.py`` pins the two, 1e-12).
 
     Returns the controller's output with ``tau`` = Y θ̂_{k+1} - K_r s and ``theta_hat_dot``
     = Δθ̂ / T (the rate actually applied over the period). The caller stores it and
@@ -144,14 +152,22 @@ def implicit_step(ctrl, t: float, q: np.ndarray, qd: np.ndarray, dt: float,
         return out
     D_hat = inertia(q) if inertia is not None else ctrl.robot.mass_matrix(q)
     s = qd - out.refs.v
-    c = ctrl.inertia_scale
-    if c == "auto":  # refreshed every AUTO_REFRESH samples (and after a reset): M(q) moves slowly
-        k, c_old = getattr(ctrl, "_auto_c", (0, None))
-        if c_old is None or ctrl.last_output is None or k >= AUTO_REFRESH:
-            k, c_old = 0, auto_inertia_scale(ctrl.K_r, D_hat, dt)
-        ctrl._auto_c = (k + 1, c_old)
-        c = c_old
+    c = inertia_scale_now(ctrl, D_hat, dt, restart=ctrl.last_output is None)
     d = implicit_increment(out.Y, s, out.w, ctrl.Gamma_inv, D_hat, dt, out.sigma, ctrl.theta_hat, c)
     out.tau = out.tau + out.Y @ d
     out.theta_hat_dot = d / dt
     return out
+
+
+def inertia_scale_now(ctrl, D_hat: np.ndarray, dt: float, restart: bool) -> float:
+    """c of this sample: the controller's ``inertia_scale``, or for ``"auto"`` c = min(1, 2 - κ)
+    (:func:`auto_inertia_scale`) recomputed every :data:`AUTO_REFRESH` samples and when
+    ``restart`` is true (the first sample, or the first after a reset): M(q) moves slowly."""
+    c = ctrl.inertia_scale
+    if c != "auto":
+        return c
+    k, c_old = getattr(ctrl, "_auto_c", (0, None))
+    if c_old is None or restart or k >= AUTO_REFRESH:
+        k, c_old = 0, auto_inertia_scale(ctrl.K_r, D_hat, dt)
+    ctrl._auto_c = (k + 1, c_old)
+    return c_old

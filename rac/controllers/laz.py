@@ -56,7 +56,7 @@ from ..references import References, compute_references, fused_references
 from ..robot import Robot
 from ..tasks import Pose, Task, TaskState
 from ..weighting import Constant, Weighting
-from .adaptation import check_update, implicit_step
+from .adaptation import check_update, implicit_increment, implicit_step, inertia_scale_now
 from .base import Controller, ControllerOutput, _checked, check_parts, check_regressor_fits, numbers
 from .lyapunov import lyapunov
 
@@ -512,14 +512,41 @@ class AdaptiveController(Controller):
         return tau
 
     def _step_reference(self, t, q, qd, dt) -> np.ndarray:
-        """step by evaluate: the implicit update (:func:`rac.controllers.adaptation.implicit_step`),
-        and the damped mode, which the hot path does not implement."""
+        """step by evaluate in the damped mode, which the hot path does not implement (explicit
+        update, or the implicit one of :func:`rac.controllers.adaptation.implicit_step`); the
+        implicit update of the paper's raising mode takes :meth:`_step_implicit`."""
+        if self._lean and self.update == "implicit":
+            return self._step_implicit(t, q, qd, dt)
         if self.update == "explicit":
             return Controller.step(self, t, q, qd, dt)
         q, qd = self._check_measurement(t, q, qd, dt)
         out = implicit_step(self, t, q, qd, dt, self.inertia)
         self._accept(t, out, dt)
         return out.tau
+
+    def _step_implicit(self, t, q, qd, dt) -> np.ndarray:
+        """The implicit update (:func:`rac.controllers.adaptation.implicit_step`, update (I) of
+        :mod:`rac.controllers.adaptation`) on the hot path's intermediates: the same τ_k = Y θ̂_{k+1}
+        - K_r s_k (eq. (18)) and θ̂_{k+1}, with the checks of :meth:`step`."""
+        q, qd = self._check_measurement(t, q, qd, dt)
+        th = self.theta_hat
+        restart = self._last_out is None and self._last_rec is None  # first sample, or after reset()
+        tau, thd, rec = self._fast(t, q, qd, th)
+        if self.adapt:
+            Y, s, w, sigma = rec[14], rec[13], rec[15], rec[17]
+            if self._embed_idx is not None:  # the regressor's own columns, as evaluate's Y
+                Y = Y[:, self._embed_idx]
+            elif self._embed is not None:
+                Y = Y.dot(self._embed)
+            D_hat = self.inertia(q) if self.inertia is not None else self.robot.mass_matrix(q)
+            c = inertia_scale_now(self, D_hat, dt, restart)
+            d = implicit_increment(Y, s, w, self.Gamma_inv, D_hat, dt, sigma, th, c)
+            tau = tau + Y @ d
+            thd = d / dt
+            rec = rec[:-2] + (tau, thd)  # last_output: the applied τ and rate
+        self._finish_step(t, tau, thd, dt)  # finite τ, effort warning, θ̂ ← θ̂ + dt θ̂̇ (finite)
+        self._last_out, self._last_rec = None, rec
+        return tau
 
     @property
     def last_output(self) -> ControlOutput | None:
