@@ -364,9 +364,9 @@ def test_recorded_output_equals_evaluate(robots, case):
 
 
 def test_damped_mode_and_implicit_update_take_the_reference_path(rpr):
-    """The damped mode is not on the hot path: rates, output and step then give evaluate's values;
-    neither it nor the implicit update uses the native step (with the reason). (The implicit
-    update's Python step is pinned to its evaluate version in tests/test_adaptation.py.)"""
+    """The damped mode is not on the hot path: rates, output and step then give evaluate's values,
+    and the native step is not used (with the reason). The implicit update is (its Python step is
+    pinned to its evaluate version in tests/test_adaptation.py, its native one in tests/test_native.py)."""
     from rac.redundancy import Damping
 
     base = dict(K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=paper_objective())
@@ -382,7 +382,7 @@ def test_damped_mode_and_implicit_update_take_the_reference_path(rpr):
     np.testing.assert_array_equal(thd, ref.theta_hat_dot)
     _compare(damped, damped.output(0.2, q, qd, th), ref)
     implicit = AdaptiveController(PlanarPosition(rpr, "ee"), traj, RPRRegressor(), update="implicit", **base)
-    assert implicit.backend == "python" and ("implicit" in implicit.backend_reason or not _native.available())
+    assert implicit.backend == ("native" if _native.available() else "python")  # the implicit step is native too
     implicit.reset(th)
     tau_i = implicit.step(0.2, q, qd, 1e-3)
     assert np.isfinite(tau_i).all() and not np.array_equal(implicit.theta_hat, th)

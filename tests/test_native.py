@@ -128,6 +128,76 @@ def test_native_matches_python(robots, name, opts):
     _check_agreement(nat, py, q0, np.random.default_rng(len(str(opts)) + len(name)))
 
 
+def _implicit_twins(nat, py):
+    for c in (nat, py):
+        c.update = "implicit"
+        c.prepare()
+    assert nat.backend == "native", nat.backend_reason
+
+
+@pytest.mark.parametrize("name, opts", [
+    ("panda", {}),
+    ("panda", {"kind": "pose", "w": "constant", "gains": "diagonal", "sigma": True}),
+    ("panda", {"reg": "standard", "gains": "full"}),
+    ("panda", {"adapt": False}),
+    ("ur5", {"w": "power"}),
+    ("kinova", {}),
+], ids=lambda v: v if isinstance(v, str) else "-".join(f"{k}={x}" for k, x in v.items()) or "default")
+def test_native_implicit_update_matches_python(robots, name, opts):
+    """update="implicit": the native step (Y formed in C++) gives the Python step's τ, θ̂ and
+    last_output over 45 samples (c refreshed every 20 samples and after the reset at 30)."""
+    nat, py, q0 = _pair(robots, name, **opts)
+    _implicit_twins(nat, py)
+    rng = np.random.default_rng(5 + len(str(opts)))
+    for k in range(45):
+        if k == 30:
+            nat.reset()
+            py.reset()
+        t, q, qd = 0.2 + 1e-3 * k, q0 + 0.1 * rng.standard_normal(nat.n), rng.standard_normal(nat.n)
+        _close(nat.step(t, q, qd, 1e-3), py.step(t, q, qd, 1e-3), f"tau at sample {k}")
+        _close(nat.theta_hat, py.theta_hat, f"theta_hat at sample {k}")
+        assert getattr(nat, "_auto_c", None) == getattr(py, "_auto_c", None)
+        if k % 11 == 0:
+            a, b = nat.last_output, py.last_output
+            for f in ("tau", "theta_hat_dot", "x", "e", "rho"):
+                _close(getattr(a, f), getattr(b, f), "last_output." + f)
+    if not opts.get("adapt", True):
+        np.testing.assert_array_equal(nat.theta_hat, nat.theta_hat0)
+
+
+def test_native_implicit_update_matches_python_rpr():
+    """The paper's RPR controller (a massless first body, the dense closed-form embedding) with
+    update="implicit": native and Python steps agree over 45 samples."""
+    nat, _, q0 = build_adaptive(PaperConfig())
+    py, _, _ = build_adaptive(PaperConfig())
+    py.set_backend("python")
+    _implicit_twins(nat, py)
+    rng = np.random.default_rng(3)
+    for k in range(45):
+        q, qd = q0 + 0.02 * rng.standard_normal(3), rng.standard_normal(3)
+        _close(nat.step(0.3 + 1e-3 * k, q, qd, 1e-3), py.step(0.3 + 1e-3 * k, q, qd, 1e-3), f"tau at sample {k}")
+        _close(nat.theta_hat, py.theta_hat, f"theta_hat at sample {k}")
+
+
+def test_native_implicit_update_checks_and_user_inertia(robots):
+    """The implicit native step keeps step's checks, and a user inertia function reaches it."""
+    nat, py, q0 = _pair(robots, "panda")
+    for c in (nat, py):
+        c.inertia = lambda q: 2.0 * robots["panda"].mass_matrix(q)
+        c.inertia_scale = 0.6
+    _implicit_twins(nat, py)
+    qd = np.linspace(-0.5, 0.5, 7)
+    _close(nat.step(0.1, q0, qd, 1e-3), py.step(0.1, q0, qd, 1e-3), "tau with a user inertia")
+    _close(nat.theta_hat, py.theta_hat, "theta_hat with a user inertia")
+    with pytest.raises(ValueError, match="non-finite measurement"):
+        nat.step(0.1, np.where(np.arange(7) == 1, np.nan, q0), qd, 1e-3)
+    with pytest.raises(ValueError, match="dt must be > 0"):
+        nat.step(0.1, q0, qd, 0.0)
+    with pytest.raises(ShapeError):
+        nat.step(0.1, q0[:6], qd, 1e-3)
+    _close(nat.step(0.1, list(q0), qd[::-1][::-1], 1e-3), py.step(0.1, list(q0), qd, 1e-3), "converted inputs")
+
+
 def test_native_matches_python_rpr():
     """The paper's RPR run (closed-form RPRRegressor, its five parameters embedded in the standard ones)."""
     cfg = PaperConfig()

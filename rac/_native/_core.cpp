@@ -15,6 +15,7 @@
 #include <cmath>
 #include <vector>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 #include <nanobind/nanobind.h>
@@ -29,6 +30,7 @@
 #include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/regressor.hpp>
+#include <pinocchio/algorithm/crba.hpp>
 
 namespace nb = nanobind;
 namespace pin = pinocchio;
@@ -116,6 +118,13 @@ struct Core {
   VecN lg, lhqd, v, vdot, a, s, xv, yv, tau_w;
   std::vector<pin::Motion> vx, ax, vy;  // ax holds a_x - a_y
   std::vector<pin::Force> f;
+  // the implicit update (rac/controllers/adaptation.py): Y formed by Pinocchio's regressor
+  pin::Model model_ng;  // the same joints without gravity (the polarisation's second call)
+  pin::Data data_ng;
+  MatrixXd Ystd, Yp, PYt;
+  VectorXd zero_n, dth;
+  bool has_inertias = false;  // model.inertias set (set_inertias): D̂ = M(q) by CRBA here
+  pin::Data data_m;
   // last evaluation's signals
   VecM xdes, xpos, xd, xdd, e, edot;
   double w = 1, wr = 0, sigma = 0, smin = 0;
@@ -177,6 +186,9 @@ struct Core {
     fid = model.addFrame(pin::Frame("task", frame_parent, se3(frame_placement.data()), pin::OP_FRAME));
     model.gravity = pin::Motion(gravity, Eigen::Vector3d::Zero());
     data = pin::Data(model);
+    model_ng = model;
+    model_ng.gravity.setZero();
+    data_ng = pin::Data(model_ng);
     task_kind = task_kind_;
     row0 = row0_;
     m = m_;
@@ -219,6 +231,11 @@ struct Core {
     th_std = VectorXd::Zero(10 * n);
     g_std = VectorXd::Zero(10 * n);
     g = VectorXd::Zero(p);
+    Ystd = MatrixXd::Zero(n, 10 * n);
+    Yp = MatrixXd::Zero(n, p);
+    PYt = MatrixXd::Zero(p, n);
+    zero_n = VectorXd::Zero(n);
+    dth = VectorXd::Zero(p);
     for (VecN* z : {&lg, &lhqd, &v, &vdot, &a, &s, &xv, &yv, &tau_w}) *z = VecN::Zero(n);
     step_sig.thd = VectorXd::Zero(p);
     vx.assign(n + 1, pin::Motion::Zero());
@@ -443,6 +460,62 @@ struct Core {
     return OK;
   }
 
+  // The implicit update's increment Δθ̂ (update (I) of rac/controllers/adaptation.py, whose
+  // implicit_increment this follows line by line) after compute() at (q, θ̂_k):
+  //   Δθ̂ = -T w² Γ⁻¹ Yᵀ (c D̂ + T² w² Y Γ⁻¹ Yᵀ)⁻¹ c D̂ s - T σ Γ⁻¹ θ̂,
+  // and τ += Y Δθ̂ (τ_k = Y θ̂_{k+1} - K_r s_k, eq. (18)). Y (n, p) is formed here, by the two
+  // regressor calls of rac/regressor.py (Y(q, x, a) - Y_0(q, y, 0)), at compute()'s x, y, a.
+  // D_ null: D̂ = M(q) of the controller's model (set_inertias), by CRBA.
+  void implicit(const double* q_, const double* th_, const double* D_, double dt, double c, double* tau_,
+                double* dth_) {
+    Eigen::Map<const VectorXd> q(q_, n), th(th_, p);
+    Eigen::Map<VectorXd> tau(tau_, n), d(dth_, p);
+    MatNN D(n, n);
+    if (D_ != nullptr) {
+      D = Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>>(D_, n, n);
+    } else {
+      pin::crba(model, data_m, q);  // the upper triangle
+      D = data_m.M;
+      D.triangularView<Eigen::StrictlyLower>() = D.transpose();
+    }
+    VectorXd xq = xv, yq = yv, aq = a;
+    Ystd = pin::computeJointTorqueRegressor(model, data, q, xq, aq);
+    Ystd -= pin::computeJointTorqueRegressor(model_ng, data_ng, q, yq, zero_n);
+    if (selection) {
+      for (int j = 0; j < p; ++j) Yp.col(j) = Ystd.col(idx[j]);
+    } else {
+      Yp.noalias() = Ystd * E;
+    }
+    if (gi_diag) PYt = (-negGi_d).asDiagonal() * Yp.transpose(); else PYt.noalias() = -negGi * Yp.transpose();
+    MatNN cD = c * D;
+    double Tw2 = dt * w * w;
+    MatNN Sm = cD;
+    Sm.noalias() += (dt * Tw2) * (Yp * PYt);
+    VecN r(n);
+    r.noalias() = cD * s;
+    Eigen::LLT<MatNN> llt(Sm);
+    VecN x = llt.info() == Eigen::Success ? VecN(llt.solve(r)) : VecN(Sm.partialPivLu().solve(r));
+    d.noalias() = -Tw2 * (PYt * x);
+    if (sigma != 0.0) {
+      if (gi_diag) d += (dt * sigma) * negGi_d.cwiseProduct(th); else d.noalias() += (dt * sigma) * (negGi * th);
+    }
+    tau.noalias() += Yp * d;
+  }
+
+  // The controller model's body inertias for D̂ = M(q): per body (row) m, c (3), and the inertia
+  // about the centre of mass I_xx, I_xy, I_yy, I_xz, I_yz, I_zz (a body may be massless, which
+  // the dynamic-parameter form m c cannot give back).
+  void set_inertias(const MatrixXd& I) {
+    if ((int)I.rows() != n || (int)I.cols() != 10) throw std::invalid_argument("set_inertias needs an (n, 10) array");
+    for (int i = 0; i < n; ++i) {
+      Eigen::Matrix3d Ic;
+      Ic << I(i, 4), I(i, 5), I(i, 7), I(i, 5), I(i, 6), I(i, 8), I(i, 7), I(i, 8), I(i, 9);
+      model.inertias[i + 1] = pin::Inertia(I(i, 0), Eigen::Vector3d(I(i, 1), I(i, 2), I(i, 3)), pin::Symmetric3(Ic));
+    }
+    data_m = pin::Data(model);
+    has_inertias = true;
+  }
+
   static void reset_ax0(Core& c) { c.ax[0] = -c.model.gravity; }
 };
 
@@ -503,6 +576,55 @@ NB_MODULE(_core, mod) {
                if (std::abs(tau.data()[i]) > c.effort[i]) return EFFORT;  // computed, returned, warned
              return OK;
            })
+      .def("step_implicit",
+           [](Core& c, double t, In q, In qd, double dt, In th, nb::ndarray<const double, nb::ndim<2>, nb::c_contig,
+              nb::device::cpu> D, double cs, Out tau, Out th_new) -> int {
+             // step()'s checks and bookkeeping, with the implicit update instead of the explicit one
+             // D: (n, n) D̂, or (0, 0) for M(q) of the model given to set_inertias
+             bool own_D = D.shape(0) == 0 && D.shape(1) == 0 && c.has_inertias;
+             if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)th_new.shape(0) != c.p ||
+                 (!own_D && ((int)D.shape(0) != c.n || (int)D.shape(1) != c.n)))
+               return SHAPE;
+             const double* qp = q.data();
+             const double* qdp = qd.data();
+             double ss = 0;
+             for (int i = 0; i < c.n; ++i) ss += qp[i] + qdp[i];
+             if (!std::isfinite(ss)) {
+               for (int i = 0; i < c.n; ++i)
+                 if (!std::isfinite(qp[i]) || !std::isfinite(qdp[i])) return NONFINITE;
+               return TOO_LARGE;
+             }
+             if (!(dt > 0) || !std::isfinite(dt)) return BAD_DT;
+             if (!std::isfinite(t)) return BAD_INPUT;
+             const double* thp = th.data();
+             double st = 0;
+             for (int j = 0; j < c.p; ++j) st += thp[j];
+             if (!std::isfinite(st)) return BAD_INPUT;
+             double* thn = th_new.data();
+             int code = c.compute(t, qp, qdp, thp, tau.data(), thn);  // τ at θ̂_k; thn: scratch
+             if (code) return code;
+             if (c.adapt) {
+               c.implicit(qp, thp, own_D ? nullptr : D.data(), dt, cs, tau.data(), c.dth.data());
+               for (int j = 0; j < c.p; ++j) thn[j] = c.dth[j] / dt;  // the rate applied over the period
+             } else {
+               for (int j = 0; j < c.p; ++j) thn[j] = 0.0;
+             }
+             double tt = 0;
+             for (int i = 0; i < c.n; ++i) tt += tau.data()[i] * tau.data()[i];
+             if (!std::isfinite(tt)) return BAD_TORQUE;
+             c.last_t = t;
+             c.last_q = Eigen::Map<const VectorXd>(qp, c.n);
+             c.last_qd = Eigen::Map<const VectorXd>(qdp, c.n);
+             c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
+             c.snapshot(c.step_sig, tau.data(), thn);
+             double sn = 0;
+             for (int j = 0; j < c.p; ++j) sn += thp[j] + dt * thn[j];
+             if (!std::isfinite(sn)) return BAD_THETA;
+             for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];  // θ̂ + T (Δθ̂ / T), as Controller._accept
+             for (int i = 0; i < c.n; ++i)
+               if (std::abs(tau.data()[i]) > c.effort[i]) return EFFORT;
+             return OK;
+           })
       .def("rates",
            [](Core& c, double t, In q, In qd, In th, Out tau, Out thd) -> int {
              if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)thd.shape(0) != c.p) return SHAPE;
@@ -518,6 +640,7 @@ NB_MODULE(_core, mod) {
              for (int j = 0; j < c.p; ++j) so += thd.data()[j];
              return std::isfinite(so) ? OK : BAD_TORQUE;
            })
+      .def("set_inertias", &Core::set_inertias)
       .def("set_effort", [](Core& c, const VectorXd& lim) { if ((int)lim.size() == c.n) c.effort = lim; })
       .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
       .def("signals",

@@ -159,15 +159,16 @@ def implicit_step(ctrl, t: float, q: np.ndarray, qd: np.ndarray, dt: float,
     return out
 
 
-def inertia_scale_now(ctrl, D_hat: np.ndarray, dt: float, restart: bool) -> float:
+def inertia_scale_now(ctrl, D_hat, dt: float, restart: bool) -> float:
     """c of this sample: the controller's ``inertia_scale``, or for ``"auto"`` c = min(1, 2 - κ)
     (:func:`auto_inertia_scale`) recomputed every :data:`AUTO_REFRESH` samples and when
-    ``restart`` is true (the first sample, or the first after a reset): M(q) moves slowly."""
+    ``restart`` is true (the first sample, or the first after a reset): M(q) moves slowly.
+    ``D_hat`` is D̂ (n, n), or a function of no arguments that gives it (called only to refresh)."""
     c = ctrl.inertia_scale
     if c != "auto":
         return c
     k, c_old = getattr(ctrl, "_auto_c", (0, None))
     if c_old is None or restart or k >= AUTO_REFRESH:
-        k, c_old = 0, auto_inertia_scale(ctrl.K_r, D_hat, dt)
+        k, c_old = 0, auto_inertia_scale(ctrl.K_r, D_hat() if callable(D_hat) else D_hat, dt)
     ctrl._auto_c = (k + 1, c_old)
     return c_old

@@ -90,6 +90,7 @@ class ControlOutput(ControllerOutput):
 
 
 _F8 = np.dtype(float)
+_NO_MATRIX = np.zeros((0, 0))  # the native implicit step then forms D̂ = M(q) itself
 _empty = np.empty  # bound once: the native step's output buffers are allocated per call
 
 
@@ -489,15 +490,7 @@ class AdaptiveController(Controller):
             self._last_out, self._last_rec = None, nat
             self.theta_hat = th_new
             return tau
-        # The checks of Controller.step, cheaply: float64 (n,) arrays with a finite sum pass at
-        # once; anything else goes through _check_measurement (which converts or names the fault).
-        try:
-            ok = (q.dtype is _F8 and qd.dtype is _F8 and q.shape == self._shape and qd.shape == self._shape
-                  and dt > 0 and math.isfinite(t + dt + sum(q.tolist()) + sum(qd.tolist())))
-        except (AttributeError, TypeError, ValueError):
-            ok = False
-        if not ok:
-            q, qd = self._check_measurement(t, q, qd, dt)
+        q, qd = self._measured(t, q, qd, dt)
         th = self.theta_hat
         tau, thd, rec = self._fast(t, q, qd, th)
         new = th + dt * thd if self.p else th
@@ -510,6 +503,17 @@ class AdaptiveController(Controller):
         self.theta_hat = new
         self._last_out, self._last_rec = None, rec
         return tau
+
+    def _measured(self, t, q, qd, dt):
+        """(q, q̇) after the checks of Controller.step, made cheaply: float64 (n,) arrays with a
+        finite sum pass at once; anything else goes through _check_measurement (which converts
+        or names the fault). θ̂'s own check is left to the output test (a bad θ̂ gives a bad τ)."""
+        try:
+            ok = (q.dtype is _F8 and qd.dtype is _F8 and q.shape == self._shape and qd.shape == self._shape
+                  and dt > 0 and math.isfinite(t + dt + sum(q.tolist()) + sum(qd.tolist())))
+        except (AttributeError, TypeError, ValueError):
+            ok = False
+        return (q, qd) if ok else self._check_measurement(t, q, qd, dt)
 
     def _step_reference(self, t, q, qd, dt) -> np.ndarray:
         """step by evaluate in the damped mode, which the hot path does not implement (explicit
@@ -528,9 +532,29 @@ class AdaptiveController(Controller):
         """The implicit update (:func:`rac.controllers.adaptation.implicit_step`, update (I) of
         :mod:`rac.controllers.adaptation`) on the hot path's intermediates: the same τ_k = Y θ̂_{k+1}
         - K_r s_k (eq. (18)) and θ̂_{k+1}, with the checks of :meth:`step`."""
-        q, qd = self._check_measurement(t, q, qd, dt)
+        q, qd = self._measured(t, q, qd, dt)
         th = self.theta_hat
         restart = self._last_out is None and self._last_rec is None  # first sample, or after reset()
+        nat = self._native
+        if nat is not None:  # the same update in C++ (Y and, by default, D̂ = M(q) formed there); c from here
+            if self.inertia is not None:
+                D_hat = np.ascontiguousarray(self.inertia(q), dtype=float)
+                c = inertia_scale_now(self, D_hat, dt, restart) if self.adapt else 1.0
+            else:
+                D_hat = _NO_MATRIX
+                c = inertia_scale_now(self, lambda: self.robot.mass_matrix(q), dt, restart) if self.adapt else 1.0
+            if not (q.flags.c_contiguous and qd.flags.c_contiguous):
+                q, qd = np.ascontiguousarray(q), np.ascontiguousarray(qd)
+            th = np.ascontiguousarray(th, dtype=float)
+            tau, th_new = _empty(self.n), _empty(self.p)
+            code = nat.step_implicit(t, q, qd, dt, th, D_hat, float(c), tau, th_new)
+            if code:
+                if code != 9:  # 9: τ beyond an effort limit, computed and returned (warned once)
+                    self._native_raise(code, t, q, qd, dt, th)
+                self._check_effort(t, tau, stacklevel=5)  # the caller of step
+            self._last_out, self._last_rec = None, nat
+            self.theta_hat = th_new
+            return tau
         tau, thd, rec = self._fast(t, q, qd, th)
         if self.adapt:
             Y, s, w, sigma = rec[14], rec[13], rec[15], rec[17]
@@ -544,6 +568,8 @@ class AdaptiveController(Controller):
             tau = tau + Y @ d
             thd = d / dt
             rec = rec[:-2] + (tau, thd)  # last_output: the applied τ and rate
+        if not math.isfinite(sum(tau.tolist()) + sum(thd.tolist())):
+            self._check_inputs(t, q, qd, th)  # a non-finite θ̂ is named as an input
         self._finish_step(t, tau, thd, dt)  # finite τ, effort warning, θ̂ ← θ̂ + dt θ̂̇ (finite)
         self._last_out, self._last_rec = None, rec
         return tau
