@@ -114,6 +114,10 @@ class LimitError(RacError, ValueError):
     """A torque, rate or joint limit given is not valid (not > 0, wrong shape)."""
 
 
+class JointRangeError(RacError, ValueError):
+    """A configuration given is outside the joint ranges (URDF position limits) where it must be inside."""
+
+
 class PlantMismatchError(RacError, ValueError):
     """A simulator's compiled model does not have the dynamics of the Pinocchio model it was built from."""
 

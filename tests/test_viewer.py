@@ -21,7 +21,7 @@ from rac.tasks import PlanarPosition, Pose, Position
 from rac.viz.animate import frame_times, resample
 from rac.viz.meshcat_viewer import MeshcatViewer, is_planar
 from rac.viz.runfile import load_run, robot_for_run
-from rac.viz.selfmotion import trace_self_motion
+from rac.viz.selfmotion import animation_path
 from rac.viz.server import MeshcatServer
 from rac.viz.shapes import tube
 from rac.viz.stream import LivePublisher, path_points
@@ -136,12 +136,13 @@ def test_rpr_self_motion_keeps_the_end_effector_fixed():
     robot = load_robot("rpr")
     task = PlanarPosition(robot, "ee")
     x0 = task.value(Q0)
-    path = trace_self_motion(task, Q0, step=0.01)
+    path = animation_path(task, Q0, ds=0.01)
     ee = np.array([task.value(q) for q in path.q])
     assert np.abs(ee - x0).max() < 1e-9
     # a real motion: phi1 sweeps more than a radian, r1 goes to its upper limit 1 m at both ends
     assert np.ptp(path.q[:, 0]) > 1.0
-    assert path.stops == ("joint limit", "joint limit")
+    assert not path.closed
+    assert all(r.startswith("joint limit") for r in path.stop_reasons.values())
     assert path.q[[0, -1], 1].min() > 1.0 - 0.02
     # each step is along ker J (first order): J dq = O(h^2)
     for k in range(0, len(path.q) - 1, 25):
@@ -154,7 +155,7 @@ def test_rpr_self_motion_keeps_the_end_effector_fixed():
 def test_panda_self_motion_pose_fixed_and_chosen_direction(panda):
     pose = Pose(panda, "panda_hand_tcp")
     M0 = pose.value(PANDA_READY)
-    path = trace_self_motion(pose, PANDA_READY, step=0.02)
+    path = animation_path(pose, PANDA_READY, ds=0.02)
     for q in path.q[::10]:
         M = pose.value(q)
         assert np.linalg.norm(M.translation - M0.translation) < 1e-9
@@ -163,7 +164,7 @@ def test_panda_self_motion_pose_fixed_and_chosen_direction(panda):
     # r = 4 for the position task: the path starts along the direction chosen (joint 7 alone)
     task = Position(panda, "panda_hand_tcp")
     d = np.eye(7)[6]
-    path = trace_self_motion(task, PANDA_READY, step=0.02, direction=d)
+    path = animation_path(task, PANDA_READY, ds=0.02, direction=d)
     k0 = int(np.argmin(np.linalg.norm(path.q - PANDA_READY, axis=1)))
     step = path.q[k0 + 1] - path.q[k0]
     assert step @ d / np.linalg.norm(step) > 0.99  # joint 7 only moves the hand's orientation
@@ -172,10 +173,13 @@ def test_panda_self_motion_pose_fixed_and_chosen_direction(panda):
 
 def test_self_motion_bad_input(rpr):
     task = PlanarPosition(load_robot("rpr"), "ee")
-    with pytest.raises(ValueError, match="outside the joint limits"):
-        trace_self_motion(task, [0.0, 1.5, 0.0])
-    with pytest.raises(ValueError, match="step"):
-        trace_self_motion(task, Q0, step=0.0)
+    with pytest.raises(RacError, match="outside the joint limits: r1 = 1.5") as exc:
+        animation_path(task, [0.0, 1.5, 0.0])
+    assert isinstance(exc.value, ValueError)
+    with pytest.raises(RacError, match="ds"):
+        animation_path(task, Q0, ds=0.0)
+    with pytest.raises(RacError, match=r"direction .* shape \(3,\)"):
+        animation_path(task, Q0, direction=[1.0, 0.0])
 
 
 # -- animation sampling -----------------------------------------------------------------------
@@ -407,6 +411,7 @@ def test_self_motion_animation_from_a_given_path(viewer):
     the animation has twice its duration in frames."""
     from rac.viz.animate import animate_self_motion, SELF_MOTION_RATE
 
-    path = trace_self_motion(PlanarPosition(load_robot("rpr"), "ee"), Q0, step=0.02)
+    path = animation_path(PlanarPosition(load_robot("rpr"), "ee"), Q0, ds=0.02)
     n = animate_self_motion(viewer, (path.s, path.q), viewer.ee_position(Q0), fps=30)
-    assert n == pytest.approx(2 * path.s[-1] / SELF_MOTION_RATE * 30 + 1, abs=2)
+    assert n == pytest.approx(2 * path.length / SELF_MOTION_RATE * 30 + 1, abs=2)
+    assert animate_self_motion(viewer, path, viewer.ee_position(Q0), fps=30) == n

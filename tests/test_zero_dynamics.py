@@ -1,13 +1,14 @@
 """The self-motion manifold, the phase portrait v_s and the equilibria of the zero dynamics (sections 5, 6.3)."""
 
 import numpy as np
+import pinocchio as pin
 import pytest
 from scipy.optimize import minimize_scalar
 
-from rac import GainError, ShapeError, paper_objective
+from rac import GainError, ShapeError, SingularJacobianError, paper_objective
 from rac.redundancy import pseudo_inverse
 from rac.rpr import R2, from_paper, to_paper
-from rac.tasks import PlanarPosition, Position
+from rac.tasks import PlanarPosition, Pose, Position
 from rac import zero_dynamics as zd
 
 Q0 = from_paper(np.array([0.3, 0.7, -0.7]))
@@ -110,12 +111,121 @@ def test_as_dict_exposes_the_path(rpr_path):
 def test_redundancy_above_one_traces_a_chosen_direction(panda):
     task = Position(panda, "panda_hand_tcp")
     q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
-    for c in (None, [0.0, 1.0, 1.0, 0.0]):
-        path = zd.trace_self_motion(task, q0, s_max=0.3, ds=0.02, direction=c)
+    for d in (None, np.eye(7)[6], np.eye(7)[0] + np.eye(7)[2]):
+        path = zd.trace_self_motion(task, q0, s_max=0.3, ds=0.02, direction=d)
         assert path.residual_max < 1e-8
         J = task.evaluate(path.q[5], np.zeros(7)).J
         np.testing.assert_allclose(J @ path.tangent[5], 0.0, atol=1e-10)
         assert np.all(np.linalg.norm(np.diff(path.tangent, axis=0), axis=1) < 0.1)  # continuous direction
+
+
+# -- the one tracer: end-effector fixed, motion along ker J, the direction convention, both callers -------------
+def _fd_tangents(path):
+    """Central differences dq/ds of the traced samples (interior points), independent of ``path.tangent``."""
+    return (path.q[2:] - path.q[:-2]) / (path.s[2:] - path.s[:-2])[:, None]
+
+
+@pytest.mark.parametrize("kind", ["planar", "position", "pose"])
+def test_traced_path_holds_the_end_effector_and_moves_in_the_null_space(rpr, panda, kind):
+    """On every sample K(q) = K(q0) within 1e-10 (m; rad for the rotation, as log3(R R0ᵀ)), and the
+    finite-difference velocity dq/ds is a unit vector with J dq/ds = O(ds²)."""
+    if kind == "planar":
+        task, q0, ds = PlanarPosition(rpr, "ee"), Q0, 0.01
+    else:
+        task = Position(panda, "panda_hand_tcp") if kind == "position" else Pose(panda, "panda_hand_tcp")
+        q0, ds = np.array([0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398]), 0.01
+    path = zd.trace_self_motion(task, q0, s_max=0.8, ds=ds)
+    x0 = task.value(q0)
+    for q in path.q:
+        x = task.value(q)
+        if kind == "pose":
+            assert np.linalg.norm(x.translation - x0.translation) < 1e-10
+            assert np.linalg.norm(pin.log3(x.rotation @ x0.rotation.T)) < 1e-10
+        else:
+            assert np.linalg.norm(x - x0) < 1e-10
+    assert np.ptp(path.q, axis=0).max() > 0.3  # it moved
+    fd = _fd_tangents(path)
+    np.testing.assert_allclose(np.linalg.norm(fd, axis=1), 1.0, atol=1e-3)  # s is joint-space arc length
+    for q, v in zip(path.q[1:-1], fd):
+        J = task.evaluate(q, np.zeros(task.n)).J
+        assert np.linalg.norm(J @ v) < 1e-3 * np.linalg.norm(J)
+    # the reported tangent is that velocity (to O(ds²)) and points towards increasing s
+    np.testing.assert_allclose(path.tangent[1:-1], fd, atol=1e-3)
+
+
+def test_direction_convention(panda):
+    """direction d (n,): the forward branch (s > 0) leaves q0 along P_J d / ‖P_J d‖, P_J computed here
+    by SVD; the default is ±N_J with the sign of null_space_basis; the backward branch is the same curve."""
+    from rac.redundancy import null_space_basis
+
+    task = Pose(panda, "panda_hand_tcp")
+    q0 = np.array([0.1, -0.6, 0.2, -2.2, 0.1, 1.7, 0.6])
+    J = task.evaluate(q0, np.zeros(7)).J
+    n_svd = np.linalg.svd(J)[2][-1]  # ker J of the 6×7 Jacobian, independently of rac.redundancy
+    for d in (np.eye(7)[0], -np.eye(7)[0], np.ones(7)):
+        path = zd.trace_self_motion(task, q0, s_max=0.01, ds=0.002, direction=d)
+        expect = n_svd * np.sign(n_svd @ d)
+        np.testing.assert_allclose(path.direction, expect, atol=1e-12)
+        k0 = int(np.flatnonzero(path.s == 0.0)[0])
+        np.testing.assert_allclose((path.q[k0 + 1] - path.q[k0]) / path.s[k0 + 1], expect, atol=1e-3)
+        np.testing.assert_allclose((path.q[k0] - path.q[k0 - 1]) / -path.s[k0 - 1], expect, atol=1e-3)
+    default = zd.trace_self_motion(task, q0, s_max=0.05, ds=0.01)
+    np.testing.assert_allclose(default.direction, null_space_basis(J)[:, 0], atol=1e-15)
+    with pytest.raises(SingularJacobianError, match="orthogonal to the null space"):
+        zd.trace_self_motion(task, q0, s_max=0.05, direction=J[0])  # a row of J is orthogonal to ker J
+
+
+def test_viewer_and_zero_dynamics_trace_the_same_points(rpr):
+    """rac view --self-motion's path (rac.viz.selfmotion.animation_path) and section 6's manifold
+    (rac.experiments.self_motion_path) through the paper's q(0) are the same points where both exist;
+    the viewer's ends where r1 reaches its upper limit 1 m."""
+    from rac.cli_cmds.view import SELF_MOTION_Q0
+    from rac.experiments import self_motion_path
+    from rac.viz.selfmotion import animation_path
+
+    paper = self_motion_path()
+    task = PlanarPosition(rpr, "ee")
+    view = animation_path(task, np.asarray(SELF_MOTION_Q0["rpr"]))
+    np.testing.assert_array_equal(view.q0, paper.q0)
+    assert paper.s[0] < view.s[0] and view.s[-1] < paper.s[-1]
+    idx = np.searchsorted(paper.s, view.s)
+    np.testing.assert_allclose(paper.s[idx], view.s, atol=1e-12)
+    np.testing.assert_allclose(paper.q[idx], view.q, atol=1e-12)
+    assert view.q[[0, -1], 1].max() <= 1.0 and paper.q[idx[-1] + 1, 1] > 1.0 and paper.q[idx[0] - 1, 1] > 1.0
+
+
+THREE_R = """<robot name="three_r"><link name="base"/>{links}</robot>"""
+LINK = """<link name="l{i}"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
+<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.1" iyz="0" izz="0.1"/></inertial></link>
+<joint name="j{i}" type="continuous"><parent link="{parent}"/><child link="l{i}"/>
+<origin xyz="{x} 0 0"/><axis xyz="0 0 1"/></joint>"""
+
+
+def test_a_closed_self_motion_is_one_loop(tmp_path):
+    """A planar 3R arm (unit links) holding its tip at distance 2.54: the wrist's circle (radius 1
+    around the tip) is partly beyond the two first links' reach of 2, so the self-motion is one loop (elbow up, stretched, elbow down, back), with no winding
+    joint. With stop_when_closed the path runs q0 → q0 once."""
+    from rac.robot import load_robot
+
+    links = "".join(LINK.format(i=i, parent="base" if i == 1 else f"l{i - 1}", x=0 if i == 1 else 1)
+                    for i in (1, 2, 3))
+    links += '<link name="tip"/><joint name="jt" type="fixed"><parent link="l3"/><child link="tip"/>' \
+             '<origin xyz="1 0 0"/></joint>'
+    f = tmp_path / "three_r.urdf"
+    f.write_text(THREE_R.format(links=links))
+    task = PlanarPosition(load_robot(f), "tip")
+    q0 = np.array([0.3, 1.2, 0.0])  # tip at distance 2.54 from the base
+    x0 = task.value(q0)
+    path = zd.trace_self_motion(task, q0, s_max=40.0, ds=0.01, stop_when_closed=True)
+    assert path.closed and all(r.startswith("closed") for r in path.stop_reasons.values())
+    np.testing.assert_array_equal(path.q[0], q0)
+    np.testing.assert_array_equal(path.q[-1], q0)
+    assert path.s[0] == 0.0 and 1.0 < path.length < 40.0
+    assert max(np.linalg.norm(task.value(q) - x0) for q in path.q) < 1e-10
+    assert path.q[:, 1].min() < 0 < path.q[:, 1].max()  # elbow up and elbow down
+    assert np.ptp(path.q, axis=0).max() < 2 * np.pi  # nothing wound
+    open_path = zd.trace_self_motion(task, q0, s_max=0.5, ds=0.01)  # without the option: to s_max both ways
+    assert not open_path.closed and open_path.s[0] == pytest.approx(-0.5)
 
 
 def test_bad_arguments(rpr, panda):

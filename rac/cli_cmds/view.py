@@ -107,7 +107,7 @@ def _self_motion(a):
     from ..tasks import make_task
     from ..viz.animate import animate_self_motion
     from ..viz.meshcat_viewer import MeshcatViewer, default_frame, is_planar
-    from ..viz.selfmotion import trace_self_motion
+    from ..viz.selfmotion import animation_path
 
     name = a.self_motion
     robot = load_robot(name, with_geometry=True, locked_joints=SELF_MOTION_LOCK.get(name, ()))
@@ -119,16 +119,17 @@ def _self_motion(a):
         q0 = robot.check_q(a.q0, "--q0")
     else:
         q0 = np.asarray(SELF_MOTION_Q0.get(name, robot.neutral()), dtype=float)
-    path = trace_self_motion(task, q0, direction=a.direction or None)
+    path = animation_path(task, q0, direction=a.direction or None)
     viewer = MeshcatViewer(robot, frame=frame, host=a.host, port=a.port, planar=planar)
     try:
         n = animate_self_motion(viewer, path, task.value(q0), fps=a.fps, speed=a.speed, pose=kind == "pose")
     except BaseException:
         viewer.close()
         raise
-    ends = "a closed loop" if path.closed else f"ends: {path.stops[0]}, {path.stops[1]}"
+    ends = "a closed loop" if path.closed else \
+        "ends: " + ", ".join(path.stop_reasons[b].split(":")[0] for b in ("backward", "forward"))
     return viewer, n, (f"self-motion of {robot.name} ({kind} task at {frame} fixed, r = {task.r}; "
-                       f"joint-space length {path.s[-1]:.3g}, {ends}; max task error {path.task_error_max:.1e})")
+                       f"joint-space length {path.length:.3g}, {ends}; max task error {path.residual_max:.1e})")
 
 
 def _hold(seconds: float | None) -> None:

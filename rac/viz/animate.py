@@ -172,22 +172,24 @@ def animate_self_motion(viewer: MeshcatViewer, path, x_fixed, *, fps: float = 30
                         pose: bool = False, play: bool = True, repetitions: int = 1000) -> int:
     """Animate a self-motion (looping; a path that is not a loop is played there and back).
 
-    ``path`` is a :class:`~rac.viz.selfmotion.SelfMotionPath` or any traced manifold given
-    as a pair ``(s (K,), q (K, n))`` (closed when its ends coincide). ``x_fixed`` is the
-    task value held (a position or an SE3), shown as the target sphere (and as a triad for
-    a pose). Returns the frame count."""
+    ``path`` is a :class:`rac.zero_dynamics.SelfMotionPath` (e.g. from
+    :func:`rac.viz.selfmotion.animation_path`) or any traced manifold given as a pair
+    ``(s (K,), q (K, n))`` (closed when its ends coincide); the animation starts at s[0].
+    ``x_fixed`` is the task value held (a position or an SE3), shown as the target sphere
+    (and as a triad for a pose). Returns the frame count."""
     if isinstance(path, tuple):
         s, q = np.asarray(path[0], float), np.asarray(path[1], float)
         closed, stops = len(q) > 2 and np.allclose(q[0], q[-1], atol=1e-9), ("given",)
     else:
-        s, q, closed, stops = np.asarray(path.s, float), np.asarray(path.q, float), path.closed, path.stops
+        s, q, closed = np.asarray(path.s, float), np.asarray(path.q, float), path.closed
+        stops = tuple(path.stop_reasons.values())
     if len(s) < 2:
         raise ViewerError("the self-motion path has a single point: nothing to animate "
                           f"(it stopped at once: {', '.join(stops)})")
     if not closed:
         s = np.concatenate([s, 2 * s[-1] - s[-2::-1]])
         q = np.vstack([q, q[-2::-1]])
-    t = s / SELF_MOTION_RATE
+    t = (s - s[0]) / SELF_MOTION_RATE
     p = np.asarray(x_fixed.translation if hasattr(x_fixed, "translation") else x_fixed, float)
     n = animate(viewer, t, q, x_d=np.repeat(p[None, :], len(t), 0), path=None, fps=fps, speed=speed, trace=False,
                 pose=pose, play=play, repetitions=repetitions)
