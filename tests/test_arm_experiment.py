@@ -231,5 +231,6 @@ def test_rac_simulate_panda_alone(capsys):
     out = capsys.readouterr().out
     assert "position task at panda_hand_tcp, n = 7" in out and "circle path" in out
     assert "outside position limits: none" in out
-    rms = float(out.split("RMS over the last 5 s ")[1].split(";")[0])
+    # the run lasts 4 s (ArmConfig's default), so the RMS is over all of it, and the line says so
+    rms = float(out.split("RMS over the last 4 s ")[1].split(";")[0])
     assert rms < 1e-3

@@ -101,6 +101,43 @@ def test_report_has_a_row_for_every_claim(quick):
         assert f"]({f.name})" in text
 
 
+@pytest.mark.slow
+def test_quick_run_states_its_real_rms_window(quick):
+    """--quick runs last 2 s: e_rms_last_5s covers those 2 s (checked against the saved samples), the
+    block says so (e_rms_window_s) and the report speaks of the last 2 s, never of 5 s."""
+    from rac.sim import SimulationResult
+
+    out, m = quick
+    for name in ("adaptive", "nonadaptive", "ns_p5"):
+        blk = m["experiments"][name]
+        assert blk["e_rms_window_s"] == pytest.approx(2.0, abs=1e-9)
+        res = SimulationResult.load(out / f"{name}.npz")
+        en = np.linalg.norm(res.e, axis=1)
+        assert blk["e_rms_last_5s"] == pytest.approx(np.sqrt(np.mean(en**2)), rel=1e-12)  # every sample
+    text = (out / "report.md").read_text()
+    assert "over the last 2 s" in text and "last 5 s" not in text
+
+
+def test_summary_and_metrics_name_the_rms_window(tmp_path, capsys):
+    """A 6 s run: RMS over t ≥ 1 s (the last 5 s); a 1 s run: over all of it. The summary line says which."""
+    from rac.experiments.paper import rms_window_s
+    from rac.sim import SimulationResult
+
+    for duration, window in ((6.0, 5.0), (1.0, 1.0)):
+        out = tmp_path / f"d{duration:g}"
+        assert main(["reproduce", "--out", str(out), "--only", "nonadaptive", "--duration", str(duration),
+                     "--no-figures"]) == 0
+        line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("nonadaptive ")][0]
+        blk = json.loads((out / "metrics.json").read_text())["experiments"]["nonadaptive"]
+        assert f"RMS |e| last {window:g} s = {blk['e_rms_last_5s']:.3g} m" in line
+        assert blk["e_rms_window_s"] == pytest.approx(window, abs=1e-9) == rms_window_s(blk)
+        res = SimulationResult.load(out / "nonadaptive.npz")
+        en = np.linalg.norm(res.e, axis=1)[res.t >= duration - window - 1e-9]
+        assert blk["e_rms_last_5s"] == pytest.approx(np.sqrt(np.mean(en**2)), rel=1e-12)
+    # a block written before e_rms_window_s existed: the window follows from the run's length
+    assert rms_window_s({"t_final": 2.0}) == 2.0 and rms_window_s({"duration": 10.0}) == 5.0
+
+
 def test_without_matplotlib_metrics_and_report_are_still_written(tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(sys.modules, "matplotlib", None)
     monkeypatch.setitem(sys.modules, "rac.viz.figures", None)

@@ -55,7 +55,7 @@ def _say(msg: str) -> None:
 
 
 def run(a) -> int:
-    from ..experiments.paper import PaperConfig, build_adaptive
+    from ..experiments.paper import PaperConfig, build_adaptive, rms_window_s
     from ..experiments.section6 import reproduce_all
     from ..io import RunManifest, check_output_dir, make_output_dir
     from ..sim._guards import check_memory
@@ -92,9 +92,9 @@ def run(a) -> int:
         print(f"rac: figures skipped: {skipped}", file=sys.stderr)
     for name, blk in m["experiments"].items():
         state = f"diverged at t = {blk['diverged']['t']:.3g} s" if "diverged" in blk else "complete"
-        print(f"{name:24s} max |e| = {blk.get('e_max', float('nan')):.3g} m, RMS |e| last 5 s = "
-              f"{blk.get('e_rms_last_5s', float('nan')):.3g} m, r1 at the end = {blk.get('r1_final', float('nan')):.3f}"
-              f" m ({state})")
+        print(f"{name:24s} max |e| = {blk.get('e_max', float('nan')):.3g} m, RMS |e| last {rms_window_s(blk):.3g} s "
+              f"= {blk.get('e_rms_last_5s', float('nan')):.3g} m, r1 at the end = "
+              f"{blk.get('r1_final', float('nan')):.3f} m ({state})")
     written = ["metrics.json"] + (["report.md"] if (out / "report.md").exists() else [])
     print(f"wrote {', '.join(str(out / w) for w in written)} and the .npz files"
           + (f" and {len(m['figures']['files'])} figures" if "files" in m.get("figures", {}) else ""))

@@ -124,7 +124,7 @@ def run(a) -> int:
           f"{cfg.path} path; {cfg.plant} plant, {loop}")
     if m:
         V = "" if m["lyapunov_initial"] is None else f"; V {m['lyapunov_initial']:.4g} -> {m['lyapunov_final']:.4g}"
-        print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, RMS over the last 5 s {m['e_rms_last_5s']:.3e}"
+        print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, RMS over the last {m['e_rms_window_s']:.3g} s {m['e_rms_last_5s']:.3e}"
               f"{V}; {m['wall_time_s']:.1f} s wall")
         lim, names = m["limits"], run_.result.joint_names
         print(f"limits: {summary(limit_excursions(run_.result, plant))}")

@@ -42,7 +42,7 @@ from ..sim import PinocchioPlant, SimulationResult
 from ..tasks import make_task
 from ..trajectories import Circle, FromCallable
 from ..weighting import Constant, PaperWeighting, Saturated, safe_w_max
-from .paper import METRICS_FORMAT
+from .paper import METRICS_FORMAT, RMS_WINDOW, _rms_window
 
 
 class ExperimentConfigError(RacError, ValueError):
@@ -367,18 +367,19 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
     return ctrl, plant, q0, extras
 
 
-def arm_metrics(res: SimulationResult, window: float = 5.0) -> dict:
+def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
     """The metrics block of an arm run: the keys of ``rac reproduce``'s ``adaptive`` block
     (without the RPR-specific ``r1_final``, ``q_final_paper``; with ``q_final``) plus
     ``limits`` (:func:`rac.sim.limits.limit_report`) and, for a pose task, the position (m)
     and orientation (rad) parts of the RMS error.
 
-    ``e_rms_last_5s`` is over the last ``window`` s, or the whole run if it is shorter.
+    ``e_rms_last_5s`` is over the last ``window`` s, or the whole run if it is shorter;
+    ``e_rms_window_s`` is the span it covers (s).
     Lyapunov entries are None where the plant's θ is not in the controller's
     parameterisation (armature).
     """
     en = np.linalg.norm(res.e, axis=1)
-    last = res.t >= res.t[-1] - window
+    last, span = _rms_window(res.t, window)
     thn = np.linalg.norm(res.theta_hat, axis=1)
     V = res.V
     known = not np.isnan(V).all()
@@ -387,6 +388,7 @@ def arm_metrics(res: SimulationResult, window: float = 5.0) -> dict:
         "e_max": float(en.max()),
         "e_final": float(en[-1]),
         "e_rms_last_5s": float(np.sqrt(np.mean(en[last] ** 2))),
+        "e_rms_window_s": span,
         "q_final": res.q[-1].tolist(),
         "theta_hat_final": res.theta_hat[-1].tolist(),
         "theta_true": None if res.theta_true is None else res.theta_true.tolist(),

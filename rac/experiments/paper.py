@@ -135,10 +135,36 @@ def run_adaptive(cfg: PaperConfig | None = None, on_sample=None) -> SimulationRe
                     method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps, on_sample=on_sample)
 
 
-def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
-    """The ``experiments.adaptive`` block of metrics.json (see README, 'metrics.json')."""
+#: the window of ``e_rms_last_5s`` (s): the last 5 s of a run, or all of a shorter run
+RMS_WINDOW = 5.0
+
+
+def rms_window_s(block: dict) -> float:
+    """The time span (s) that a metrics block's ``e_rms_last_5s`` covers.
+
+    ``e_rms_window_s`` where recorded; in blocks written before it was, min(5 s, the run's
+    ``t_final`` or ``duration``).
+    """
+    if block.get("e_rms_window_s") is not None:
+        return float(block["e_rms_window_s"])
+    span = block.get("t_final", block.get("duration"))
+    return RMS_WINDOW if span is None else min(RMS_WINDOW, float(span))
+
+
+def _rms_window(t: np.ndarray, window: float) -> tuple[np.ndarray, float]:
+    """(mask of the samples in the last ``window`` s, the span they cover in s)."""
+    last = t >= t[-1] - window
+    return last, float(t[-1] - t[last][0])
+
+
+def adaptive_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
+    """The ``experiments.adaptive`` block of metrics.json (see README, 'metrics.json').
+
+    ``e_rms_last_5s`` is the RMS of |e| over the last ``window`` s, or over the whole run
+    if it is shorter (``--quick``: 2 s); ``e_rms_window_s`` is the span it covers.
+    """
     en = np.linalg.norm(res.e, axis=1)
-    last = res.t >= res.t[-1] - window
+    last, span = _rms_window(res.t, window)
     thn = np.linalg.norm(res.theta_hat, axis=1)
     dV = np.diff(res.V)
     q_paper = to_paper(res.q)
@@ -146,6 +172,7 @@ def adaptive_metrics(res: SimulationResult, window: float = 5.0) -> dict:
         "e_max": float(en.max()),
         "e_final": float(en[-1]),
         "e_rms_last_5s": float(np.sqrt(np.mean(en[last] ** 2))),
+        "e_rms_window_s": span,
         "r1_final": float(q_paper[-1, 0]),
         "q_final_paper": q_paper[-1].tolist(),
         "theta_hat_final": res.theta_hat[-1].tolist(),

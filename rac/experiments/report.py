@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .paper import rms_window_s
+
 AGREES, PARTLY, DISAGREES, NOT_RUN = "agrees", "partly", "disagrees", "not run"
 #: ‖θ‖ of the paper's arm (section 6.2), for parameter-error ratios
 THETA_NORM = float(np.linalg.norm([5.8, 3.09, 1.836, 0.5, 1 / 6]))
@@ -40,6 +42,11 @@ class _Claims:
             cell = lambda s: str(s).replace("|", "\\|").replace("\n", " ")  # noqa: E731
             lines.append(f"| {i} | {sec} | {cell(claim)} | {cell(meas)} | **{ver}** | {cell(why)} |")
         return "\n".join(lines)
+
+
+def _over(block) -> str:
+    """The words "over the last N s", N the span the block's e_rms_last_5s covers (all of a shorter run)."""
+    return f"over the last {rms_window_s(block):.3g} s"
 
 
 def _last_s(block) -> float | None:
@@ -123,7 +130,7 @@ def _run_claims(c: _Claims, m: dict) -> None:
         rms, tr = na.get("e_rms_last_5s"), _trend(na)
         steady = rms is not None and rms > 1e-4 and "diverged" not in na and tr is not None and tr > 0.3
         c.add("6.4, Fig. 5", "non-adaptive law (θ̂ = (1,1,1,1,1), w_t = 1): a steady-state tracking error",
-              f"RMS |e| over the last 5 s {_mm(rms)}, last second / the same second a lap earlier {_g(tr, '.2f')}",
+              f"RMS |e| {_over(na)} {_mm(rms)}, last second / the same second a lap earlier {_g(tr, '.2f')}",
               AGREES if steady else DISAGREES,
               "the error stays of the same size lap after lap (criterion: RMS > 0.1 mm and ratio > 0.3)")
     else:
@@ -131,7 +138,7 @@ def _run_claims(c: _Claims, m: dict) -> None:
     if na and nt:
         ratio = nt["e_rms_last_5s"] / na["e_rms_last_5s"] if na["e_rms_last_5s"] else None
         c.add("6.4", "this steady-state error would disappear with the actual parameters",
-              f"with θ̂ = θ: RMS |e| over the last 5 s {_mm(nt['e_rms_last_5s'])} ({_g(ratio, '.1e')} of the "
+              f"with θ̂ = θ: RMS |e| {_over(nt)} {_mm(nt['e_rms_last_5s'])} ({_g(ratio, '.1e')} of the "
               f"non-adaptive one)", AGREES if ratio is not None and ratio < 1e-2 else DISAGREES,
               "with the exact model the loop is a linear error system e → 0 (criterion: 100 times smaller)")
     # section 6.5
@@ -167,7 +174,7 @@ def _run_claims(c: _Claims, m: dict) -> None:
     if p5 and na:
         ratio = p5["e_rms_last_5s"] / na["e_rms_last_5s"]
         c.add("6.5 case 1, 6.6", "with P = 5I the scheme behaves much like our non-adaptive scheme (similar "
-              "tracking errors)", f"RMS |e| over the last 5 s: {_mm(p5['e_rms_last_5s'])} vs non-adaptive "
+              "tracking errors)", f"RMS |e| {_over(p5)}: {_mm(p5['e_rms_last_5s'])} vs non-adaptive "
               f"{_mm(na['e_rms_last_5s'])} (ratio {ratio:.2f})", AGREES if 1 / 3 <= ratio <= 3 else DISAGREES,
               "criterion: within a factor 3")
     for blk, name in ((p200, "λ_s = %s (reproducing)"), (p200p, "printed λ_s = %s")):
@@ -196,7 +203,7 @@ def _run_claims(c: _Claims, m: dict) -> None:
     if ad:
         fast = ad["e_final"] < 1e-5 and ad["e_rms_last_5s"] < 1e-5
         c.add("6.6, Fig. 12", "our law: the end-effector tracking errors tend to zero (fast convergence of e)",
-              f"max |e| {_mm(ad['e_max'])}, |e| at the end {ad['e_final']:.2g} m, RMS over the last 5 s "
+              f"max |e| {_mm(ad['e_max'])}, |e| at the end {ad['e_final']:.2g} m, RMS {_over(ad)} "
               f"{ad['e_rms_last_5s']:.2g} m", AGREES if fast else DISAGREES, "criterion: below 0.01 mm")
         tb = cfg.get("theta_bar", 7.0)
         below = ad["theta_hat_norm_max"] < tb
@@ -251,7 +258,7 @@ def _run_claims(c: _Claims, m: dict) -> None:
     if ns:
         ok = "diverged" not in ns and ns["e_rms_last_5s"] < 1e-5
         c.add("6.6", "the controller works well without the σ term",
-              f"σ0 = 0: RMS |e| over the last 5 s {ns['e_rms_last_5s']:.2g} m, max ‖θ̂‖ "
+              f"σ0 = 0: RMS |e| {_over(ns)} {ns['e_rms_last_5s']:.2g} m, max ‖θ̂‖ "
               f"{ns['theta_hat_norm_max']:.3g}, θ̂ at the end = "
               + ", ".join(f"{v:.2f}" for v in ns["theta_hat_final"]),
               AGREES if ok else DISAGREES,
@@ -261,14 +268,14 @@ def _run_claims(c: _Claims, m: dict) -> None:
         ratio = p5["e_rms_last_5s"] / max(ad["e_rms_last_5s"], 1e-300)
         c.add("6.6", "with Γ⁻¹ = 5I (P = 5I for theirs) our law converges fast where Niemeyer–Slotine's stays "
               "bounded; much larger gains are needed for theirs to converge",
-              f"RMS |e| over the last 5 s: ours {ad['e_rms_last_5s']:.2g} m, theirs P = 5I "
+              f"RMS |e| {_over(ad)}: ours {ad['e_rms_last_5s']:.2g} m, theirs P = 5I "
               f"{p5['e_rms_last_5s']:.2g} m ({ratio:.2g} times), P = 200I "
               f"{(p200 or {}).get('e_rms_last_5s', float('nan')):.2g} m", AGREES if ratio > 10 else DISAGREES,
               "criterion: theirs at least 10 times ours, even with P = 200I")
     if ad and p5 and p200:
         a, b, cc = ad["e_rms_last_5s"], p200["e_rms_last_5s"], p5["e_rms_last_5s"]
         c.add("6.5, 6.6", "tracking error ordering: ours < Niemeyer–Slotine P = 200I < P = 5I",
-              f"{a:.2g} < {b:.2g} < {cc:.2g} m (RMS over the last 5 s)", AGREES if a < b < cc else DISAGREES,
+              f"{a:.2g} < {b:.2g} < {cc:.2g} m (RMS {_over(ad)})", AGREES if a < b < cc else DISAGREES,
               "as Figs. 6, 9 and 12 show")
 
 
