@@ -12,7 +12,8 @@ from rac.experiments.section6 import EXPERIMENTS
 
 RUN_KEYS = {"e_max", "e_final", "e_rms_last_5s", "r1_final", "q_final_paper", "theta_hat_final", "theta_true",
             "theta_hat_norm_max", "tau_max", "lyapunov_initial", "lyapunov_final", "lyapunov_increase_max",
-            "joint_limit_violations", "wall_time_s", "integrator_steps"}
+            "joint_limit_violations", "wall_time_s", "integrator_steps", "e_rms_window_s", "limit_excursions",
+            "limits"}
 FIGURES = ["fig02", "fig03", "fig04", "fig05", "fig06", "fig07", "fig08", "fig09", "fig10", "fig11", "fig12",
            "fig13a", "fig13b", "fig13c", "fig14"]
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -136,6 +137,34 @@ def test_summary_and_metrics_name_the_rms_window(tmp_path, capsys):
         assert blk["e_rms_last_5s"] == pytest.approx(np.sqrt(np.mean(en**2)), rel=1e-12)
     # a block written before e_rms_window_s existed: the window follows from the run's length
     assert rms_window_s({"t_final": 2.0}) == 2.0 and rms_window_s({"duration": 10.0}) == 5.0
+
+
+def test_run_blocks_carry_the_per_joint_limits(tmp_path):
+    """Each run's metrics have the per-joint ``limits`` block of rac simulate's (position, velocity,
+    effort): here Niemeyer–Slotine's f = ½qᵀq pulls r1 below its lower limit 0 within 2 s; the
+    figures agree with the saved joint samples and with ``limit_excursions``."""
+    from dataclasses import replace
+
+    from rac.experiments.paper import PaperConfig
+    from rac.experiments.section6 import reproduce_all
+    from rac.sim import SimulationResult
+
+    reproduce_all(tmp_path, replace(PaperConfig(), duration=2.0), only=["ns_p5"], figures=False, report=False)
+    blk = json.loads((tmp_path / "metrics.json").read_text())["experiments"]["ns_p5"]
+    lim = blk["limits"]
+    assert set(lim) >= {"position", "velocity", "effort"}
+    for key in ("position", "velocity", "effort"):
+        assert all(len(lim[key][f]) == 3 for f in ("fraction", "first_t", "max_excess", "entries"))
+    res = SimulationResult.load(tmp_path / "ns_p5.npz")
+    r1 = res.q[:, 1]  # model order (phi1, r1, phi2); the RPR URDF's r1 range is [0, 1] m
+    below = r1 < 0.0
+    assert below.any() and lim["position"]["lower"][1] == 0.0 and lim["position"]["upper"][1] == 1.0
+    assert lim["position"]["fraction"] == pytest.approx([0.0, below.mean(), 0.0])
+    assert lim["position"]["first_t"][1] == pytest.approx(res.t[np.argmax(below)])
+    assert lim["position"]["max_excess"][1] == pytest.approx(-r1.min())
+    assert lim["position"]["entries"] == [0, 1, 0]
+    assert blk["limit_excursions"]["position"]["joints"] == {"r1": int(below.sum())}
+    assert lim["effort"]["enforced"] is False and max(lim["effort"]["fraction"]) == 0.0
 
 
 def test_without_matplotlib_metrics_and_report_are_still_written(tmp_path, monkeypatch, capsys):

@@ -45,6 +45,7 @@ from ..errors import RacError, SimulationDivergedError
 from ..io import atomic_write_text, atomic_writer, check_output_dir
 from ..progress import Progress
 from ..sim.excursions import limit_excursions
+from ..sim.limits import limit_report
 from ..objectives import paper_objective
 from ..robot import load_robot
 from ..rpr import RPRRegressor, from_paper, to_paper
@@ -202,6 +203,8 @@ def run_experiment(spec: RunSpec, cfg: PaperConfig, *, on_sample=None,
     block = run_metrics(res, cfg) if res is not None and len(res) > 1 else {}
     if res is not None:
         block["limit_excursions"] = limit_excursions(res, plant)
+        # per joint, as rac simulate's blocks (the recorder computes it for every result, partial ones too)
+        block["limits"] = res.limits or limit_report(res.t, res.q, res.qd, res.tau, plant)
     block["title"] = spec.title
     block["controller"] = type(ctrl).__name__
     block["gains"] = spec.gains
