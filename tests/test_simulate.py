@@ -165,3 +165,58 @@ def test_format_1_files_still_load(tmp_path):
     np.testing.assert_array_equal(res.V, [3.0, 2.0, 1.0, 0.5])
     np.testing.assert_array_equal(res.signals["v"], arrays["v"])
     assert res.w[0] == 8.3 and res.joint_names == ["phi1", "r1", "phi2"] and len(res) == N
+
+
+# -- the desired rotation of a pose run (signal R_d) -------------------------------------------------------
+def _pose_controller(panda):
+    import pinocchio as pin
+
+    from rac import AdaptiveController, PaperWeighting, PinocchioRegressor, Pose, Quadratic
+    from rac.trajectories import MinimumJerk, PosePath
+
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    task = Pose(panda, "panda_hand_tcp")
+    M0 = task.value(q0)
+    R1 = pin.exp3(np.array([0.3, -0.4, 0.35])) @ M0.rotation
+    path = PosePath(MinimumJerk(tuple(M0.translation), tuple(M0.translation + [0.02, 0.03, -0.01]), 0.3), M0,
+                    goal_rotation=R1, rotation_duration=0.3)
+    reg = PinocchioRegressor(panda)
+    ctrl = AdaptiveController(task, path, reg, K_r=100 * panda.mass_matrix(q0), Gamma_inv=0.02, gamma=10.0,
+                              lam=-1.0, objective=Quadratic(q0, 1.0), weighting=PaperWeighting(),
+                              theta_hat0=reg.parameters_of(panda), adapt=False)
+    return ctrl, path, q0
+
+
+@pytest.mark.parametrize("loop", ["continuous", "sampled", "limited"])
+def test_pose_runs_record_the_desired_rotation(panda, tmp_path, loop):
+    """R_d (N, 3, 3) is the rotation of the target the controller used at each sample (its output's
+    ``target``), it turns as the path asks, and it survives save/load."""
+    import pinocchio as pin
+
+    from rac import PinocchioPlant
+    from rac.controllers.saturation import Limited
+    from rac.sim import simulate_sampled
+
+    ctrl, path, q0 = _pose_controller(panda)
+    plant = PinocchioPlant(panda)
+    if loop == "continuous":
+        res = simulate(ctrl, plant, q0, duration=0.4, output_period=0.01)
+    else:
+        run = Limited(ctrl, effort="urdf") if loop == "limited" else ctrl
+        res = simulate_sampled(run, plant, q0, duration=0.4, period=1e-3)
+    assert res.R_d is not None and res.R_d.shape == (len(res.t), 3, 3)
+    for k in range(0, len(res.t), 7):
+        target = ctrl.evaluate(res.t[k], res.q[k], res.qd[k], res.theta_hat[k]).target
+        np.testing.assert_allclose(res.R_d[k], target.rotation, atol=1e-14)
+        np.testing.assert_allclose(res.x_d[k], target.translation, atol=1e-14)
+    # the desired frame turns by the path's 0.62 rad between the first and the last sample
+    turn = np.linalg.norm(pin.log3(res.R_d[-1] @ res.R_d[0].T))
+    assert turn == pytest.approx(np.linalg.norm([0.3, -0.4, 0.35]), abs=1e-9)
+    back = SimulationResult.load(res.save(tmp_path / "pose.npz"))
+    np.testing.assert_array_equal(back.R_d, res.R_d)
+
+
+def test_position_runs_record_no_desired_rotation(adaptive_run, tmp_path):
+    _, _, res = adaptive_run
+    assert res.R_d is None and "R_d" not in res.signals
+    assert SimulationResult.load(res.save(tmp_path / "planar.npz")).R_d is None

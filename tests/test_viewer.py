@@ -193,6 +193,17 @@ def test_frame_times_and_resampling():
         frame_times(0, 1, 30, 0)
 
 
+def test_rotation_resampling_follows_the_geodesic():
+    from rac.viz.animate import resample_rotations
+
+    w = np.array([0.3, -0.2, 0.9])
+    R0 = pin.utils.rpyToMatrix(0.1, 0.2, 0.3)
+    Rs = np.array([pin.exp3(k * w) @ R0 for k in range(3)])  # a constant-rate turn about one axis
+    out = resample_rotations(np.array([0.0, 1.0, 2.0]), Rs, np.array([-1.0, 0.25, 1.5, 2.0, 3.0]))
+    for R, a in zip(out, (0.0, 0.25, 1.5, 2.0, 2.0)):
+        np.testing.assert_allclose(R, pin.exp3(a * w) @ R0, atol=1e-12)
+
+
 # -- streaming --------------------------------------------------------------------------------
 class _Clock:
     def __init__(self):
@@ -415,3 +426,74 @@ def test_self_motion_animation_from_a_given_path(viewer):
     n = animate_self_motion(viewer, (path.s, path.q), viewer.ee_position(Q0), fps=30)
     assert n == pytest.approx(2 * path.length / SELF_MOTION_RATE * 30 + 1, abs=2)
     assert animate_self_motion(viewer, path, viewer.ee_position(Q0), fps=30) == n
+
+
+def _pose_run(panda, tmp_path):
+    """A 0.4 s Panda pose run whose desired frame starts 0.05 rad off the hand's and turns, saved; and the path."""
+    from rac import AdaptiveController, PaperWeighting, PinocchioPlant, PinocchioRegressor, Quadratic
+    from rac.trajectories import MinimumJerk, PosePath
+
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    task = Pose(panda, "panda_hand_tcp")
+    M0 = task.value(q0)
+    R_start = pin.exp3(np.array([0.05, 0.0, 0.0])) @ M0.rotation  # the hand starts 0.05 rad off
+    path = PosePath(MinimumJerk(tuple(M0.translation), tuple(M0.translation + [0.02, 0.03, -0.01]), 0.3), R_start,
+                    goal_rotation=pin.exp3(np.array([0.3, -0.4, 0.35])) @ M0.rotation, rotation_duration=0.3)
+    reg = PinocchioRegressor(panda)
+    ctrl = AdaptiveController(task, path, reg, K_r=100 * panda.mass_matrix(q0), Gamma_inv=0.02, gamma=10.0,
+                              lam=-1.0, objective=Quadratic(q0, 1.0), weighting=PaperWeighting(),
+                              theta_hat0=reg.parameters_of(panda), adapt=False)
+    res = simulate(ctrl, PinocchioPlant(panda), q0, duration=0.4, output_period=0.01)
+    return res.save(tmp_path / "pose.npz"), path
+
+
+def _replay_clips(robot, run, fps, monkeypatch):
+    """Replay ``run`` and return the animation's clips by node name (relative to the scene root)."""
+    import meshcat
+
+    from rac.viz.animate import replay
+
+    got = {}
+    real = meshcat.Visualizer.set_animation
+
+    def keep(self, anim, **kw):
+        got["anim"] = anim
+        return real(self, anim, **kw)
+
+    monkeypatch.setattr(meshcat.Visualizer, "set_animation", keep)
+    with MeshcatViewer(robot, frame="panda_hand_tcp") as v:
+        n = replay(v, run, fps=fps)
+    clips = {str(p.lower()).rsplit("/rac/", 1)[-1]: c for p, c in got["anim"].clips.items()}
+    return n, clips
+
+
+def _quat_to_matrix(xyzw):
+    x, y, z, w = xyzw
+    return pin.Quaternion(w, x, y, z).toRotationMatrix()
+
+
+def test_pose_replay_draws_the_desired_frame_and_old_files_still_replay(panda, tmp_path, monkeypatch):
+    """A pose run records R_d: its replay animates a second triad, the desired frame, at the path's
+    SE3 (frames at the samples' times: fps = 100 with 10 ms samples), besides the actual one. A file
+    saved without R_d (as before it was recorded) replays with the actual frame only."""
+    path_file, path = _pose_run(panda, tmp_path)
+    n, clips = _replay_clips(panda, load_run(path_file), 100, monkeypatch)
+    assert n == 41 and {"frame", "target_frame"} <= set(clips)
+    pos, quat = clips["target_frame"].tracks["position"], clips["target_frame"].tracks["quaternion"]
+    assert pos.frames == quat.frames == list(range(n))
+    for k in range(n):
+        M_d = path.sample(k / 100)[0]
+        np.testing.assert_allclose(pos.values[k], M_d.translation, atol=1e-9)
+        np.testing.assert_allclose(_quat_to_matrix(quat.values[k]), M_d.rotation, atol=1e-9)
+    # the actual triad is the hand's own frame, 0.05 rad off the desired one at the start
+    actual0 = _quat_to_matrix(clips["frame"].tracks["quaternion"].values[0])
+    np.testing.assert_allclose(actual0, Pose(panda, "panda_hand_tcp").value(load_run(path_file).q[0]).rotation,
+                               atol=1e-9)
+    assert np.linalg.norm(pin.log3(actual0.T @ _quat_to_matrix(quat.values[0]))) == pytest.approx(0.05, abs=1e-9)
+
+    old = load_run(path_file)
+    del old.signals["R_d"]
+    old_file = old.save(tmp_path / "old.npz")
+    assert load_run(old_file).R_d is None
+    n_old, clips_old = _replay_clips(panda, load_run(old_file), 100, monkeypatch)
+    assert n_old == n and "frame" in clips_old and "target_frame" not in clips_old

@@ -35,12 +35,12 @@ def record_bytes(controller, n_samples: int) -> int:
     """Estimated peak bytes of recording ``n_samples`` samples of ``controller``'s run.
 
     Per sample: q, q̇, τ (n each), θ̂ (p), x, x_d (k each), e (m), and the adaptive law's
-    signals v, a, ρ (n each), w, σ, V; float64, and twice that because the result is
-    cut out of the preallocated arrays at the end.
+    signals v, a, ρ (n each), w, σ, V, and for a pose task (m = 6) the desired rotation R_d (9);
+    float64, and twice that because the result is cut out of the preallocated arrays at the end.
     """
     n, p = int(controller.n), int(controller.p)
     m = int(getattr(getattr(controller, "task", None), "dim", n) or n)
-    floats = 3 * n + p + 3 * m + 3 * n + 3
+    floats = 3 * n + p + 3 * m + 3 * n + 3 + (9 if m == 6 else 0)
     return 2 * 8 * floats * int(n_samples)
 
 

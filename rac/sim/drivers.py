@@ -35,6 +35,7 @@ from ..controllers.base import Controller, ControllerOutput
 from ..errors import (ArgumentError, EffortLimitWarning, LimitError, NonFiniteError, SimulationDivergedError,
                       SingularJacobianError)
 from ._guards import check_memory, stall_monitor
+from .desired import SIGNAL as DESIRED_ROTATION, desired_rotation
 from .limits import limit_report
 from .integrate import DEFAULT_METHOD, SCIPY_METHODS, canonical_method, rk4_steps, scipy_solver
 from .plant import Plant
@@ -75,6 +76,7 @@ class _Recorder:
         self.signals: dict = {}
         self.count = 0
         self.tau_applied: np.ndarray | None = None  # what the plant applied (sampled loops)
+        self.R_d = desired_rotation(controller)  # pose tasks: the desired rotation, signal R_d
 
     def applied(self, i: int, tau) -> None:
         """Note the torque the plant applied over the period starting at sample i."""
@@ -90,6 +92,8 @@ class _Recorder:
         self.tau, self.x, self.x_d, self.e = full(out.tau), full(out.x), full(out.x_d), full(out.e)
         self.signals = {k: full(v) for k, v in out.signals.items()}
         self.signals["V"] = np.full(N, np.nan)
+        if self.R_d is not None:
+            self.signals[DESIRED_ROTATION] = np.full((N, 3, 3), np.nan)
 
     def record(self, t: float, q, qd, th, out: ControllerOutput) -> None:
         i = self.count
@@ -99,6 +103,8 @@ class _Recorder:
         self.tau[i], self.x[i], self.x_d[i], self.e[i] = out.tau, out.x, out.x_d, out.e
         for k, v in out.signals.items():
             self.signals[k][i] = v
+        if self.R_d is not None:
+            self.signals[DESIRED_ROTATION][i] = self.R_d(t)
         V = None
         if self.theta_true is not None:
             V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)

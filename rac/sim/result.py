@@ -3,8 +3,10 @@
 Format ``rac.SimulationResult/2``: one ``.npz`` (no pickle) with the arrays ``t``,
 ``q``, ``qd``, ``tau``, ``theta_hat``, ``x``, ``x_d``, ``e``, one array
 ``signal.<name>`` per named controller signal (for the adaptive law ``v``, ``a``,
-``rho``, ``w``, ``sigma`` and Theorem 1's ``V``), optionally ``theta_true``, and a
-JSON string ``meta``. Files of format 1 (arrays ``v``, ``w``, ``V`` at top level)
+``rho``, ``w``, ``sigma`` and Theorem 1's ``V``; for a pose task ``R_d``, the desired
+rotation (N, 3, 3), as x_d holds only the desired position), optionally ``theta_true``, and a
+JSON string ``meta``. Files without ``R_d`` (pose runs saved before it was recorded) load
+with :attr:`SimulationResult.R_d` None. Files of format 1 (arrays ``v``, ``w``, ``V`` at top level)
 still load.
 """
 
@@ -34,7 +36,8 @@ class SimulationResult:
         x: (N, k) task position (k = m, or 3 for a pose task).   x_d: (N, k).
         e: (N, m) task error.
         signals: named signals the controller returned at each sample, (N, ...) each;
-            ``V`` is Theorem 1's Lyapunov function when the plant's θ was known.
+            ``V`` is Theorem 1's Lyapunov function when the plant's θ was known; ``R_d``
+            (N, 3, 3) the desired rotation of a pose task (:attr:`R_d`).
         theta_true: (p,) the plant's parameters in the controller's parameterisation, or None.
         joint_limit_violations: number of times a joint left its [lower, upper] range.
         joint_limit_samples: number of samples with some joint outside its range.
@@ -65,6 +68,11 @@ class SimulationResult:
         if name in self.signals:
             return self.signals[name]
         return np.full(len(self.t), np.nan)
+
+    @property
+    def R_d(self) -> np.ndarray | None:
+        """Desired end-effector rotation (N, 3, 3) of a pose run (the desired pose is (x_d, R_d)), or None."""
+        return self.signals.get("R_d")
 
     @property
     def limits(self) -> dict:

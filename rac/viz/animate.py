@@ -9,7 +9,8 @@ second of animation: frame k shows simulated time ``t0 + k·speed/fps``. Per fra
 * the target sphere at x_d(t);
 * the end-effector trace, as one piece per frame that becomes visible at that
   frame (a growing trace; meshcat cannot animate a line's vertices);
-* the end-effector triad (pose tasks).
+* the end-effector triad and, if the run recorded its desired rotation R_d, the
+  desired frame's triad (pose tasks).
 
 Only one animation exists per scene (meshcat's ``set_animation`` replaces it).
 """
@@ -17,6 +18,7 @@ Only one animation exists per scene (meshcat's ``set_animation`` replaces it).
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from ..errors import ViewerError
 from .meshcat_viewer import ROOT, MeshcatViewer
@@ -31,6 +33,24 @@ def resample(t: np.ndarray, values: np.ndarray, times: np.ndarray) -> np.ndarray
     flat = v.reshape(len(t), -1)
     out = np.column_stack([np.interp(times, t, flat[:, j]) for j in range(flat.shape[1])])
     return out.reshape((len(times),) + v.shape[1:])
+
+
+def resample_rotations(t: np.ndarray, R: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Rotations R (N, 3, 3) sampled at ``t`` (N,), interpolated along the geodesic onto ``times`` (K,).
+
+    Between t_j and t_{j+1}: R_j exp(α log(R_jᵀ R_{j+1})), α = (τ − t_j) / (t_{j+1} − t_j);
+    outside [t_0, t_{N−1}] the end rotation.
+    """
+    R = np.asarray(R, float)
+    out = np.empty((len(times), 3, 3))
+    for k, tau in enumerate(times):
+        j = int(np.clip(np.searchsorted(t, tau, side="right") - 1, 0, len(t) - 1))
+        if j == len(t) - 1 or tau <= t[j]:
+            out[k] = R[j]
+            continue
+        a = (tau - t[j]) / (t[j + 1] - t[j])
+        out[k] = R[j] @ pin.exp3(a * pin.log3(R[j].T @ R[j + 1]))
+    return out
 
 
 def frame_times(t0: float, t1: float, fps: float, speed: float) -> np.ndarray:
@@ -49,7 +69,8 @@ def frame_times(t0: float, t1: float, fps: float, speed: float) -> np.ndarray:
 
 def animate(viewer: MeshcatViewer, t: np.ndarray, q: np.ndarray, *, x_d: np.ndarray | None = None,
             path: np.ndarray | None = None, fps: float = 30.0, speed: float = 1.0, trace: bool = True,
-            pose: bool = False, play: bool = True, repetitions: int = 1, frame_camera: bool = True) -> int:
+            pose: bool = False, play: bool = True, repetitions: int = 1, frame_camera: bool = True,
+            R_d: np.ndarray | None = None) -> int:
     """Load an animation of the arm along samples (t, q) into the viewer.
 
     Args:
@@ -62,6 +83,8 @@ def animate(viewer: MeshcatViewer, t: np.ndarray, q: np.ndarray, *, x_d: np.ndar
         speed: simulated seconds per second of animation (1 = real time).
         trace: draw the growing end-effector trace.
         pose: draw the end-effector frame as a triad.
+        R_d: (N, 3, 3) desired rotations (pose tasks): the desired frame is drawn as a
+            second, paler triad at (x_d, R_d), which needs ``x_d`` (3-D).
         play: start playing at once.   repetitions: times to play (meshcat loops).
         frame_camera: point the camera at the arm over the whole motion.
 
@@ -86,6 +109,14 @@ def animate(viewer: MeshcatViewer, t: np.ndarray, q: np.ndarray, *, x_d: np.ndar
         ok = np.isfinite(x_d).all(axis=1)
         if ok.any():
             Xd = viewer.to_world(resample(t[ok], x_d[ok], times) if ok.sum() > 1 else np.repeat(x_d[ok], len(times), 0))
+    Rd = None
+    if R_d is not None:
+        R_d = np.asarray(R_d, dtype=float)
+        if R_d.shape != (len(t), 3, 3) or Xd is None:
+            raise ViewerError(f"animate needs R_d of shape ({len(t)}, 3, 3) with a 3-D x_d, got {R_d.shape}")
+        okr = np.isfinite(R_d).all(axis=(1, 2))
+        if okr.any():
+            Rd = resample_rotations(t[okr], R_d[okr], times)
     draw_path = path if path is not None else (x_d[np.isfinite(x_d).all(axis=1)] if x_d is not None else None)
     draw_path = None if draw_path is None or len(draw_path) < 2 else viewer.to_world(draw_path)
 
@@ -110,10 +141,16 @@ def animate(viewer: MeshcatViewer, t: np.ndarray, q: np.ndarray, *, x_d: np.ndar
                 f[f"{ROOT}/target"].set_transform(T)
             if pose:
                 f[f"{ROOT}/frame"].set_transform(viewer.frame_placement(qk).homogeneous)
+            if Rd is not None:
+                T = np.eye(4)
+                T[:3, :3], T[:3, 3] = Rd[k], Xd[k]
+                f[f"{ROOT}/target_frame"].set_transform(T)
     if Xd is not None:
         viewer.set_target(Xd[0])
     if pose:
         viewer.set_frame("frame", viewer.frame_placement(Q[0]))
+    if Rd is not None:
+        viewer.set_frame("target_frame", pin.SE3(Rd[0], Xd[0]), opacity=0.45)
     if trace and len(times) > 1:
         viewer.clear_trace()
         _trace_pieces(viewer, anim, t, ee, times)
@@ -152,7 +189,9 @@ def replay(viewer: MeshcatViewer, result, *, fps: float = 30.0, speed: float = 1
     """Animate a :class:`~rac.sim.SimulationResult` (its q, x_d and the end-effector trace).
 
     ``pose`` (draw the end-effector triad) defaults to True when the run's task error
-    has 6 components (a pose task). Returns the number of frames.
+    has 6 components (a pose task). A pose run that recorded its desired rotation
+    (signal ``R_d``) also shows the desired frame, a paler triad at (x_d, R_d); a run
+    saved without it shows the actual frame only. Returns the number of frames.
     """
     ok = np.isfinite(result.q).all(axis=1)
     if not ok.any():
@@ -161,7 +200,10 @@ def replay(viewer: MeshcatViewer, result, *, fps: float = 30.0, speed: float = 1
     if pose is None:
         pose = result.e.ndim == 2 and result.e.shape[1] == 6
     x_d = result.x_d[:n_ok] if result.x_d.size else None
-    return animate(viewer, result.t[:n_ok], result.q[:n_ok], x_d=x_d, fps=fps, speed=speed, play=play, pose=pose)
+    R_d = result.signals.get("R_d")
+    R_d = R_d[:n_ok] if pose and R_d is not None and x_d is not None and x_d.shape[1] == 3 else None
+    return animate(viewer, result.t[:n_ok], result.q[:n_ok], x_d=x_d, fps=fps, speed=speed, play=play, pose=pose,
+                   R_d=R_d)
 
 
 #: joint-space speed of a self-motion animation at speed 1 (rad/s, or m/s for prismatic joints)
