@@ -220,3 +220,22 @@ def test_position_runs_record_no_desired_rotation(adaptive_run, tmp_path):
     _, _, res = adaptive_run
     assert res.R_d is None and "R_d" not in res.signals
     assert SimulationResult.load(res.save(tmp_path / "planar.npz")).R_d is None
+
+
+def test_desired_rotation_never_forces_a_lazy_output(panda):
+    """The native path's outputs compute ``target`` only when read (a Python re-evaluation): the
+    recorder's R_d then comes from the trajectory, with the same value, and the output stays lazy."""
+    from rac.controllers.laz import _LazyOutput
+    from rac.sim.desired import desired_rotation
+
+    ctrl, path, q0 = _pose_controller(panda)
+    full = ctrl.evaluate(0.2, q0, np.zeros(7), ctrl.theta_hat0)
+
+    def fill():
+        raise AssertionError("the lazy fields were computed")
+
+    lazy = _LazyOutput(fill, tau=full.tau, theta_hat_dot=full.theta_hat_dot, x=full.x, x_d=full.x_d, e=full.e)
+    R_d = desired_rotation(ctrl)
+    np.testing.assert_allclose(R_d(0.2, lazy), path.sample(0.2)[0].rotation, atol=0)
+    np.testing.assert_allclose(R_d(0.2, full), full.target.rotation, atol=0)
+    assert "target" not in vars(lazy)

@@ -18,8 +18,13 @@ import numpy as np
 SIGNAL = "R_d"
 
 
-def desired_rotation(controller) -> Callable[[float], np.ndarray] | None:
-    """t ↦ R_d(t) (3, 3) for a pose-task controller with a trajectory, else None."""
+def desired_rotation(controller) -> Callable[[float, object], np.ndarray] | None:
+    """(t, output) ↦ R_d(t) (3, 3) for a pose-task controller with a trajectory, else None.
+
+    The rotation of the output's ``target`` when the output already holds it (the Python
+    paths of the adaptive law: no cost), else of ``trajectory.sample(t)`` (≈ 17 µs; the
+    native path computes ``target`` only on demand, by a Python re-evaluation).
+    """
     from ..tasks import Pose
 
     c = controller
@@ -29,7 +34,8 @@ def desired_rotation(controller) -> Callable[[float], np.ndarray] | None:
     if not isinstance(task, Pose) or not hasattr(trajectory, "sample"):
         return None
 
-    def rotation(t: float) -> np.ndarray:
-        return Pose._split(trajectory.sample(t)[0])[1]
+    def rotation(t: float, out=None) -> np.ndarray:
+        target = getattr(out, "__dict__", {}).get("target")  # never triggers a lazy evaluation
+        return Pose._split(target if target is not None else trajectory.sample(t)[0])[1]
 
     return rotation

@@ -104,7 +104,7 @@ class _Recorder:
         for k, v in out.signals.items():
             self.signals[k][i] = v
         if self.R_d is not None:
-            self.signals[DESIRED_ROTATION][i] = self.R_d(t)
+            self.signals[DESIRED_ROTATION][i] = self.R_d(t, out)
         V = None
         if self.theta_true is not None:
             V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
