@@ -21,7 +21,7 @@ from rac.tasks import PlanarPosition, Pose, Position
 from rac.viz.animate import frame_times, resample
 from rac.viz.meshcat_viewer import MeshcatViewer, is_planar
 from rac.viz.runfile import load_run, robot_for_run
-from rac.viz.selfmotion import trace_self_motion
+from rac.viz.selfmotion import animation_path
 from rac.viz.server import MeshcatServer
 from rac.viz.shapes import tube
 from rac.viz.stream import LivePublisher, path_points
@@ -136,12 +136,13 @@ def test_rpr_self_motion_keeps_the_end_effector_fixed():
     robot = load_robot("rpr")
     task = PlanarPosition(robot, "ee")
     x0 = task.value(Q0)
-    path = trace_self_motion(task, Q0, step=0.01)
+    path = animation_path(task, Q0, ds=0.01)
     ee = np.array([task.value(q) for q in path.q])
     assert np.abs(ee - x0).max() < 1e-9
     # a real motion: phi1 sweeps more than a radian, r1 goes to its upper limit 1 m at both ends
     assert np.ptp(path.q[:, 0]) > 1.0
-    assert path.stops == ("joint limit", "joint limit")
+    assert not path.closed
+    assert all(r.startswith("joint limit") for r in path.stop_reasons.values())
     assert path.q[[0, -1], 1].min() > 1.0 - 0.02
     # each step is along ker J (first order): J dq = O(h^2)
     for k in range(0, len(path.q) - 1, 25):
@@ -154,7 +155,7 @@ def test_rpr_self_motion_keeps_the_end_effector_fixed():
 def test_panda_self_motion_pose_fixed_and_chosen_direction(panda):
     pose = Pose(panda, "panda_hand_tcp")
     M0 = pose.value(PANDA_READY)
-    path = trace_self_motion(pose, PANDA_READY, step=0.02)
+    path = animation_path(pose, PANDA_READY, ds=0.02)
     for q in path.q[::10]:
         M = pose.value(q)
         assert np.linalg.norm(M.translation - M0.translation) < 1e-9
@@ -163,7 +164,7 @@ def test_panda_self_motion_pose_fixed_and_chosen_direction(panda):
     # r = 4 for the position task: the path starts along the direction chosen (joint 7 alone)
     task = Position(panda, "panda_hand_tcp")
     d = np.eye(7)[6]
-    path = trace_self_motion(task, PANDA_READY, step=0.02, direction=d)
+    path = animation_path(task, PANDA_READY, ds=0.02, direction=d)
     k0 = int(np.argmin(np.linalg.norm(path.q - PANDA_READY, axis=1)))
     step = path.q[k0 + 1] - path.q[k0]
     assert step @ d / np.linalg.norm(step) > 0.99  # joint 7 only moves the hand's orientation
@@ -172,10 +173,13 @@ def test_panda_self_motion_pose_fixed_and_chosen_direction(panda):
 
 def test_self_motion_bad_input(rpr):
     task = PlanarPosition(load_robot("rpr"), "ee")
-    with pytest.raises(ValueError, match="outside the joint limits"):
-        trace_self_motion(task, [0.0, 1.5, 0.0])
-    with pytest.raises(ValueError, match="step"):
-        trace_self_motion(task, Q0, step=0.0)
+    with pytest.raises(RacError, match="outside the joint limits: r1 = 1.5") as exc:
+        animation_path(task, [0.0, 1.5, 0.0])
+    assert isinstance(exc.value, ValueError)
+    with pytest.raises(RacError, match="ds"):
+        animation_path(task, Q0, ds=0.0)
+    with pytest.raises(RacError, match=r"direction .* shape \(3,\)"):
+        animation_path(task, Q0, direction=[1.0, 0.0])
 
 
 # -- animation sampling -----------------------------------------------------------------------
@@ -187,6 +191,17 @@ def test_frame_times_and_resampling():
     np.testing.assert_allclose(resample(ts, np.c_[ts, 2 * ts], np.array([0.25, 0.5])), [[0.25, 0.5], [0.5, 1.0]])
     with pytest.raises(ValueError, match="speed"):
         frame_times(0, 1, 30, 0)
+
+
+def test_rotation_resampling_follows_the_geodesic():
+    from rac.viz.animate import resample_rotations
+
+    w = np.array([0.3, -0.2, 0.9])
+    R0 = pin.utils.rpyToMatrix(0.1, 0.2, 0.3)
+    Rs = np.array([pin.exp3(k * w) @ R0 for k in range(3)])  # a constant-rate turn about one axis
+    out = resample_rotations(np.array([0.0, 1.0, 2.0]), Rs, np.array([-1.0, 0.25, 1.5, 2.0, 3.0]))
+    for R, a in zip(out, (0.0, 0.25, 1.5, 2.0, 2.0)):
+        np.testing.assert_allclose(R, pin.exp3(a * w) @ R0, atol=1e-12)
 
 
 # -- streaming --------------------------------------------------------------------------------
@@ -407,6 +422,78 @@ def test_self_motion_animation_from_a_given_path(viewer):
     the animation has twice its duration in frames."""
     from rac.viz.animate import animate_self_motion, SELF_MOTION_RATE
 
-    path = trace_self_motion(PlanarPosition(load_robot("rpr"), "ee"), Q0, step=0.02)
+    path = animation_path(PlanarPosition(load_robot("rpr"), "ee"), Q0, ds=0.02)
     n = animate_self_motion(viewer, (path.s, path.q), viewer.ee_position(Q0), fps=30)
-    assert n == pytest.approx(2 * path.s[-1] / SELF_MOTION_RATE * 30 + 1, abs=2)
+    assert n == pytest.approx(2 * path.length / SELF_MOTION_RATE * 30 + 1, abs=2)
+    assert animate_self_motion(viewer, path, viewer.ee_position(Q0), fps=30) == n
+
+
+def _pose_run(panda, tmp_path):
+    """A 0.4 s Panda pose run whose desired frame starts 0.05 rad off the hand's and turns, saved; and the path."""
+    from rac import AdaptiveController, PaperWeighting, PinocchioPlant, PinocchioRegressor, Quadratic
+    from rac.trajectories import MinimumJerk, PosePath
+
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    task = Pose(panda, "panda_hand_tcp")
+    M0 = task.value(q0)
+    R_start = pin.exp3(np.array([0.05, 0.0, 0.0])) @ M0.rotation  # the hand starts 0.05 rad off
+    path = PosePath(MinimumJerk(tuple(M0.translation), tuple(M0.translation + [0.02, 0.03, -0.01]), 0.3), R_start,
+                    goal_rotation=pin.exp3(np.array([0.3, -0.4, 0.35])) @ M0.rotation, rotation_duration=0.3)
+    reg = PinocchioRegressor(panda)
+    ctrl = AdaptiveController(task, path, reg, K_r=100 * panda.mass_matrix(q0), Gamma_inv=0.02, gamma=10.0,
+                              lam=-1.0, objective=Quadratic(q0, 1.0), weighting=PaperWeighting(),
+                              theta_hat0=reg.parameters_of(panda), adapt=False)
+    res = simulate(ctrl, PinocchioPlant(panda), q0, duration=0.4, output_period=0.01)
+    return res.save(tmp_path / "pose.npz"), path
+
+
+def _replay_clips(robot, run, fps, monkeypatch):
+    """Replay ``run`` and return the animation's clips by node name (relative to the scene root)."""
+    import meshcat
+
+    from rac.viz.animate import replay
+
+    got = {}
+    real = meshcat.Visualizer.set_animation
+
+    def keep(self, anim, **kw):
+        got["anim"] = anim
+        return real(self, anim, **kw)
+
+    monkeypatch.setattr(meshcat.Visualizer, "set_animation", keep)
+    with MeshcatViewer(robot, frame="panda_hand_tcp") as v:
+        n = replay(v, run, fps=fps)
+    clips = {str(p.lower()).rsplit("/rac/", 1)[-1]: c for p, c in got["anim"].clips.items()}
+    return n, clips
+
+
+def _quat_to_matrix(xyzw):
+    x, y, z, w = xyzw
+    return pin.Quaternion(w, x, y, z).toRotationMatrix()
+
+
+def test_pose_replay_draws_the_desired_frame_and_old_files_still_replay(panda, tmp_path, monkeypatch):
+    """A pose run records R_d: its replay animates a second triad, the desired frame, at the path's
+    SE3 (frames at the samples' times: fps = 100 with 10 ms samples), besides the actual one. A file
+    saved without R_d (as before it was recorded) replays with the actual frame only."""
+    path_file, path = _pose_run(panda, tmp_path)
+    n, clips = _replay_clips(panda, load_run(path_file), 100, monkeypatch)
+    assert n == 41 and {"frame", "target_frame"} <= set(clips)
+    pos, quat = clips["target_frame"].tracks["position"], clips["target_frame"].tracks["quaternion"]
+    assert pos.frames == quat.frames == list(range(n))
+    for k in range(n):
+        M_d = path.sample(k / 100)[0]
+        np.testing.assert_allclose(pos.values[k], M_d.translation, atol=1e-9)
+        np.testing.assert_allclose(_quat_to_matrix(quat.values[k]), M_d.rotation, atol=1e-9)
+    # the actual triad is the hand's own frame, 0.05 rad off the desired one at the start
+    actual0 = _quat_to_matrix(clips["frame"].tracks["quaternion"].values[0])
+    np.testing.assert_allclose(actual0, Pose(panda, "panda_hand_tcp").value(load_run(path_file).q[0]).rotation,
+                               atol=1e-9)
+    assert np.linalg.norm(pin.log3(actual0.T @ _quat_to_matrix(quat.values[0]))) == pytest.approx(0.05, abs=1e-9)
+
+    old = load_run(path_file)
+    del old.signals["R_d"]
+    old_file = old.save(tmp_path / "old.npz")
+    assert load_run(old_file).R_d is None
+    n_old, clips_old = _replay_clips(panda, load_run(old_file), 100, monkeypatch)
+    assert n_old == n and "frame" in clips_old and "target_frame" not in clips_old
