@@ -102,6 +102,21 @@ def test_report_has_a_row_for_every_claim(quick):
         assert f"]({f.name})" in text
 
 
+def test_lap_to_lap_claims_compare_seconds_one_lap_apart(quick):
+    """The lap-to-lap ratio divides the last second's RMS by the one 5 s (a lap) earlier; a run too
+    short for that (--quick: 2 s) is not judged on it ("not run" with the reason), never compared
+    with its first second."""
+    per = [0.1 * (k + 1) for k in range(10)]  # a 10 s run: seconds 0..9
+    assert report_mod._trend({"e_rms_per_s": per}) == pytest.approx(per[9] / per[4], rel=1e-15)
+    assert report_mod._trend({"e_rms_per_s": per[:2]}) is None
+    assert report_mod._trend({"e_rms_per_s": per[:6]}) == pytest.approx(per[5] / per[0], rel=1e-15)
+    out, _ = quick
+    claims = (out / "report.md").read_text().split("## Claims", 1)[1].split("\n## ", 1)[0]
+    for needle in ("non-adaptive law (θ̂ = (1,1,1,1,1), w_t = 1): a steady-state", "converge to zero, slowly"):
+        rows = [ln for ln in claims.splitlines() if needle in ln]
+        assert rows and all("**not run**" in r and "shorter than a lap" in r for r in rows), needle
+
+
 @pytest.mark.slow
 def test_quick_run_states_its_real_rms_window(quick):
     """--quick runs last 2 s: e_rms_last_5s covers those 2 s (checked against the saved samples), the
