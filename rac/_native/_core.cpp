@@ -599,6 +599,14 @@ struct Core {
   static void reset_ax0(Core& c) { c.ax[0] = -c.model.gravity; }
 };
 
+// nanobind's ndarray arguments, for the implicit step (its cost is the implicit update's, not these)
+typedef nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu> In;
+typedef nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> Out;
+
+static bool sizes_ok(const Core& c, const In& q, const In& qd, const In& th) {
+  return (int)q.shape(0) == c.n && (int)qd.shape(0) == c.n && (int)th.shape(0) == c.p;
+}
+
 // A float64 vector argument: its data and length. An aligned, native-endian, C-contiguous 1-D
 // float64 ndarray (writable for outputs) is read in place; another ndarray input is converted
 // (a contiguous float64 copy, held until the call returns), as nanobind's casters did; anything
