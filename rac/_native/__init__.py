@@ -204,3 +204,58 @@ def native_core(ctrl):
     except ValueError as exc:
         return None, str(exc)
     return core, ""
+
+
+def _inertia_rows(model) -> np.ndarray:
+    """(n, 10): mass, lever (3) and the rotational inertia about the centre of mass as Pinocchio's
+    Symmetric3 stores it (xx, yx, yy, zx, zy, zz), per joint body."""
+    rows = []
+    for i in range(1, model.njoints):
+        Y = model.inertias[i]
+        I = np.asarray(Y.inertia)
+        rows.append([Y.mass, *np.asarray(Y.lever), I[0, 0], I[1, 0], I[1, 1], I[2, 0], I[2, 1], I[2, 2]])
+    return np.array(rows, dtype=float)
+
+
+def closed_loop(ctrl, plant):
+    """(f, "") with ``f(t, y, ydot) -> code`` the continuous closed loop's ẏ in one native call, or
+    (None, reason).
+
+    ``f`` writes ẏ = (q̇, q̈, θ̂̇) for y = (q, q̇, θ̂) into ``ydot``: the controller's native rates (the
+    same τ and θ̂̇, the same checks) and the plant's ABA, and returns 0, or a non-zero code where
+    the caller must recompute by the Python path (which raises the error). Taken when the
+    controller runs natively and the plant is a plain :class:`~rac.sim.PinocchioPlant` (no torque
+    limiter, no disturbance; friction and armature are fine) whose native ABA gives, bit for bit,
+    pin.aba's q̈ on a few random states (checked here); otherwise the simulator calls
+    ``controller.rates`` and ``plant.acceleration``, with the same results.
+    """
+    from ..controllers.laz import AdaptiveController
+    from ..sim.pinocchio_plant import PinocchioPlant
+
+    core = getattr(ctrl, "_native", None)
+    if core is None:
+        return None, "the controller does not run natively"
+    if not isinstance(ctrl, AdaptiveController) or type(ctrl).rates is not AdaptiveController.rates:
+        return None, "the controller's rates are not AdaptiveController's"
+    if type(plant) is not PinocchioPlant or plant._rhs_acceleration() is None:
+        return None, "the plant is not a plain PinocchioPlant (no torque limiter, no disturbance)"
+    if not hasattr(core, "closed_loop"):
+        return None, f"the native extension predates the fused right-hand side; re{_BUILD}"
+    model, n = plant.model, ctrl.n
+    try:
+        types, axes, parents, placements = model_arrays(model)
+        if len(types) != n:
+            raise ValueError("the plant has another number of joints")
+        core.set_plant(types, axes, parents, placements, np.asarray(model.gravity.linear, dtype=float),
+                       _inertia_rows(model), np.asarray(plant.armature, dtype=float),
+                       np.asarray(plant.friction, dtype=float))
+    except ValueError as exc:
+        return None, str(exc)
+    rng = np.random.default_rng(3)
+    qdd = np.empty(n)
+    for _ in range(3):  # the same q̈ as pin.aba, bit for bit, or not used
+        q = plant.robot.random_configuration(rng)
+        qd, tau = rng.standard_normal((2, n))
+        if core.plant_acceleration(q, qd, tau, qdd) or not np.array_equal(qdd, plant.acceleration(0.0, q, qd, tau)):
+            return None, "the native ABA does not reproduce pin.aba bit for bit on this machine"
+    return core.closed_loop, ""

@@ -14,6 +14,7 @@
 // side turns into rac's exceptions.
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -37,6 +38,7 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/regressor.hpp>
 #include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/aba.hpp>
 
 namespace nb = nanobind;
 namespace pin = pinocchio;
@@ -135,6 +137,66 @@ enum Code { OK = 0, SHAPE = 1, NONFINITE = 2, TOO_LARGE = 3, BAD_DT = 4, SINGULA
             BAD_THETA = 7, BAD_INPUT = 8, EFFORT = 9 };
 enum JointType { RX = 0, RY, RZ, PX, PY, PZ, RU, PU };
 
+// Joint i (a type code of JointType) of a model built from rac._native.model_arrays.
+static void add_joint(pin::Model& model, int type, const Eigen::Vector3d& ax, int par, const pin::SE3& M, int i) {
+  pin::JointIndex jid;
+  const std::string name = "j" + std::to_string(i);
+  switch (type) {
+    case RX: jid = model.addJoint(par, pin::JointModelRX(), M, name); break;
+    case RY: jid = model.addJoint(par, pin::JointModelRY(), M, name); break;
+    case RZ: jid = model.addJoint(par, pin::JointModelRZ(), M, name); break;
+    case PX: jid = model.addJoint(par, pin::JointModelPX(), M, name); break;
+    case PY: jid = model.addJoint(par, pin::JointModelPY(), M, name); break;
+    case PZ: jid = model.addJoint(par, pin::JointModelPZ(), M, name); break;
+    case RU: jid = model.addJoint(par, pin::JointModelRevoluteUnaligned(ax), M, name); break;
+    case PU: jid = model.addJoint(par, pin::JointModelPrismaticUnaligned(ax), M, name); break;
+    default: throw std::invalid_argument("unsupported joint type code");
+  }
+  if ((int)jid != i + 1 || model.joints[jid].idx_v() != i) throw std::invalid_argument("joints must be in model order");
+}
+
+// The simulated arm of rac.sim.PinocchioPlant (no limiter, no disturbance) for the fused closed-loop
+// right-hand side: its own model (true inertias, armature), friction, and ABA as pin.aba computes it.
+struct NativePlant {
+  pin::Model model;
+  pin::Data data;
+  VectorXd friction, u;
+  bool has_friction = false;
+  NativePlant(const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
+              const VectorXd& gravity, const MatrixXd& inertias, const VectorXd& armature, const VectorXd& friction_) {
+    const int n = (int)types.size();
+    if (inertias.rows() != n || inertias.cols() != 10 || armature.size() != n || friction_.size() != n)
+      throw std::invalid_argument("plant arrays of the wrong size");
+    for (int i = 0; i < n; ++i) {
+      const VectorXd pl = placements.row(i).transpose();
+      const double* r = pl.data();
+      Eigen::Matrix3d R;
+      R << r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8];
+      add_joint(model, types[i], axes.row(i).transpose(), parents[i], pin::SE3(R, Eigen::Vector3d(r[9], r[10], r[11])), i);
+      // (mass, lever, rotational inertia about the centre of mass) as the Python model holds them;
+      // the inertia as Symmetric3 stores it, (xx, yx, yy, zx, zy, zz)
+      const VectorXd z = inertias.row(i).transpose();
+      pin::Symmetric3::Vector6 I6;
+      I6 << z[4], z[5], z[6], z[7], z[8], z[9];
+      model.inertias[i + 1] = pin::Inertia(z[0], Eigen::Vector3d(z[1], z[2], z[3]), pin::Symmetric3(I6));
+    }
+    model.gravity = pin::Motion(gravity, Eigen::Vector3d::Zero());
+    model.armature = armature;
+    data = pin::Data(model);
+    friction = friction_;
+    has_friction = friction.cwiseAbs().maxCoeff() != 0.0;
+    u = VectorXd::Zero(n);
+  }
+  // q̈ into qdd (n), by ABA under τ - F_v q̇
+  void acceleration(const double* q, const double* qd, const double* tau, double* qdd) {
+    const int n = (int)u.size();
+    Eigen::Map<const VectorXd> Q(q, n), QD(qd, n), T(tau, n);
+    if (has_friction) u = T - friction.cwiseProduct(QD); else u = T;
+    pin::aba(model, data, Q, QD, u, pin::Convention::LOCAL);
+    Eigen::Map<VectorXd>(qdd, n) = data.ddq;
+  }
+};
+
 struct Core {
   pin::Model model;
   pin::Data data;
@@ -219,19 +281,7 @@ struct Core {
       VectorXd pl = placements.row(i).transpose();
       pin::SE3 M = se3(pl.data());
       int par = parents[i];
-      pin::JointIndex jid;
-      switch (types[i]) {
-        case RX: jid = model.addJoint(par, pin::JointModelRX(), M, "j" + std::to_string(i)); break;
-        case RY: jid = model.addJoint(par, pin::JointModelRY(), M, "j" + std::to_string(i)); break;
-        case RZ: jid = model.addJoint(par, pin::JointModelRZ(), M, "j" + std::to_string(i)); break;
-        case PX: jid = model.addJoint(par, pin::JointModelPX(), M, "j" + std::to_string(i)); break;
-        case PY: jid = model.addJoint(par, pin::JointModelPY(), M, "j" + std::to_string(i)); break;
-        case PZ: jid = model.addJoint(par, pin::JointModelPZ(), M, "j" + std::to_string(i)); break;
-        case RU: jid = model.addJoint(par, pin::JointModelRevoluteUnaligned(ax), M, "j" + std::to_string(i)); break;
-        case PU: jid = model.addJoint(par, pin::JointModelPrismaticUnaligned(ax), M, "j" + std::to_string(i)); break;
-        default: throw std::invalid_argument("unsupported joint type code");
-      }
-      if ((int)jid != i + 1 || model.joints[jid].idx_v() != i) throw std::invalid_argument("joints must be in model order");
+      add_joint(model, types[i], ax, par, M, i);
       bool prismatic = types[i] >= PX && types[i] <= PZ ? true : types[i] == PU;
       S[i + 1] = prismatic ? pin::Motion(ax, Eigen::Vector3d::Zero()) : pin::Motion(Eigen::Vector3d::Zero(), ax);
       parent[i + 1] = par;
@@ -597,6 +647,10 @@ struct Core {
   }
 
   static void reset_ax0(Core& c) { c.ax[0] = -c.model.gravity; }
+
+  // the fused closed-loop right-hand side's plant (set_plant) and its torque buffer
+  std::shared_ptr<NativePlant> plant;
+  VectorXd cl_tau;
 };
 
 // nanobind's ndarray arguments, for the implicit step (its cost is the implicit update's, not these)
@@ -777,6 +831,45 @@ NB_MODULE(_core, mod) {
              return std::isfinite(so) ? OK : BAD_TORQUE;
            })
       .def("set_inertias", &Core::set_inertias)
+      .def("set_plant",
+           [](Core& c, const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
+              const VectorXd& gravity, const MatrixXd& inertias, const VectorXd& armature, const VectorXd& friction) {
+             if ((int)types.size() != c.n) throw std::invalid_argument("the plant has another number of joints");
+             c.plant = std::make_shared<NativePlant>(types, axes, parents, placements, gravity, inertias, armature,
+                                                     friction);
+             c.cl_tau = VectorXd::Zero(c.n);
+           })
+      .def("plant_acceleration",  // q̈ of the plant set by set_plant, as pin.aba (for the tests)
+           [](Core& c, nb::handle q_, nb::handle qd_, nb::handle tau_, nb::handle qdd_) -> int {
+             VecArg q(q_, false), qd(qd_, false), tau(tau_, false), qdd(qdd_, true);
+             if (!c.plant || q.len != c.n || qd.len != c.n || tau.len != c.n || qdd.len != c.n) return SHAPE;
+             c.plant->acceleration(q.data, qd.data, tau.data, qdd.data);
+             return OK;
+           })
+      .def("closed_loop",
+           // ẏ of the closed loop y = (q, q̇, θ̂): rates()'s τ and θ̂̇ (the same checks) and the plant's
+           // q̈, in one call. Any code but OK: the caller recomputes by the Python path, which raises.
+           [](Core& c, double t, nb::handle y_, nb::handle yd_) -> int {
+             VecArg y(y_, false), yd(yd_, true);
+             const int n = c.n, p = c.p;
+             if (!c.plant || y.len != 2 * n + p || yd.len != 2 * n + p) return SHAPE;
+             const double *qp = y.data, *qdp = y.data + n, *thp = y.data + 2 * n;
+             double* ydp = yd.data;
+             double* taup = c.cl_tau.data();
+             double si = t;  // as rates
+             for (int i = 0; i < n; ++i) si += qp[i] + qdp[i];
+             for (int j = 0; j < p; ++j) si += thp[j];
+             if (!std::isfinite(si)) return BAD_INPUT;
+             int code = c.compute(t, qp, qdp, thp, taup, ydp + 2 * n);
+             if (code) return code;
+             double so = 0;
+             for (int i = 0; i < n; ++i) so += taup[i];
+             for (int j = 0; j < p; ++j) so += ydp[2 * n + j];
+             if (!std::isfinite(so)) return BAD_TORQUE;
+             for (int i = 0; i < n; ++i) ydp[i] = qdp[i];
+             c.plant->acceleration(qp, qdp, taup, ydp + n);
+             return OK;
+           })
       .def("set_effort", [](Core& c, const VectorXd& lim) { if ((int)lim.size() == c.n) c.effort = lim; })
       .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
       .def("signals",

@@ -224,6 +224,17 @@ def _acceleration(plant: Plant):
     return plant.acceleration if f is None else f
 
 
+def _fused_rhs(controller: Controller, plant: Plant):
+    """The native closed-loop right-hand side (:func:`rac._native.closed_loop`) for this controller and
+    plant, or None: the same ẏ as the Python one (controller.rates, plant.acceleration), faster."""
+    if getattr(controller, "_native", None) is None:
+        return None
+    from .. import _native
+
+    f, _ = _native.closed_loop(controller, plant)
+    return f
+
+
 def _joints(controller) -> int:
     """n of a controller, or ArgumentError if it is not a rac.Controller."""
     if not isinstance(controller, Controller):
@@ -331,6 +342,17 @@ def simulate(
         stats["nfev"] += 1
         return concat((qd, accel(t, q, qd, tau), thd))
 
+    fused = _fused_rhs(controller, plant)
+    if fused is not None:  # controller and plant in one native call; the Python path for what it refuses
+        python_rhs, size, empty = rhs, 2 * n + controller.p, np.empty
+
+        def rhs(t, y):
+            ydot = empty(size)
+            if fused(t, y, ydot):  # a failure (or an unusual y): the Python path computes it, or raises
+                return python_rhs(t, y)
+            stats["nfev"] += 1
+            return ydot
+
     def sample(i, y, rate: bool = True):
         """Record sample i at state y; returns ẏ there (the controller's output reused) if ``rate``."""
         q, qd, th = y[:n], y[n:n2], y[n2:]
@@ -346,7 +368,7 @@ def simulate(
     def info(complete: bool, reason: str | None = None) -> dict:
         d = {"method": method, "rtol": rtol if method != "rk4" else None,
              "atol": atol if method != "rk4" else None, "substeps": substeps if method == "rk4" else None,
-             "steps_accepted": stats["steps"], "rhs_evaluations": stats["nfev"],
+             "steps_accepted": stats["steps"], "rhs_evaluations": stats["nfev"], "native_rhs": fused is not None,
              "wall_time_s": time.perf_counter() - wall0, "complete": complete}
         if reason is not None:
             d["reason"] = reason
