@@ -102,6 +102,9 @@ def test_fused_rhs_is_refused_where_it_does_not_apply(panda):
 
     f, reason = _native.closed_loop(ctrl, Custom(panda))
     assert f is None and "PinocchioPlant" in reason
+    ctrl.rates = lambda *a: AdaptiveController.rates(ctrl, *a)  # an instance's own rates are called as such
+    f, reason = _native.closed_loop(ctrl, plain)
+    assert f is None and "rates" in reason
 
 
 @pytest.mark.parametrize("method", ["LSODA", "rk4"])

@@ -235,7 +235,8 @@ def closed_loop(ctrl, plant):
     core = getattr(ctrl, "_native", None)
     if core is None:
         return None, "the controller does not run natively"
-    if not isinstance(ctrl, AdaptiveController) or type(ctrl).rates is not AdaptiveController.rates:
+    if (not isinstance(ctrl, AdaptiveController) or type(ctrl).rates is not AdaptiveController.rates
+            or "rates" in vars(ctrl)):  # a subclass's or an instance's own rates
         return None, "the controller's rates are not AdaptiveController's"
     if type(plant) is not PinocchioPlant or plant._rhs_acceleration() is None:
         return None, "the plant is not a plain PinocchioPlant (no torque limiter, no disturbance)"
