@@ -278,6 +278,21 @@ def test_unsupported_joint_is_refused_clearly():
         _native.model_arrays(model)
 
 
+def test_an_extension_built_from_another_source_is_refused():
+    """The build compiles a digest of _core.cpp into the extension; one built from another version
+    (a pull without a rebuild) is refused at import with the command that fixes it, never run."""
+    assert _native._core.source_hash == _native.source_hash() is not None  # this build is current
+
+    class Old:  # an extension from before the digest existed, or from another source
+        pass
+
+    why = _native.stale_reason(Old(), _native.source_hash())
+    assert "built from another version" in why and "python -m rac._native.build" in why
+    Old.source_hash = "0123456789abcdef"
+    assert "0123456789abcdef" in _native.stale_reason(Old(), _native.source_hash())
+    assert _native.stale_reason(Old(), None) == ""  # no source shipped: nothing to compare
+
+
 def test_not_built_raises_when_native_is_requested(monkeypatch, panda):
     monkeypatch.setattr(_native, "_core", None)
     task = Position(panda, FRAME["panda"])

@@ -13,11 +13,35 @@ RPRRegressor. Otherwise it returns the reason, which the controller reports.
 
 from __future__ import annotations
 
+import hashlib
 import importlib.util
+from pathlib import Path
 
 import numpy as np
 
 _BUILD = "build it with `python -m rac._native.build` (README, Performance)"
+_SOURCE = Path(__file__).with_name("_core.cpp")
+
+
+def source_hash() -> str | None:
+    """A digest of ``_core.cpp`` as it is now (None if the source is not shipped); the build
+    compiles it into the extension, so an extension built from another version is refused."""
+    try:
+        return hashlib.sha256(_SOURCE.read_bytes()).hexdigest()[:16]
+    except OSError:
+        return None
+
+
+def stale_reason(core, expected: str | None) -> str:
+    """Why an imported extension does not match the source ("" when it does, or cannot be told)."""
+    built = getattr(core, "source_hash", None)
+    if expected is None or built == expected:
+        return ""
+    what = f"digest {built}" if built else "an older build, without a digest"
+    return (f"the native extension was built from another version of rac/_native/_core.cpp ({what}; the source "
+            f"now is {expected}); re{_BUILD}")
+
+
 if importlib.util.find_spec(__name__ + "._core") is None:  # the compiled extension is optional
     _core = None
     IMPORT_ERROR = f"the native extension is not built; {_BUILD}"
@@ -28,7 +52,9 @@ else:
         _core = None
         IMPORT_ERROR = f"the native extension failed to load ({_exc}); re{_BUILD}"
     else:
-        IMPORT_ERROR = ""
+        IMPORT_ERROR = stale_reason(_core, source_hash())  # e.g. after a pull, before a rebuild
+        if IMPORT_ERROR:
+            _core = None
 
 #: Pinocchio joint model short names the native step implements, with its type codes
 JOINT_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointModelPX": 3, "JointModelPY": 4,

@@ -32,6 +32,10 @@
 #include <pinocchio/algorithm/regressor.hpp>
 #include <pinocchio/algorithm/crba.hpp>
 
+#ifndef RAC_SOURCE_HASH  // set by rac/_native/build.py: the digest of this file, checked at import
+#define RAC_SOURCE_HASH ""
+#endif
+
 namespace nb = nanobind;
 namespace pin = pinocchio;
 using Eigen::MatrixXd;
@@ -525,6 +529,7 @@ static bool sizes_ok(const Core& c, const In& q, const In& qd, const In& th) {
 
 NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
+  mod.attr("source_hash") = RAC_SOURCE_HASH;
   nb::class_<Core>(mod, "Core")
       .def("__init__",
            [](Core* self, const VectorXi& types, const MatrixXd& axes, const VectorXi& parents,

@@ -63,7 +63,9 @@ def build(cxx: str | None = None, opt: str = "-O3", verbose: bool = True) -> Pat
     if not cxx:
         raise BuildError("no C++ compiler found (set CXX)")
     incs = [f"-I{d}" for d in include_dirs()]
-    defs = [f"-D{d}" for d in DEFINES]
+    from . import source_hash
+
+    defs = [f"-D{d}" for d in DEFINES] + [f'-DRAC_SOURCE_HASH="{source_hash()}"']  # checked at import
     flags = ["-std=c++17", *opt.split(), "-fPIC", "-fvisibility=hidden", "-fno-strict-aliasing", "-w"]
     out = HERE / ("_core" + sysconfig.get_config_var("EXT_SUFFIX"))
     nb_src = Path(nanobind.source_dir()) / "nb_combined.cpp"
