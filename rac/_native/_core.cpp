@@ -40,6 +40,10 @@
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/aba.hpp>
 
+#ifndef RAC_SOURCE_HASH  // set by rac/_native/build.py: the digest of this file, checked at import
+#define RAC_SOURCE_HASH ""
+#endif
+
 namespace nb = nanobind;
 namespace pin = pinocchio;
 using Eigen::MatrixXd;
@@ -711,6 +715,7 @@ static nb::object np_vec(const V& v) {
 
 NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
+  mod.attr("source_hash") = RAC_SOURCE_HASH;
   if (_import_array() < 0) throw nb::python_error();
   nb::class_<Core>(mod, "Core")
       .def("__init__",
