@@ -9,6 +9,9 @@ revolute/prismatic fixed-base model, a built-in position or Pose task, a Circle,
 or MinimumJerk path, the Zero or Quadratic objective, a Constant, Power, Exponential or
 Paper weighting (optionally Saturated), and a PinocchioRegressor or the RPR arm's
 RPRRegressor. Otherwise it returns the reason, which the controller reports.
+
+:func:`closed_loop` gives :func:`rac.simulate` the closed loop's right-hand side in one
+native call (the controller's rates and a plain PinocchioPlant's ABA), where it applies.
 """
 
 from __future__ import annotations

@@ -12,6 +12,12 @@
 // and a backward pass accumulates Y θ = Σ Sᵀ f (tests/test_native.py checks both against
 // the Python path, whose Y comes from pinocchio.computeJointTorqueRegressor). Errors are returned as codes that the Python
 // side turns into rac's exceptions.
+//
+// Sizes: the task part (error, (J Jᵀ)⁻¹, references) is templated on the task dimension so that
+// Eigen unrolls it; the vectors of step, rates and closed_loop are read through NumPy's C API.
+// closed_loop (optional, rac._native.closed_loop) is the continuous simulator's right-hand side in
+// one call: rates' τ and θ̂̇ and a PinocchioPlant's q̈ by ABA (NativePlant), as the Python path
+// computes them.
 #include <cmath>
 #include <cstring>
 #include <memory>

@@ -307,6 +307,11 @@ def simulate(
             SimulationDivergedError (a stiff or discontinuous closed loop).
         on_sample: called as ``on_sample(t, sample)`` after each recorded sample.
 
+    With the native step built, a natively running AdaptiveController and a plain
+    :class:`~rac.sim.PinocchioPlant` (no torque limiter, no disturbance), the right-hand side
+    is one native call (:func:`rac._native.closed_loop`, the same values bit for bit);
+    ``info["native_rhs"]`` says whether it was used.
+
     Raises:
         SimulationDivergedError: see the module docstring (with ``partial`` results).
     """
