@@ -112,11 +112,15 @@ class Robot:
     # -- dynamics (true parameters of the model) ------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """M(q) (n, n), symmetric, from CRBA (copied out of ``data``)."""
-        M = np.array(pin.crba(self.model, self.data, q))  # CRBA fills the upper triangle
+        M = pin.crba(self.model, self.data, q)  # CRBA fills the upper triangle
+        if not (M.flags.owndata and M.flags.c_contiguous):  # a view of data.M, or column-major: a C copy
+            M = np.array(M, order="C")
         lower = self.__dict__.get("_lower")
-        if lower is None:
-            lower = self.__dict__["_lower"] = np.tril_indices(self.nq, -1)
-        M[lower] = M.T[lower]
+        if lower is None:  # flat indices of the strict lower triangle and of its transpose
+            r, c = np.tril_indices(self.nq, -1)
+            lower = self.__dict__["_lower"] = (r * self.nq + c, c * self.nq + r)
+        flat = M.reshape(-1)  # a view (C-contiguous)
+        flat[lower[0]] = flat[lower[1]]
         return M
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
