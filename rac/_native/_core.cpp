@@ -12,7 +12,15 @@
 // and a backward pass accumulates Y θ = Σ Sᵀ f (tests/test_native.py checks both against
 // the Python path, whose Y comes from pinocchio.computeJointTorqueRegressor). Errors are returned as codes that the Python
 // side turns into rac's exceptions.
+//
+// Sizes: the task part (error, (J Jᵀ)⁻¹, references) is templated on the task dimension so that
+// Eigen unrolls it; the vectors of step, rates and closed_loop are read through NumPy's C API.
+// closed_loop (optional, rac._native.closed_loop) is the continuous simulator's right-hand side in
+// one call: rates' τ and θ̂̇ and a PinocchioPlant's q̈ by ABA (NativePlant), as the Python path
+// computes them.
 #include <cmath>
+#include <cstring>
+#include <memory>
 #include <vector>
 
 #include <Eigen/Cholesky>
@@ -24,6 +32,11 @@
 #include <nanobind/stl/tuple.h>
 #include <nanobind/stl/vector.h>
 
+// The step's vectors are read through NumPy's C API: a few flag tests per argument, where
+// nanobind's ndarray caster costs ~1000 instructions each (a quarter of a Panda step).
+#define NPY_NO_DEPRECATED_API NPY_1_7_API_VERSION
+#include <numpy/arrayobject.h>
+
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/spatial.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
@@ -31,6 +44,7 @@
 #include <pinocchio/algorithm/frames.hpp>
 #include <pinocchio/algorithm/regressor.hpp>
 #include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/aba.hpp>
 
 #ifndef RAC_SOURCE_HASH  // set by rac/_native/build.py: the digest of this file, checked at import
 #define RAC_SOURCE_HASH ""
@@ -50,8 +64,6 @@ constexpr int NMAX = 16;
 typedef Eigen::Matrix<double, Eigen::Dynamic, 1, 0, NMAX, 1> VecN;
 typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, NMAX, NMAX> MatNN;
 typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, NMAX> MatMN;
-typedef nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu> In;
-typedef nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> Out;
 
 // θ-coefficients of the bilinear form uᵀ I(θ) w of a spatial inertia with Pinocchio's dynamic
 // parameters θ = (m, h = m c, Ixx, Ixy, Iyy, Ixz, Iyz, Izz) about the body frame origin:
@@ -81,9 +93,119 @@ static inline pin::Force inertia_apply(const double* th, const pin::Motion& w) {
   return pin::Force(th[0] * wl - h.cross(wa), h.cross(wl) + Iw);
 }
 
+// Sizes of the task part for a task of dimension M (Dynamic: any m ≤ 6).
+template <int M>
+struct Dims {
+  static constexpr int MX = M == Eigen::Dynamic ? 6 : M;
+  typedef Eigen::Matrix<double, M, 1, 0, MX, 1> Vec;
+  typedef Eigen::Matrix<double, M, M, 0, MX, MX> Mat;
+  typedef Eigen::Matrix<double, M, Eigen::Dynamic, M == 1 ? Eigen::RowMajor : Eigen::ColMajor, MX, NMAX> JMat;
+};
+
+// A = G⁻¹ and tr = trace(A) of a symmetric G (k ≤ 6) by Cholesky, G = L Lᵀ, A = L⁻ᵀ L⁻¹ (only
+// G's lower triangle is read). False, with A and tr untouched, when a pivot is not > 0: G is then
+// not numerically positive definite and the caller decides with a pivoting LU.
+template <class Mat>
+static inline bool chol_inverse(const Mat& G, Mat& A, double& tr) {
+  const int k = Mat::RowsAtCompileTime > 0 ? int(Mat::RowsAtCompileTime) : int(G.rows());
+  double L[6][6], W[6][6];
+  for (int j = 0; j < k; ++j) {
+    double d = G(j, j);
+    for (int p = 0; p < j; ++p) d -= L[j][p] * L[j][p];
+    if (!(d > 0.0)) return false;  // also a NaN
+    const double ljj = std::sqrt(d), inv = 1.0 / ljj;
+    L[j][j] = ljj;
+    for (int i = j + 1; i < k; ++i) {
+      double x = G(i, j);
+      for (int p = 0; p < j; ++p) x -= L[i][p] * L[j][p];
+      L[i][j] = x * inv;
+    }
+  }
+  for (int j = 0; j < k; ++j) {  // W = L⁻¹, lower triangular
+    W[j][j] = 1.0 / L[j][j];
+    for (int i = j + 1; i < k; ++i) {
+      double x = 0.0;
+      for (int p = j; p < i; ++p) x -= L[i][p] * W[p][j];
+      W[i][j] = x / L[i][i];
+    }
+  }
+  A.resize(k, k);
+  double trace = 0.0;
+  for (int i = 0; i < k; ++i)
+    for (int j = 0; j <= i; ++j) {  // (Wᵀ W)_ij = Σ_{p ≥ i} W_pi W_pj for j ≤ i
+      double x = 0.0;
+      for (int p = i; p < k; ++p) x += W[p][i] * W[p][j];
+      A(i, j) = x;
+      A(j, i) = x;
+      if (i == j) trace += x;
+    }
+  tr = trace;
+  return true;
+}
+
 enum Code { OK = 0, SHAPE = 1, NONFINITE = 2, TOO_LARGE = 3, BAD_DT = 4, SINGULAR = 5, BAD_TORQUE = 6,
             BAD_THETA = 7, BAD_INPUT = 8, EFFORT = 9 };
 enum JointType { RX = 0, RY, RZ, PX, PY, PZ, RU, PU };
+
+// Joint i (a type code of JointType) of a model built from rac._native.model_arrays.
+static void add_joint(pin::Model& model, int type, const Eigen::Vector3d& ax, int par, const pin::SE3& M, int i) {
+  pin::JointIndex jid;
+  const std::string name = "j" + std::to_string(i);
+  switch (type) {
+    case RX: jid = model.addJoint(par, pin::JointModelRX(), M, name); break;
+    case RY: jid = model.addJoint(par, pin::JointModelRY(), M, name); break;
+    case RZ: jid = model.addJoint(par, pin::JointModelRZ(), M, name); break;
+    case PX: jid = model.addJoint(par, pin::JointModelPX(), M, name); break;
+    case PY: jid = model.addJoint(par, pin::JointModelPY(), M, name); break;
+    case PZ: jid = model.addJoint(par, pin::JointModelPZ(), M, name); break;
+    case RU: jid = model.addJoint(par, pin::JointModelRevoluteUnaligned(ax), M, name); break;
+    case PU: jid = model.addJoint(par, pin::JointModelPrismaticUnaligned(ax), M, name); break;
+    default: throw std::invalid_argument("unsupported joint type code");
+  }
+  if ((int)jid != i + 1 || model.joints[jid].idx_v() != i) throw std::invalid_argument("joints must be in model order");
+}
+
+// The simulated arm of rac.sim.PinocchioPlant (no limiter, no disturbance) for the fused closed-loop
+// right-hand side: its own model (true inertias, armature), friction, and ABA as pin.aba computes it.
+struct NativePlant {
+  pin::Model model;
+  pin::Data data;
+  VectorXd friction, u;
+  bool has_friction = false;
+  NativePlant(const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
+              const VectorXd& gravity, const MatrixXd& inertias, const VectorXd& armature, const VectorXd& friction_) {
+    const int n = (int)types.size();
+    if (inertias.rows() != n || inertias.cols() != 10 || armature.size() != n || friction_.size() != n)
+      throw std::invalid_argument("plant arrays of the wrong size");
+    for (int i = 0; i < n; ++i) {
+      const VectorXd pl = placements.row(i).transpose();
+      const double* r = pl.data();
+      Eigen::Matrix3d R;
+      R << r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8];
+      add_joint(model, types[i], axes.row(i).transpose(), parents[i], pin::SE3(R, Eigen::Vector3d(r[9], r[10], r[11])), i);
+      // (mass, lever, rotational inertia about the centre of mass) as the Python model holds them;
+      // the inertia as Symmetric3 stores it, (xx, yx, yy, zx, zy, zz)
+      const VectorXd z = inertias.row(i).transpose();
+      pin::Symmetric3::Vector6 I6;
+      I6 << z[4], z[5], z[6], z[7], z[8], z[9];
+      model.inertias[i + 1] = pin::Inertia(z[0], Eigen::Vector3d(z[1], z[2], z[3]), pin::Symmetric3(I6));
+    }
+    model.gravity = pin::Motion(gravity, Eigen::Vector3d::Zero());
+    model.armature = armature;
+    data = pin::Data(model);
+    friction = friction_;
+    has_friction = friction.cwiseAbs().maxCoeff() != 0.0;
+    u = VectorXd::Zero(n);
+  }
+  // q̈ into qdd (n), by ABA under τ - F_v q̇
+  void acceleration(const double* q, const double* qd, const double* tau, double* qdd) {
+    const int n = (int)u.size();
+    Eigen::Map<const VectorXd> Q(q, n), QD(qd, n), T(tau, n);
+    if (has_friction) u = T - friction.cwiseProduct(QD); else u = T;
+    pin::aba(model, data, Q, QD, u, pin::Convention::LOCAL);
+    Eigen::Map<VectorXd>(qdd, n) = data.ddq;
+  }
+};
 
 struct Core {
   pin::Model model;
@@ -117,7 +239,6 @@ struct Core {
   VectorXi idx;
   // work arrays
   pin::Data::Matrix6x J6, dJ6;
-  MatMN J, Jd;
   VectorXd th_std, g_std, g;
   VecN lg, lhqd, v, vdot, a, s, xv, yv, tau_w;
   std::vector<pin::Motion> vx, ax, vy;  // ax holds a_x - a_y
@@ -170,19 +291,7 @@ struct Core {
       VectorXd pl = placements.row(i).transpose();
       pin::SE3 M = se3(pl.data());
       int par = parents[i];
-      pin::JointIndex jid;
-      switch (types[i]) {
-        case RX: jid = model.addJoint(par, pin::JointModelRX(), M, "j" + std::to_string(i)); break;
-        case RY: jid = model.addJoint(par, pin::JointModelRY(), M, "j" + std::to_string(i)); break;
-        case RZ: jid = model.addJoint(par, pin::JointModelRZ(), M, "j" + std::to_string(i)); break;
-        case PX: jid = model.addJoint(par, pin::JointModelPX(), M, "j" + std::to_string(i)); break;
-        case PY: jid = model.addJoint(par, pin::JointModelPY(), M, "j" + std::to_string(i)); break;
-        case PZ: jid = model.addJoint(par, pin::JointModelPZ(), M, "j" + std::to_string(i)); break;
-        case RU: jid = model.addJoint(par, pin::JointModelRevoluteUnaligned(ax), M, "j" + std::to_string(i)); break;
-        case PU: jid = model.addJoint(par, pin::JointModelPrismaticUnaligned(ax), M, "j" + std::to_string(i)); break;
-        default: throw std::invalid_argument("unsupported joint type code");
-      }
-      if ((int)jid != i + 1 || model.joints[jid].idx_v() != i) throw std::invalid_argument("joints must be in model order");
+      add_joint(model, types[i], ax, par, M, i);
       bool prismatic = types[i] >= PX && types[i] <= PZ ? true : types[i] == PU;
       S[i + 1] = prismatic ? pin::Motion(ax, Eigen::Vector3d::Zero()) : pin::Motion(Eigen::Vector3d::Zero(), ax);
       parent[i + 1] = par;
@@ -310,43 +419,53 @@ struct Core {
     return sigma0 * std::min((std::sqrt(nsq) - lo) / (sigma_width * tb), 1.0);
   }
 
-  // τ into tau, θ̂̇ into thd. Returns a Code.
-  int compute(double t, const double* q_, const double* qd_, const double* th_, double* tau_, double* thd_) {
-    Eigen::Map<const VectorXd> q(q_, n), qd(qd_, n), th(th_, p);
-    Eigen::Map<VectorXd> tau(tau_, n), thd(thd_, p);
-    sample(t);
+  // The task part of the step for a task of dimension M (1, 2, 3 position rows or the 6-D pose;
+  // Dynamic for any other m ≤ 6): error, weighting, (J Jᵀ)⁻¹ with its singularity test, and the
+  // references v, v̇, a and s. Fixed sizes let Eigen unroll the m×m algebra (no allocation, no
+  // kernel dispatch); the products are coefficient-based (lazyProduct) for the same reason.
+  template <int M>
+  int task_refs(double t, const Eigen::Map<const VectorXd>& q, const Eigen::Map<const VectorXd>& qd,
+                const pin::SE3& oMf) {
+    typedef Dims<M> D;
+    typedef typename D::Vec Vec;
+    typedef typename D::Mat Mat;
+    const int mm = m;
+    const typename D::JMat J = J6.middleRows(row0, mm), Jd = dJ6.middleRows(row0, mm);
+    const Vec xd_ = xd, xdd_ = xdd;
+    const Vec xdot = J.lazyProduct(qd);
+    Vec e_, edot_;
     // task kinematics (eq. (1), eq. (2)) and error (eq. (8))
-    pin::computeJointJacobiansTimeVariation(model, data, q, qd);
-    const pin::SE3& oMf = pin::updateFramePlacement(model, data, fid);
-    pin::getFrameJacobian(model, data, fid, pin::LOCAL_WORLD_ALIGNED, J6);
-    pin::getFrameJacobianTimeVariation(model, data, fid, pin::LOCAL_WORLD_ALIGNED, dJ6);
-    VecM xdot(m);
-    if (task_kind == 0) {
-      J = J6.middleRows(row0, m);
-      Jd = dJ6.middleRows(row0, m);
-      xpos = oMf.translation().segment(row0, m);
-      e = xpos - xdes;
-      xdot.noalias() = J * qd;
-      edot = xdot - xd;
+    auto position = [&]() {
+      xpos = oMf.translation().segment(row0, mm);
+      e_ = xpos - xdes;
+      edot_ = xdot - xd_;
+    };
+    if constexpr (M == 6 || M == Eigen::Dynamic) {
+      if (task_kind == 1) {
+        const Eigen::Matrix3d Em = oMf.rotation() * target.rotation().transpose();
+        double theta;
+        const Eigen::Vector3d lg3 = pin::log3(Em, theta);
+        Eigen::Matrix3d Jl;
+        pin::Jlog3(theta, lg3, Jl);  // = pin::Jlog3(Em, Jl), without computing log3 twice
+        e_.resize(6);
+        e_.template head<3>() = oMf.translation() - target.translation();
+        e_.template tail<3>() = lg3;
+        edot_ = xdot - xd_;
+        edot_.template tail<3>() = Jl * (Em.transpose() * xdot.template tail<3>() - xd_.template tail<3>());
+        xpos = oMf.translation();
+      } else {
+        position();
+      }
     } else {
-      J = J6;
-      Jd = dJ6;
-      Eigen::Matrix3d Em = oMf.rotation() * target.rotation().transpose();
-      e.resize(6);
-      e.head<3>() = oMf.translation() - target.translation();
-      e.tail<3>() = pin::log3(Em);
-      xdot.noalias() = J * qd;
-      edot = xdot - xd;
-      Eigen::Matrix3d Jl;
-      pin::Jlog3(Em, Jl);
-      edot.tail<3>() = Jl * (Em.transpose() * xdot.tail<3>() - xd.tail<3>());
-      xpos = oMf.translation();
+      position();
     }
+    e = e_;
+    edot = edot_;
     // objective and weighting
     if (quad) {
       tau_w = q - center;
-      lg.noalias() = lamM * tau_w;
-      lhqd.noalias() = lamM * qd;
+      lg = lamM.lazyProduct(tau_w);
+      lhqd = lamM.lazyProduct(qd);
     }
     double rb;
     w = base_w(t, rb);
@@ -355,31 +474,32 @@ struct Core {
       if (w >= w_max) { w = w_max; wr = 0.0; }
     }
     // (J Jᵀ)⁻¹ with rac.redundancy's test: no inverse, or trace((J Jᵀ)⁻¹) σ² > 1
-    MatM JJt(m, m);
-    JJt.noalias() = J * J.transpose();
-    MatM A(m, m);
-    bool ok = true;
-    if (m == 3) {
-      Eigen::Matrix3d G = JJt;
-      ok = G.determinant() > 0;
-      if (ok) A = G.inverse();
-    } else if (m == 2) {
-      Eigen::Matrix2d G = JJt;
-      ok = G.determinant() > 0;
-      if (ok) A = G.inverse();
-    } else if (m <= 3) {
-      double det = JJt.determinant();
-      ok = det > 0;
-      if (ok) A = JJt.inverse();
+    const Mat JJt = J.lazyProduct(J.transpose());
+    Mat A;
+    double tr = INFINITY;
+    bool ok;
+    if constexpr (M != Eigen::Dynamic && M <= 3) {  // closed form, as rac.redundancy.gram_inverse
+      ok = JJt.determinant() > 0;
+      if (ok) {
+        A = JJt.inverse();
+        tr = A.trace();
+      }
     } else {
-      Eigen::FullPivLU<MatM> lu(JJt);
-      ok = lu.isInvertible();
-      if (ok) A = lu.inverse();
+      ok = chol_inverse(JJt, A, tr);
+      if (!ok) {  // not numerically positive definite: a pivoting LU decides whether an inverse exists
+        const MatM G = JJt;
+        Eigen::FullPivLU<MatM> lu(G);
+        ok = lu.isInvertible();
+        if (ok) {
+          A = lu.inverse();
+          tr = A.trace();
+        }
+      }
     }
-    double tr = ok ? A.trace() : INFINITY;
     if (!ok || !std::isfinite(tr) || tr <= 0 || tr * msv * msv > 1.0) {
-      if (JJt.allFinite()) {
-        Eigen::SelfAdjointEigenSolver<MatM> es(JJt, Eigen::EigenvaluesOnly);
+      const MatM G = JJt;
+      if (G.allFinite()) {
+        Eigen::SelfAdjointEigenSolver<MatM> es(G, Eigen::EigenvaluesOnly);
         smin = std::sqrt(std::max(es.eigenvalues()[0], 0.0));
       } else {
         smin = NAN;
@@ -387,29 +507,45 @@ struct Core {
       return SINGULAR;
     }
     // references: eq. (28), eq. (29), eq. (27) (rac.references.fused_references)
-    VecM u = xd - gamma * e, b(m), c(m);
-    VecM ud = xdd - gamma * edot;
+    const Vec u = xd_ - gamma * e_, ud = xdd_ - gamma * edot_;
+    Vec b;
     if (quad) {
-      VecM Jlg(m);
-      Jlg.noalias() = J * lg;
-      b.noalias() = A * (u - Jlg);
-      v.noalias() = J.transpose() * b;
-      v += lg;
-      vdot.noalias() = Jd.transpose() * b;
-      vdot += lhqd;  // z
+      const Vec Jlg = J.lazyProduct(lg);
+      b = A.lazyProduct(u - Jlg);
+      v = J.transpose().lazyProduct(b) + lg;
+      vdot = Jd.transpose().lazyProduct(b) + lhqd;  // z
     } else {
-      b.noalias() = A * u;
-      v.noalias() = J.transpose() * b;
-      vdot.noalias() = Jd.transpose() * b;
+      b = A.lazyProduct(u);
+      v = J.transpose().lazyProduct(b);
+      vdot = Jd.transpose().lazyProduct(b);
     }
-    VecM r = ud;
-    r.noalias() -= Jd * v;
-    r.noalias() -= J * vdot;
-    c.noalias() = A * r;
-    vdot.noalias() += J.transpose() * c;
+    const Vec r = ud - Jd.lazyProduct(v) - J.lazyProduct(vdot);
+    const Vec c = A.lazyProduct(r);
+    vdot += J.transpose().lazyProduct(c);
     s = qd - v;
     a = vdot;
     if (wr != 0.0) a -= wr * s;
+    return OK;
+  }
+
+  // τ into tau, θ̂̇ into thd. Returns a Code.
+  int compute(double t, const double* q_, const double* qd_, const double* th_, double* tau_, double* thd_) {
+    Eigen::Map<const VectorXd> q(q_, n), qd(qd_, n), th(th_, p);
+    Eigen::Map<VectorXd> tau(tau_, n), thd(thd_, p);
+    sample(t);
+    pin::computeJointJacobiansTimeVariation(model, data, q, qd);
+    const pin::SE3& oMf = pin::updateFramePlacement(model, data, fid);
+    pin::getFrameJacobian(model, data, fid, pin::LOCAL_WORLD_ALIGNED, J6);
+    pin::getFrameJacobianTimeVariation(model, data, fid, pin::LOCAL_WORLD_ALIGNED, dJ6);
+    int code;
+    switch (m) {
+      case 1: code = task_refs<1>(t, q, qd, oMf); break;
+      case 2: code = task_refs<2>(t, q, qd, oMf); break;
+      case 3: code = task_refs<3>(t, q, qd, oMf); break;
+      case 6: code = task_refs<6>(t, q, qd, oMf); break;
+      default: code = task_refs<Eigen::Dynamic>(t, q, qd, oMf);
+    }
+    if (code) return code;
     // Y θ and Yᵀ s without forming Y
     if (selection) {
       for (int j = 0; j < p; ++j) th_std[idx[j]] = th[j];
@@ -446,7 +582,7 @@ struct Core {
       if (parent[i] > 0) f[parent[i]] += data.liMi[i].act(f[i]);
     }
     tau = tau_w;
-    tau.noalias() -= Kr * s;  // eq. (18)
+    tau -= Kr.lazyProduct(s);  // eq. (18)
     sigma = 0.0;
     if (adapt) {
       if (selection) {
@@ -521,15 +657,72 @@ struct Core {
   }
 
   static void reset_ax0(Core& c) { c.ax[0] = -c.model.gravity; }
+
+  // the fused closed-loop right-hand side's plant (set_plant) and its torque buffer
+  std::shared_ptr<NativePlant> plant;
+  VectorXd cl_tau;
 };
+
+// nanobind's ndarray arguments, for the implicit step (its cost is the implicit update's, not these)
+typedef nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu> In;
+typedef nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> Out;
 
 static bool sizes_ok(const Core& c, const In& q, const In& qd, const In& th) {
   return (int)q.shape(0) == c.n && (int)qd.shape(0) == c.n && (int)th.shape(0) == c.p;
 }
 
+// A float64 vector argument: its data and length. An aligned, native-endian, C-contiguous 1-D
+// float64 ndarray (writable for outputs) is read in place; another ndarray input is converted
+// (a contiguous float64 copy, held until the call returns), as nanobind's casters did; anything
+// else raises TypeError, and the Python side then converts and checks its inputs and calls again.
+struct VecArg {
+  double* data = nullptr;
+  int len = 0;
+  PyObject* owned = nullptr;
+  VecArg(nb::handle h, bool out) {
+    PyObject* o = h.ptr();
+    if (PyArray_Check(o)) {
+      PyArrayObject* a = reinterpret_cast<PyArrayObject*>(o);
+      if (PyArray_NDIM(a) == 1 && PyArray_TYPE(a) == NPY_DOUBLE && PyArray_ISNOTSWAPPED(a) &&
+          (out ? PyArray_ISCARRAY(a) : PyArray_ISCARRAY_RO(a))) {
+        set(a);
+        return;
+      }
+      if (!out && PyArray_NDIM(a) == 1) {
+        owned = PyArray_FromAny(o, PyArray_DescrFromType(NPY_DOUBLE), 1, 1, NPY_ARRAY_CARRAY_RO, nullptr);
+        if (owned) {
+          set(reinterpret_cast<PyArrayObject*>(owned));
+          return;
+        }
+        PyErr_Clear();
+      }
+    }
+    throw nb::type_error(out ? "expected a writable contiguous float64 vector" : "expected a float64 vector");
+  }
+  void set(PyArrayObject* a) {
+    len = (int)PyArray_DIM(a, 0);
+    data = static_cast<double*>(PyArray_DATA(a));
+  }
+  ~VecArg() { Py_XDECREF(owned); }
+  VecArg(const VecArg&) = delete;
+  VecArg& operator=(const VecArg&) = delete;
+};
+
+// A new NumPy float64 vector holding a copy of v (NumPy's C API: nanobind's Eigen caster costs
+// ~1 µs per array, and a sample reads a dozen).
+template <class V>
+static nb::object np_vec(const V& v) {
+  npy_intp dim = (npy_intp)v.size();
+  PyObject* a = PyArray_SimpleNew(1, &dim, NPY_DOUBLE);
+  if (!a) throw nb::python_error();
+  if (dim) std::memcpy(PyArray_DATA(reinterpret_cast<PyArrayObject*>(a)), v.data(), sizeof(double) * dim);
+  return nb::steal(a);
+}
+
 NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
   mod.attr("source_hash") = RAC_SOURCE_HASH;
+  if (_import_array() < 0) throw nb::python_error();
   nb::class_<Core>(mod, "Core")
       .def("__init__",
            [](Core* self, const VectorXi& types, const MatrixXd& axes, const VectorXi& parents,
@@ -545,10 +738,12 @@ NB_MODULE(_core, mod) {
              Core::reset_ax0(*self);
            })
       .def("step",
-           [](Core& c, double t, In q, In qd, double dt, In th, Out tau, Out th_new) -> int {
-             if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)th_new.shape(0) != c.p) return SHAPE;
-             const double* qp = q.data();
-             const double* qdp = qd.data();
+           [](Core& c, double t, nb::handle q_, nb::handle qd_, double dt, nb::handle th_, nb::handle tau_,
+              nb::handle thn_) -> int {
+             VecArg q(q_, false), qd(qd_, false), th(th_, false), tau(tau_, true), thn_a(thn_, true);
+             if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thn_a.len != c.p) return SHAPE;
+             const double *qp = q.data, *qdp = qd.data, *thp = th.data;
+             double *taup = tau.data, *thn = thn_a.data;
              double ss = 0;
              for (int i = 0; i < c.n; ++i) ss += qp[i] + qdp[i];  // as Controller._check_inputs: a sum
              if (!std::isfinite(ss)) {
@@ -559,26 +754,24 @@ NB_MODULE(_core, mod) {
              if (!(dt > 0) || !std::isfinite(dt)) return BAD_DT;
              if (!std::isfinite(t)) return BAD_INPUT;
              double st = 0;
-             for (int j = 0; j < c.p; ++j) st += th.data()[j];
+             for (int j = 0; j < c.p; ++j) st += thp[j];
              if (!std::isfinite(st)) return BAD_INPUT;
-             double* thn = th_new.data();
-             int code = c.compute(t, qp, qdp, th.data(), tau.data(), thn);  // θ̂̇ into th_new
+             int code = c.compute(t, qp, qdp, thp, taup, thn);  // θ̂̇ into th_new
              if (code) return code;
              double tt = 0;
-             for (int i = 0; i < c.n; ++i) tt += tau.data()[i] * tau.data()[i];
+             for (int i = 0; i < c.n; ++i) tt += taup[i] * taup[i];
              if (!std::isfinite(tt)) return BAD_TORQUE;
              c.last_t = t;
              c.last_q = Eigen::Map<const VectorXd>(qp, c.n);
              c.last_qd = Eigen::Map<const VectorXd>(qdp, c.n);
-             const double* thp = th.data();
              c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
-             c.snapshot(c.step_sig, tau.data(), thn);
+             c.snapshot(c.step_sig, taup, thn);
              double sn = 0;
              for (int j = 0; j < c.p; ++j) sn += thp[j] + dt * thn[j];
              if (!std::isfinite(sn)) return BAD_THETA;  // θ̂ left unchanged: th_new is discarded
              for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];  // explicit Euler
              for (int i = 0; i < c.n; ++i)
-               if (std::abs(tau.data()[i]) > c.effort[i]) return EFFORT;  // computed, returned, warned
+               if (std::abs(taup[i]) > c.effort[i]) return EFFORT;  // computed, returned, warned
              return OK;
            })
       .def("step_implicit",
@@ -631,42 +824,90 @@ NB_MODULE(_core, mod) {
              return OK;
            })
       .def("rates",
-           [](Core& c, double t, In q, In qd, In th, Out tau, Out thd) -> int {
-             if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)thd.shape(0) != c.p) return SHAPE;
+           [](Core& c, double t, nb::handle q_, nb::handle qd_, nb::handle th_, nb::handle tau_, nb::handle thd_) -> int {
+             VecArg q(q_, false), qd(qd_, false), th(th_, false), tau(tau_, true), thd(thd_, true);
+             if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thd.len != c.p) return SHAPE;
+             const double *qp = q.data, *qdp = qd.data, *thp = th.data;
+             double *taup = tau.data, *thdp = thd.data;
              // Controller's checks, as sums: finite inputs, finite outputs
              double si = t;
-             for (int i = 0; i < c.n; ++i) si += q.data()[i] + qd.data()[i];
-             for (int j = 0; j < c.p; ++j) si += th.data()[j];
+             for (int i = 0; i < c.n; ++i) si += qp[i] + qdp[i];
+             for (int j = 0; j < c.p; ++j) si += thp[j];
              if (!std::isfinite(si)) return BAD_INPUT;
-             int code = c.compute(t, q.data(), qd.data(), th.data(), tau.data(), thd.data());
+             int code = c.compute(t, qp, qdp, thp, taup, thdp);
              if (code) return code;
              double so = 0;
-             for (int i = 0; i < c.n; ++i) so += tau.data()[i];
-             for (int j = 0; j < c.p; ++j) so += thd.data()[j];
+             for (int i = 0; i < c.n; ++i) so += taup[i];
+             for (int j = 0; j < c.p; ++j) so += thdp[j];
              return std::isfinite(so) ? OK : BAD_TORQUE;
            })
       .def("set_inertias", &Core::set_inertias)
+      .def("set_plant",
+           [](Core& c, const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
+              const VectorXd& gravity, const MatrixXd& inertias, const VectorXd& armature, const VectorXd& friction) {
+             if ((int)types.size() != c.n) throw std::invalid_argument("the plant has another number of joints");
+             c.plant = std::make_shared<NativePlant>(types, axes, parents, placements, gravity, inertias, armature,
+                                                     friction);
+             c.cl_tau = VectorXd::Zero(c.n);
+           })
+      .def("plant_acceleration",  // q̈ of the plant set by set_plant, as pin.aba (for the tests)
+           [](Core& c, nb::handle q_, nb::handle qd_, nb::handle tau_, nb::handle qdd_) -> int {
+             VecArg q(q_, false), qd(qd_, false), tau(tau_, false), qdd(qdd_, true);
+             if (!c.plant || q.len != c.n || qd.len != c.n || tau.len != c.n || qdd.len != c.n) return SHAPE;
+             c.plant->acceleration(q.data, qd.data, tau.data, qdd.data);
+             return OK;
+           })
+      .def("closed_loop",
+           // ẏ of the closed loop y = (q, q̇, θ̂): rates()'s τ and θ̂̇ (the same checks) and the plant's
+           // q̈, in one call. Any code but OK: the caller recomputes by the Python path, which raises.
+           [](Core& c, double t, nb::handle y_, nb::handle yd_) -> int {
+             VecArg y(y_, false), yd(yd_, true);
+             const int n = c.n, p = c.p;
+             if (!c.plant || y.len != 2 * n + p || yd.len != 2 * n + p) return SHAPE;
+             const double *qp = y.data, *qdp = y.data + n, *thp = y.data + 2 * n;
+             double* ydp = yd.data;
+             double* taup = c.cl_tau.data();
+             double si = t;  // as rates
+             for (int i = 0; i < n; ++i) si += qp[i] + qdp[i];
+             for (int j = 0; j < p; ++j) si += thp[j];
+             if (!std::isfinite(si)) return BAD_INPUT;
+             int code = c.compute(t, qp, qdp, thp, taup, ydp + 2 * n);
+             if (code) return code;
+             double so = 0;
+             for (int i = 0; i < n; ++i) so += taup[i];
+             for (int j = 0; j < p; ++j) so += ydp[2 * n + j];
+             if (!std::isfinite(so)) return BAD_TORQUE;
+             for (int i = 0; i < n; ++i) ydp[i] = qdp[i];
+             c.plant->acceleration(qp, qdp, taup, ydp + n);
+             return OK;
+           })
       .def("set_effort", [](Core& c, const VectorXd& lim) { if ((int)lim.size() == c.n) c.effort = lim; })
       .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
       .def("signals",
            [](Core& c, bool of_step) {
-             Core::Signals g;
-             if (of_step) g = c.step_sig; else c.snapshot(g, c.tau_w.data(), c.g.data());
+             const Core::Signals* gp = &c.step_sig;
+             Core::Signals live;
+             if (!of_step) {
+               c.snapshot(live, c.tau_w.data(), c.g.data());
+               gp = &live;
+             }
+             const Core::Signals& g = *gp;
+             const VecN rho = g.w * g.s;
              nb::dict d;
-             d["x"] = VectorXd(g.xpos);
-             d["x_d"] = VectorXd(g.xdes);
-             d["e"] = VectorXd(g.e);
-             d["edot"] = VectorXd(g.edot);
-             d["v"] = VectorXd(g.v);
-             d["vdot"] = VectorXd(g.vdot);
-             d["a"] = VectorXd(g.a);
-             d["rho"] = VectorXd(g.w * g.s);
+             d["x"] = np_vec(g.xpos);
+             d["x_d"] = np_vec(g.xdes);
+             d["e"] = np_vec(g.e);
+             d["edot"] = np_vec(g.edot);
+             d["v"] = np_vec(g.v);
+             d["vdot"] = np_vec(g.vdot);
+             d["a"] = np_vec(g.a);
+             d["rho"] = np_vec(rho);
              d["w"] = g.w;
              d["w_ratio"] = g.wr;
              d["sigma"] = g.sigma;
              if (of_step) {
-               d["tau"] = VectorXd(g.tau);
-               d["theta_hat_dot"] = g.thd;
+               d["tau"] = np_vec(g.tau);
+               d["theta_hat_dot"] = np_vec(g.thd);
              }
              return d;
            },
