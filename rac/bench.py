@@ -42,7 +42,8 @@ PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
 UR5_Q0 = np.array([0.3, -1.2, 1.5, -1.0, 1.2, 0.4])
 
 
-def _arm_controller(robot, frame: str, q0: np.ndarray, kind: str, backend: str) -> AdaptiveController:
+def _arm_controller(robot, frame: str, q0: np.ndarray, kind: str, backend: str,
+                    update: str = "explicit") -> AdaptiveController:
     """The benchmark's arm controllers: a circle (position) or a fixed pose, 20 N m s/rad, base parameters."""
     if kind == "pose":
         task = Pose(robot, frame)
@@ -54,7 +55,8 @@ def _arm_controller(robot, frame: str, q0: np.ndarray, kind: str, backend: str) 
         traj = Circle(center=tuple(x0 - np.array([0.1, 0.0, 0.0])), radius=0.1, period=4.0)
     reg = PinocchioRegressor(robot)
     return AdaptiveController(task, traj, reg, K_r=20.0, Gamma_inv=1.0, gamma=10.0, lam=-1.0,
-                              objective=Quadratic(q0, 1.0), theta_hat0=reg.parameters_of(robot), backend=backend)
+                              objective=Quadratic(q0, 1.0), theta_hat0=reg.parameters_of(robot), backend=backend,
+                              update=update)
 
 
 def _panda_controller(backend: str = "python"):
@@ -78,6 +80,8 @@ def _cases(backend: str):
         ("panda pose (7 joints, 6-D, 43 base parameters)",
          _arm_controller(panda, "panda_hand_tcp", PANDA_Q0, "pose", backend), PANDA_Q0),
         ("ur5 position (6 joints, 3-D)", _arm_controller(ur5, "tool0", UR5_Q0, "position", backend), UR5_Q0),
+        ("panda position, update=\"implicit\" (as above)",
+         _arm_controller(panda, "panda_hand_tcp", PANDA_Q0, "position", backend, update="implicit"), PANDA_Q0),
     ]
 
 
@@ -135,10 +139,11 @@ def _paper_run(method: str | None, backend: str, progress=None) -> dict:
             "e_final": float(np.linalg.norm(res.e[-1]))}
 
 
-def run(repeat: int = 2000, sim: bool = True, progress=None) -> dict:
+def run(repeat: int = 2000, sim: bool = True, progress=None, integrators: bool = False) -> dict:
     """Measure and print; returns the figures (µs, ratios to rnea, real-time factors).
 
-    ``progress``: a :class:`rac.progress.Progress` or None.
+    ``progress``: a :class:`rac.progress.Progress` or None. ``integrators``: also time the paper's
+    run with every method of :data:`rac.sim.integrate.METHODS` (key ``integrators``).
     """
     backends = ["python"] + (["native"] if _native.available() else [])
     print(f"machine: {machine()}")
@@ -215,6 +220,20 @@ def run(repeat: int = 2000, sim: bool = True, progress=None) -> dict:
                 label = pr["method"] if method is None else f"rk4 {1e-3 / RK4_SUBSTEPS * 1e3:g} ms"
                 print(f"  {label:10s} {b:7s} wall {pr['wall_s']:6.2f} s  real-time factor {pr['real_time_factor']:6.2f}"
                       f"  ({pr['steps']} steps, {pr['rhs_evaluations']} right-hand sides, final |e| {pr['e_final']:.2e} m)")
+    if integrators:
+        from .sim.integrate import METHODS
+
+        out["integrators"] = []
+        print(f"the paper run by integrator (rtol 1e-7, atol 1e-9; rk4 at {1e-3 / RK4_SUBSTEPS * 1e3:g} ms):")
+        for method in METHODS:
+            for b in backends:
+                pr = _paper_run(method, b, progress)
+                out["integrators"].append(pr)
+                if "diverged" in pr:
+                    print(f"  {method:6s} {b:7s} {pr['diverged']}")
+                    continue
+                print(f"  {method:6s} {b:7s} wall {pr['wall_s']:6.2f} s  ({pr['steps']} steps, "
+                      f"{pr['rhs_evaluations']} right-hand sides, final |e| {pr['e_final']:.2e} m)")
     if progress is not None:
         progress.close()
     print(f"load average at the end: {'%.2f %.2f %.2f' % os.getloadavg() if hasattr(os, 'getloadavg') else 'n/a'}")
@@ -227,6 +246,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="rac bench", description=__doc__)
     ap.add_argument("--repeat", type=int, default=2000, help="calls per timing batch (best of 7 batches)")
     ap.add_argument("--no-sim", action="store_true", help="skip the paper runs")
+    ap.add_argument("--integrators", action="store_true", help="also run the paper's run with every method")
     a = ap.parse_args(argv)
-    run(a.repeat, sim=not a.no_sim)
+    run(a.repeat, sim=not a.no_sim, integrators=a.integrators)
     return 0

@@ -9,6 +9,8 @@ def add_parser(sub) -> None:
     p = sub.add_parser("bench", help="time step/evaluate against rnea (Python and native) and the paper run")
     p.add_argument("--repeat", type=positive_int, default=2000, help="calls per timing batch (best of 7 batches)")
     p.add_argument("--no-sim", action="store_true", help="skip the paper runs")
+    p.add_argument("--integrators", action="store_true",
+                   help="also run the paper's run with every integration method (about a minute more)")
     p.set_defaults(func=run)
 
 
@@ -17,5 +19,5 @@ def run(a) -> int:
     from ..progress import Progress
 
     with Progress("bench", enabled=False if getattr(a, "quiet", False) else None) as progress:
-        run(a.repeat, sim=not a.no_sim, progress=progress)
+        run(a.repeat, sim=not a.no_sim, progress=progress, integrators=a.integrators)
     return 0
