@@ -311,6 +311,17 @@ def test_python_step_warns_once_above_effort_limits(robots):
         ctrl.step(0.1, q0, qd, 1e-3)  # warned once until reset()
 
 
+def test_effort_test_is_per_joint(robots):
+    """The effort test compares each joint with its own limit (Panda: 87 N m for joints 1-4, 12 N m
+    for 5-7): 13 N m at the shoulder is fine, 13 N m at the wrist is over."""
+    ctrl, _ = _controller(robots, ("panda", "position", {}))
+    assert ctrl._effort_list == [87.0] * 4 + [12.0] * 3
+    assert not ctrl._over_effort([13.0, -50.0, 0.0, 86.9, 11.9, -12.0, 0.0])
+    assert ctrl._over_effort([0.0] * 6 + [-12.5])
+    assert ctrl._over_effort([87.5] + [0.0] * 6)
+    assert not ctrl._over_effort([np.nan] * 7)  # a NaN is the finiteness check's business
+
+
 def test_last_output_lifecycle(robots):
     ctrl, q0 = _controller(robots, ("rpr", "paper", {}))
     assert ctrl.last_output is None

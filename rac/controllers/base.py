@@ -319,6 +319,7 @@ class Controller(abc.ABC):
             lim = np.where(e > 0, e, np.inf) if e.shape == (self.n,) else np.full(self.n, np.inf)
             self._effort_cache = lim
             self._effort_min = float(np.min(lim)) if lim.size else np.inf
+            self._effort_list = lim.tolist()  # for the exact test on Python floats (_over_effort)
         return lim
 
     def _check_effort(self, t, tau: np.ndarray, stacklevel: int = 3) -> None:
@@ -326,13 +327,21 @@ class Controller(abc.ABC):
         if getattr(self, "_effort_warned", False):  # warned already: nothing to test until reset()
             return
         lim = self._effort_limits()
-        if tau.size and max(map(abs, tau.tolist())) > self._effort_min and (np.abs(tau) > lim).any():
+        if self._over_effort(np.asarray(tau).tolist()):
             self._effort_warned = True  # once per controller until reset(): a loop must not flood stderr
             k = int(np.argmax(np.abs(tau) / lim))
             warnings.warn(EffortLimitWarning(
                 f"tau[{k}] = {tau[k]:.4g} exceeds the effort limit {lim[k]:.4g} of joint {k} at t = {t:g} "
                 f"(|tau| / limit = {abs(tau[k]) / lim[k]:.3g}; rac does not clamp it; warned once until reset())"),
                 stacklevel=stacklevel)
+
+    def _over_effort(self, tau_list: list) -> bool:
+        """True if a torque (as a list of floats) exceeds its joint's effort limit: the exact test of
+        :meth:`_check_effort`, in ~0.5 µs (a torque loop on an arm whose joints have different
+        limits passes the smallest one all the time)."""
+        if max(map(abs, tau_list), default=0.0) <= self._effort_min:
+            return False
+        return any(map(operator.gt, map(abs, tau_list), self._effort_list))
 
     def _check_torque(self, t, tau, stacklevel: int = 5) -> None:
         """NonFiniteError for a non-finite τ; the effort-limit warning (:meth:`_check_effort`)."""

@@ -498,7 +498,7 @@ class AdaptiveController(Controller):
         if not math.isfinite(sum(tl) + sum(new.tolist())):  # name the fault: a bad θ̂, τ or new θ̂
             self._check_inputs(t, q, qd, th)
             self._finish_step(t, tau, thd, dt)
-        if not self._effort_warned and max(map(abs, tl), default=0.0) > self._effort_min:
+        if not self._effort_warned and self._over_effort(tl):
             self._check_effort(t, tau, stacklevel=3)  # the warning, once (never a clamp)
         self.theta_hat = new
         self._last_out, self._last_rec = None, rec
