@@ -294,3 +294,42 @@ def test_increment_falls_back_to_lu_when_the_system_is_not_spd(rng):
     assert np.linalg.eigvalsh(S)[0] < 0  # the case under test
     expected = -T * w * w * (P @ Y.T @ np.linalg.solve(S, c * D_bad @ s))
     np.testing.assert_allclose(d, expected, rtol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_user_inertia_is_validated_and_warnings_point_at_the_caller(panda, backend):
+    """inertia(q) of the wrong shape is a ShapeError, a non-symmetric one a GainError (the solves
+    read one triangle), on both backends; the implicit step's effort warning names the caller's line."""
+    import warnings
+
+    from rac import _native
+    from rac.controllers import AdaptiveController
+    from rac.errors import EffortLimitWarning, ShapeError
+    from rac.regressor import PinocchioRegressor
+    from rac.tasks import Position
+    from rac.trajectories import Fixed
+
+    if backend == "native" and not _native.available():
+        pytest.skip("native step not built")
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    task = Position(panda, "panda_hand_tcp")
+    reg = PinocchioRegressor(panda)
+
+    def make(inertia):
+        return AdaptiveController(task, Fixed(task.value(q0)), reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0,
+                                  theta_hat0=reg.parameters_of(panda), update="implicit", inertia=inertia,
+                                  backend=backend)
+
+    qd = np.full(7, 0.2)
+    with pytest.raises(ShapeError, match=r"inertia\(q\) must return an \(7, 7\) matrix"):
+        make(lambda q: np.eye(6)).step(0.1, q0, qd, 1e-3)
+    skew = np.triu(np.ones((7, 7)), 1)
+    with pytest.raises(GainError, match="symmetric"):
+        make(lambda q: panda.mass_matrix(q) + 0.1 * skew).step(0.1, q0, qd, 1e-3)
+    ctrl = make(None)
+    ctrl.reset(50.0 * np.ones(ctrl.p))  # far above Panda's effort limits
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        ctrl.step(0.1, q0, qd, 1e-3)
+    hits = [x for x in w if issubclass(x.category, EffortLimitWarning)]
+    assert hits and hits[0].filename == __file__

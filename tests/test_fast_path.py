@@ -296,6 +296,13 @@ def test_lean_checks_take_every_other_input_to_the_full_checks(robots):
     with pytest.raises(ValueError, match="theta_hat"):
         ctrl.step(0.2, q0, qd, 1e-3)
     assert np.isnan(ctrl.theta_hat[3]) and np.array_equal(np.delete(ctrl.theta_hat, 3), np.delete(before, 3))
+    for bad in (1.0, before[:-1]):  # a scalar would broadcast into every parameter; a short one fails in numpy
+        for update in ("explicit", "implicit"):
+            ctrl.update = update
+            ctrl.theta_hat = bad
+            with pytest.raises(ShapeError, match="theta_hat"):
+                ctrl.step(0.2, q0, qd, 1e-3)
+    ctrl.update = "explicit"
 
 
 def test_python_step_warns_once_above_effort_limits(robots):

@@ -179,6 +179,29 @@ def test_native_implicit_update_matches_python_rpr():
         _close(nat.theta_hat, py.theta_hat, f"theta_hat at sample {k}")
 
 
+def test_native_implicit_update_includes_the_models_armature(panda):
+    """D̂ = M(q) of the controller's model includes its armature (pinocchio.crba adds it), on the
+    native path as on the Python one."""
+    from rac.robot import load_robot
+
+    robot = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
+    robot.model.armature = np.linspace(0.1, 0.5, robot.nq)
+    q0 = Q0["panda"]
+    task = Position(robot, FRAME["panda"])
+    reg = PinocchioRegressor(robot)
+    kw = dict(K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0, theta_hat0=reg.parameters_of(robot), update="implicit",
+              inertia_scale=0.8)
+    nat = AdaptiveController(task, Circle(center=tuple(task.value(q0) - [0.05, 0, 0]), radius=0.05, period=3.0), reg,
+                             backend="native", **kw)
+    py = AdaptiveController(nat.task, nat.trajectory, reg, backend="python", **kw)
+    assert nat.backend == "native", nat.backend_reason
+    rng = np.random.default_rng(9)
+    for k in range(5):
+        q, qd = q0 + 0.1 * rng.standard_normal(7), rng.standard_normal(7)
+        _close(nat.step(0.1 + 1e-3 * k, q, qd, 1e-3), py.step(0.1 + 1e-3 * k, q, qd, 1e-3), "tau with armature")
+        _close(nat.theta_hat, py.theta_hat, "theta_hat with armature")
+
+
 def test_native_implicit_update_checks_and_user_inertia(robots):
     """The implicit native step keeps step's checks, and a user inertia function reaches it."""
     nat, py, q0 = _pair(robots, "panda")

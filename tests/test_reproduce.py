@@ -110,6 +110,9 @@ def test_lap_to_lap_claims_compare_seconds_one_lap_apart(quick):
     assert report_mod._trend({"e_rms_per_s": per}) == pytest.approx(per[9] / per[4], rel=1e-15)
     assert report_mod._trend({"e_rms_per_s": per[:2]}) is None
     assert report_mod._trend({"e_rms_per_s": per[:6]}) == pytest.approx(per[5] / per[0], rel=1e-15)
+    # a run that diverged before a lap is over disagrees; it is not "not run"
+    assert report_mod._lap_verdict(True, {"e_rms_per_s": per[:3], "diverged": "at t = 3.2 s"}, None) == "disagrees"
+    assert report_mod._lap_verdict(True, {"e_rms_per_s": per[:2]}, None) == "not run"
     out, _ = quick
     claims = (out / "report.md").read_text().split("## Claims", 1)[1].split("\n## ", 1)[0]
     for needle in ("non-adaptive law (θ̂ = (1,1,1,1,1), w_t = 1): a steady-state", "converge to zero, slowly"):

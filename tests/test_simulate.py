@@ -239,3 +239,36 @@ def test_desired_rotation_never_forces_a_lazy_output(panda):
     np.testing.assert_allclose(R_d(0.2, lazy), path.sample(0.2)[0].rotation, atol=0)
     np.testing.assert_allclose(R_d(0.2, full), full.target.rotation, atol=0)
     assert "target" not in vars(lazy)
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_a_plant_changed_during_the_run_is_refused(backend):
+    """simulate's fast right-hand sides read the plant's friction, armature and inertias once; a
+    plant changed from on_sample is refused with a clear error instead of being ignored. A plant
+    with a torque limiter (the plain path, which reads them live) still applies the change."""
+    from rac import _native
+    from rac.errors import ArgumentError
+    from rac.sim import PinocchioPlant
+
+    if backend == "native" and not _native.available():
+        pytest.skip("native step not built")
+    ctrl, plant, q0 = build_adaptive(PaperConfig())
+    ctrl.set_backend(backend)
+
+    def bump(t, sample):
+        if t >= 0.1:
+            plant.friction[:] = 20.0
+
+    with pytest.raises(ArgumentError, match="changed during the run"):
+        simulate(ctrl, plant, q0, duration=0.3, on_sample=bump)
+    limited = PinocchioPlant(plant.robot, torque_limits=True)
+    ctrl.reset()
+    runs = {}
+    for name, change in (("same", False), ("bumped", True)):
+        limited.friction[:] = 0.0
+        res = simulate(ctrl, limited, q0, duration=0.3,
+                       on_sample=(lambda t, s: limited.friction.__setitem__(slice(None), 20.0) if t >= 0.1 else None)
+                       if change else None)
+        runs[name] = res.q[-1]
+        ctrl.reset()
+    assert np.abs(runs["bumped"] - runs["same"]).max() > 1e-4  # the change was applied

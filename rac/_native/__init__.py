@@ -173,16 +173,6 @@ def embedding(regressor, robot) -> np.ndarray:
                      "it runs in Python")
 
 
-def _body_inertias(model) -> np.ndarray:
-    """(n, 10): per body m, c, and the inertia about c (xx, xy, yy, xz, yz, zz), for the Core's CRBA."""
-    rows = []
-    for i in range(1, model.njoints):
-        I = model.inertias[i]
-        R = np.asarray(I.inertia)
-        rows.append([I.mass, *np.asarray(I.lever), R[0, 0], R[0, 1], R[1, 1], R[0, 2], R[1, 2], R[2, 2]])
-    return np.array(rows, dtype=float)
-
-
 def native_core(ctrl):
     """(Core, "") for a controller the native step implements, else (None, reason)."""
     if _core is None:
@@ -229,7 +219,7 @@ def native_core(ctrl):
                           lamM, center, ctrl.gamma, ctrl.lam, ctrl.min_singular_value, ctrl.K_r, ctrl.Gamma_inv,
                           ctrl.theta_bar, ctrl.sigma0, ctrl.sigma_width, ctrl.adapt, E)
         core.set_effort(np.asarray(ctrl._effort_limits(), dtype=float))
-        core.set_inertias(_body_inertias(model))  # D̂ = M(q) of the implicit update
+        core.set_inertias(_inertia_rows(model), np.asarray(model.armature, dtype=float))  # D̂ = M(q), implicit update
     except ValueError as exc:
         return None, str(exc)
     return core, ""

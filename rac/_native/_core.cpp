@@ -642,11 +642,13 @@ struct Core {
     tau.noalias() += Yp * d;
   }
 
-  // The controller model's body inertias for D̂ = M(q): per body (row) m, c (3), and the inertia
+  // The controller model's body inertias (and armature) for D̂ = M(q): per body (row) m, c (3), and the inertia
   // about the centre of mass I_xx, I_xy, I_yy, I_xz, I_yz, I_zz (a body may be massless, which
   // the dynamic-parameter form m c cannot give back).
-  void set_inertias(const MatrixXd& I) {
+  void set_inertias(const MatrixXd& I, const VectorXd& armature) {
     if ((int)I.rows() != n || (int)I.cols() != 10) throw std::invalid_argument("set_inertias needs an (n, 10) array");
+    if ((int)armature.size() != n) throw std::invalid_argument("set_inertias needs n armature values");
+    model.armature = armature;  // CRBA adds it to M's diagonal, as pinocchio.crba does
     for (int i = 0; i < n; ++i) {
       Eigen::Matrix3d Ic;
       Ic << I(i, 4), I(i, 5), I(i, 7), I(i, 5), I(i, 6), I(i, 8), I(i, 7), I(i, 8), I(i, 9);

@@ -71,7 +71,7 @@ from typing import Callable
 import numpy as np
 from scipy.linalg.lapack import dposv as _posv
 
-from ..errors import GainError
+from ..errors import GainError, ShapeError
 
 UPDATES = ("explicit", "implicit")
 
@@ -150,13 +150,30 @@ def implicit_step(ctrl, t: float, q: np.ndarray, qd: np.ndarray, dt: float,
     out = ctrl.evaluate(t, q, qd, ctrl.theta_hat)
     if not ctrl.adapt:
         return out
-    D_hat = inertia(q) if inertia is not None else ctrl.robot.mass_matrix(q)
+    D_hat = checked_inertia(inertia(q), ctrl.n) if inertia is not None else ctrl.robot.mass_matrix(q)
     s = qd - out.refs.v
     c = inertia_scale_now(ctrl, D_hat, dt, restart=ctrl.last_output is None)
     d = implicit_increment(out.Y, s, out.w, ctrl.Gamma_inv, D_hat, dt, out.sigma, ctrl.theta_hat, c)
     out.tau = out.tau + out.Y @ d
     out.theta_hat_dot = d / dt
     return out
+
+
+def checked_inertia(D, n: int) -> np.ndarray:
+    """A user's D̂ (``inertia(q)``) as an (n, n) float array, symmetric to round-off, or an error
+    that says what is wrong (update (I) assumes D̂ symmetric positive definite; the solves read
+    one triangle of it)."""
+    try:
+        D = np.asarray(D, dtype=float)
+    except (TypeError, ValueError):
+        raise ShapeError(f"inertia(q) must return an ({n}, {n}) matrix, got {type(D).__name__}") from None
+    if D.shape != (n, n):
+        raise ShapeError(f"inertia(q) must return an ({n}, {n}) matrix, got shape {D.shape}")
+    scale = float(np.abs(D).max()) if D.size else 0.0
+    if not np.isfinite(scale) or float(np.abs(D - D.T).max()) > 1e-12 * scale:
+        raise GainError("inertia(q) must return a finite symmetric matrix (the implicit update's D̂ is SPD), "
+                        f"got max |D - Dᵀ| = {float(np.abs(D - D.T).max()):.3g} with max |D| = {scale:.3g}")
+    return D
 
 
 def inertia_scale_now(ctrl, D_hat, dt: float, restart: bool) -> float:

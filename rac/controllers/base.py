@@ -311,7 +311,7 @@ class Controller(abc.ABC):
     def _effort_limits(self) -> np.ndarray:
         """|τ_i| limits of the controller's model (n,) (inf where the URDF gives none), cached."""
         lim = getattr(self, "_effort_cache", None)
-        if lim is None:
+        if lim is None or not hasattr(self, "_effort_list"):  # (an object pickled before _effort_list)
             try:
                 e = np.array(self.robot.model.effortLimit, dtype=float)
             except AttributeError:
@@ -339,6 +339,7 @@ class Controller(abc.ABC):
         """True if a torque (as a list of floats) exceeds its joint's effort limit: the exact test of
         :meth:`_check_effort`, in ~0.5 µs (a torque loop on an arm whose joints have different
         limits passes the smallest one all the time)."""
+        self._effort_limits()  # cached
         if max(map(abs, tau_list), default=0.0) <= self._effort_min:
             return False
         return any(map(operator.gt, map(abs, tau_list), self._effort_list))

@@ -56,7 +56,7 @@ from ..references import References, compute_references, fused_references
 from ..robot import Robot
 from ..tasks import Pose, Task, TaskState
 from ..weighting import Constant, Weighting
-from .adaptation import check_update, implicit_increment, implicit_step, inertia_scale_now
+from .adaptation import check_update, checked_inertia, implicit_increment, implicit_step, inertia_scale_now
 from .base import Controller, ControllerOutput, _checked, check_parts, check_regressor_fits, numbers
 from .lyapunov import lyapunov
 
@@ -507,9 +507,12 @@ class AdaptiveController(Controller):
     def _measured(self, t, q, qd, dt):
         """(q, q̇) after the checks of Controller.step, made cheaply: float64 (n,) arrays with a
         finite sum pass at once; anything else goes through _check_measurement (which converts
-        or names the fault). θ̂'s own check is left to the output test (a bad θ̂ gives a bad τ)."""
+        or names the fault). θ̂ (the controller's own) must be a float64 (p,) array too; its
+        finiteness is left to the output test (a non-finite θ̂ gives a non-finite τ, then named)."""
+        th = self.theta_hat
         try:
-            ok = (q.dtype is _F8 and qd.dtype is _F8 and q.shape == self._shape and qd.shape == self._shape
+            ok = (q.dtype is _F8 and qd.dtype is _F8 and th.dtype is _F8 and q.shape == self._shape
+                  and qd.shape == self._shape and th.shape == self._pshape
                   and dt > 0 and math.isfinite(t + dt + sum(q.tolist()) + sum(qd.tolist())))
         except (AttributeError, TypeError, ValueError):
             ok = False
@@ -538,7 +541,7 @@ class AdaptiveController(Controller):
         nat = self._native
         if nat is not None:  # the same update in C++ (Y and, by default, D̂ = M(q) formed there); c from here
             if self.inertia is not None:
-                D_hat = np.ascontiguousarray(self.inertia(q), dtype=float)
+                D_hat = np.ascontiguousarray(checked_inertia(self.inertia(q), self.n), dtype=float)
                 c = inertia_scale_now(self, D_hat, dt, restart) if self.adapt else 1.0
             else:
                 D_hat = _NO_MATRIX
@@ -562,7 +565,7 @@ class AdaptiveController(Controller):
                 Y = Y[:, self._embed_idx]
             elif self._embed is not None:
                 Y = Y.dot(self._embed)
-            D_hat = self.inertia(q) if self.inertia is not None else self.robot.mass_matrix(q)
+            D_hat = checked_inertia(self.inertia(q), self.n) if self.inertia is not None else self.robot.mass_matrix(q)
             c = inertia_scale_now(self, D_hat, dt, restart)
             d = implicit_increment(Y, s, w, self.Gamma_inv, D_hat, dt, sigma, th, c)
             tau = tau + Y @ d
@@ -570,7 +573,8 @@ class AdaptiveController(Controller):
             rec = rec[:-2] + (tau, thd)  # last_output: the applied τ and rate
         if not math.isfinite(sum(tau.tolist()) + sum(thd.tolist())):
             self._check_inputs(t, q, qd, th)  # a non-finite θ̂ is named as an input
-        self._finish_step(t, tau, thd, dt)  # finite τ, effort warning, θ̂ ← θ̂ + dt θ̂̇ (finite)
+        self._check_torque(t, tau, stacklevel=6)  # finite τ; the effort warning, at the caller of step
+        self.theta_hat = self._advanced(t, thd, dt)  # θ̂ + dt θ̂̇, refused if non-finite
         self._last_out, self._last_rec = None, rec
         return tau
 

@@ -67,9 +67,18 @@ def _trend(block) -> float | None:
     return per[-1] / per[-1 - LAP_S]
 
 
-def _lap_verdict(ok: bool, trend) -> str:
-    """AGREES/DISAGREES for a claim judged on :func:`_trend`; NOT_RUN when the run is too short for it."""
-    if trend is None:
+def _short(block, trend) -> bool:
+    """True when a claim judged on :func:`_trend` cannot be judged: a run that was short by design
+    (``--quick``), not one that diverged (that one disagrees)."""
+    return trend is None and "diverged" not in block
+
+
+def _lap_verdict(ok: bool, block, trend) -> str:
+    """AGREES/DISAGREES for a claim judged on :func:`_trend` (a diverged run disagrees); NOT_RUN for a
+    run too short for it."""
+    if "diverged" in block:
+        return DISAGREES
+    if _short(block, trend):
         return NOT_RUN
     return AGREES if ok else DISAGREES
 
@@ -143,9 +152,9 @@ def _run_claims(c: _Claims, m: dict) -> None:
         steady = rms is not None and rms > 1e-4 and "diverged" not in na and tr is not None and tr > 0.3
         c.add("6.4, Fig. 5", "non-adaptive law (θ̂ = (1,1,1,1,1), w_t = 1): a steady-state tracking error",
               f"RMS |e| {_over(na)} {_mm(rms)}, last second / the same second a lap earlier {_g(tr, '.2f')}",
-              _lap_verdict(steady, tr),
+              _lap_verdict(steady, na, tr),
               "the error stays of the same size lap after lap (criterion: RMS > 0.1 mm and ratio > 0.3)"
-              + (_SHORT if tr is None else ""))
+              + (_SHORT if _short(na, tr) else ""))
     else:
         c.add("6.4", "non-adaptive law: a steady-state tracking error", "—", NOT_RUN, "not run")
     if na and nt:
@@ -165,9 +174,9 @@ def _run_claims(c: _Claims, m: dict) -> None:
               "does not converge",
               f"max |e| {_mm(blk['e_max'])}, RMS last second {_mm(_last_s(blk))}, ratio to a lap earlier "
               f"{_g(tr, '.2f')}",
-              _lap_verdict(bounded and tr is not None and tr > 0.5, tr) if bounded else DISAGREES,
+              _lap_verdict(bounded and tr is not None and tr > 0.5, blk, tr) if bounded else DISAGREES,
               "criterion: no divergence, |e| < 0.1 m, and the last second's RMS error at least half the one a lap "
-              "(5 s) earlier" + (_SHORT if tr is None else ""))
+              "(5 s) earlier" + (_SHORT if bounded and _short(blk, tr) else ""))
         th = blk.get("theta_error_final")
         c.add("6.5 case 1, Fig. 7", f"P = 5I ({tag}): the parameters do not appear to converge",
               f"‖â − a‖ at the end {_g(th)} (‖a‖ = {THETA_NORM:.2f}), â = "
@@ -198,9 +207,9 @@ def _run_claims(c: _Claims, m: dict) -> None:
         slow = tr is not None and tr < 0.8 and (ad is None or _last_s(blk) > 10 * _last_s(ad))
         c.add("6.5 case 2, Fig. 9", f"P = 200I ({tag}): the tracking error appears to converge to zero, slowly",
               "RMS per second: " + ", ".join(f"{1e3 * v:.2f}" for v in blk["e_rms_per_s"]) + " mm",
-              _lap_verdict(slow, tr),
+              _lap_verdict(slow, blk, tr),
               "criterion: last second's RMS below 0.8 of the one a lap (5 s) earlier, yet 10 times our law's"
-              + (_SHORT if tr is None else ""))
+              + (_SHORT if _short(blk, tr) else ""))
         low = p5 if "reproducing" in name else p5p
         if low:
             closer = blk["theta_error_final"] < low["theta_error_final"]

@@ -192,6 +192,9 @@ def _singular(t: float, q: np.ndarray, exc: SingularJacobianError) -> Simulation
     return SimulationDivergedError(t, f"{exc} at q = {np.array2string(q, precision=4)}")
 
 
+#: every this many recorded samples (and at the last) simulate checks that the plant is unchanged
+PLANT_CHECK_EVERY = 100
+
 #: the controller failures a simulator turns into SimulationDivergedError
 _FAILURES = (SingularJacobianError, NonFiniteError, ArgumentError)
 
@@ -310,10 +313,14 @@ def simulate(
     With the native step built, a natively running AdaptiveController and a plain
     :class:`~rac.sim.PinocchioPlant` (no torque limiter, no disturbance), the right-hand side
     is one native call (:func:`rac._native.closed_loop`, the same values bit for bit);
-    ``info["native_rhs"]`` says whether it was used.
+    ``info["native_rhs"]`` says whether it was used. A plain PinocchioPlant's parameters
+    (friction, armature, inertias) are read once, at the start: changing them during the run
+    (from ``on_sample``) raises ArgumentError; a plant that changes is a disturbance or a subclass.
 
     Raises:
         SimulationDivergedError: see the module docstring (with ``partial`` results).
+        ArgumentError: the plant's parameters changed during the run (checked every
+            :data:`PLANT_CHECK_EVERY` samples and at the end).
     """
     n = _joints(controller)
     method = canonical_method(method)
@@ -358,8 +365,18 @@ def simulate(
             stats["nfev"] += 1
             return ydot
 
+    # the fast paths read the plant's parameters once: a plant changed during the run is refused
+    fingerprint = getattr(plant, "_parameters_fingerprint", None)
+    fast = fused is not None or not hasattr(accel, "__self__")  # not the plant's own bound acceleration
+    frozen = fingerprint() if fingerprint is not None and fast else None
+    last = len(times) - 1
+
     def sample(i, y, rate: bool = True):
         """Record sample i at state y; returns ẏ there (the controller's output reused) if ``rate``."""
+        if frozen is not None and (i % PLANT_CHECK_EVERY == 0 or i == last) and fingerprint() != frozen:
+            raise ArgumentError(f"the plant's parameters (friction, armature or inertias) changed during the run "
+                                f"(seen at t = {times[i]:.6g} s): simulate reads them once, at the start; model a "
+                                "plant that changes with a disturbance or a Plant subclass")
         q, qd, th = y[:n], y[n:n2], y[n2:]
         out = _evaluate(controller, times[i], q, qd, th, check, y, "output")  # evaluate's values, fast
         rec.record(times[i], q, qd, th, out)

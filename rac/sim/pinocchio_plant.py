@@ -145,6 +145,15 @@ class PinocchioPlant(Plant):
         z = rk4_steps(f, t, np.concatenate([q, qd]), t + dt, self.substeps)
         return z[:n], z[n:]
 
+    def _parameters_fingerprint(self) -> bytes:
+        """The plant's parameters as the simulator's fast paths read them once, at the start of a run
+        (friction, armature, the bodies' inertias): :func:`rac.simulate` compares this during the run
+        and refuses a plant changed under it instead of ignoring the change."""
+        from .._native import _inertia_rows
+
+        return (np.asarray(self.friction, dtype=float).tobytes() + np.asarray(self.model.armature).tobytes()
+                + _inertia_rows(self.model).tobytes())
+
     def _rhs_acceleration(self):
         """:meth:`acceleration` as the simulators' closed-loop right-hand side calls it, bound once:
         ``(t, q, qd, tau) -> q̈``, the same values without the per-call look-ups (and without
