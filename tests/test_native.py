@@ -139,6 +139,7 @@ def _implicit_twins(nat, py):
     ("panda", {}),
     ("panda", {"kind": "pose", "w": "constant", "gains": "diagonal", "sigma": True}),
     ("panda", {"reg": "standard", "gains": "full"}),
+    ("panda", {"gains": "full", "sigma": True}),
     ("panda", {"adapt": False}),
     ("ur5", {"w": "power"}),
     ("kinova", {}),
