@@ -139,6 +139,37 @@ def _paper_run(method: str | None, backend: str, progress=None) -> dict:
             "e_final": float(np.linalg.norm(res.e[-1]))}
 
 
+#: timing rounds over all controllers (the best per figure is kept)
+ROUNDS = 3
+
+
+def _measure(ctrl_py, ctrls, backends, q, qd, th, repeat: int) -> dict:
+    """µs of one rnea call, evaluate, each backend's step (None where it does not run) and the checks."""
+    robot = ctrl_py.robot
+    z = np.zeros(robot.nq)
+    model, data = robot.model, robot.data
+    rnea = lambda: pin.rnea(model, data, q, qd, z)  # noqa: E731
+    fig = {"rnea_us": _time_us(rnea, repeat * 5)}
+    fig["evaluate_us"] = _time_us(lambda: ctrl_py.evaluate(0.1, q, qd, th), repeat)
+    for b, ctrl in zip(backends, ctrls):
+        if ctrl.backend != b:
+            fig[f"step_{b}_us"] = None
+            continue
+
+        def step(ctrl=ctrl):
+            ctrl.theta_hat = th
+            ctrl.step(0.1, q, qd, 1e-3)
+
+        with warnings.catch_warnings():  # θ̂ is reset each call, but a torque may pass an effort limit
+            warnings.simplefilter("ignore", EffortLimitWarning)
+            fig[f"step_{b}_us"] = _time_us(step, repeat)
+    fig["rnea_us"] = min(fig["rnea_us"], _time_us(rnea, repeat * 5))  # again, after: the best of both
+    o = ctrl_py.evaluate(0.1, q, qd, th)
+    fig["input_checks_us"] = _time_us(lambda: ctrl_py._check_inputs(0.1, q, qd, th), repeat)
+    fig["output_checks_us"] = _time_us(lambda: ctrl_py._check_output(0.1, q, qd, th, o), repeat)
+    return fig
+
+
 def run(repeat: int = 2000, sim: bool = True, progress=None, integrators: bool = False) -> dict:
     """Measure and print; returns the figures (µs, ratios to rnea, real-time factors).
 
@@ -153,35 +184,22 @@ def run(repeat: int = 2000, sim: bool = True, progress=None, integrators: bool =
     rng = np.random.default_rng(0)
     rows = []
     per_backend = {b: _cases(b) for b in backends}
+    states = [(0.1 * rng.standard_normal(c.robot.nq), c.theta_hat0.copy()) for _, c, _ in per_backend["python"]]
+    figs: list[dict] = [{} for _ in per_backend["python"]]
+    for _round in range(ROUNDS):  # every controller once per round, the best of the rounds: a load spike
+        for i, (label, ctrl_py, q) in enumerate(per_backend["python"]):  # hits one round, not one row
+            if progress is not None:
+                progress.note(f"timing {label.split()[0]} {label.split()[1]} evaluate, step and rnea "
+                              f"(round {_round + 1} of {ROUNDS}) ...")
+            fig = _measure(ctrl_py, [per_backend[b][i][1] for b in backends], backends, q, *states[i], repeat)
+            for k, v in fig.items():
+                old = figs[i].get(k)
+                figs[i][k] = v if old is None or v is None else min(old, v)
     for i, (label, ctrl_py, q) in enumerate(per_backend["python"]):
-        robot = ctrl_py.robot
-        if progress is not None:
-            progress.note(f"timing {label.split()[0]} {label.split()[1]} evaluate, step and rnea ...")
-        qd = 0.1 * rng.standard_normal(robot.nq)
-        th = ctrl_py.theta_hat0.copy()
-        z = np.zeros(robot.nq)
-        model, data = robot.model, robot.data
-        rnea = lambda: pin.rnea(model, data, q, qd, z)  # noqa: E731
-        fig = {"rnea_us": _time_us(rnea, repeat * 5)}
-        fig["evaluate_us"] = _time_us(lambda: ctrl_py.evaluate(0.1, q, qd, th), repeat)
+        fig = figs[i]
         for b in backends:
-            ctrl = per_backend[b][i][1]
-            if ctrl.backend != b:
-                fig[f"step_{b}_us"] = None
-                print(f"  {label}: {b} step not available: {ctrl.backend_reason}")
-                continue
-
-            def step(ctrl=ctrl):
-                ctrl.theta_hat = th
-                ctrl.step(0.1, q, qd, 1e-3)
-
-            with warnings.catch_warnings():  # θ̂ is reset each call, but a torque may pass an effort limit
-                warnings.simplefilter("ignore", EffortLimitWarning)
-                fig[f"step_{b}_us"] = _time_us(step, repeat)
-        fig["rnea_us"] = min(fig["rnea_us"], _time_us(rnea, repeat * 5))  # again, after: the best of both
-        o = ctrl_py.evaluate(0.1, q, qd, th)
-        fig["input_checks_us"] = _time_us(lambda: ctrl_py._check_inputs(0.1, q, qd, th), repeat)
-        fig["output_checks_us"] = _time_us(lambda: ctrl_py._check_output(0.1, q, qd, th, o), repeat)
+            if fig.get(f"step_{b}_us") is None:
+                print(f"  {label}: {b} step not available: {per_backend[b][i][1].backend_reason}")
         r = fig["rnea_us"]
         fig["evaluate_ratio"] = fig["evaluate_us"] / r
         for b in backends:
@@ -244,7 +262,7 @@ def main(argv=None) -> int:
     import argparse
 
     ap = argparse.ArgumentParser(prog="rac bench", description=__doc__)
-    ap.add_argument("--repeat", type=int, default=2000, help="calls per timing batch (best of 7 batches)")
+    ap.add_argument("--repeat", type=int, default=2000, help="calls per timing batch (best of 7 batches, best of 3 rounds)")
     ap.add_argument("--no-sim", action="store_true", help="skip the paper runs")
     ap.add_argument("--integrators", action="store_true", help="also run the paper's run with every method")
     a = ap.parse_args(argv)
