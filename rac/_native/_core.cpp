@@ -721,6 +721,44 @@ static nb::object np_vec(const V& v) {
   return nb::steal(a);
 }
 
+// step()'s input checks (Controller._check_measurement's, as sums): q, q̇ finite and not overflowing,
+// dt > 0 finite, t finite, θ̂ finite. A Code.
+static int step_inputs(const Core& c, double t, const double* qp, const double* qdp, const double* thp, double dt) {
+  double ss = 0;
+  for (int i = 0; i < c.n; ++i) ss += qp[i] + qdp[i];
+  if (!std::isfinite(ss)) {
+    for (int i = 0; i < c.n; ++i)
+      if (!std::isfinite(qp[i]) || !std::isfinite(qdp[i])) return NONFINITE;
+    return TOO_LARGE;
+  }
+  if (!(dt > 0) || !std::isfinite(dt)) return BAD_DT;
+  if (!std::isfinite(t)) return BAD_INPUT;
+  double st = 0;
+  for (int j = 0; j < c.p; ++j) st += thp[j];
+  return std::isfinite(st) ? OK : BAD_INPUT;
+}
+
+// After compute(): τ finite, the state and signals kept for last_output, then θ̂ + dt θ̂̇ into thn
+// (which holds θ̂̇ on entry; left as θ̂̇ and refused if the sum is not finite), the effort test.
+static int step_finish(Core& c, double t, const double* qp, const double* qdp, const double* thp, double dt,
+                       const double* taup, double* thn) {
+  double tt = 0;
+  for (int i = 0; i < c.n; ++i) tt += taup[i] * taup[i];
+  if (!std::isfinite(tt)) return BAD_TORQUE;
+  c.last_t = t;
+  c.last_q = Eigen::Map<const VectorXd>(qp, c.n);
+  c.last_qd = Eigen::Map<const VectorXd>(qdp, c.n);
+  c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
+  c.snapshot(c.step_sig, taup, thn);
+  double sn = 0;
+  for (int j = 0; j < c.p; ++j) sn += thp[j] + dt * thn[j];
+  if (!std::isfinite(sn)) return BAD_THETA;  // θ̂ left unchanged: th_new is discarded
+  for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];
+  for (int i = 0; i < c.n; ++i)
+    if (std::abs(taup[i]) > c.effort[i]) return EFFORT;  // computed, returned, warned
+  return OK;
+}
+
 NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
   mod.attr("source_hash") = RAC_SOURCE_HASH;
@@ -746,35 +784,9 @@ NB_MODULE(_core, mod) {
              if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thn_a.len != c.p) return SHAPE;
              const double *qp = q.data, *qdp = qd.data, *thp = th.data;
              double *taup = tau.data, *thn = thn_a.data;
-             double ss = 0;
-             for (int i = 0; i < c.n; ++i) ss += qp[i] + qdp[i];  // as Controller._check_inputs: a sum
-             if (!std::isfinite(ss)) {
-               for (int i = 0; i < c.n; ++i)
-                 if (!std::isfinite(qp[i]) || !std::isfinite(qdp[i])) return NONFINITE;
-               return TOO_LARGE;
-             }
-             if (!(dt > 0) || !std::isfinite(dt)) return BAD_DT;
-             if (!std::isfinite(t)) return BAD_INPUT;
-             double st = 0;
-             for (int j = 0; j < c.p; ++j) st += thp[j];
-             if (!std::isfinite(st)) return BAD_INPUT;
-             int code = c.compute(t, qp, qdp, thp, taup, thn);  // θ̂̇ into th_new
-             if (code) return code;
-             double tt = 0;
-             for (int i = 0; i < c.n; ++i) tt += taup[i] * taup[i];
-             if (!std::isfinite(tt)) return BAD_TORQUE;
-             c.last_t = t;
-             c.last_q = Eigen::Map<const VectorXd>(qp, c.n);
-             c.last_qd = Eigen::Map<const VectorXd>(qdp, c.n);
-             c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
-             c.snapshot(c.step_sig, taup, thn);
-             double sn = 0;
-             for (int j = 0; j < c.p; ++j) sn += thp[j] + dt * thn[j];
-             if (!std::isfinite(sn)) return BAD_THETA;  // θ̂ left unchanged: th_new is discarded
-             for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];  // explicit Euler
-             for (int i = 0; i < c.n; ++i)
-               if (std::abs(taup[i]) > c.effort[i]) return EFFORT;  // computed, returned, warned
-             return OK;
+             int code = step_inputs(c, t, qp, qdp, thp, dt);
+             if (!code) code = c.compute(t, qp, qdp, thp, taup, thn);  // θ̂̇ into th_new
+             return code ? code : step_finish(c, t, qp, qdp, thp, dt, taup, thn);  // explicit Euler
            })
       .def("step_implicit",
            [](Core& c, double t, In q, In qd, double dt, In th, nb::ndarray<const double, nb::ndim<2>, nb::c_contig,
@@ -785,23 +797,10 @@ NB_MODULE(_core, mod) {
              if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)th_new.shape(0) != c.p ||
                  (!own_D && ((int)D.shape(0) != c.n || (int)D.shape(1) != c.n)))
                return SHAPE;
-             const double* qp = q.data();
-             const double* qdp = qd.data();
-             double ss = 0;
-             for (int i = 0; i < c.n; ++i) ss += qp[i] + qdp[i];
-             if (!std::isfinite(ss)) {
-               for (int i = 0; i < c.n; ++i)
-                 if (!std::isfinite(qp[i]) || !std::isfinite(qdp[i])) return NONFINITE;
-               return TOO_LARGE;
-             }
-             if (!(dt > 0) || !std::isfinite(dt)) return BAD_DT;
-             if (!std::isfinite(t)) return BAD_INPUT;
-             const double* thp = th.data();
-             double st = 0;
-             for (int j = 0; j < c.p; ++j) st += thp[j];
-             if (!std::isfinite(st)) return BAD_INPUT;
+             const double *qp = q.data(), *qdp = qd.data(), *thp = th.data();
              double* thn = th_new.data();
-             int code = c.compute(t, qp, qdp, thp, tau.data(), thn);  // τ at θ̂_k; thn: scratch
+             int code = step_inputs(c, t, qp, qdp, thp, dt);
+             if (!code) code = c.compute(t, qp, qdp, thp, tau.data(), thn);  // τ at θ̂_k; thn: scratch
              if (code) return code;
              if (c.adapt) {
                c.implicit(qp, thp, own_D ? nullptr : D.data(), dt, cs, tau.data(), c.dth.data());
@@ -809,21 +808,7 @@ NB_MODULE(_core, mod) {
              } else {
                for (int j = 0; j < c.p; ++j) thn[j] = 0.0;
              }
-             double tt = 0;
-             for (int i = 0; i < c.n; ++i) tt += tau.data()[i] * tau.data()[i];
-             if (!std::isfinite(tt)) return BAD_TORQUE;
-             c.last_t = t;
-             c.last_q = Eigen::Map<const VectorXd>(qp, c.n);
-             c.last_qd = Eigen::Map<const VectorXd>(qdp, c.n);
-             c.last_th = Eigen::Map<const VectorXd>(thp, c.p);
-             c.snapshot(c.step_sig, tau.data(), thn);
-             double sn = 0;
-             for (int j = 0; j < c.p; ++j) sn += thp[j] + dt * thn[j];
-             if (!std::isfinite(sn)) return BAD_THETA;
-             for (int j = 0; j < c.p; ++j) thn[j] = thp[j] + dt * thn[j];  // θ̂ + T (Δθ̂ / T), as Controller._accept
-             for (int i = 0; i < c.n; ++i)
-               if (std::abs(tau.data()[i]) > c.effort[i]) return EFFORT;
-             return OK;
+             return step_finish(c, t, qp, qdp, thp, dt, tau.data(), thn);  // θ̂ + T (Δθ̂ / T), as Controller._accept
            })
       .def("rates",
            [](Core& c, double t, nb::handle q_, nb::handle qd_, nb::handle th_, nb::handle tau_, nb::handle thd_) -> int {

@@ -56,7 +56,7 @@ from ..references import References, compute_references, fused_references
 from ..robot import Robot
 from ..tasks import Pose, Task, TaskState
 from ..weighting import Constant, Weighting
-from .adaptation import check_update, checked_inertia, implicit_increment, implicit_step, inertia_scale_now
+from .adaptation import check_update, implicit_increment, implicit_step, inertia_at, inertia_scale_now
 from .base import Controller, ControllerOutput, _checked, check_parts, check_regressor_fits, numbers
 from .lyapunov import lyapunov
 
@@ -482,14 +482,7 @@ class AdaptiveController(Controller):
                 q, qd = self._check_measurement(t, q, qd, dt)
                 self.theta_hat = np.ascontiguousarray(self.theta_hat, dtype=float)
                 code = nat.step(t, q, qd, dt, self.theta_hat, tau, th_new)
-            if code:
-                if code != 9:  # 9: τ beyond an effort limit, computed and returned (warned once)
-                    self._native_raise(code, t, q, qd, dt, self.theta_hat)
-                if not getattr(self, "_effort_warned", False):
-                    self._check_effort(t, tau, stacklevel=3)
-            self._last_out, self._last_rec = None, nat
-            self.theta_hat = th_new
-            return tau
+            return self._native_accept(code, t, q, qd, dt, self.theta_hat, tau, th_new, stacklevel=4)
         q, qd = self._measured(t, q, qd, dt)
         th = self.theta_hat
         tau, thd, rec = self._fast(t, q, qd, th)
@@ -502,6 +495,18 @@ class AdaptiveController(Controller):
             self._check_effort(t, tau, stacklevel=3)  # the warning, once (never a clamp)
         self.theta_hat = new
         self._last_out, self._last_rec = None, rec
+        return tau
+
+    def _native_accept(self, code: int, t, q, qd, dt, th, tau, th_new, stacklevel: int) -> np.ndarray:
+        """After a native step (explicit or implicit): raise for a failure code, warn once for code 9
+        (τ beyond an effort limit, computed and returned), keep θ̂_{k+1}; returns τ. ``stacklevel``
+        is the warning's, counted from :meth:`_check_effort` to the caller of :meth:`step`."""
+        if code:
+            if code != 9:
+                self._native_raise(code, t, q, qd, dt, th)
+            self._check_effort(t, tau, stacklevel=stacklevel)
+        self._last_out, self._last_rec = None, self._native
+        self.theta_hat = th_new
         return tau
 
     def _measured(self, t, q, qd, dt):
@@ -541,7 +546,7 @@ class AdaptiveController(Controller):
         nat = self._native
         if nat is not None:  # the same update in C++ (Y and, by default, D̂ = M(q) formed there); c from here
             if self.inertia is not None:
-                D_hat = np.ascontiguousarray(checked_inertia(self.inertia(q), self.n), dtype=float)
+                D_hat = np.ascontiguousarray(inertia_at(self.inertia, self.robot, q), dtype=float)
                 c = inertia_scale_now(self, D_hat, dt, restart) if self.adapt else 1.0
             else:
                 D_hat = _NO_MATRIX
@@ -551,13 +556,7 @@ class AdaptiveController(Controller):
             th = np.ascontiguousarray(th, dtype=float)
             tau, th_new = _empty(self.n), _empty(self.p)
             code = nat.step_implicit(t, q, qd, dt, th, D_hat, float(c), tau, th_new)
-            if code:
-                if code != 9:  # 9: τ beyond an effort limit, computed and returned (warned once)
-                    self._native_raise(code, t, q, qd, dt, th)
-                self._check_effort(t, tau, stacklevel=5)  # the caller of step
-            self._last_out, self._last_rec = None, nat
-            self.theta_hat = th_new
-            return tau
+            return self._native_accept(code, t, q, qd, dt, th, tau, th_new, stacklevel=6)
         tau, thd, rec = self._fast(t, q, qd, th)
         if self.adapt:
             Y, s, w, sigma = rec[14], rec[13], rec[15], rec[17]
@@ -565,7 +564,7 @@ class AdaptiveController(Controller):
                 Y = Y[:, self._embed_idx]
             elif self._embed is not None:
                 Y = Y.dot(self._embed)
-            D_hat = checked_inertia(self.inertia(q), self.n) if self.inertia is not None else self.robot.mass_matrix(q)
+            D_hat = inertia_at(self.inertia, self.robot, q)
             c = inertia_scale_now(self, D_hat, dt, restart)
             d = implicit_increment(Y, s, w, self.Gamma_inv, D_hat, dt, sigma, th, c)
             tau = tau + Y @ d
