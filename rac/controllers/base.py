@@ -313,10 +313,11 @@ class Controller(abc.ABC):
         lim = getattr(self, "_effort_cache", None)
         if lim is None or not hasattr(self, "_effort_list"):  # (an object pickled before _effort_list)
             try:
-                e = np.array(self.robot.model.effortLimit, dtype=float)
+                lim = self.robot.effort_limits  # the URDF's, inf where it gives none
             except AttributeError:
-                e = np.full(self.n, np.inf)
-            lim = np.where(e > 0, e, np.inf) if e.shape == (self.n,) else np.full(self.n, np.inf)
+                lim = np.full(self.n, np.inf)
+            if lim.shape != (self.n,):
+                lim = np.full(self.n, np.inf)
             self._effort_cache = lim
             self._effort_min = float(np.min(lim)) if lim.size else np.inf
             self._effort_list = lim.tolist()  # for the exact test on Python floats (_over_effort)
@@ -339,10 +340,13 @@ class Controller(abc.ABC):
         """True if a torque (as a list of floats) exceeds its joint's effort limit: the exact test of
         :meth:`_check_effort`, in ~0.5 µs (a torque loop on an arm whose joints have different
         limits passes the smallest one all the time)."""
-        self._effort_limits()  # cached
+        limits = getattr(self, "_effort_list", None)
+        if limits is None:  # not cached yet (or an object pickled before _effort_list)
+            self._effort_limits()
+            limits = self._effort_list
         if max(map(abs, tau_list), default=0.0) <= self._effort_min:
             return False
-        return any(map(operator.gt, map(abs, tau_list), self._effort_list))
+        return any(map(operator.gt, map(abs, tau_list), limits))
 
     def _check_torque(self, t, tau, stacklevel: int = 5) -> None:
         """NonFiniteError for a non-finite τ; the effort-limit warning (:meth:`_check_effort`)."""

@@ -60,8 +60,7 @@ class Limited(Controller):
         if isinstance(effort, str) and effort != "urdf":
             raise LimitError(f"effort must be 'urdf', a number, an (n,) array or None, got {effort!r}")
         if isinstance(effort, str):
-            e = np.array(controller.robot.model.effortLimit, dtype=float)
-            effort = np.where(e > 0, e, np.inf)
+            effort = controller.robot.effort_limits  # the URDF's, inf where it gives none
         self.limiter = TorqueLimiter(self.n, effort=effort, rate=rate, initial=initial_torque)
         self.freeze_adaptation = bool(freeze_adaptation)
         self.frozen_samples = 0

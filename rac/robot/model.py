@@ -83,6 +83,18 @@ class Robot:
         """Upper joint position limits, shape (n,); +inf for continuous joints."""
         return np.where(self.bounded, np.array(self.model.upperPositionLimit, dtype=float), np.inf)
 
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """|q̇_i| limits, shape (n,); +inf where the URDF gives none (its 0 means "not given")."""
+        v = np.array(self.model.velocityLimit, dtype=float)
+        return np.where(v > 0, v, np.inf)
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        """|τ_i| limits, shape (n,); +inf where the URDF gives none (its 0 means "not given")."""
+        e = np.array(self.model.effortLimit, dtype=float)
+        return np.where(e > 0, e, np.inf)
+
     def frame_id(self, frame: str) -> int:
         """Index of a frame, or UnknownFrameError listing close names."""
         if not isinstance(frame, str) or not self.model.existFrame(frame):

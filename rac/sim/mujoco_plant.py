@@ -339,22 +339,6 @@ class MuJoCoPlant(Plant):
         mj.mj_fullM(m, d, M)
         return M[np.ix_(self._vadr, self._vadr)]
 
-    @property
-    def lower_limits(self) -> np.ndarray:
-        return self.robot.lower_limits
-
-    @property
-    def upper_limits(self) -> np.ndarray:
-        return self.robot.upper_limits
-
-    @property
-    def velocity_limits(self) -> np.ndarray:
-        return self.reference.velocity_limits
-
-    @property
-    def effort_limits(self) -> np.ndarray:
-        return self.reference.effort_limits
-
     def true_parameters(self, regressor) -> np.ndarray | None:
         """The checked rigid-body parameters (the reference plant's), None with armature."""
         return self.reference.true_parameters(regressor)

@@ -179,24 +179,6 @@ class PinocchioPlant(Plant):
         """True M(q) (n, n)."""
         return self.robot.mass_matrix(q)
 
-    @property
-    def lower_limits(self) -> np.ndarray:
-        return self.robot.lower_limits
-
-    @property
-    def upper_limits(self) -> np.ndarray:
-        return self.robot.upper_limits
-
-    @property
-    def velocity_limits(self) -> np.ndarray:
-        v = np.array(self.robot.model.velocityLimit, dtype=float)
-        return np.where(v > 0, v, np.inf)  # URDF 0 means "not given"
-
-    @property
-    def effort_limits(self) -> np.ndarray:
-        e = np.array(self.robot.model.effortLimit, dtype=float)
-        return np.where(e > 0, e, np.inf)
-
     def true_parameters(self, regressor) -> np.ndarray | None:
         """``regressor.parameters_of(self.robot)`` where the regressor has it (the true θ).
 

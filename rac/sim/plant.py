@@ -63,25 +63,30 @@ class Plant(abc.ABC):
         z = rk4_steps(f, t, np.concatenate([q, qd]), t + dt, self.substeps)
         return z[:n], z[n:]
 
+    # The limits: those of the plant's ``robot`` (a rac.robot.Robot) when it has one, else none.
     @property
     def lower_limits(self) -> np.ndarray:
         """Lower joint position limits (n,) (-inf where there is none)."""
-        return np.full(self.n, -np.inf)
+        robot = getattr(self, "robot", None)
+        return robot.lower_limits if robot is not None else np.full(self.n, -np.inf)
 
     @property
     def upper_limits(self) -> np.ndarray:
         """Upper joint position limits (n,) (+inf where there is none)."""
-        return np.full(self.n, np.inf)
+        robot = getattr(self, "robot", None)
+        return robot.upper_limits if robot is not None else np.full(self.n, np.inf)
 
     @property
     def velocity_limits(self) -> np.ndarray:
         """|q̇_i| limits (n,), rad/s or m/s (+inf where there is none)."""
-        return np.full(self.n, np.inf)
+        robot = getattr(self, "robot", None)
+        return robot.velocity_limits if robot is not None else np.full(self.n, np.inf)
 
     @property
     def effort_limits(self) -> np.ndarray:
         """|τ_i| limits (n,), N m or N (+inf where there is none)."""
-        return np.full(self.n, np.inf)
+        robot = getattr(self, "robot", None)
+        return robot.effort_limits if robot is not None else np.full(self.n, np.inf)
 
     def true_parameters(self, regressor: Any) -> np.ndarray | None:
         """The plant's parameters in ``regressor``'s parameterisation (p,), or None if unknown."""
