@@ -139,6 +139,26 @@ def _paper_run(method: str | None, backend: str, progress=None) -> dict:
             "e_final": float(np.linalg.norm(res.e[-1]))}
 
 
+def _paper_runs(methods, backends, progress, real_time: bool) -> list[dict]:
+    """The paper run with each method (None: the default) on each backend, one printed line each."""
+    runs = []
+    for method in methods:
+        for b in backends:
+            pr = _paper_run(method, b, progress)
+            runs.append(pr)
+            if "diverged" in pr:
+                print(f"  {pr['method']:6s} {b:7s} {pr['diverged']}")
+                continue
+            counts = f"({pr['steps']} steps, {pr['rhs_evaluations']} right-hand sides, final |e| {pr['e_final']:.2e} m)"
+            if real_time:
+                label = pr["method"] if method is None else f"rk4 {1e-3 / RK4_SUBSTEPS * 1e3:g} ms"
+                print(f"  {label:10s} {b:7s} wall {pr['wall_s']:6.2f} s  real-time factor "
+                      f"{pr['real_time_factor']:6.2f}  {counts}")
+            else:
+                print(f"  {method:6s} {b:7s} wall {pr['wall_s']:6.2f} s  {counts}")
+    return runs
+
+
 #: timing rounds over all controllers (the best per figure is kept)
 ROUNDS = 3
 
@@ -226,32 +246,13 @@ def run(repeat: int = 2000, sim: bool = True, progress=None, integrators: bool =
         print(f"  of which argument checks, {label.split(' (')[0]}: inputs {f['input_checks_us']:.2f} us, "
               f"outputs {f['output_checks_us']:.2f} us")
     if sim:
-        out["paper_run"] = []
         print("paper run (section 6.6, 10 s simulated, rac.experiments.paper.run_adaptive):")
-        for method in (None, "rk4"):
-            for b in backends:
-                pr = _paper_run(method, b, progress)
-                out["paper_run"].append(pr)
-                if "diverged" in pr:
-                    print(f"  {pr['method']:6s} {b:7s} {pr['diverged']}")
-                    continue
-                label = pr["method"] if method is None else f"rk4 {1e-3 / RK4_SUBSTEPS * 1e3:g} ms"
-                print(f"  {label:10s} {b:7s} wall {pr['wall_s']:6.2f} s  real-time factor {pr['real_time_factor']:6.2f}"
-                      f"  ({pr['steps']} steps, {pr['rhs_evaluations']} right-hand sides, final |e| {pr['e_final']:.2e} m)")
+        out["paper_run"] = _paper_runs((None, "rk4"), backends, progress, real_time=True)
     if integrators:
         from .sim.integrate import METHODS
 
-        out["integrators"] = []
         print(f"the paper run by integrator (rtol 1e-7, atol 1e-9; rk4 at {1e-3 / RK4_SUBSTEPS * 1e3:g} ms):")
-        for method in METHODS:
-            for b in backends:
-                pr = _paper_run(method, b, progress)
-                out["integrators"].append(pr)
-                if "diverged" in pr:
-                    print(f"  {method:6s} {b:7s} {pr['diverged']}")
-                    continue
-                print(f"  {method:6s} {b:7s} wall {pr['wall_s']:6.2f} s  ({pr['steps']} steps, "
-                      f"{pr['rhs_evaluations']} right-hand sides, final |e| {pr['e_final']:.2e} m)")
+        out["integrators"] = _paper_runs(METHODS, backends, progress, real_time=False)
     if progress is not None:
         progress.close()
     print(f"load average at the end: {'%.2f %.2f %.2f' % os.getloadavg() if hasattr(os, 'getloadavg') else 'n/a'}")

@@ -150,7 +150,7 @@ def implicit_step(ctrl, t: float, q: np.ndarray, qd: np.ndarray, dt: float,
     out = ctrl.evaluate(t, q, qd, ctrl.theta_hat)
     if not ctrl.adapt:
         return out
-    D_hat = checked_inertia(inertia(q), ctrl.n) if inertia is not None else ctrl.robot.mass_matrix(q)
+    D_hat = inertia_at(inertia, ctrl.robot, q)
     s = qd - out.refs.v
     c = inertia_scale_now(ctrl, D_hat, dt, restart=ctrl.last_output is None)
     d = implicit_increment(out.Y, s, out.w, ctrl.Gamma_inv, D_hat, dt, out.sigma, ctrl.theta_hat, c)
@@ -174,6 +174,11 @@ def checked_inertia(D, n: int) -> np.ndarray:
         raise GainError("inertia(q) must return a finite symmetric matrix (the implicit update's D̂ is SPD), "
                         f"got max |D - Dᵀ| = {float(np.abs(D - D.T).max()):.3g} with max |D| = {scale:.3g}")
     return D
+
+
+def inertia_at(inertia, robot, q: np.ndarray) -> np.ndarray:
+    """D̂(q) of the implicit update: a user's ``inertia(q)`` (checked), or None for the model's M(q)."""
+    return checked_inertia(inertia(q), robot.nq) if inertia is not None else robot.mass_matrix(q)
 
 
 def inertia_scale_now(ctrl, D_hat, dt: float, restart: bool) -> float:

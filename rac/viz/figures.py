@@ -106,17 +106,22 @@ def fig_zero_dynamics(zd_arrays: dict, zd_block: dict, path: Path) -> Path:
     return _save(fig, path)
 
 
-def fig_joints(res, path: Path, title: str) -> Path:
-    """Joint positions (paper order) versus time."""
-    qp = to_paper(res.q)
+def _per_joint(t, y, labels, **label_kw):
+    """(fig, axes): one panel per joint (paper order), y (N, 3) against t, shared time axis."""
     fig, axes = plt.subplots(3, 1, figsize=(6.4, 5.0), sharex=True)
     for j, ax in enumerate(axes):
-        ax.plot(res.t, qp[:, j], f"C{j}", lw=1)
-        ax.set_ylabel(JOINT_LABELS[j])
+        ax.plot(t, y[:, j], f"C{j}", lw=1)
+        ax.set_ylabel(labels[j], **label_kw)
         ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t (s)")
+    return fig, axes
+
+
+def fig_joints(res, path: Path, title: str) -> Path:
+    """Joint positions (paper order) versus time."""
+    fig, axes = _per_joint(res.t, to_paper(res.q), JOINT_LABELS)
     axes[0].axhline(1.0, color="grey", lw=0.6, ls="--")
     axes[0].axhline(0.0, color="grey", lw=0.6, ls="--")
-    axes[-1].set_xlabel("t (s)")
     _title(fig, title)
     return _save(fig, path)
 
@@ -157,13 +162,7 @@ def fig_parameters(res, path: Path, title: str, indices=range(5), norm_bound: fl
 
 def fig_torques(res, path: Path, title: str) -> Path:
     """Joint torques versus time (paper order: τ on r1, φ1, φ2)."""
-    tp = to_paper(res.tau)
-    fig, axes = plt.subplots(3, 1, figsize=(6.4, 5.0), sharex=True)
-    for j, ax in enumerate(axes):
-        ax.plot(res.t, tp[:, j], f"C{j}", lw=1)
-        ax.set_ylabel(TORQUE_LABELS[j], fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[-1].set_xlabel("t (s)")
+    fig, _ = _per_joint(res.t, to_paper(res.tau), TORQUE_LABELS, fontsize=8)
     _title(fig, title)
     return _save(fig, path)
 
