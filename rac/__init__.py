@@ -8,16 +8,16 @@ from .controllers import AdaptiveController, ControlOutput, Controller, Controll
 from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundError, RobotLoadError, ShapeError,
                      SimulationDivergedError, SingularJacobianError, TrajectoryError, UnknownFrameError, UnknownRobotError,
                      UnsupportedModelError)
-from .gains import Gains, shaped_gains
-from .objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
-from .redundancy import Damping
-from .regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
+from .controllers.gains import Gains, shaped_gains
+from .task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
+from .task.redundancy import Damping
+from .robot.regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
 from .robot import Robot, load_robot
-from .rpr import RPRRegressor
+from .robot.rpr import RPRRegressor
 from .sim import PinocchioPlant, Plant, Sample, SimulationResult, simulate, simulate_sampled
-from .tasks import PlanarPosition, Pose, Position, make_task
-from .trajectories import Circle, Fixed, FromCallable, Line, MinimumJerk, PosePath
-from .weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
+from .task.tasks import PlanarPosition, Pose, Position, make_task
+from .task.trajectories import Circle, Fixed, FromCallable, Line, MinimumJerk, PosePath
+from .controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
 
 __version__ = "0.1.0"
 

@@ -5,7 +5,7 @@ to one Pinocchio rnea call, and the simulator's real-time factor on the paper's 
 
 import sys
 
-from rac.bench import main
+from rac.experiments.bench import main
 
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))

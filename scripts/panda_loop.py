@@ -33,7 +33,7 @@ def run(duration: float = 4.0, dt: float = 1e-3, verbose: bool = True) -> dict:
     M0 = robot.mass_matrix(q)
     K_r = 100.0 * M0
     Gamma_inv = 0.02
-    # The adaptation gain grows like w_t^2: cap w_t for the sample period (rac.weighting).
+    # The adaptation gain grows like w_t^2: cap w_t for the sample period (rac.controllers.weighting).
     probe = rac.AdaptiveController(task, traj, regressor, K_r=K_r, Gamma_inv=Gamma_inv, gamma=10.0, lam=-1.0)
     Y = probe.evaluate(0.0, q, np.full(robot.nq, 0.5), theta_nominal).Y
     w_max = rac.safe_w_max(dt, Y, probe.Gamma_inv, M0)

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from rac.experiments.paper import PaperConfig, run_adaptive
-from rac.rpr import from_paper
+from rac.robot.rpr import from_paper
 from rac.viz import LivePublisher, MeshcatViewer, path_points
 
 
@@ -53,7 +53,7 @@ def main() -> None:
                     continue
                 browser = None
                 if case.endswith("Chromium"):  # connected for this run only (it renders on our cores)
-                    from rac.viz.live import wait_for_browser
+                    from rac.viz.server import wait_for_browser
                     from rac.viz.screenshot import HeadlessBrowser
 
                     browser = HeadlessBrowser(v.url, size=(640, 480))

@@ -106,9 +106,9 @@ def test_implicit_step_applies_the_updated_estimate(rpr, rng):
 
 def test_update_options_are_validated(rpr):
     from rac.controllers import AdaptiveController
-    from rac.rpr import RPRRegressor
-    from rac.tasks import PlanarPosition
-    from rac.trajectories import Circle
+    from rac.robot.rpr import RPRRegressor
+    from rac.task.tasks import PlanarPosition
+    from rac.task.trajectories import Circle
 
     def make(**kw):
         return AdaptiveController(PlanarPosition(rpr, "ee"), Circle.through((0.83, 0.19), 0.2, 5.0), RPRRegressor(),
@@ -222,11 +222,11 @@ def test_hot_path_implicit_step_equals_the_evaluate_version(config, rpr, panda, 
     equal the evaluate-based implicit_step to 1e-12 over 45 samples (the automatic c is refreshed
     every AUTO_REFRESH = 20 samples and after a reset, which happens at sample 30)."""
     from rac.controllers import AdaptiveController
-    from rac.objectives import Quadratic
-    from rac.regressor import PinocchioRegressor, base_parameters
-    from rac.rpr import paper_transform
-    from rac.tasks import Position
-    from rac.trajectories import Circle
+    from rac.task.objectives import Quadratic
+    from rac.robot.regressor import PinocchioRegressor, base_parameters
+    from rac.robot.rpr import paper_transform
+    from rac.task.tasks import Position
+    from rac.task.trajectories import Circle
 
     if config.startswith("rpr"):
         def make():
@@ -305,9 +305,9 @@ def test_user_inertia_is_validated_and_warnings_point_at_the_caller(panda, backe
     from rac import _native
     from rac.controllers import AdaptiveController
     from rac.errors import EffortLimitWarning, ShapeError
-    from rac.regressor import PinocchioRegressor
-    from rac.tasks import Position
-    from rac.trajectories import Fixed
+    from rac.robot.regressor import PinocchioRegressor
+    from rac.task.tasks import Position
+    from rac.task.trajectories import Fixed
 
     if backend == "native" and not _native.available():
         pytest.skip("native step not built")

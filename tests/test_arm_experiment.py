@@ -4,7 +4,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from rac import objectives, trajectories
+from rac.task import objectives, trajectories
 from rac.cli import main
 from rac.errors import NotRedundantError
 from rac.experiments.arm import ArmConfig, ExperimentConfigError, arm_metrics, run_arm
@@ -212,7 +212,7 @@ def test_known_arm_start_configurations_are_well_conditioned():
     as the docstring of KNOWN_ARMS says."""
     from rac.experiments.arm import KNOWN_ARMS
     from rac.robot import load_robot
-    from rac.tasks import Position
+    from rac.task.tasks import Position
 
     expected = {"panda": 0.28, "ur5": 0.28, "kinova": 0.19}
     for name, d in KNOWN_ARMS.items():

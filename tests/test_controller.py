@@ -5,13 +5,13 @@ from rac.controllers import AdaptiveController
 from rac.errors import GainError, ShapeError, SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.controllers.lyapunov import lyapunov_rate
-from rac.objectives import Quadratic, paper_objective
+from rac.task.objectives import Quadratic, paper_objective
 from rac.sim import PinocchioPlant as Plant
-from rac.rpr import THETA_PAPER, RPRRegressor
+from rac.robot.rpr import THETA_PAPER, RPRRegressor
 from rac.sim import simulate, simulate_sampled
-from rac.tasks import PlanarPosition
-from rac.trajectories import Circle
-from rac.weighting import Constant
+from rac.task.tasks import PlanarPosition
+from rac.task.trajectories import Circle
+from rac.controllers.weighting import Constant
 
 
 def _ctrl(rpr, **kw):
@@ -125,7 +125,7 @@ def test_step_at_1khz_agrees_with_continuous_run(rpr):
 
 
 def test_regressor_must_fit_robot(panda):
-    from rac.tasks import Position
+    from rac.task.tasks import Position
     with pytest.raises(ShapeError, match="does not fit panda"):
         AdaptiveController(Position(panda, "panda_hand_tcp"), Circle((0.3, 0.0, 0.5), 0.1, 4.0), RPRRegressor(),
                            K_r=1.0, Gamma_inv=1.0, gamma=1.0, lam=-1.0)
@@ -133,10 +133,10 @@ def test_regressor_must_fit_robot(panda):
 
 def _panda_setup(panda, kind):
     import pinocchio as pin
-    from rac.regressor import PinocchioRegressor
-    from rac.tasks import Pose, Position
-    from rac.trajectories import FromCallable
-    from rac.weighting import PaperWeighting
+    from rac.robot.regressor import PinocchioRegressor
+    from rac.task.tasks import Pose, Position
+    from rac.task.trajectories import FromCallable
+    from rac.controllers.weighting import PaperWeighting
 
     q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
     reg = PinocchioRegressor(panda)
@@ -181,10 +181,10 @@ def test_panda_closed_loop(panda):
 
 
 def test_sampled_loop_needs_w_max(rpr):
-    """rac.weighting's claim: at 1 kHz the paper's unbounded w_t destabilises the loop
+    """rac.controllers.weighting's claim: at 1 kHz the paper's unbounded w_t destabilises the loop
     (within 0.5 s on this arm), while w capped at safe_w_max(1 ms) keeps it bounded."""
     from rac.errors import SimulationDivergedError
-    from rac.weighting import PaperWeighting, Saturated, safe_w_max
+    from rac.controllers.weighting import PaperWeighting, Saturated, safe_w_max
 
     dt = 1e-3
     ctrl, plant, q0 = build_adaptive(PaperConfig())

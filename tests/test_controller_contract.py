@@ -14,12 +14,12 @@ import pytest
 
 from rac.controllers import AdaptiveController, Controller, ControllerOutput, NiemeyerSlotineController
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.objectives import Quadratic
-from rac.redundancy import pseudo_inverse
-from rac.rpr import THETA_PAPER, RPRRegressor
+from rac.task.objectives import Quadratic
+from rac.task.redundancy import pseudo_inverse
+from rac.robot.rpr import THETA_PAPER, RPRRegressor
 from rac.sim import PinocchioPlant, Plant, simulate, simulate_sampled
-from rac.tasks import PlanarPosition
-from rac.trajectories import Circle
+from rac.task.tasks import PlanarPosition
+from rac.task.trajectories import Circle
 
 
 class ComputedTorque(Controller):
@@ -105,7 +105,7 @@ def test_step_is_an_euler_step_of_evaluate(which, rpr, panda, rng):
 
 def test_computed_torque_runs_through_both_simulators(computed_torque, rpr):
     q0 = PaperConfig().q0_paper
-    from rac.rpr import from_paper
+    from rac.robot.rpr import from_paper
     q0 = from_paper(np.asarray(q0))
     res = simulate(computed_torque, PinocchioPlant(rpr), q0, duration=1.0)
     en = np.linalg.norm(res.e, axis=1)

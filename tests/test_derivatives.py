@@ -1,7 +1,7 @@
 """One finite-difference harness that every Task, Trajectory and Weighting goes through.
 
 Each class is discovered (Task and Weighting subclasses; public classes of
-rac.trajectories with ``sample``) and must have an example below: a class added to
+rac.task.trajectories with ``sample``) and must have an example below: a class added to
 rac without one fails ``test_every_*_has_an_example``, so a new implementation is
 checked the moment it exists, not when someone remembers to write its test.
 
@@ -18,9 +18,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import rac.trajectories as trajectories
-from rac.tasks import Pose, PlanarPosition, Position, Task
-from rac.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, Weighting
+import rac.task.trajectories as trajectories
+from rac.task.tasks import Pose, PlanarPosition, Position, Task
+from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, Weighting
 
 from helpers import central_difference, concrete_subclasses, module_classes_with
 

@@ -11,8 +11,8 @@ from rac.cli import main
 from rac.errors import ArgumentError, GainError, RacError, RobotLoadError, ShapeError
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.sim import PinocchioPlant, simulate, simulate_sampled
-from rac.trajectories import Circle, Fixed, FromCallable, MinimumJerk
-from rac.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
+from rac.task.trajectories import Circle, Fixed, FromCallable, MinimumJerk
+from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 
 
 @pytest.fixture(scope="module")
@@ -318,7 +318,8 @@ def test_property_tasks(rpr, frame, kind):
 @given(a=VALUES, b=VALUES, c=VALUES, d=VALUES)
 def test_property_newer_paths_objectives_gains(rpr, a, b, c, d):
     """Line, PosePath, JointLimits, Manipulability, FromFunctions, Damping, the gain rules: finite or RacError."""
-    from rac import gains, objectives, redundancy, trajectories
+    from rac.controllers import gains
+    from rac.task import objectives, redundancy, trajectories
 
     _finite_or_rac(lambda: trajectories.Line(a, b, c))
     _finite_or_rac(lambda: trajectories.PosePath(Line3, a, b, c))

@@ -16,13 +16,13 @@ import pytest
 from rac.controllers import AdaptiveController, Controller
 from rac.errors import EffortLimitWarning, ShapeError, SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.objectives import Quadratic, Zero, paper_objective
-from rac.regressor import PinocchioRegressor, base_parameters
-from rac.rpr import RPRRegressor, paper_transform
+from rac.task.objectives import Quadratic, Zero, paper_objective
+from rac.robot.regressor import PinocchioRegressor, base_parameters
+from rac.robot.rpr import RPRRegressor, paper_transform
 from rac.sim import PinocchioPlant, simulate
-from rac.tasks import PlanarPosition, Pose, Position
-from rac.trajectories import Circle, Fixed, FromCallable, MinimumJerk
-from rac.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
+from rac.task.tasks import PlanarPosition, Pose, Position
+from rac.task.trajectories import Circle, Fixed, FromCallable, MinimumJerk
+from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 
 # random states at the paper gains ask for torques beyond URDF effort limits: the warning is expected here
 pytestmark = pytest.mark.filterwarnings("ignore::rac.errors.EffortLimitWarning")
@@ -385,7 +385,7 @@ def test_damped_mode_and_implicit_update_take_the_reference_path(rpr):
     """The damped mode is not on the hot path: rates, output and step then give evaluate's values,
     and the native step is not used (with the reason). The implicit update is (its Python step is
     pinned to its evaluate version in tests/test_adaptation.py, its native one in tests/test_native.py)."""
-    from rac.redundancy import Damping
+    from rac.task.redundancy import Damping
 
     base = dict(K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=paper_objective())
     traj = Circle.through((0.83, 0.19), 0.2, 5.0)

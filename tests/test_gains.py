@@ -1,4 +1,4 @@
-"""rac.gains: the rules hold as stated, and on Panda K_r = 50 I is unstable at 1 ms while the
+"""rac.controllers.gains: the rules hold as stated, and on Panda K_r = 50 I is unstable at 1 ms while the
 inertia-shaped K_r is not (the sampled velocity loop needs κ = T λ_max(M⁻¹K_r) < 2)."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import pytest
 from rac import AdaptiveController, Circle, PinocchioPlant, PinocchioRegressor, Position, Quadratic, simulate_sampled
 from rac.controllers.adaptation import velocity_loop_number
 from rac.errors import GainError, SimulationDivergedError
-from rac.gains import adaptation_gain, max_period, shaped_gains, velocity_gain
+from rac.controllers.gains import adaptation_gain, max_period, shaped_gains, velocity_gain
 
 Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
 

@@ -9,7 +9,8 @@ import rac
 from rac.controllers.saturation import Limited
 from rac.errors import LimitError
 from rac.sim import PinocchioPlant, SimulationResult, simulate, simulate_sampled
-from rac.sim.limits import TorqueLimiter, limit_report
+from rac.robot.limits import TorqueLimiter
+from rac.sim.limits import limit_report
 
 Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
 

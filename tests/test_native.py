@@ -15,12 +15,12 @@ from rac import _native
 from rac.controllers import AdaptiveController
 from rac.errors import NativeFallbackWarning, NativeUnavailableError, ShapeError, SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.objectives import Quadratic, Zero
-from rac.regressor import PinocchioRegressor
+from rac.task.objectives import Quadratic, Zero
+from rac.robot.regressor import PinocchioRegressor
 from rac.sim import simulate
-from rac.tasks import Pose, Position
-from rac.trajectories import Circle, Fixed, FromCallable, MinimumJerk
-from rac.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
+from rac.task.tasks import Pose, Position
+from rac.task.trajectories import Circle, Fixed, FromCallable, MinimumJerk
+from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 
 REQUIRED = os.environ.get("RAC_REQUIRE_NATIVE") == "1"
 if not _native.available() and REQUIRED:

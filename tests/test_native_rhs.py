@@ -15,12 +15,12 @@ from rac import _native
 from rac.controllers import AdaptiveController
 from rac.errors import SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.objectives import Quadratic
-from rac.regressor import PinocchioRegressor
+from rac.task.objectives import Quadratic
+from rac.robot.regressor import PinocchioRegressor
 from rac.sim import PinocchioPlant, simulate
 from rac.sim import drivers
-from rac.tasks import Pose, Position
-from rac.trajectories import Circle, Fixed
+from rac.task.tasks import Pose, Position
+from rac.task.trajectories import Circle, Fixed
 
 if not _native.available() and os.environ.get("RAC_REQUIRE_NATIVE") == "1":
     raise RuntimeError(f"RAC_REQUIRE_NATIVE=1 but {_native.IMPORT_ERROR}")

@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 
 from rac import GainError, NiemeyerSlotineController, PinocchioPlant, RPRRegressor, ShapeError
-from rac.regressor import PinocchioRegressor
-from rac.tasks import PlanarPosition, Position
-from rac.trajectories import Circle
+from rac.robot.regressor import PinocchioRegressor
+from rac.task.tasks import PlanarPosition, Position
+from rac.task.trajectories import Circle
 
 from helpers import rpr_config
 
@@ -119,7 +119,7 @@ def test_bad_settings_are_refused(rpr, kw, word):
 
 def test_pose_task_is_refused(panda):
     from rac.controllers.niemeyer_slotine import UnsupportedTaskError
-    from rac.tasks import Pose
+    from rac.task.tasks import Pose
 
     with pytest.raises(UnsupportedTaskError, match="Pose"):
         NiemeyerSlotineController(Pose(panda, "panda_hand_tcp"), None, PinocchioRegressor(panda), K_D=1.0, P=1.0,
@@ -129,7 +129,7 @@ def test_pose_task_is_refused(panda):
 def test_sampled_loop_tracks(rpr):
     """The scheme runs through the Controller interface's step() in a 1 kHz sampled loop too."""
     from rac import simulate_sampled
-    from rac.rpr import from_paper
+    from rac.robot.rpr import from_paper
 
     ctrl = _rpr_ctrl(rpr)
     res = simulate_sampled(ctrl, PinocchioPlant(rpr), from_paper(np.array([0.3, 0.7, -0.7])), duration=1.0,

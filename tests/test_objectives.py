@@ -1,7 +1,7 @@
 """One finite-difference harness that every objective H(q) goes through, and the
 objectives' own claims (joint-limit avoidance keeps Panda inside its limits).
 
-Each public class of rac.objectives with a ``gradient`` must have an example in
+Each public class of rac.task.objectives with a ``gradient`` must have an example in
 ``OBJECTIVE_EXAMPLES``; a new objective without one fails
 ``test_every_objective_has_an_example``. At seeded random configurations the harness
 checks ∇H against central differences of H, and ∇²H against central differences of ∇H.
@@ -12,10 +12,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import rac.objectives as objectives
+import rac.task.objectives as objectives
 from rac.errors import GainError, ShapeError
-from rac.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, fd_hessian, paper_objective
-from rac.tasks import PlanarPosition, Pose, Position
+from rac.task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, fd_hessian, paper_objective
+from rac.task.tasks import PlanarPosition, Pose, Position
 
 from helpers import module_classes_with
 

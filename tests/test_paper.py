@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rac.cli import main
-from rac.rpr import THETA_PAPER
+from rac.robot.rpr import THETA_PAPER
 from rac.sim import SimulationResult
 
 CONFIG_KEYS = {"K_r", "Gamma_inv", "gamma", "lam", "circle_center", "circle_radius", "circle_period",

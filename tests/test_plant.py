@@ -3,7 +3,7 @@ import pytest
 
 from rac.errors import ShapeError
 from rac.sim import PinocchioPlant as Plant
-from rac.rpr import theta_from_masses, theta_from_robot
+from rac.robot.rpr import theta_from_masses, theta_from_robot
 
 
 def test_plant_is_aba_with_friction_and_disturbance(rpr, rng):

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from rac.experiments.paper import PaperConfig, adaptive_metrics, run_adaptive
-from rac.rpr import to_paper
+from rac.robot.rpr import to_paper
 
 README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
 

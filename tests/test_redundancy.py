@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 
 from rac.errors import SingularJacobianError
-from rac.redundancy import null_space_basis, redundancy
-from rac.rpr import paper_null_vector
-from rac.tasks import PlanarPosition, Position, Pose
+from rac.task.redundancy import null_space_basis, redundancy
+from rac.robot.rpr import paper_null_vector
+from rac.task.tasks import PlanarPosition, Position, Pose
 from helpers import rpr_config
 
 
@@ -92,11 +92,11 @@ def test_singular_jacobian_raises(rpr):
 
 # -- damped mode ------------------------------------------------------------------------------
 from rac.errors import GainError  # noqa: E402
-from rac.objectives import Quadratic  # noqa: E402
-from rac.redundancy import Damping, damped_pseudo_inverse, pseudo_inverse  # noqa: E402
-from rac.references import compute_references  # noqa: E402
-from rac.trajectories import Line  # noqa: E402
-from rac.weighting import PaperWeighting  # noqa: E402
+from rac.task.objectives import Quadratic  # noqa: E402
+from rac.task.redundancy import Damping, damped_pseudo_inverse, pseudo_inverse  # noqa: E402
+from rac.controllers.references import compute_references  # noqa: E402
+from rac.task.trajectories import Line  # noqa: E402
+from rac.controllers.weighting import PaperWeighting  # noqa: E402
 
 DAMPING = Damping(threshold=0.1, max_damping=0.05)
 
@@ -181,9 +181,9 @@ def test_damped_mode_runs_through_a_singularity_and_records_the_switch(rpr):
     signal ``damping`` (λ²) records where the law left the paper's, and nothing is NaN."""
     from rac.controllers import AdaptiveController
     from rac.errors import SimulationDivergedError
-    from rac.rpr import THETA_PAPER, RPRRegressor
+    from rac.robot.rpr import THETA_PAPER, RPRRegressor
     from rac.sim import PinocchioPlant, simulate
-    from rac.trajectories import Fixed
+    from rac.task.trajectories import Fixed
 
     def ctrl(**kw):
         return AdaptiveController(task, Fixed((0.0, 0.6)), RPRRegressor(), K_r=50.0, Gamma_inv=1.0, gamma=5.0,

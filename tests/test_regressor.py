@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from rac.regressor import PinocchioRegressor, base_parameters, standard_regressor
-from rac.rpr import THETA_PAPER, RPRRegressor, paper_transform
+from rac.robot.regressor import PinocchioRegressor, base_parameters, standard_regressor
+from rac.robot.rpr import THETA_PAPER, RPRRegressor, paper_transform
 from helpers import rpr_config
 
 

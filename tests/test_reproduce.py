@@ -139,7 +139,7 @@ def test_quick_run_states_its_real_rms_window(quick):
 
 def test_summary_and_metrics_name_the_rms_window(tmp_path, capsys):
     """A 6 s run: RMS over t ≥ 1 s (the last 5 s); a 1 s run: over all of it. The summary line says which."""
-    from rac.experiments.paper import rms_window_s
+    from rac.experiments.metrics import rms_window_s
     from rac.sim import SimulationResult
 
     for duration, window in ((6.0, 5.0), (1.0, 1.0)):

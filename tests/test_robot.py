@@ -6,7 +6,7 @@ import yourdfpy
 from rac.errors import (RobotFileNotFoundError, RobotLoadError, UnknownFrameError, UnknownRobotError,
                         UnsupportedModelError)
 from rac.robot import builtin_urdf, load_robot
-from rac.rpr import THETA_PAPER, paper_inertia, paper_kinematics, theta_from_masses
+from rac.robot.rpr import THETA_PAPER, paper_inertia, paper_kinematics, theta_from_masses
 from helpers import rpr_config
 
 

@@ -4,9 +4,9 @@ import pytest
 from rac.errors import SimulationDivergedError
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.controllers.lyapunov import lyapunov_rate
-from rac.rpr import THETA_PAPER
+from rac.robot.rpr import THETA_PAPER
 from rac.sim import SimulationResult, simulate
-from rac.weighting import Constant
+from rac.controllers.weighting import Constant
 
 
 @pytest.fixture(scope="module")
@@ -120,11 +120,11 @@ def test_singular_jacobian_stops_the_run_with_time_and_place(rpr):
     """H pulling the arm to r1 = 0, φ2 = π/2 (singular, section 6.1) along the self-motion
     manifold of a fixed target: the run stops there and says when and where."""
     from rac.controllers import AdaptiveController
-    from rac.objectives import Quadratic
+    from rac.task.objectives import Quadratic
     from rac.sim import PinocchioPlant as Plant
-    from rac.rpr import RPRRegressor
-    from rac.tasks import PlanarPosition
-    from rac.trajectories import Fixed
+    from rac.robot.rpr import RPRRegressor
+    from rac.task.tasks import PlanarPosition
+    from rac.task.trajectories import Fixed
 
     ctrl = AdaptiveController(PlanarPosition(rpr, "ee"), Fixed((0.0, 0.6)), RPRRegressor(), K_r=50.0,
                               Gamma_inv=1.0, gamma=5.0, lam=-5.0, objective=Quadratic([0, 0, np.pi / 2], [1, 100, 1]),
@@ -172,7 +172,7 @@ def _pose_controller(panda):
     import pinocchio as pin
 
     from rac import AdaptiveController, PaperWeighting, PinocchioRegressor, Pose, Quadratic
-    from rac.trajectories import MinimumJerk, PosePath
+    from rac.task.trajectories import MinimumJerk, PosePath
 
     q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
     task = Pose(panda, "panda_hand_tcp")
@@ -225,7 +225,7 @@ def test_position_runs_record_no_desired_rotation(adaptive_run, tmp_path):
 def test_desired_rotation_never_forces_a_lazy_output(panda):
     """The native path's outputs compute ``target`` only when read (a Python re-evaluation): the
     recorder's R_d then comes from the trajectory, with the same value, and the output stays lazy."""
-    from rac.controllers.laz import _LazyOutput
+    from rac.controllers.adaptive import _LazyOutput
     from rac.sim.desired import desired_rotation
 
     ctrl, path, q0 = _pose_controller(panda)

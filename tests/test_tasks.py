@@ -3,7 +3,7 @@ import pinocchio as pin
 import pytest
 
 from rac.errors import NotRedundantError, ShapeError, UnknownFrameError
-from rac.tasks import PlanarPosition, Pose, Position, make_task
+from rac.task.tasks import PlanarPosition, Pose, Position, make_task
 from helpers import rpr_config
 
 EPS = 1e-6

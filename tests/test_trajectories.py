@@ -3,7 +3,7 @@ import pinocchio as pin
 import pytest
 
 from rac.errors import ArgumentError, ShapeError, TrajectoryError
-from rac.trajectories import Circle, Fixed, Line, MinimumJerk, PosePath, minimum_jerk_law
+from rac.task.trajectories import Circle, Fixed, Line, MinimumJerk, PosePath, minimum_jerk_law
 
 
 @pytest.mark.parametrize("traj", [

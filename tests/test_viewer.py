@@ -15,9 +15,9 @@ from rac.errors import (RacError, RunFileError, RunFileNotFoundError, ViewerDisc
                         ViewerUnavailableError)
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.robot import load_robot
-from rac.rpr import Q0_PAPER, from_paper
+from rac.robot.rpr import Q0_PAPER, from_paper
 from rac.sim import simulate
-from rac.tasks import PlanarPosition, Pose, Position
+from rac.task.tasks import PlanarPosition, Pose, Position
 from rac.viz.animate import frame_times, resample
 from rac.viz.meshcat_viewer import MeshcatViewer, is_planar
 from rac.viz.runfile import load_run, robot_for_run
@@ -350,7 +350,7 @@ def test_simulate_view_streams_and_closes(capsys):
 def test_pose_task_streams_actual_and_desired_triads(panda):
     """With a pose trajectory the publisher draws two triads: the actual end-effector frame at
     its forward-kinematics placement and the desired frame at the trajectory's SE3."""
-    from rac.trajectories import Fixed
+    from rac.task.trajectories import Fixed
 
     M_d = pin.SE3(pin.utils.rpyToMatrix(0.3, -0.2, 0.1), np.array([0.4, 0.1, 0.5]))
     with MeshcatViewer(panda) as v:
@@ -431,7 +431,7 @@ def test_self_motion_animation_from_a_given_path(viewer):
 def _pose_run(panda, tmp_path):
     """A 0.4 s Panda pose run whose desired frame starts 0.05 rad off the hand's and turns, saved; and the path."""
     from rac import AdaptiveController, PaperWeighting, PinocchioPlant, PinocchioRegressor, Quadratic
-    from rac.trajectories import MinimumJerk, PosePath
+    from rac.task.trajectories import MinimumJerk, PosePath
 
     q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
     task = Pose(panda, "panda_hand_tcp")

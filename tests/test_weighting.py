@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from rac.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
+from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
 
 
 @pytest.mark.parametrize("w", [Constant(2.0), Power(0.3), Exponential(0.5), PaperWeighting(),

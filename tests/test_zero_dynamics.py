@@ -6,10 +6,10 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from rac import GainError, ShapeError, SingularJacobianError, paper_objective
-from rac.redundancy import pseudo_inverse
-from rac.rpr import R2, from_paper, to_paper
-from rac.tasks import PlanarPosition, Pose, Position
-from rac import zero_dynamics as zd
+from rac.task.redundancy import pseudo_inverse
+from rac.robot.rpr import R2, from_paper, to_paper
+from rac.task.tasks import PlanarPosition, Pose, Position
+from rac.analysis import zero_dynamics as zd
 
 Q0 = from_paper(np.array([0.3, 0.7, -0.7]))
 
@@ -156,12 +156,12 @@ def test_traced_path_holds_the_end_effector_and_moves_in_the_null_space(rpr, pan
 def test_direction_convention(panda):
     """direction d (n,): the forward branch (s > 0) leaves q0 along P_J d / ‖P_J d‖, P_J computed here
     by SVD; the default is ±N_J with the sign of null_space_basis; the backward branch is the same curve."""
-    from rac.redundancy import null_space_basis
+    from rac.task.redundancy import null_space_basis
 
     task = Pose(panda, "panda_hand_tcp")
     q0 = np.array([0.1, -0.6, 0.2, -2.2, 0.1, 1.7, 0.6])
     J = task.evaluate(q0, np.zeros(7)).J
-    n_svd = np.linalg.svd(J)[2][-1]  # ker J of the 6×7 Jacobian, independently of rac.redundancy
+    n_svd = np.linalg.svd(J)[2][-1]  # ker J of the 6×7 Jacobian, independently of rac.task.redundancy
     for d in (np.eye(7)[0], -np.eye(7)[0], np.ones(7)):
         path = zd.trace_self_motion(task, q0, s_max=0.01, ds=0.002, direction=d)
         expect = n_svd * np.sign(n_svd @ d)
@@ -179,7 +179,7 @@ def test_viewer_and_zero_dynamics_trace_the_same_points(rpr):
     """rac view --self-motion's path (rac.viz.selfmotion.animation_path) and section 6's manifold
     (rac.experiments.self_motion_path) through the paper's q(0) are the same points where both exist;
     the viewer's ends where r1 reaches its upper limit 1 m."""
-    from rac.cli_cmds.view import SELF_MOTION_Q0
+    from rac.cli.view import SELF_MOTION_Q0
     from rac.experiments import self_motion_path
     from rac.viz.selfmotion import animation_path
 

@@ -112,7 +112,7 @@ def model_arrays(model):
 
 
 def _trajectory(traj, task_kind: str):
-    from ..trajectories import Circle, Fixed, MinimumJerk
+    from ..task.trajectories import Circle, Fixed, MinimumJerk
 
     t = type(traj)
     if t is Circle:
@@ -127,7 +127,7 @@ def _trajectory(traj, task_kind: str):
 
 
 def _weighting(w):
-    from ..weighting import Constant, Exponential, PaperWeighting, Power, Saturated
+    from ..controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 
     sat, w_max = False, 0.0
     if type(w) is Saturated:
@@ -146,8 +146,8 @@ def _weighting(w):
 
 def embedding(regressor, robot) -> np.ndarray:
     """E (10 n, p) with Y = Y_std E for the regressors the native step takes."""
-    from ..regressor import StandardRegressor, base_parameters
-    from ..rpr import RPRRegressor, paper_transform
+    from ..robot.regressor import StandardRegressor, base_parameters
+    from ..robot.rpr import RPRRegressor, paper_transform
 
     if hasattr(regressor, "standard_embedding"):
         if getattr(regressor, "robot", robot).model.nv != robot.model.nv:
@@ -177,8 +177,8 @@ def native_core(ctrl):
     """(Core, "") for a controller the native step implements, else (None, reason)."""
     if _core is None:
         return None, unavailable_reason()
-    from ..objectives import Quadratic, Zero
-    from ..tasks import Pose, Task
+    from ..task.objectives import Quadratic, Zero
+    from ..task.tasks import Pose, Task
 
     try:
         robot, task, n = ctrl.robot, ctrl.task, ctrl.n
@@ -248,7 +248,7 @@ def closed_loop(ctrl, plant):
     pin.aba's q̈ on a few random states (checked here); otherwise the simulator calls
     ``controller.rates`` and ``plant.acceleration``, with the same results.
     """
-    from ..controllers.laz import AdaptiveController
+    from ..controllers.adaptive import AdaptiveController
     from ..sim.pinocchio_plant import PinocchioPlant
 
     core = getattr(ctrl, "_native", None)

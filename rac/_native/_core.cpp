@@ -4,7 +4,7 @@
 //
 // Pinocchio is used header-only (kinematics, Jacobians, bodyRegressor, log3/Jlog3); nothing
 // links to libpinocchio. The regressor Y is never formed: with x = (q̇ + v)/2, y = (q̇ - v)/2
-// (the polarisation identity of rac/regressor.py), one forward pass carries both velocity
+// (the polarisation identity of rac/robot/regressor.py), one forward pass carries both velocity
 // sets (and ψ = 2 v_y, the motion produced by the joint rates s = q̇ - v); per body, with the
 // inertia I(θ_i) linear in the body's ten standard parameters,
 //   f_i = I(θ_i) (a_x - a_y) + v_x ×* I(θ_i) v_x - v_y ×* I(θ_i) v_y      (= Φ_i θ_i)
@@ -473,12 +473,12 @@ struct Core {
     if (w_sat) {
       if (w >= w_max) { w = w_max; wr = 0.0; }
     }
-    // (J Jᵀ)⁻¹ with rac.redundancy's test: no inverse, or trace((J Jᵀ)⁻¹) σ² > 1
+    // (J Jᵀ)⁻¹ with rac.task.redundancy's test: no inverse, or trace((J Jᵀ)⁻¹) σ² > 1
     const Mat JJt = J.lazyProduct(J.transpose());
     Mat A;
     double tr = INFINITY;
     bool ok;
-    if constexpr (M != Eigen::Dynamic && M <= 3) {  // closed form, as rac.redundancy.gram_inverse
+    if constexpr (M != Eigen::Dynamic && M <= 3) {  // closed form, as rac.task.redundancy.gram_inverse
       ok = JJt.determinant() > 0;
       if (ok) {
         A = JJt.inverse();
@@ -506,7 +506,7 @@ struct Core {
       }
       return SINGULAR;
     }
-    // references: eq. (28), eq. (29), eq. (27) (rac.references.fused_references)
+    // references: eq. (28), eq. (29), eq. (27) (rac.controllers.references.fused_references)
     const Vec u = xd_ - gamma * e_, ud = xdd_ - gamma * edot_;
     Vec b;
     if (quad) {
@@ -604,7 +604,7 @@ struct Core {
   // implicit_increment this follows line by line) after compute() at (q, θ̂_k):
   //   Δθ̂ = -T w² Γ⁻¹ Yᵀ (c D̂ + T² w² Y Γ⁻¹ Yᵀ)⁻¹ c D̂ s - T σ Γ⁻¹ θ̂,
   // and τ += Y Δθ̂ (τ_k = Y θ̂_{k+1} - K_r s_k, eq. (18)). Y (n, p) is formed here, by the two
-  // regressor calls of rac/regressor.py (Y(q, x, a) - Y_0(q, y, 0)), at compute()'s x, y, a.
+  // regressor calls of rac/robot/regressor.py (Y(q, x, a) - Y_0(q, y, 0)), at compute()'s x, y, a.
   // D_ null: D̂ = M(q) of the controller's model (set_inertias), by CRBA.
   void implicit(const double* q_, const double* th_, const double* D_, double dt, double c, double* tau_,
                 double* dth_) {

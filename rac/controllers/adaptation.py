@@ -29,11 +29,11 @@ cancel a fraction c of the velocity error in one period, which is bounded whatev
 
 **Why it is stable.** Freeze Y and D over a few periods (they change with q at the
 arm's pace; the fast mode is the velocity error / parameter error pair), neglect the
-Coriolis coupling, and let K_r = k D (the gain shape of :mod:`rac.gains`), κ = T k. With
+Coriolis coupling, and let K_r = k D (the gain shape of :mod:`rac.controllers.gains`), κ = T k. With
 z = Y θ̃ the torque error (θ̃ = θ̂ - θ) and τ held over the period, D(s_{k+1} - s_k) =
 T (z_applied - K_r s_k). In the eigen-coordinates of D^(-1/2) Y Γ⁻¹ Yᵀ D^(-1/2) (eigenvalues
 g_i) the loop splits into scalar modes with α_i = T² w² g_i ≥ 0 (α = (ω_f T)² of
-:mod:`rac.weighting`). Per mode, with ζ = T D^(-1/2) z and s̄ = D^(1/2) s:
+:mod:`rac.controllers.weighting`). Per mode, with ζ = T D^(-1/2) z and s̄ = D^(1/2) s:
 
 * explicit: ζ⁺ = ζ - α s̄, s̄⁺ = s̄ + ζ - κ s̄. The characteristic polynomial
   λ² - (2 - κ) λ + (1 - κ + α) is Schur-stable iff 0 < κ < 2 and α < κ: w_t must stay
@@ -46,7 +46,7 @@ So the implicit update needs no cap on w_t, only a sampled velocity loop (κ < 2
 c ≤ 4 - 2κ. ``inertia_scale="auto"`` (the default) takes c = min(1, 2 - κ), half that bound,
 from κ = T λ_max(D̂⁻¹ K_r), recomputed every :data:`AUTO_REFRESH` samples (floored at
 :data:`C_MIN`): c = 1 for gains that
-follow the rule κ ≤ 1 of :mod:`rac.gains`, c = 0.19 for the paper's RPR gains at q0 and
+follow the rule κ ≤ 1 of :mod:`rac.controllers.gains`, c = 0.19 for the paper's RPR gains at q0 and
 1 kHz (K_r = 50 I, λ_min(D) = 0.0276 kg m², κ = 1.81). A model inertia that is wrong by D̂ = D / r scales β by 1/r (β < c / r): the
 update stays stable for a model up to (4 - 2κ)/c times heavier than the arm (2× at
 κ = 1, c = 1); a model lighter than the arm is always on the safe side. The σ-term of

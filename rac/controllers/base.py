@@ -71,7 +71,7 @@ class ControllerOutput:
 
 def check_parts(task=None, trajectory=None, regressor=None, objective=None, weighting=None) -> None:
     """ArgumentError unless each given part has the methods a controller calls on it."""
-    from ..tasks import Task
+    from ..task.tasks import Task
 
     if task is not None and not isinstance(task, Task):
         raise ArgumentError(f"task must be a rac task (PlanarPosition, Position, Pose), got {type(task).__name__}")

@@ -18,7 +18,7 @@ regressor as the paper's own law:
     \\dot{\\hat a} = -P\\, Y^T s
 
 q̈_r is the exact time derivative of q̇_r along the motion: with d(J⁺)/dt and Ṗ_J of the
-paper's section 4.2 (:mod:`rac.redundancy`),
+paper's section 4.2 (:mod:`rac.task.redundancy`),
 q̈_r = J⁺ẍ_r + (dJ⁺/dt) ẋ_r + P_J Ψ̇ + Ṗ_J Ψ, which expands to the printed form above
 (``tests/test_niemeyer_slotine.py`` checks both against a finite difference of q̇_r).
 
@@ -48,10 +48,10 @@ import numpy as np
 
 from .._checks import as_vector, gain_matrix
 from ..errors import GainError, RacError
-from ..objectives import Quadratic, check_objective
-from ..redundancy import MIN_SINGULAR_VALUE, redundancy
+from ..task.objectives import Quadratic, check_objective
+from ..task.redundancy import MIN_SINGULAR_VALUE, redundancy
 from ..robot import Robot
-from ..tasks import Pose, Task, TaskState
+from ..task.tasks import Pose, Task, TaskState
 from .base import Controller, ControllerOutput, check_regressor_fits
 
 #: allowed values of ``error_sign``
@@ -103,7 +103,7 @@ class NiemeyerSlotineController(Controller):
     Raises:
         GainError: a gain that is not SPD, λ_s ≤ 0, or an unknown ``error_sign``.
         ShapeError: gains or â(0) of the wrong size, or a regressor that does not fit.
-        UnsupportedTaskError: a :class:`~rac.tasks.Pose` task.
+        UnsupportedTaskError: a :class:`~rac.task.tasks.Pose` task.
     """
 
     def __init__(self, task: Task, trajectory, regressor, *, K_D, P, Lambda, lambda_s: float, objective=None,

@@ -1,10 +1,10 @@
 """Torque limits on the controller's side, with adaptation that does not wind up.
 
 :class:`Limited` wraps any :class:`~rac.controllers.Controller` (for instance the
-adaptive law of :mod:`rac.controllers.laz`) and limits the torque it sends, as a real
+adaptive law of :mod:`rac.controllers.adaptive`) and limits the torque it sends, as a real
 arm's loop must (libfranka refuses commands whose rate exceeds 1000 N m/s and clips at
 its effort limits): effort saturation and an optional torque-rate limit
-(:class:`rac.sim.limits.TorqueLimiter`).
+(:class:`rac.robot.limits.TorqueLimiter`).
 
 **Anti-windup rule (freeze).** In a sample where the limiter changes the commanded
 torque of *any* joint, θ̂ keeps its value: the update θ̂ ← θ̂ + dt θ̂̇ of that sample is
@@ -30,7 +30,7 @@ import warnings
 import numpy as np
 
 from ..errors import EffortLimitWarning, LimitError
-from ..sim.limits import TorqueLimiter
+from ..robot.limits import TorqueLimiter
 from .base import Controller, ControllerOutput
 
 

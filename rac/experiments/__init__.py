@@ -5,8 +5,8 @@
 * :mod:`.report`: report.md, one row per claim, and the errata.
 """
 
-from .paper import PaperConfig, adaptive_metrics, build_adaptive, reproduce, run_adaptive
-from .section6 import EXPERIMENTS, reproduce_all, run_specs, self_motion_path, zero_dynamics_analysis
+from .paper import PaperConfig, adaptive_metrics, build_adaptive, run_adaptive
+from .section6 import EXPERIMENTS, reproduce, reproduce_all, run_specs, self_motion_path, zero_dynamics_analysis
 
 __all__ = ["PaperConfig", "build_adaptive", "reproduce", "run_adaptive", "adaptive_metrics", "EXPERIMENTS",
            "reproduce_all", "run_specs", "self_motion_path", "zero_dynamics_analysis"]

@@ -35,14 +35,14 @@ import numpy as np
 from ..controllers import AdaptiveController
 from ..controllers.saturation import Limited
 from ..errors import RacError, SimulationDivergedError
-from ..regressor import PinocchioRegressor
+from ..robot.regressor import PinocchioRegressor
 from ..robot import load_robot
 from .. import sim as _sim
 from ..sim import PinocchioPlant, SimulationResult
-from ..tasks import make_task
-from ..trajectories import Circle, FromCallable
-from ..weighting import Constant, PaperWeighting, Saturated, safe_w_max
-from .paper import METRICS_FORMAT, RMS_WINDOW, _rms_window
+from ..task.tasks import make_task
+from ..task.trajectories import Circle, FromCallable
+from ..controllers.weighting import Constant, PaperWeighting, Saturated, safe_w_max
+from .metrics import METRICS_FORMAT, RMS_WINDOW, rms_window
 
 
 class ExperimentConfigError(RacError, ValueError):
@@ -105,7 +105,7 @@ class ArmConfig:
             ``"implicit"`` (the update of :mod:`rac.controllers.adaptation`, stable without a
             cap on w_t, where this rac has it).
         singular: near a singular J, ``"raise"`` (stop the run) or ``"damped"`` (the damped
-            pseudo-inverse of :class:`rac.redundancy.Damping` with its default schedule, where
+            pseudo-inverse of :class:`rac.task.redundancy.Damping` with its default schedule, where
             this rac has it).
         theta_scale: θ̂(0) = theta_scale × the URDF's base parameters (0: θ̂(0) = 0).
         adapt: False freezes θ̂ (non-adaptive).
@@ -252,7 +252,7 @@ def _need(module, name: str, what: str):
 
 
 def _path(cfg: ArmConfig, task, q0: np.ndarray):
-    from .. import trajectories
+    from ..task import trajectories
 
     x0 = task.value(q0)
     p0 = np.asarray(x0.translation if cfg.task == "pose" else x0, dtype=float)
@@ -285,7 +285,7 @@ def _path(cfg: ArmConfig, task, q0: np.ndarray):
 
 
 def _objective(cfg: ArmConfig, task, robot, q0):
-    from .. import objectives
+    from ..task import objectives
 
     if cfg.objective == "none":
         return None
@@ -308,7 +308,7 @@ def _law_options(cfg: ArmConfig) -> dict:
                                         "version of rac does not have")
         opts["update"] = cfg.update
     if cfg.singular == "damped":
-        from .. import redundancy
+        from ..task import redundancy
 
         damping = _need(redundancy, "Damping", "singular = 'damped'")
         if "damping" not in accepted:
@@ -379,7 +379,7 @@ def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
     parameterisation (armature).
     """
     en = np.linalg.norm(res.e, axis=1)
-    last, span = _rms_window(res.t, window)
+    last, span = rms_window(res.t, window)
     thn = np.linalg.norm(res.theta_hat, axis=1)
     V = res.V
     known = not np.isnan(V).all()

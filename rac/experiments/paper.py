@@ -21,24 +21,19 @@ itself, the choice is a field of :class:`PaperConfig` (and written to metrics.js
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
-from pathlib import Path
 
 import numpy as np
 
 from ..controllers import AdaptiveController
-from ..objectives import paper_objective
+from ..task.objectives import paper_objective
 from ..sim import PinocchioPlant
 from ..robot import load_robot
-from ..rpr import Q0_PAPER, RPRRegressor, from_paper, to_paper
+from ..robot.rpr import Q0_PAPER, RPRRegressor, from_paper, to_paper
 from ..sim import DEFAULT_METHOD, SimulationResult, simulate
-from ..tasks import PlanarPosition
-from ..trajectories import Circle
-from ..weighting import PaperWeighting
-
-#: version of metrics.json (README, "metrics.json"): 2 added the section 6 baselines and ``zero_dynamics``;
-#: every key of format 1 keeps its meaning
-METRICS_FORMAT = "rac.metrics/2"
-
+from ..task.tasks import PlanarPosition
+from ..task.trajectories import Circle
+from ..controllers.weighting import PaperWeighting
+from .metrics import RMS_WINDOW, rms_window
 
 @dataclass
 class PaperConfig:
@@ -61,7 +56,7 @@ class PaperConfig:
     sigma0: float = 20.0
     sigma_width: float = 0.01
     theta_hat0: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
-    # weighting w_t^-1 = k_exp exp(-b t) + k_pow (t + 1)^-c (section 6.6; values in rac.weighting.PaperWeighting)
+    # weighting w_t^-1 = k_exp exp(-b t) + k_pow (t + 1)^-c (section 6.6; values in rac.controllers.weighting.PaperWeighting)
     b: float = PaperWeighting.b
     c: float = PaperWeighting.c
     k_exp: float = PaperWeighting.k_exp
@@ -135,28 +130,6 @@ def run_adaptive(cfg: PaperConfig | None = None, on_sample=None) -> SimulationRe
                     method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, substeps=cfg.substeps, on_sample=on_sample)
 
 
-#: the window of ``e_rms_last_5s`` (s): the last 5 s of a run, or all of a shorter run
-RMS_WINDOW = 5.0
-
-
-def rms_window_s(block: dict) -> float:
-    """The time span (s) that a metrics block's ``e_rms_last_5s`` covers.
-
-    ``e_rms_window_s`` where recorded; in blocks written before it was, min(5 s, the run's
-    ``t_final`` or ``duration``).
-    """
-    if block.get("e_rms_window_s") is not None:
-        return float(block["e_rms_window_s"])
-    span = block.get("t_final", block.get("duration"))
-    return RMS_WINDOW if span is None else min(RMS_WINDOW, float(span))
-
-
-def _rms_window(t: np.ndarray, window: float) -> tuple[np.ndarray, float]:
-    """(mask of the samples in the last ``window`` s, the span they cover in s)."""
-    last = t >= t[-1] - window
-    return last, float(t[-1] - t[last][0])
-
-
 def adaptive_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
     """The ``experiments.adaptive`` block of metrics.json (see README, 'metrics.json').
 
@@ -164,7 +137,7 @@ def adaptive_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
     if it is shorter (``--quick``: 2 s); ``e_rms_window_s`` is the span it covers.
     """
     en = np.linalg.norm(res.e, axis=1)
-    last, span = _rms_window(res.t, window)
+    last, span = rms_window(res.t, window)
     thn = np.linalg.norm(res.theta_hat, axis=1)
     dV = np.diff(res.V)
     q_paper = to_paper(res.q)
@@ -186,18 +159,3 @@ def adaptive_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
         "wall_time_s": float(res.info.get("wall_time_s", float("nan"))),
         "integrator_steps": int(res.info.get("steps_accepted", 0)),
     }
-
-
-def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True, on_sample=None) -> dict:
-    """Run only the section 6.6 experiment and write ``out/metrics.json`` (and ``out/adaptive.npz``).
-
-    The same as :func:`rac.experiments.section6.reproduce_all` with ``only=["adaptive"]``
-    and no figures or report (``on_sample(t, sample)``: see :func:`rac.simulate`). If the
-    run diverges or is interrupted (KeyboardInterrupt), the partial result and its metrics
-    (``"complete": false`` with the reason; ``diverged``: time and reason) are still
-    written, then the exception is raised again.
-    """
-    from .section6 import reproduce_all
-
-    return reproduce_all(out, cfg, only=["adaptive"], figures=False, report=False, save_results=save_results,
-                         on_sample=on_sample)

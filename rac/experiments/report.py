@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .paper import rms_window_s
+from .metrics import rms_window_s
 
 AGREES, PARTLY, DISAGREES, NOT_RUN = "agrees", "partly", "disagrees", "not run"
 #: ‖θ‖ of the paper's arm (section 6.2), for parameter-error ratios
@@ -308,7 +308,7 @@ ERRATA = [
     ("Joint order", "Section 6.1 writes q = (r1, φ1, φ2), but the chain (Fig. 2, x = r1(C1, S1) + r2(C12, S12)) "
      "is φ1 at the base, then the prismatic r1, then φ2.",
      "rac keeps the URDF order (φ1, r1, φ2) and converts only when comparing with the paper "
-     "(`rac.rpr.to_paper`); every q in this report and in metrics.json is in the paper's order.",
+     "(`rac.robot.rpr.to_paper`); every q in this report and in metrics.json is in the paper's order.",
      "`tests/test_robot.py::test_rpr_structure`, `test_forward_kinematics_matches_yourdfpy`"),
     ("Inertia matrix D (section 6.1)", "The entries printed with S12 and C12 must read sin φ2 and cos φ2 "
      "(the relative angle).", "With that change D equals Pinocchio's CRBA on urdf/rpr.urdf to machine "

@@ -1,12 +1,12 @@
 """All of the paper's section 6: zero dynamics, the non-adaptive and Niemeyer–Slotine baselines, our law.
 
 :func:`reproduce_all` runs every experiment, writes ``metrics.json`` (format
-:data:`rac.experiments.paper.METRICS_FORMAT`, documented in the README), one ``.npz`` per
+:data:`rac.experiments.metrics.METRICS_FORMAT`, documented in the README), one ``.npz`` per
 closed-loop run, ``zero_dynamics.npz``, the figures (if matplotlib is installed) and
 ``report.md``. The experiments, by their metrics.json names:
 
 * ``zero_dynamics`` (sections 5 and 6.3): the self-motion manifold through q0 traced by
-  :func:`rac.zero_dynamics.trace_self_motion` over s in [−``zd_s_span``, ``zd_s_span``],
+  :func:`rac.analysis.zero_dynamics.trace_self_motion` over s in [−``zd_s_span``, ``zd_s_span``],
   the phase portrait v_s = λ N_Jᵀ∇H, its equilibria and their class, each class
   confirmed by simulating eq. (51) from beside the equilibrium, and the flow of eq. (51)
   from q0, for every H centre of ``zd_h_centers`` (the printed 0.8 and the 0.6 of
@@ -46,15 +46,16 @@ from ..io import atomic_write_text, atomic_writer, check_output_dir
 from ..progress import Progress
 from ..sim.excursions import limit_excursions
 from ..sim.limits import limit_report
-from ..objectives import paper_objective
+from ..task.objectives import paper_objective
 from ..robot import load_robot
-from ..rpr import RPRRegressor, from_paper, to_paper
+from ..robot.rpr import RPRRegressor, from_paper, to_paper
 from ..sim import PinocchioPlant, SimulationResult, simulate
-from ..tasks import PlanarPosition
-from ..weighting import Constant
-from .. import zero_dynamics as zd
+from ..task.tasks import PlanarPosition
+from ..controllers.weighting import Constant
+from ..analysis import zero_dynamics as zd
 from . import paper as paper_mod
-from .paper import METRICS_FORMAT, PaperConfig, adaptive_metrics, build_adaptive
+from .metrics import METRICS_FORMAT
+from .paper import PaperConfig, adaptive_metrics, build_adaptive
 
 #: closed-loop experiments in the order they run
 RUNS = ("nonadaptive", "nonadaptive_true_theta", "ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed",
@@ -433,3 +434,16 @@ def reproduce_all(out: str | Path, cfg: PaperConfig | None = None, *, quick: boo
     if failure is not None:
         raise failure
     return metrics
+
+
+def reproduce(out: str | Path, cfg: PaperConfig | None = None, save_results: bool = True, on_sample=None) -> dict:
+    """Run only the section 6.6 experiment and write ``out/metrics.json`` (and ``out/adaptive.npz``).
+
+    The same as :func:`rac.experiments.section6.reproduce_all` with ``only=["adaptive"]``
+    and no figures or report (``on_sample(t, sample)``: see :func:`rac.simulate`). If the
+    run diverges or is interrupted (KeyboardInterrupt), the partial result and its metrics
+    (``"complete": false`` with the reason; ``diverged``: time and reason) are still
+    written, then the exception is raised again.
+    """
+    return reproduce_all(out, cfg, only=["adaptive"], figures=False, report=False, save_results=save_results,
+                         on_sample=on_sample)

@@ -5,7 +5,7 @@ from .integrate import DEFAULT_METHOD, METHODS
 from .pinocchio_plant import PinocchioPlant
 from .plant import Plant
 from .result import SimulationResult
-from .limits import TorqueLimiter
+from ..robot.limits import TorqueLimiter
 
 
 def __getattr__(name):  # MuJoCoPlant needs the optional extra `mujoco`: import it on first use

@@ -4,7 +4,7 @@ A controller's output carries the desired *position* ``x_d`` (3,) for a 6-D pose
 the desired orientation is the rotation of the trajectory's SE3 at the same time (what
 :class:`rac.controllers.AdaptiveController` used as its ``target``). The simulators record
 it per sample as ``R_d`` (N, 3, 3) for a controller (or a wrapper of one, through
-``inner``) with a :class:`rac.tasks.Pose` task and a ``trajectory``, so that a replay can
+``inner``) with a :class:`rac.task.tasks.Pose` task and a ``trajectory``, so that a replay can
 draw the desired frame as well as the actual one.
 """
 
@@ -25,7 +25,7 @@ def desired_rotation(controller) -> Callable[[float, object], np.ndarray] | None
     paths of the adaptive law: no cost), else of ``trajectory.sample(t)`` (≈ 17 µs; the
     native path computes ``target`` only on demand, by a Python re-evaluation).
     """
-    from ..tasks import Pose
+    from ..task.tasks import Pose
 
     c = controller
     while not hasattr(c, "trajectory") and hasattr(c, "inner"):  # e.g. controllers.saturation.Limited

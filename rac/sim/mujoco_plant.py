@@ -46,7 +46,7 @@ import pinocchio as pin
 from .._checks import as_vector
 from ..errors import PlantMismatchError, PlantOptionError, RobotLoadError
 from ..robot import Robot
-from .limits import TorqueLimiter, effort_limiter
+from ..robot.limits import TorqueLimiter, effort_limiter
 from .pinocchio_plant import PinocchioPlant
 from .plant import Plant
 

@@ -22,7 +22,7 @@ from .. import _checks as chk
 from .._checks import as_vector
 from ..errors import PlantOptionError
 from ..robot import Robot
-from .limits import TorqueLimiter, effort_limiter
+from ..robot.limits import TorqueLimiter, effort_limiter
 from .plant import Plant
 
 

@@ -214,7 +214,7 @@ def animate_self_motion(viewer: MeshcatViewer, path, x_fixed, *, fps: float = 30
                         pose: bool = False, play: bool = True, repetitions: int = 1000) -> int:
     """Animate a self-motion (looping; a path that is not a loop is played there and back).
 
-    ``path`` is a :class:`rac.zero_dynamics.SelfMotionPath` (e.g. from
+    ``path`` is a :class:`rac.analysis.zero_dynamics.SelfMotionPath` (e.g. from
     :func:`rac.viz.selfmotion.animation_path`) or any traced manifold given as a pair
     ``(s (K,), q (K, n))`` (closed when its ends coincide); the animation starts at s[0].
     ``x_fixed`` is the task value held (a position or an SE3), shown as the target sphere

@@ -30,7 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ..rpr import R2, THETA_PAPER, to_paper  # noqa: E402
+from ..robot.rpr import R2, THETA_PAPER, to_paper  # noqa: E402
 
 #: size and resolution of every figure (small files for the repository's docs)
 FIGSIZE = (6.4, 4.0)

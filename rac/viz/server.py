@@ -190,3 +190,13 @@ def _terminate(proc: subprocess.Popen) -> None:
                 f.close()
         except OSError:  # pragma: no cover
             pass
+
+
+def wait_for_browser(server, timeout: float, poll: float = 0.2) -> bool:
+    """Wait until a browser is connected to the server (True) or ``timeout`` s passed (False)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if server.stats()["websockets"] > 0:
+            return True
+        time.sleep(poll)
+    return False

@@ -104,7 +104,7 @@ def _self_motion(a):
     import numpy as np
 
     from ..robot import load_robot
-    from ..tasks import make_task
+    from ..task.tasks import make_task
     from ..viz.animate import animate_self_motion
     from ..viz.meshcat_viewer import MeshcatViewer, default_frame, is_planar
     from ..viz.selfmotion import animation_path

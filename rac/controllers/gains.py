@@ -23,7 +23,7 @@ Rules (what :func:`shaped_gains` applies):
    λ_max(M⁻¹ Y Yᵀ) for a regressor Y at a representative state. It is a conservative
    start (on Panda at the README's q0 it gives g ≈ 0.005, and the README's 4× larger
    0.02 tracks better): a larger g adapts faster with an underdamped fast mode, and with
-   the explicit update it needs the cap of :mod:`rac.weighting` sooner. The implicit
+   the explicit update it needs the cap of :mod:`rac.controllers.weighting` sooner. The implicit
    update is stable for any g and any growth of w_t (measurement noise aside).
 
 These are starting points computed from the model at q0, not guarantees along the path.
@@ -35,9 +35,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controllers.adaptation import velocity_loop_number
-from . import _checks as chk
-from .errors import GainError, ShapeError
+from .adaptation import velocity_loop_number
+from .. import _checks as chk
+from ..errors import GainError, ShapeError
 
 #: default velocity-loop number κ = T λ_max(M⁻¹K_r)
 KAPPA = 0.1

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .robot import Robot
+from . import Robot
 
 _PARAM_NAMES = ("m", "mcx", "mcy", "mcz", "Ixx", "Ixy", "Iyy", "Ixz", "Iyz", "Izz")
 
@@ -208,7 +208,7 @@ class PinocchioRegressor:
         base_params: a precomputed :class:`BaseParameters` (else computed here).
         transform: optional (nb, p) matrix T mapping a user parameterisation θ (p,) to the
             base one, β = T θ; the regressor then returns Y_base T (for instance the
-            paper's five RPR parameters, see rac.rpr.paper_transform).
+            paper's five RPR parameters, see rac.robot.rpr.paper_transform).
     """
 
     def __init__(self, robot: Robot, base: bool = True, base_params: BaseParameters | None = None,

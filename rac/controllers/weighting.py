@@ -30,7 +30,7 @@ import math
 
 import numpy as np
 
-from . import _checks as chk
+from .. import _checks as chk
 
 
 class Weighting:

@@ -14,9 +14,10 @@ Nothing here imports meshcat unless ``--view`` is given; without the viewer extr
 from __future__ import annotations
 
 import sys
-import time
 
 import numpy as np
+
+from ._args import nonnegative_float, positive_int
 
 #: seconds an interactive command waits for a browser before it starts the run
 DEFAULT_WAIT = 30.0
@@ -24,8 +25,6 @@ DEFAULT_WAIT = 30.0
 
 def add_view_argument(parser) -> None:
     """Add ``--view``, ``--view-host``, ``--view-port`` and ``--view-wait`` to a command's parser."""
-    from ..cli_cmds._args import nonnegative_float, positive_int
-
     g = parser.add_argument_group("live viewer (needs the viewer extra: pip install 'rac[viewer]')")
     g.add_argument("--view", action="store_true", help="stream the run to a meshcat viewer in the browser")
     g.add_argument("--view-host", default="127.0.0.1", help="interface of the viewer's page (default 127.0.0.1)")
@@ -99,8 +98,9 @@ def start_view(args, robot, *, trajectory=None, duration: float | None = None, q
     """
     if not getattr(args, "view", False):
         return LiveView()
-    from .meshcat_viewer import MeshcatViewer
-    from .stream import LivePublisher, path_points
+    from ..viz.meshcat_viewer import MeshcatViewer
+    from ..viz.server import wait_for_browser
+    from ..viz.stream import LivePublisher, path_points
 
     viewer = MeshcatViewer(robot, frame=frame, host=args.view_host, port=args.view_port)
     try:
@@ -125,21 +125,11 @@ def start_view(args, robot, *, trajectory=None, duration: float | None = None, q
     return LiveView(viewer, pub, hold=interactive)
 
 
-def wait_for_browser(server, timeout: float, poll: float = 0.2) -> bool:
-    """Wait until a browser is connected to the server (True) or ``timeout`` s passed (False)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if server.stats()["websockets"] > 0:
-            return True
-        time.sleep(poll)
-    return False
-
-
 def paper_view(args, cfg) -> LiveView:
     """:func:`start_view` for the paper's run (the RPR arm, its circle, its q(0))."""
     if not getattr(args, "view", False):
         return LiveView()
-    from ..rpr import from_paper
+    from ..robot.rpr import from_paper
 
     return start_view(args, "rpr", trajectory=cfg.circle(), duration=cfg.duration,
                       q0=from_paper(np.asarray(cfg.q0_paper, float)), frame="ee")

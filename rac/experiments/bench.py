@@ -17,14 +17,14 @@ from contextlib import contextmanager
 import numpy as np
 import pinocchio as pin
 
-from . import _native
-from .controllers import AdaptiveController
-from .errors import EffortLimitWarning
-from .objectives import Quadratic
-from .regressor import PinocchioRegressor
-from .robot import load_robot
-from .tasks import Pose, Position
-from .trajectories import Circle, Fixed
+from .. import _native
+from ..controllers import AdaptiveController
+from ..errors import EffortLimitWarning
+from ..task.objectives import Quadratic
+from ..robot.regressor import PinocchioRegressor
+from ..robot import load_robot
+from ..task.tasks import Pose, Position
+from ..task.trajectories import Circle, Fixed
 
 
 def _time_us(f, repeat: int, batches: int = 7) -> float:
@@ -67,7 +67,7 @@ def _panda_controller(backend: str = "python"):
 
 def _cases(backend: str):
     """(label, controller, q) for the four benchmark configurations on one backend."""
-    from .experiments.paper import PaperConfig, build_adaptive
+    from .paper import PaperConfig, build_adaptive
 
     rpr_ctrl, _, q_rpr = build_adaptive(PaperConfig())
     rpr_ctrl.set_backend(backend)
@@ -119,8 +119,8 @@ RK4_SUBSTEPS = 2
 
 
 def _paper_run(method: str | None, backend: str, progress=None) -> dict:
-    from .errors import SimulationDivergedError
-    from .experiments.paper import PaperConfig, run_adaptive
+    from ..errors import SimulationDivergedError
+    from .paper import PaperConfig, run_adaptive
 
     cfg = PaperConfig() if method is None else PaperConfig(method=method, substeps=RK4_SUBSTEPS)
     with _backend(backend):
@@ -249,7 +249,7 @@ def run(repeat: int = 2000, sim: bool = True, progress=None, integrators: bool =
         print("paper run (section 6.6, 10 s simulated, rac.experiments.paper.run_adaptive):")
         out["paper_run"] = _paper_runs((None, "rk4"), backends, progress, real_time=True)
     if integrators:
-        from .sim.integrate import METHODS
+        from ..sim.integrate import METHODS
 
         print(f"the paper run by integrator (rtol 1e-7, atol 1e-9; rk4 at {1e-3 / RK4_SUBSTEPS * 1e3:g} ms):")
         out["integrators"] = _paper_runs(METHODS, backends, progress, real_time=False)

@@ -23,9 +23,9 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from ._checks import as_vector
-from .errors import ArgumentError, NotRedundantError, ShapeError
-from .robot import Robot
+from .._checks import as_vector
+from ..errors import ArgumentError, NotRedundantError, ShapeError
+from ..robot import Robot
 
 
 @dataclass

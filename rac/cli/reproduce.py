@@ -8,7 +8,7 @@ from dataclasses import fields
 from ..errors import SimulationDivergedError
 from ..experiments.section6 import EXPERIMENTS, RUNS
 from ..sim.integrate import DEFAULT_METHOD, METHODS
-from ..viz.live import add_view_argument, paper_view
+from ._view import add_view_argument, paper_view
 from ._args import finite_float, fraction, nonnegative_float, positive_float, positive_int
 
 #: the rac files a reproduce run writes in --out (besides the manifest run.json, report.md and the figures)
@@ -55,7 +55,8 @@ def _say(msg: str) -> None:
 
 
 def run(a) -> int:
-    from ..experiments.paper import PaperConfig, build_adaptive, rms_window_s
+    from ..experiments.metrics import rms_window_s
+    from ..experiments.paper import PaperConfig, build_adaptive
     from ..experiments.section6 import reproduce_all
     from ..io import RunManifest, check_output_dir, make_output_dir
     from ..sim._guards import check_memory

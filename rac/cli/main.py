@@ -1,6 +1,6 @@
 """The ``rac`` command line: ``rac info | reproduce | simulate | bench``.
 
-Each command lives in its own module of :mod:`rac.cli_cmds` with ``add_parser(sub)``
+Each command lives in its own module of :mod:`rac.cli.commands` with ``add_parser(sub)``
 (its options) and ``run(args) -> exit status``; this module builds the parser and
 turns every user error into one line ``rac: error: ...`` on stderr (no traceback
 unless ``--debug``) and an exit status:
@@ -21,8 +21,8 @@ import os
 import sys
 import traceback
 
-from .cli_cmds import COMMANDS
-from .errors import RacError, SimulationDivergedError
+from .commands import COMMANDS
+from ..errors import RacError, SimulationDivergedError
 
 EXIT_OK = 0
 EXIT_FAILURE = 1

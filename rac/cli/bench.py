@@ -15,7 +15,7 @@ def add_parser(sub) -> None:
 
 
 def run(a) -> int:
-    from ..bench import run
+    from ..experiments.bench import run
     from ..progress import Progress
 
     with Progress("bench", enabled=False if getattr(a, "quiet", False) else None) as progress:

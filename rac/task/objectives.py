@@ -31,9 +31,9 @@ from typing import Callable
 import numpy as np
 import pinocchio as pin
 
-from . import _checks
-from ._checks import as_vector
-from .errors import GainError, ShapeError
+from .. import _checks
+from .._checks import as_vector
+from ..errors import GainError, ShapeError
 
 #: step of the central differences that stand in for a missing Hessian: h ≈ ε_mach^(1/3)
 #: balances round-off (ε |∇H| / h) against truncation (h² |∇⁴H|), for q of order 1 rad or m.
@@ -226,7 +226,7 @@ class Manipulability:
     not defined: :meth:`gradient` then returns zeros (w is minimal there).
 
     Args:
-        task: a :class:`rac.tasks.Task` (its frame and rows: planar, position or pose).
+        task: a :class:`rac.task.tasks.Task` (its frame and rows: planar, position or pose).
         weight: k > 0.
     """
 

@@ -2,7 +2,7 @@
 
 A trajectory is any object with ``sample(t) -> (x_d, ẋ_d, ẍ_d)``; position tasks
 use arrays (m,), the Pose task an SE3 and two twists (6,): the world twist
-(ṗ_d, ω_d) and its derivative (p̈_d, ω̇_d) (the convention of :class:`rac.tasks.Pose`).
+(ṗ_d, ω_d) and its derivative (p̈_d, ω̇_d) (the convention of :class:`rac.task.tasks.Pose`).
 
 Provided: :class:`Circle`, :class:`Line` (constant speed), :class:`MinimumJerk`
 (rest to rest on a straight line), :class:`Fixed`, :class:`PosePath` (any 3-D
@@ -21,8 +21,8 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from . import _checks as chk
-from .errors import RacError, ShapeError, TrajectoryError
+from .. import _checks as chk
+from ..errors import RacError, ShapeError, TrajectoryError
 
 
 def minimum_jerk_law(t: float, duration: float) -> tuple[float, float, float]:
@@ -211,7 +211,7 @@ def _rotation(R, name: str) -> np.ndarray:
 
 @dataclass(frozen=True)
 class PosePath:
-    """A Pose target (:class:`rac.tasks.Pose`): a 3-D position path and an orientation.
+    """A Pose target (:class:`rac.task.tasks.Pose`): a 3-D position path and an orientation.
 
     The orientation is ``rotation`` held fixed, or, with ``goal_rotation``, slerped
     from ``rotation`` (R₀) to ``goal_rotation`` (R₁) about one world axis:

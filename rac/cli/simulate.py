@@ -5,7 +5,7 @@ from __future__ import annotations
 from ._args import finite_float, nonnegative_float, nonzero_float, positive_float, positive_int
 
 try:  # the live viewer (--view), where this rac has it
-    from ..viz.live import add_view_argument, start_view
+    from ._view import add_view_argument, start_view
 except ImportError:
     add_view_argument = start_view = None
 

@@ -17,7 +17,7 @@ z = J̇ᵀ (J Jᵀ)⁻¹ y + λ h, the formulas of section 4.2 for d(J⁺)/dt an
 which needs only matrix-vector products (no n×n matrix is formed). The test suite
 checks v̇ against a finite difference of v along trajectories.
 
-Damped mode (``damping=`` a :class:`rac.redundancy.Damping`): J⁺ becomes
+Damped mode (``damping=`` a :class:`rac.task.redundancy.Damping`): J⁺ becomes
 J# = Jᵀ B, B = (J Jᵀ + λ² I)⁻¹, and (J Jᵀ)⁻¹ becomes B in the formulas above; the
 derivative of λ² adds one term (with b = B y):
 
@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .redundancy import MIN_SINGULAR_VALUE, Damping, damped_pseudo_inverse, pseudo_inverse
-from .tasks import TaskState
+from ..task.redundancy import MIN_SINGULAR_VALUE, Damping, damped_pseudo_inverse, pseudo_inverse
+from ..task.tasks import TaskState
 
 
 @dataclass
@@ -100,7 +100,7 @@ def compute_references(
         damping: None (raising mode) or the schedule of the damped mode (module docstring).
 
     Raises:
-        SingularJacobianError: J is near-singular (raising mode only; see rac.redundancy).
+        SingularJacobianError: J is near-singular (raising mode only; see rac.task.redundancy).
     """
     J, Jdot = state.J, state.Jdot
     if damping is None:
@@ -136,7 +136,7 @@ def fused_references(J: np.ndarray, Jdot: np.ndarray, A: np.ndarray, u: np.ndarr
 
     Args:
         J, Jdot: task Jacobian and its derivative (m, n).
-        A: (J Jᵀ)⁻¹ (m, m) (:func:`rac.redundancy.gram_inverse`).
+        A: (J Jᵀ)⁻¹ (m, m) (:func:`rac.task.redundancy.gram_inverse`).
         u, udot: ẋ_d - γ e and ẍ_d - γ ė (m,).
         lg: λ ∇H (n,), or None for H = 0.
         lhqd: λ ∇²H q̇ (n,), or None for H = 0.

@@ -34,7 +34,7 @@ time derivative, needed by eq. (29), is
     d(J#)/dt = J̇ᵀ B - J# (J̇ Jᵀ + J J̇ᵀ + (dλ²/dt) I) B,   B = (J Jᵀ + λ² I)⁻¹,
     dλ²/dt = (dλ²/dμ) μ̇,  μ̇ = 2 uᵀ J̇ Jᵀ u   (u the unit eigenvector of μ_min),
 
-exact where μ_min is a simple eigenvalue (rac.references uses it; the tests check
+exact where μ_min is a simple eigenvalue (rac.controllers.references uses it; the tests check
 v̇ against a finite difference of v through the damped region). The price: inside
 the region J J# = A (A + λ² I)⁻¹ ≠ I, so the task is tracked only approximately
 there (the usual trade-off of damped least squares) and P = I - J# J is no longer an
@@ -48,7 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import GainError, SingularJacobianError
+from ..errors import GainError, SingularJacobianError
 
 #: default threshold on the smallest singular value of J
 MIN_SINGULAR_VALUE = 1e-4
@@ -150,7 +150,7 @@ class Damping:
     max_damping: float = 0.02
 
     def __post_init__(self):
-        from ._checks import as_float
+        from .._checks import as_float
 
         for name in ("threshold", "max_damping"):
             v = as_float(getattr(self, name), f"Damping {name}")

@@ -27,7 +27,7 @@ This module is rac's one tracer of self-motion (the viewer's self-motion animati
   **Direction convention.** ``direction`` is a joint-space vector d (n,); the traced
   curve leaves q0 towards increasing s along t(q0) = P_J d / ‖P_J d‖ (P_J = I − J⁺J,
   eq. (3)). The default is d = N_J(q0) e₁, the first vector of the basis of
-  :func:`rac.redundancy.null_space_basis` (for r = 1 the normalised generalised cross
+  :func:`rac.task.redundancy.null_space_basis` (for r = 1 the normalised generalised cross
   product of J's rows, eq. (56) on the RPR arm). Along the curve t keeps its
   orientation: for r = 1, t = ±N_J(q) with the sign of the previous tangent; for r > 1
   (an r-dimensional manifold, of which the curve is one path) the previous tangent
@@ -51,8 +51,8 @@ import pinocchio as pin
 from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
-from .errors import GainError, JointRangeError, RacError, ShapeError, SingularJacobianError
-from .redundancy import MIN_SINGULAR_VALUE, null_space_basis, pseudo_inverse
+from ..errors import GainError, JointRangeError, RacError, ShapeError, SingularJacobianError
+from ..task.redundancy import MIN_SINGULAR_VALUE, null_space_basis, pseudo_inverse
 
 
 class ManifoldProjectionError(RacError, ArithmeticError):

@@ -7,7 +7,7 @@
     \\dot{\\hat\\theta} &= -\\Gamma^{-1} Y^T \\rho\\, w_t - \\sigma(t) \\Gamma^{-1} \\hat\\theta  && \\text{(eq. (22))} \\\\
     \\sigma(t) &= 0 \\text{ if } \\|\\hat\\theta\\| \\le \\bar\\theta, \\; \\sigma_0 \\text{ otherwise} && \\text{(eq. (23))}
 
-with v from eq. (28) and a from eq. (27) and eq. (29) (:mod:`rac.references`).
+with v from eq. (28) and a from eq. (27) and eq. (29) (:mod:`rac.controllers.references`).
 
 Two ways to drive it:
 
@@ -16,20 +16,20 @@ Two ways to drive it:
   (used by :mod:`rac.sim`).
 * :meth:`AdaptiveController.step` is for a user's own torque loop: it takes the
   measured t, q, q̇ and the period dt, returns τ and advances its own θ̂ by one
-  explicit Euler step (zero-order hold). See :mod:`rac.weighting` for the w_max a
+  explicit Euler step (zero-order hold). See :mod:`rac.controllers.weighting` for the w_max a
   sampled loop needs.
 
 ``adapt=False`` freezes θ̂: the non-adaptive variant of section 6.4.
 
 **Two paths, one law.** :meth:`AdaptiveController.evaluate` is the readable reference:
-it composes the task, :func:`rac.references.compute_references`, the regressor's
+it composes the task, :func:`rac.controllers.references.compute_references`, the regressor's
 ``compute`` and eq. (18)/(22) and returns the full :class:`ControlOutput` for analysis.
 :meth:`AdaptiveController.step` and :meth:`AdaptiveController.rates` (the simulators'
 right-hand side) take the hot path :meth:`AdaptiveController._fast`: the same
 equations with the constants, bound methods and special cases (built-in tasks,
 objectives, weightings, base-parameter regressors) prepared once in the constructor,
 θ̂ laid out in the regressor's standard columns (no column copy of Y), the reference
-algebra fused (:func:`rac.references.fused_references`) and no dataclass built.
+algebra fused (:func:`rac.controllers.references.fused_references`) and no dataclass built.
 ``step`` keeps the hot path's intermediates and builds :attr:`last_output` from them
 only when it is read. ``tests/test_fast_path.py`` pins the two paths together (1e-12);
 a change to the law goes into both, through the shared :meth:`_torque` (eq. (18)) and
@@ -50,12 +50,12 @@ import pinocchio as pin
 from .._checks import as_vector, gain_matrix
 from ..errors import (GainError, NativeFallbackWarning, NativeUnavailableError, NonFiniteError,
                       SingularJacobianError)
-from ..objectives import Quadratic, Zero, check_objective
-from ..redundancy import MIN_SINGULAR_VALUE, Damping, gram_inverse
-from ..references import References, compute_references, fused_references
+from ..task.objectives import Quadratic, Zero, check_objective
+from ..task.redundancy import MIN_SINGULAR_VALUE, Damping, gram_inverse
+from .references import References, compute_references, fused_references
 from ..robot import Robot
-from ..tasks import Pose, Task, TaskState
-from ..weighting import Constant, Weighting
+from ..task.tasks import Pose, Task, TaskState
+from .weighting import Constant, Weighting
 from .adaptation import check_update, implicit_increment, implicit_step, inertia_at, inertia_scale_now
 from .base import Controller, ControllerOutput, _checked, check_parts, check_regressor_fits, numbers
 from .lyapunov import lyapunov
@@ -69,7 +69,7 @@ class ControlOutput(ControllerOutput):
     when adaptation is off), x, x_d, e and ``signals`` (v, a, rho, w, sigma, damping):
 
     Attributes:
-        refs: v, v̇, a, e, ė (:class:`rac.references.References`).
+        refs: v, v̇, a, e, ė (:class:`rac.controllers.references.References`).
         state: the task kinematics (x, J, J̇).
         Y: regressor (n, p).
         w: w_t.
@@ -119,7 +119,7 @@ class AdaptiveController(Controller):
         task: the end-effector task (its robot is the controller's model).
         trajectory: object with ``sample(t) -> (x_d, ẋ_d, ẍ_d)``.
         regressor: object with ``compute(q, q̇, v, a) -> Y (n, p)`` and ``n_params``
-            (:class:`rac.regressor.PinocchioRegressor` or :class:`rac.rpr.RPRRegressor`).
+            (:class:`rac.robot.regressor.PinocchioRegressor` or :class:`rac.robot.rpr.RPRRegressor`).
         K_r: velocity-error gain, SPD (n, n) (scalar or diagonal accepted), N m s/rad.
         Gamma_inv: adaptation gain Γ⁻¹, SPD (p, p) (scalar or diagonal accepted).
         gamma: γ > 0 of eq. (9), 1/s.
@@ -139,7 +139,7 @@ class AdaptiveController(Controller):
         adapt: False freezes θ̂ (the non-adaptive variant, section 6.4).
         min_singular_value: below this σ_min(J) the controller raises SingularJacobianError
             (the default, raising mode: the paper's law, never regularised).
-        damping: a :class:`rac.redundancy.Damping` schedule selects the damped mode instead:
+        damping: a :class:`rac.task.redundancy.Damping` schedule selects the damped mode instead:
             near singularities J⁺ becomes the damped inverse Jᵀ(J Jᵀ + λ² I)⁻¹ (with a
             consistent a, eq. (29)), never raising and never NaN. λ² is recorded as the signal
             ``damping`` (0 wherever the law is the paper's; always 0 in the raising mode).

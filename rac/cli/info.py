@@ -12,7 +12,7 @@ def add_parser(sub) -> None:
 
 
 def run(a) -> int:
-    from ..regressor import base_parameters
+    from ..robot.regressor import base_parameters
     from ..robot import load_robot
 
     robot = load_robot(a.robot, locked_joints=a.lock or ())
