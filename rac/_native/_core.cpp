@@ -46,8 +46,52 @@
 #include <pinocchio/algorithm/crba.hpp>
 #include <pinocchio/algorithm/aba.hpp>
 
-#ifndef RAC_SOURCE_HASH  // set by rac/_native/build.py: the digest of this file, checked at import
+#ifndef RAC_SOURCE_HASH  // set by CMakeLists.txt: the digest of this file, checked at import
 #define RAC_SOURCE_HASH ""
+#endif
+
+// Built by CMakeLists.txt against the pin wheel's libpinocchio_default, whose target defines
+// PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION: Pinocchio's headers then declare its algorithms for
+// Eigen::Ref (or VectorXd) arguments extern, compiled in that library. These overloads send this
+// file's calls with Eigen::Map arguments there too, instead of instantiating aba, crba and the
+// regressor here (minutes of compile time); overload resolution prefers them to the templates.
+#ifdef PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION
+namespace pinocchio {
+typedef Eigen::Ref<const context::VectorXs> RacRefV;
+typedef Eigen::MatrixBase<Eigen::Map<const context::VectorXs>> RacMapArg;
+inline const context::VectorXs& aba(const Model& model, Data& data, const RacMapArg& q, const RacMapArg& v,
+                                    const Eigen::MatrixBase<context::VectorXs>& tau, const Convention convention) {
+  return aba<context::Scalar, context::Options, JointCollectionDefaultTpl, RacRefV, RacRefV, RacRefV>(
+      model, data, RacRefV(q.derived()), RacRefV(v.derived()), RacRefV(tau.derived()), convention);
+}
+inline const context::MatrixXs& crba(const Model& model, Data& data, const RacMapArg& q,
+                                     const Convention convention = Convention::LOCAL) {
+  return crba<context::Scalar, context::Options, JointCollectionDefaultTpl, RacRefV>(model, data,
+                                                                                     RacRefV(q.derived()), convention);
+}
+inline context::MatrixXs& computeJointTorqueRegressor(const Model& model, Data& data, const RacMapArg& q,
+                                                      const Eigen::MatrixBase<context::VectorXs>& v,
+                                                      const Eigen::MatrixBase<context::VectorXs>& a) {
+  const context::VectorXs qv = q;  // the library's instantiation takes VectorXd
+  return computeJointTorqueRegressor<context::Scalar, context::Options, JointCollectionDefaultTpl, context::VectorXs,
+                                     context::VectorXs, context::VectorXs>(model, data, qv, v.derived(), a.derived());
+}
+}  // namespace pinocchio
+#endif
+
+// The extension calls the installed pin's libpinocchio_default (CMakeLists.txt: an rpath into
+// site-packages/cmeel.prefix/lib); another Pinocchio version than the one compiled against may
+// lay out Model and Data otherwise, so the import is refused (ImportError) until a rebuild.
+#ifdef RAC_PINOCCHIO_VERSION
+static void rac_check_pinocchio_version() {
+  namespace nb = nanobind;
+  const std::string installed = nb::cast<std::string>(nb::module_::import_("pinocchio").attr("__version__"));
+  if (installed != RAC_PINOCCHIO_VERSION)
+    throw nb::import_error(("built against Pinocchio " RAC_PINOCCHIO_VERSION ", but pinocchio " + installed +
+                            " is installed").c_str());
+}
+#else
+static void rac_check_pinocchio_version() {}  // header-only build: nothing of Pinocchio's is linked
 #endif
 
 namespace nb = nanobind;
@@ -761,6 +805,7 @@ static int step_finish(Core& c, double t, const double* qp, const double* qdp, c
 
 NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
+  rac_check_pinocchio_version();
   mod.attr("source_hash") = RAC_SOURCE_HASH;
   if (_import_array() < 0) throw nb::python_error();
   nb::class_<Core>(mod, "Core")

@@ -1,0 +1,87 @@
+# rac's optional native controller step, rac/_native/_core.cpp, built by pip through
+# scikit-build-core (pyproject.toml, [tool.scikit-build]): `pip install -e ".[dev,native]"`.
+#
+# Pinocchio and Eigen come from the pin wheel's cmeel prefix (site-packages/cmeel.prefix) in the
+# build environment, found through their CMake configs. The extension links to the wheel's
+# compiled libpinocchio_default (its explicit instantiations of aba, crba, the regressor, the
+# Jacobians, Model and Data), which keeps the compile near a minute instead of five; at run time
+# it finds the installed pin's copy through an rpath relative to itself, and refuses to load
+# under another Pinocchio version than the one it was compiled against.
+#
+# RAC_NATIVE (environment): unset: build it if a C++ compiler is found, else install rac without
+# it (pure Python, one warning); 0: do not build it (pyproject.toml skips CMake); 1: a missing
+# compiler or a failed build fails the install (CI).
+cmake_minimum_required(VERSION 3.18...3.31)
+project(rac LANGUAGES NONE)  # C++ only once a compiler is found: rac installs without one
+
+set(RAC_NATIVE "$ENV{RAC_NATIVE}")
+
+# Without the native step: one line saying why, then rac is the pure-Python package.
+macro(rac_without_native why)
+  if(RAC_NATIVE STREQUAL "1")
+    message(FATAL_ERROR "rac: RAC_NATIVE=1 but the native controller step cannot be built: ${why}")
+  endif()
+  message(WARNING "rac: the native controller step is not built (${why}); rac runs its pure-Python path")
+  return()
+endmacro()
+
+include(CheckLanguage)
+check_language(CXX)
+if(NOT CMAKE_CXX_COMPILER)
+  rac_without_native("no C++ compiler found; set CXX or install g++ or clang++, then reinstall")
+endif()
+enable_language(CXX)
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+
+find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)
+
+# nanobind (its CMake config is in its package directory, on the build environment's prefix path)
+find_package(nanobind CONFIG QUIET)
+if(NOT nanobind_FOUND)
+  execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+                  OUTPUT_VARIABLE _nb_dir OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+  find_package(nanobind CONFIG REQUIRED HINTS "${_nb_dir}")
+endif()
+
+# The cmeel prefixes (site-packages/cmeel.prefix of pin, libpinocchio, cmeel-eigen, cmeel-boost...)
+execute_process(COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
+                OUTPUT_VARIABLE _cmeel_prefix OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
+string(REPLACE ":" ";" _cmeel_prefix "${_cmeel_prefix}")
+list(PREPEND CMAKE_PREFIX_PATH ${_cmeel_prefix})
+find_package(Eigen3 3.4 CONFIG REQUIRED)
+find_package(pinocchio CONFIG REQUIRED)
+message(STATUS "rac: Pinocchio ${pinocchio_VERSION} from ${pinocchio_DIR}")
+
+# NumPy's C API headers (the step reads its vectors through them)
+execute_process(COMMAND "${Python_EXECUTABLE}" -c "import numpy; print(numpy.get_include())"
+                OUTPUT_VARIABLE _numpy_include OUTPUT_STRIP_TRAILING_WHITESPACE RESULT_VARIABLE _numpy_rc)
+if(NOT _numpy_rc EQUAL 0)
+  message(FATAL_ERROR "rac: numpy is not importable by ${Python_EXECUTABLE}")
+endif()
+
+# NOMINSIZE: nanobind would otherwise compile the module with -Os; the step wants -O3
+# (CMAKE_BUILD_TYPE Release). NB_SUPPRESS_WARNINGS: nanobind's headers as system headers.
+nanobind_add_module(_core NB_STATIC NOMINSIZE NB_SUPPRESS_WARNINGS rac/_native/_core.cpp)
+target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
+target_include_directories(_core SYSTEM PRIVATE "${_numpy_include}")
+
+# The digest of the source the extension is built from, as rac._native.source_hash() computes it
+# (sha256, first 16 hex digits): rac refuses an extension whose digest differs from its source's.
+file(SHA256 "${CMAKE_CURRENT_SOURCE_DIR}/rac/_native/_core.cpp" _rac_sha)
+string(SUBSTRING "${_rac_sha}" 0 16 RAC_SOURCE_HASH)
+target_compile_definitions(_core PRIVATE RAC_SOURCE_HASH="${RAC_SOURCE_HASH}"
+                                         RAC_PINOCCHIO_VERSION="${pinocchio_VERSION}")
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS rac/_native/_core.cpp)
+
+# Warnings for our file (third-party headers are SYSTEM includes: imported targets, nanobind, numpy)
+target_compile_options(_core PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang,AppleClang>:-Wall -Wextra>)
+
+# The installed pin's libraries: site-packages/rac/_native/_core*.so -> site-packages/cmeel.prefix/lib
+set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../../cmeel.prefix/lib" BUILD_RPATH_USE_ORIGIN ON)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang" AND NOT APPLE)
+  target_link_options(_core PRIVATE "LINKER:--as-needed")
+endif()
+
+install(TARGETS _core LIBRARY DESTINATION rac/_native)
