@@ -51,8 +51,18 @@ execute_process(COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
 string(REPLACE ":" ";" _cmeel_prefix "${_cmeel_prefix}")
 list(PREPEND CMAKE_PREFIX_PATH ${_cmeel_prefix})
 find_package(Eigen3 3.4 CONFIG REQUIRED)
+set(Boost_NO_WARN_NEW_VERSIONS ON)  # CMake's FindBoost predates the wheel's Boost; pinocchio's config uses it
 find_package(pinocchio CONFIG REQUIRED)
 message(STATUS "rac: Pinocchio ${pinocchio_VERSION} from ${pinocchio_DIR}")
+
+# pinocchio::pinocchio_default's compiled instantiations (PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION
+# declares them extern) without that target's PINOCCHIO_WITH_COLLISION, which would pull coal's
+# headers into _core.cpp (+20 s of compile) for GeometryModel, which the step never uses; Model, Data
+# and the algorithms do not depend on it.
+add_library(rac_pinocchio INTERFACE)
+target_link_libraries(rac_pinocchio INTERFACE pinocchio::pinocchio_headers
+                                              "$<TARGET_LINKER_FILE:pinocchio::pinocchio_default>")
+target_compile_definitions(rac_pinocchio INTERFACE PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION)
 
 # NumPy's C API headers (the step reads its vectors through them)
 execute_process(COMMAND "${Python_EXECUTABLE}" -c "import numpy; print(numpy.get_include())"
@@ -64,7 +74,16 @@ endif()
 # NOMINSIZE: nanobind would otherwise compile the module with -Os; the step wants -O3
 # (CMAKE_BUILD_TYPE Release). NB_SUPPRESS_WARNINGS: nanobind's headers as system headers.
 nanobind_add_module(_core NB_STATIC NOMINSIZE NB_SUPPRESS_WARNINGS rac/_native/_core.cpp)
-target_link_libraries(_core PRIVATE pinocchio::pinocchio_default)
+# the regressor call, compiled apart (see _regressor.cpp)
+add_library(rac_regressor OBJECT rac/_native/_regressor.cpp)
+set_target_properties(rac_regressor PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden
+                                               VISIBILITY_INLINES_HIDDEN ON)
+target_link_libraries(rac_regressor PRIVATE rac_pinocchio)
+target_link_libraries(_core PRIVATE rac_pinocchio rac_regressor)
+# _core.cpp is the longest compile (~1 min): on a 2-core machine it has one core, and nanobind's own
+# sources and _regressor.cpp take the other, one job at a time
+set_property(GLOBAL APPEND PROPERTY JOB_POOLS rac_side=1)
+set_property(TARGET nanobind-static rac_regressor PROPERTY JOB_POOL_COMPILE rac_side)
 target_include_directories(_core SYSTEM PRIVATE "${_numpy_include}")
 
 # The digest of the source the extension is built from, as rac._native.source_hash() computes it
@@ -75,11 +94,24 @@ target_compile_definitions(_core PRIVATE RAC_SOURCE_HASH="${RAC_SOURCE_HASH}"
                                          RAC_PINOCCHIO_VERSION="${pinocchio_VERSION}")
 set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS rac/_native/_core.cpp)
 
-# Warnings for our file (third-party headers are SYSTEM includes: imported targets, nanobind, numpy)
-target_compile_options(_core PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang,AppleClang>:-Wall -Wextra>)
+# Warnings for our file (third-party headers are SYSTEM includes: imported targets, nanobind, numpy).
+# -Wno-maybe-uninitialized: GCC's false positive on the output argument of Pinocchio's Jlog3
+# (written through a const_cast in its header, inlined into task_refs).
+foreach(_t _core rac_regressor)
+  target_compile_options(${_t} PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang,AppleClang>:-Wall -Wextra>
+                                       $<$<CXX_COMPILER_ID:GNU>:-Wno-maybe-uninitialized>
+                                       -fno-strict-aliasing)  # as Python builds its extensions
+  # GCC collects its garbage less often (below 1 GB): 15 % off _core.cpp's compile, at ~3 GB of memory
+  target_compile_options(${_t} PRIVATE $<$<CXX_COMPILER_ID:GNU>:--param=ggc-min-expand=100
+                                       --param=ggc-min-heapsize=1048576>)
+endforeach()
 
 # The installed pin's libraries: site-packages/rac/_native/_core*.so -> site-packages/cmeel.prefix/lib
-set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../../cmeel.prefix/lib" BUILD_RPATH_USE_ORIGIN ON)
+if(APPLE)
+  set_target_properties(_core PROPERTIES INSTALL_RPATH "@loader_path/../../cmeel.prefix/lib")
+else()
+  set_target_properties(_core PROPERTIES INSTALL_RPATH "$ORIGIN/../../cmeel.prefix/lib")
+endif()
 if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang" AND NOT APPLE)
   target_link_options(_core PRIVATE "LINKER:--as-needed")
 endif()

@@ -311,7 +311,7 @@ def test_an_extension_built_from_another_source_is_refused():
         pass
 
     why = _native.stale_reason(Old(), _native.source_hash())
-    assert "built from another version" in why and "python -m rac._native.build" in why
+    assert "built from another version" in why and 'pip install -e ".[native]"' in why
     Old.source_hash = "0123456789abcdef"
     assert "0123456789abcdef" in _native.stale_reason(Old(), _native.source_hash())
     assert _native.stale_reason(Old(), None) == ""  # no source shipped: nothing to compare

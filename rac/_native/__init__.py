@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-_BUILD = "build it with `python -m rac._native.build` (README, Performance)"
+_BUILD = "build it with `pip install -e \".[native]\"` in rac's source tree (a C++17 compiler; README, Performance)"
 _SOURCE = Path(__file__).with_name("_core.cpp")
 
 
