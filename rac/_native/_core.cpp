@@ -90,10 +90,10 @@ inline context::MatrixXs& computeJointTorqueRegressor(const Model& model, Data& 
 #ifdef RAC_PINOCCHIO_VERSION
 static void rac_check_pinocchio_version() {
   namespace nb = nanobind;
-  const std::string installed = nb::cast<std::string>(nb::module_::import_("pinocchio").attr("__version__"));
-  if (installed != RAC_PINOCCHIO_VERSION)
-    throw nb::import_error(("built against Pinocchio " RAC_PINOCCHIO_VERSION ", but pinocchio " + installed +
-                            " is installed").c_str());
+  const nb::str installed(nb::module_::import_("pinocchio").attr("__version__"));
+  if (std::strcmp(installed.c_str(), RAC_PINOCCHIO_VERSION) != 0)
+    throw nb::import_error((std::string("built against Pinocchio " RAC_PINOCCHIO_VERSION ", but pinocchio ") +
+                            installed.c_str() + " is installed").c_str());
 }
 #else
 static void rac_check_pinocchio_version() {}  // header-only build: nothing of Pinocchio's is linked
