@@ -76,7 +76,7 @@ nanobind_add_module(_core NB_STATIC NOMINSIZE NB_SUPPRESS_WARNINGS rac/_native/_
 add_library(rac_regressor OBJECT rac/_native/_regressor.cpp)
 set_target_properties(rac_regressor PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden
                                                VISIBILITY_INLINES_HIDDEN ON)
-target_link_libraries(rac_regressor PRIVATE rac_pinocchio)
+target_link_libraries(rac_regressor PRIVATE pinocchio::pinocchio_headers)  # header-only
 target_link_libraries(_core PRIVATE rac_pinocchio rac_regressor)
 # _core.cpp is the longest compile (~1 min): on a 2-core machine it has one core, and nanobind's own
 # sources and _regressor.cpp take the other, one job at a time

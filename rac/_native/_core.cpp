@@ -55,12 +55,13 @@
 // Eigen::Ref (or VectorXd) arguments extern, compiled in that library. These overloads send this
 // file's calls with Eigen::Map arguments there too, instead of instantiating aba, crba and the
 // regressor here (minutes of compile time); overload resolution prefers them to the templates.
-// The regressor, declared inline by Pinocchio (so compiled wherever it is called), is called
-// through _regressor.cpp, which CMakeLists.txt compiles beside this file.
+// The regressor, declared inline by Pinocchio (so compiled wherever it is called), is compiled
+// in _regressor.cpp, beside this file.
 #ifdef PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION
 namespace rac_native {
-Eigen::MatrixXd& joint_torque_regressor(const pinocchio::Model& model, pinocchio::Data& data, const Eigen::VectorXd& q,
-                                        const Eigen::VectorXd& v, const Eigen::VectorXd& a);  // _regressor.cpp
+Eigen::MatrixXd& joint_torque_regressor(const pinocchio::Model& model, pinocchio::Data& data,
+                                        const Eigen::Map<const Eigen::VectorXd>& q, const Eigen::VectorXd& v,
+                                        const Eigen::VectorXd& a);  // _regressor.cpp
 }  // namespace rac_native
 namespace pinocchio {
 typedef Eigen::Ref<const context::VectorXs> RacRefV;
@@ -78,8 +79,7 @@ inline const context::MatrixXs& crba(const Model& model, Data& data, const RacMa
 inline context::MatrixXs& computeJointTorqueRegressor(const Model& model, Data& data, const RacMapArg& q,
                                                       const Eigen::MatrixBase<context::VectorXs>& v,
                                                       const Eigen::MatrixBase<context::VectorXs>& a) {
-  const context::VectorXs qv = q;  // the library's instantiation takes VectorXd
-  return rac_native::joint_torque_regressor(model, data, qv, v.derived(), a.derived());
+  return rac_native::joint_torque_regressor(model, data, q.derived(), v.derived(), a.derived());
 }
 }  // namespace pinocchio
 #endif
