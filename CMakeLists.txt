@@ -21,7 +21,7 @@ macro(rac_without_native why)
   if(RAC_NATIVE STREQUAL "1")
     message(FATAL_ERROR "rac: RAC_NATIVE=1 but the native controller step cannot be built: ${why}")
   endif()
-  message(WARNING "rac: the native controller step is not built (${why}); rac runs its pure-Python path")
+  message(NOTICE "rac: the native controller step is not built (${why}); rac runs its pure-Python path")
   return()
 endmacro()
 
