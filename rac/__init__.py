@@ -4,7 +4,7 @@ Implements Luo, Ahmad & Zribi, "Adaptive control of kinematically redundant
 robots" (Purdue TR-EE 92-22, 1992) on Pinocchio models.
 """
 
-from .controllers import AdaptiveController, ControlOutput, Controller, ControllerOutput, NiemeyerSlotineController
+from .controllers import AdaptiveController, AdaptiveOutput, Controller, ControllerOutput, NiemeyerSlotineController
 from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundError, RobotLoadError, ShapeError,
                      SimulationDivergedError, SingularJacobianError, TrajectoryError, UnknownFrameError, UnknownRobotError,
                      UnsupportedModelError)
@@ -22,7 +22,7 @@ from .controllers.weighting import Constant, Exponential, PaperWeighting, Power,
 __version__ = "0.1.0"
 
 __all__ = [
-    "AdaptiveController", "NiemeyerSlotineController", "ControlOutput", "Controller", "ControllerOutput", "PinocchioPlant", "Sample", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
+    "AdaptiveController", "NiemeyerSlotineController", "AdaptiveOutput", "Controller", "ControllerOutput", "PinocchioPlant", "Sample", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
     "make_task", "Quadratic", "paper_objective", "PinocchioRegressor", "RPRRegressor", "BaseParameters",
     "base_parameters", "standard_regressor", "Constant", "Power", "Exponential", "PaperWeighting", "Saturated",
     "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "simulate", "simulate_sampled", "SimulationResult",
@@ -31,3 +31,13 @@ __all__ = [
     "UnsupportedModelError", "TrajectoryError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",
     "PosePath", "Damping", "Gains", "shaped_gains",
 ]
+
+
+def __getattr__(name):
+    if name == "ControlOutput":  # deprecated alias, for one release
+        import warnings
+
+        warnings.warn("rac.ControlOutput is deprecated: use rac.AdaptiveOutput (the adaptive law's output; "
+                      "ControllerOutput is every controller's)", DeprecationWarning, stacklevel=2)
+        return AdaptiveOutput
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

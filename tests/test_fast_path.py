@@ -205,12 +205,12 @@ def test_hot_path_agrees_with_evaluate(robots, case):
 def test_fallbacks_are_taken(robots):
     """User tasks, objectives and regressors run through their own methods (the generic path)."""
     ctrl, _ = _controller(robots, ("panda", "user-task", {}))
-    assert ctrl._k[1] == "generic"
+    assert ctrl._hot.kind == "generic"
     ctrl, _ = _controller(robots, ("panda", "position", {"obj": "cubic", "reg": "user"}))
-    assert ctrl._k[1] == "rows" and ctrl._k[7] == "generic"
-    assert ctrl._embed_idx is None and ctrl._embed is None
+    assert ctrl._hot.kind == "rows" and ctrl._hot.obj_kind == "generic"
+    assert ctrl._hot.idx is None and ctrl._hot.embed is None
     ctrl, _ = _controller(robots, ("panda", "position", {}))
-    assert ctrl._embed_idx is not None and ctrl._embed_idx.size == ctrl.p  # base columns, scattered
+    assert ctrl._hot.idx is not None and ctrl._hot.idx.size == ctrl.p  # base columns, scattered
 
 
 def test_transform_regressor_embedding(rpr):
@@ -224,7 +224,7 @@ def test_transform_regressor_embedding(rpr):
     ctrl = AdaptiveController(PlanarPosition(rpr, "ee"), Circle.through((0.83, 0.19), 0.2, 5.0), reg,
                               K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=paper_objective(),
                               backend="python")
-    assert ctrl._embed is not None
+    assert ctrl._hot.embed is not None
     th = rng.standard_normal(5)
     ref = ctrl.evaluate(0.4, q, qd, th)
     tau, thd = ctrl.rates(0.4, q, qd, th)

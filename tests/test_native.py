@@ -93,7 +93,7 @@ def _check_agreement(nat, py, q0, rng, k=5):
         tau, thd = nat.rates(t, q, qd, th)
         _close(tau, ref.tau, "tau")
         _close(thd, ref.theta_hat_dot, "theta_hat_dot")
-        sig = nat._native.signals()
+        sig = nat._native.core.signals()
         for key, val in (("x", ref.x), ("x_d", ref.x_d), ("e", ref.e), ("edot", ref.refs.edot), ("v", ref.refs.v),
                          ("vdot", ref.refs.vdot), ("a", ref.refs.a), ("rho", ref.rho)):
             _close(sig[key], val, key)
@@ -300,6 +300,76 @@ def test_unsupported_joint_is_refused_clearly():
     model.addJoint(j, pin.JointModelRZ(), pin.SE3.Identity(), "wrist")
     with pytest.raises(ValueError, match="'ball' is a JointModelSphericalZYX"):
         _native.model_arrays(model)
+
+
+def test_the_codes_are_the_cores_by_name():
+    """rac._native.Code mirrors _core.cpp's enum Code name for name: in the source and in the extension."""
+    import re
+    from pathlib import Path
+
+    src = (Path(_native.__file__).with_name("_core.cpp")).read_text()
+    body = re.search(r"enum Code \{([^}]*)\}", src).group(1)
+    in_source = {k: int(v) for k, v in re.findall(r"(\w+)\s*=\s*(\d+)", body)}
+    assert in_source == {c.name: c.value for c in _native.Code}
+    assert {k: int(v.value) for k, v in _native._core.Code.__members__.items()} == in_source
+
+
+def test_the_kinds_are_the_cores_by_name():
+    """The task, path and weighting kinds the Python side names are the extension's."""
+    for field, names in _native.KINDS.items():
+        enum = getattr(_native._core, {"task": "TaskKind", "path": "PathKind", "weighting": "WeightKind"}[field])
+        assert set(enum.__members__) == set(names), field
+
+
+def test_core_params_are_named_and_checked(panda):
+    """The core takes its parameters by name; unknown names and inconsistent sizes are refused."""
+    from rac.controllers.adaptive import native
+
+    nat, _, _ = _pair({"panda": panda}, "panda")
+    fields = native.core_params(nat)
+    assert _native.make_core(fields).n == 7
+    with pytest.raises(AttributeError):
+        _native.make_core({**fields, "gamma_typo": 1.0})
+    with pytest.raises(ValueError, match="no path"):
+        _native.make_core({**fields, "path": "spiral"})
+    with pytest.raises(ValueError, match="path_params"):
+        _native.make_core({**fields, "path_params": np.zeros(3)})
+    with pytest.raises(ValueError, match="K_r"):
+        _native.make_core({**fields, "K_r": np.eye(6)})
+    with pytest.raises(ValueError, match="fixed_pose"):
+        _native.make_core({**fields, "path": "fixed_pose", "path_params": np.zeros(12)})
+
+
+def test_parts_describe_themselves_as_plain_data(panda):
+    """Each built-in part's native_spec() is plain data (no rac objects); user parts and subclasses have none."""
+    from rac.robot.regressor import PinocchioRegressor as PR
+
+    task = Position(panda, FRAME["panda"])
+    x0 = task.value(Q0["panda"])
+    parts = [task, Pose(panda, FRAME["panda"]), Circle(center=tuple(x0), radius=0.1, period=2.0), Fixed(x0),
+             Fixed(pin.SE3.Identity()), MinimumJerk(tuple(x0), tuple(x0 + 0.1), 1.0), Zero(7), Quadratic(Q0["panda"]),
+             Constant(2.0), Power(0.2), Exponential(0.3), PaperWeighting(), Saturated(Power(0.5), 3.0)]
+
+    def plain(v):
+        return (v is None or isinstance(v, (bool, int, float, str, np.ndarray)) or
+                (isinstance(v, (tuple, list)) and all(plain(x) for x in v)) or
+                (isinstance(v, dict) and all(plain(x) for x in v.values())))
+
+    for part in parts:
+        spec = part.native_spec()
+        assert isinstance(spec, dict) and isinstance(spec["kind"], str) and plain(spec), type(part).__name__
+    assert plain(PR(panda).native_spec(panda))
+
+    class MyCircle(Circle):
+        pass
+
+    class MyTask(Position):
+        def evaluate(self, q, qd):
+            return super().evaluate(q, qd)
+
+    assert MyCircle(center=tuple(x0), radius=0.1, period=2.0).native_spec() is None
+    assert MyTask(panda, FRAME["panda"]).native_spec() is None
+    assert Saturated(Saturated(Power(0.5), 3.0), 2.0).native_spec()["base"]["kind"] == "saturated"
 
 
 def test_an_extension_built_from_another_source_is_refused():

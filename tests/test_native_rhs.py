@@ -1,8 +1,9 @@
-"""The fused native closed-loop right-hand side (rac._native.closed_loop) against the Python one.
+"""The fused native closed-loop right-hand side (AdaptiveController.closed_loop_rhs) against the Python one.
 
 The fused call must give the simulator's Python right-hand side (controller.rates, then
-plant.acceleration) bit for bit, and be refused where it does not apply. Skipped when the
-extension is not built, unless RAC_REQUIRE_NATIVE=1.
+plant.acceleration) bit for bit, and be refused where it does not apply. The native plant's
+ABA must be pin.aba's bit for bit (checked here, not at run time). Skipped when the extension
+is not built, unless RAC_REQUIRE_NATIVE=1.
 """
 
 import os
@@ -18,6 +19,7 @@ from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.task.objectives import Quadratic
 from rac.robot.regressor import PinocchioRegressor
 from rac.sim import PinocchioPlant, simulate
+from rac.robot.dynamics import RigidBodyDynamics
 from rac.sim import drivers
 from rac.task.tasks import Pose, Position
 from rac.task.trajectories import Circle, Fixed
@@ -42,6 +44,18 @@ def _panda(panda, kind="position", backend="native"):
                               objective=Quadratic(Q0, 1.0), theta_hat0=0.9 * reg.parameters_of(panda), backend=backend)
 
 
+def _dynamics(plant):
+    """The plant's description as a plain rigid body (what the simulators offer the hook)."""
+    describe = getattr(plant, "rigid_body_dynamics", None)
+    if describe is not None:
+        return describe()
+    return RigidBodyDynamics(plant.model, plant.model.createData(), np.asarray(plant.friction, dtype=float))
+
+
+def _fused(ctrl, plant):
+    return ctrl.closed_loop_rhs(_dynamics(plant))
+
+
 def _python_rhs(ctrl, plant, t, y):
     n = ctrl.n
     q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
@@ -62,8 +76,8 @@ def test_fused_rhs_is_the_python_rhs_bit_for_bit(panda, kind, rng):
     ctrl = _panda(panda, kind)
     # a plant unlike the controller's model: payload, friction, armature (all in the fused call)
     plant = PinocchioPlant(panda, payload_mass=0.7, friction=np.linspace(0.1, 0.7, 7), armature=0.05)
-    f, reason = _native.closed_loop(ctrl, plant)
-    assert f is not None, reason
+    f = _fused(ctrl, plant)
+    assert f is not None
     for t, y in _states(ctrl, plant, rng):
         ydot = np.empty_like(y)
         assert f(t, y, ydot) == 0
@@ -74,8 +88,8 @@ def test_fused_rhs_is_the_python_rhs_bit_for_bit(panda, kind, rng):
 def test_fused_rhs_on_the_paper_arm_and_its_failures(rng):
     ctrl, plant, q0 = build_adaptive(PaperConfig())
     ctrl.set_backend("native")
-    f, reason = _native.closed_loop(ctrl, plant)
-    assert f is not None, reason
+    f = _fused(ctrl, plant)
+    assert f is not None
     for t, y in _states(ctrl, plant, rng):
         ydot = np.empty_like(y)
         assert f(t, y, ydot) == 0 and np.array_equal(ydot, _python_rhs(ctrl, plant, t, y))
@@ -87,24 +101,46 @@ def test_fused_rhs_on_the_paper_arm_and_its_failures(rng):
 
 
 def test_fused_rhs_is_refused_where_it_does_not_apply(panda):
-    plain = PinocchioPlant(panda)
-    f, reason = _native.closed_loop(_panda(panda, backend="python"), plain)
-    assert f is None and "natively" in reason
+    plain = _dynamics(PinocchioPlant(panda))
+    assert _panda(panda, backend="python").closed_loop_rhs(plain) is None  # not native
     ctrl = _panda(panda)
-    for plant in (PinocchioPlant(panda, torque_limits=True),
-                  PinocchioPlant(panda, disturbance=lambda t, q, qd: np.zeros(7))):
-        f, reason = _native.closed_loop(ctrl, plant)
-        assert f is None and "PinocchioPlant" in reason
-
-    class Custom(PinocchioPlant):
-        def acceleration(self, t, q, qd, tau):
-            return super().acceleration(t, q, qd, tau) * 0.5
-
-    f, reason = _native.closed_loop(ctrl, Custom(panda))
-    assert f is None and "PinocchioPlant" in reason
+    assert ctrl.closed_loop_rhs(plain) is not None
     ctrl.rates = lambda *a: AdaptiveController.rates(ctrl, *a)  # an instance's own rates are called as such
-    f, reason = _native.closed_loop(ctrl, plain)
-    assert f is None and "rates" in reason
+    assert ctrl.closed_loop_rhs(plain) is None
+
+    class Own(AdaptiveController):
+        def rates(self, t, q, qd, theta_hat):
+            return super().rates(t, q, qd, theta_hat)
+
+    sub = _panda(panda)
+    sub.__class__ = Own
+    assert sub.closed_loop_rhs(plain) is None
+    ball = pin.Model()  # a plant whose model the core cannot take
+    ball.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    assert _panda(panda).closed_loop_rhs(RigidBodyDynamics(ball, ball.createData(), np.zeros(3))) is None
+
+
+@pytest.mark.parametrize("name", ["panda", "rpr"])
+def test_the_native_plant_is_pin_aba_bit_for_bit(panda, name, rng):
+    """The fused call's plant (ABA on the plant's model under τ − f q̇, armature included) gives
+    pin.aba's q̈ bit for bit on random states: the check that once ran at every set-up."""
+    if name == "panda":
+        ctrl = _panda(panda)
+        plant = PinocchioPlant(panda, payload_mass=0.7, friction=np.linspace(0.1, 0.7, 7), armature=0.05)
+    else:
+        ctrl, plant, _ = build_adaptive(PaperConfig())
+        ctrl.set_backend("native")
+    dyn = _dynamics(plant)
+    assert ctrl.closed_loop_rhs(dyn) is not None
+    core, n = ctrl._native.core, ctrl.n
+    qdd = np.empty(n)
+    for _ in range(10):
+        q = plant.robot.random_configuration(rng)
+        qd, tau = 3.0 * rng.standard_normal((2, n))
+        assert core.plant_acceleration(q, qd, tau, qdd) == 0
+        expected = pin.aba(dyn.model, dyn.data, q, qd, tau - dyn.friction * qd)
+        assert np.array_equal(qdd, expected), np.abs(qdd - expected).max()
+        assert np.array_equal(qdd, plant.acceleration(0.0, q, qd, tau))
 
 
 @pytest.mark.parametrize("method", ["LSODA", "rk4"])
@@ -129,8 +165,8 @@ def test_a_failure_inside_the_fused_rhs_is_the_python_paths_error(panda, monkeyp
     ctrl = AdaptiveController(task, Fixed(task.value(Q0)), reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0, min_singular_value=10.0,
                               theta_hat0=reg.parameters_of(panda), backend="native")
     plant = PinocchioPlant(panda)
-    f, reason = _native.closed_loop(ctrl, plant)
-    assert f is not None, reason
+    f = _fused(ctrl, plant)
+    assert f is not None
     y = np.concatenate([Q0, np.zeros(7), ctrl.theta_hat0])
     assert f(0.0, y, np.empty_like(y)) == 5  # σ_min(J) < 10: singular
     with pytest.raises(SingularJacobianError):

@@ -1,6 +1,8 @@
 // rac's optional native controller step: the adaptive law of eq. (18), eq. (20), eq. (22),
 // eq. (23) with the references of eq. (27), eq. (28), eq. (29), for the built-in tasks,
-// paths, objectives and weightings (rac/_native/__init__.py decides what it can take).
+// paths, objectives and weightings. It is given plain data only (CoreParams, by name: a model as
+// arrays, the parts' kinds and numbers); rac/controllers/adaptive/native.py fills it from the
+// parts' own descriptions (their native_spec()) and decides what the core can take.
 //
 // Pinocchio is used header-only (kinematics, Jacobians, bodyRegressor, log3/Jlog3); nothing
 // links to libpinocchio. The regressor Y is never formed: with x = (q̇ + v)/2, y = (q̇ - v)/2
@@ -15,9 +17,9 @@
 //
 // Sizes: the task part (error, (J Jᵀ)⁻¹, references) is templated on the task dimension so that
 // Eigen unrolls it; the vectors of step, rates and closed_loop are read through NumPy's C API.
-// closed_loop (optional, rac._native.closed_loop) is the continuous simulator's right-hand side in
-// one call: rates' τ and θ̂̇ and a PinocchioPlant's q̈ by ABA (NativePlant), as the Python path
-// computes them.
+// closed_loop (AdaptiveController.closed_loop_rhs) is the continuous simulator's right-hand side in
+// one call: rates' τ and θ̂̇ and a rigid-body plant's q̈ by ABA (NativePlant, set_plant), as the
+// Python path computes them (tests/test_native_rhs.py checks it bit for bit against pin.aba).
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -143,9 +145,58 @@ static inline bool chol_inverse(const Mat& G, Mat& A, double& tr) {
   return true;
 }
 
+// What step, rates and closed_loop return; exported as _core.Code and mirrored, name for name, by
+// rac._native.Code (tests/test_native.py checks the two against this line's text).
 enum Code { OK = 0, SHAPE = 1, NONFINITE = 2, TOO_LARGE = 3, BAD_DT = 4, SINGULAR = 5, BAD_TORQUE = 6,
             BAD_THETA = 7, BAD_INPUT = 8, EFFORT = 9 };
 enum JointType { RX = 0, RY, RZ, PX, PY, PZ, RU, PU };
+// The built-in parts the core implements (CoreParams.task, .path, .weighting; exported by name).
+// Python names: the lower-case tails (rows, pose; circle, fixed, minimum_jerk, fixed_pose; constant, ...).
+enum TaskKind { TASK_ROWS = 0, TASK_POSE = 1 };  // position rows row0 .. row0 + dim - 1 of the frame; the 6-D pose
+enum PathKind { PATH_CIRCLE = 1, PATH_FIXED = 2, PATH_MINIMUM_JERK = 3, PATH_FIXED_POSE = 4 };
+enum WeightKind { W_CONSTANT = 0, W_POWER = 1, W_EXPONENTIAL = 2, W_PAPER = 3 };
+
+// A fixed-base Pinocchio model as plain arrays (rac._native.model_arrays): one revolute or prismatic
+// joint per body, in model order.
+struct ModelArrays {
+  VectorXi joint_types;       // (n) JointType codes
+  MatrixXd joint_axes;        // (n, 3) joint axes (the unaligned joints'; the aligned ones' unit axis)
+  VectorXi joint_parents;     // (n) parent joint index (0: the universe)
+  MatrixXd joint_placements;  // (n, 12) placement in the parent joint: R row by row (9), translation (3)
+  VectorXd gravity;           // (3) linear gravity, m/s²
+  MatrixXd inertias;          // (n, 10) mass, lever (3), inertia about the centre of mass (xx, yx, yy, zx, zy, zz)
+  VectorXd armature;          // (n) rotor inertia, added to M's diagonal
+};
+
+// Everything the core needs, by name (rac.controllers.adaptive.native fills it from the controller's
+// parts' native_spec() descriptions), instead of positional constructor arguments.
+struct CoreParams {
+  ModelArrays model;  // the controller's model (D̂ = M(q) of the implicit update from its inertias)
+  // the task: its frame (a parent joint and a placement in it, 12 as joint_placements) and rows
+  TaskKind task = TASK_ROWS;
+  int frame_parent = 0;
+  VectorXd frame_placement;
+  int row0 = 0, dim = 0;  // the task's rows of the frame's world-aligned Jacobian (dim 6 for the pose)
+  // the desired path x_d(t): circle (centre, u, w (k each), radius, ω, phase), fixed (x (k)),
+  // minimum_jerk (start, goal (k each), duration), fixed_pose (R row by row (9), translation (3))
+  PathKind path = PATH_FIXED;
+  VectorXd path_params;
+  // w_t: constant (c), power (α), exponential (b), paper (b, c, k_exp, k_pow); saturated: min(w_t, w_max)
+  WeightKind weighting = W_CONSTANT;
+  VectorXd weighting_params;
+  bool saturated = false;
+  double w_max = 0;
+  // H(q) = ½ (q - q_C)ᵀ M (q - q_C) (eq. (52)) as λ M and q_C, or none (H = 0)
+  bool quadratic = false;
+  MatrixXd lam_M;
+  VectorXd center;
+  // gains and the law's constants (eq. (9), eq. (18), eq. (22), eq. (23))
+  double gamma = 1, lam = 1, min_singular_value = 1e-4, theta_bar = INFINITY, sigma0 = 0, sigma_width = 0;
+  bool adapt = true;
+  MatrixXd K_r, Gamma_inv;
+  MatrixXd embedding;  // E (10 n, p): Y = Y_std E
+  VectorXd effort;     // (n) |τ_i| limits for the warning (inf where none); empty: none
+};
 
 // Joint i (a type code of JointType) of a model built from rac._native.model_arrays.
 static void add_joint(pin::Model& model, int type, const Eigen::Vector3d& ax, int par, const pin::SE3& M, int i) {
@@ -165,6 +216,16 @@ static void add_joint(pin::Model& model, int type, const Eigen::Vector3d& ax, in
   if ((int)jid != i + 1 || model.joints[jid].idx_v() != i) throw std::invalid_argument("joints must be in model order");
 }
 
+// ModelArrays of consistent sizes, or invalid_argument.
+static void check_model(const ModelArrays& a) {
+  const int n = (int)a.joint_types.size();
+  if (a.joint_axes.rows() != n || a.joint_axes.cols() != 3 || a.joint_parents.size() != n ||
+      a.joint_placements.rows() != n || a.joint_placements.cols() != 12 || a.gravity.size() != 3 ||
+      a.inertias.rows() != n || a.inertias.cols() != 10 || a.armature.size() != n)
+    throw std::invalid_argument("model arrays of the wrong sizes (joint_axes (n, 3), joint_placements (n, 12), "
+                                "gravity (3), inertias (n, 10), armature (n))");
+}
+
 // The simulated arm of rac.sim.PinocchioPlant (no limiter, no disturbance) for the fused closed-loop
 // right-hand side: its own model (true inertias, armature), friction, and ABA as pin.aba computes it.
 struct NativePlant {
@@ -172,11 +233,14 @@ struct NativePlant {
   pin::Data data;
   VectorXd friction, u;
   bool has_friction = false;
-  NativePlant(const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
-              const VectorXd& gravity, const MatrixXd& inertias, const VectorXd& armature, const VectorXd& friction_) {
+  NativePlant(const ModelArrays& arm, const VectorXd& friction_) {
+    const VectorXi& types = arm.joint_types;
+    const MatrixXd &axes = arm.joint_axes, &placements = arm.joint_placements, &inertias = arm.inertias;
+    const VectorXi& parents = arm.joint_parents;
+    const VectorXd &gravity = arm.gravity, &armature = arm.armature;
     const int n = (int)types.size();
-    if (inertias.rows() != n || inertias.cols() != 10 || armature.size() != n || friction_.size() != n)
-      throw std::invalid_argument("plant arrays of the wrong size");
+    check_model(arm);
+    if (friction_.size() != n) throw std::invalid_argument("the plant's friction must have n entries");
     for (int i = 0; i < n; ++i) {
       const VectorXd pl = placements.row(i).transpose();
       const double* r = pl.data();
@@ -211,15 +275,15 @@ struct Core {
   pin::Model model;
   pin::Data data;
   pin::FrameIndex fid = 0;
-  int n = 0, p = 0, m = 0, row0 = 0, task_kind = 0;  // task_kind: 0 position rows, 1 pose
+  int n = 0, p = 0, m = 0, row0 = 0, task_kind = TASK_ROWS;  // TaskKind
   std::vector<pin::Motion> S;
   std::vector<int> parent;
-  // path: 1 circle, 2 fixed position, 3 minimum jerk, 4 fixed pose
-  int traj_kind = 0, kdim = 0;
+  // path: a PathKind
+  int traj_kind = PATH_FIXED, kdim = 0;
   VectorXd tp;
   pin::SE3 target;
-  // weighting: 0 constant, 1 power, 2 exponential, 3 paper; optional cap
-  int w_kind = 0;
+  // weighting: a WeightKind; optional cap
+  int w_kind = W_CONSTANT;
   VectorXd wp;
   bool w_sat = false;
   double w_max = 0;
@@ -248,7 +312,7 @@ struct Core {
   pin::Data data_ng;
   MatrixXd Ystd, Yp, PYt;
   VectorXd zero_n, dth;
-  bool has_inertias = false;  // model.inertias set (set_inertias): D̂ = M(q) by CRBA here
+  bool has_inertias = false;  // model.inertias set (by the constructor): D̂ = M(q) by CRBA here
   pin::Data data_m;
   // last evaluation's signals
   VecM xdes, xpos, xd, xdd, e, edot;
@@ -271,12 +335,11 @@ struct Core {
     g.w = w; g.wr = wr; g.sigma = sigma;
   }
 
-  Core(const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
-       int frame_parent, const VectorXd& frame_placement, const VectorXd& gravity, int task_kind_, int row0_,
-       int m_, int traj_kind_, const VectorXd& traj_params, int w_kind_, const VectorXd& w_params, bool w_sat_,
-       double w_max_, bool quad_, const MatrixXd& lamM_, const VectorXd& center_, double gamma_, double lam_,
-       double msv_, const MatrixXd& Kr_, const MatrixXd& Gi_, double theta_bar_, double sigma0_,
-       double sigma_width_, bool adapt_, const MatrixXd& E_) {
+  explicit Core(const CoreParams& P) {
+    check_model(P.model);
+    const VectorXi& types = P.model.joint_types;
+    const MatrixXd &axes = P.model.joint_axes, &placements = P.model.joint_placements;
+    const VectorXi& parents = P.model.joint_parents;
     n = (int)types.size();
     if (n > NMAX) throw std::invalid_argument("too many joints for the native step");
     auto se3 = [](const double* r) {
@@ -296,40 +359,53 @@ struct Core {
       S[i + 1] = prismatic ? pin::Motion(ax, Eigen::Vector3d::Zero()) : pin::Motion(Eigen::Vector3d::Zero(), ax);
       parent[i + 1] = par;
     }
-    fid = model.addFrame(pin::Frame("task", frame_parent, se3(frame_placement.data()), pin::OP_FRAME));
-    model.gravity = pin::Motion(gravity, Eigen::Vector3d::Zero());
+    if (P.frame_placement.size() != 12) throw std::invalid_argument("frame_placement must have 12 entries");
+    fid = model.addFrame(pin::Frame("task", P.frame_parent, se3(P.frame_placement.data()), pin::OP_FRAME));
+    model.gravity = pin::Motion(P.model.gravity, Eigen::Vector3d::Zero());
     data = pin::Data(model);
     model_ng = model;
     model_ng.gravity.setZero();
     data_ng = pin::Data(model_ng);
-    task_kind = task_kind_;
-    row0 = row0_;
-    m = m_;
-    traj_kind = traj_kind_;
-    tp = traj_params;
-    kdim = task_kind == 1 ? 3 : m;
-    if (traj_kind == 4) target = se3(tp.data());
-    w_kind = w_kind_;
-    wp = w_params;
-    w_sat = w_sat_;
-    w_max = w_max_;
-    quad = quad_;
-    lamM = lamM_;
-    center = center_;
-    gamma = gamma_;
-    lam = lam_;
-    msv = msv_;
-    Kr = Kr_;
-    negGi = -Gi_;
-    negGi_d = negGi.diagonal();
-    gi_diag = (negGi - MatrixXd(negGi_d.asDiagonal())).cwiseAbs().maxCoeff() == 0.0;
-    theta_bar = theta_bar_;
-    sigma0 = sigma0_;
-    sigma_width = sigma_width_;
-    adapt = adapt_;
-    E = E_;
+    task_kind = (int)P.task;
+    row0 = P.row0;
+    m = P.dim;
+    if (P.task == TASK_POSE ? (m != 6 || row0 != 0) : (m < 1 || row0 < 0 || row0 + m > 3))
+      throw std::invalid_argument("a position task's rows must lie within the frame's 3 translations, a pose's be all 6");
+    traj_kind = (int)P.path;
+    tp = P.path_params;
+    kdim = task_kind == TASK_POSE ? 3 : m;
+    const int n_tp[] = {0, 3 * kdim + 3, kdim, 2 * kdim + 1, 12};
+    if (traj_kind < PATH_CIRCLE || traj_kind > PATH_FIXED_POSE || tp.size() != n_tp[traj_kind])
+      throw std::invalid_argument("path_params of the wrong size for the path and the task");
+    if ((traj_kind == PATH_FIXED_POSE) != (task_kind == TASK_POSE))
+      throw std::invalid_argument("a pose task takes a fixed_pose path, and only it");
+    if (traj_kind == PATH_FIXED_POSE) target = se3(tp.data());
+    w_kind = (int)P.weighting;
+    wp = P.weighting_params;
+    if (wp.size() != 4) throw std::invalid_argument("weighting_params must have 4 entries (unused ones 0)");
+    w_sat = P.saturated;
+    w_max = P.w_max;
+    quad = P.quadratic;
+    lamM = quad ? P.lam_M : MatrixXd(MatrixXd::Zero(n, n));
+    center = quad ? P.center : VectorXd(VectorXd::Zero(n));
+    if (lamM.rows() != n || lamM.cols() != n || center.size() != n)
+      throw std::invalid_argument("lam_M must be (n, n) and center (n)");
+    gamma = P.gamma;
+    lam = P.lam;
+    msv = P.min_singular_value;
+    if (P.K_r.rows() != n || P.K_r.cols() != n) throw std::invalid_argument("K_r must be (n, n)");
+    Kr = P.K_r;
+    E = P.embedding;
     p = (int)E.cols();
     if ((int)E.rows() != 10 * n) throw std::invalid_argument("embedding must have 10 n rows");
+    if (P.Gamma_inv.rows() != p || P.Gamma_inv.cols() != p) throw std::invalid_argument("Gamma_inv must be (p, p)");
+    negGi = -P.Gamma_inv;
+    negGi_d = negGi.diagonal();
+    gi_diag = (negGi - MatrixXd(negGi_d.asDiagonal())).cwiseAbs().maxCoeff() == 0.0;
+    theta_bar = P.theta_bar;
+    sigma0 = P.sigma0;
+    sigma_width = P.sigma_width;
+    adapt = P.adapt;
 
     selection = true;
     idx.resize(p);
@@ -356,7 +432,11 @@ struct Core {
     f.assign(n + 1, pin::Force::Zero());
     last_q = last_qd = VectorXd::Zero(n);
     effort = VectorXd::Constant(n, INFINITY);
+    if (P.effort.size() == n) effort = P.effort;
+    else if (P.effort.size() != 0) throw std::invalid_argument("effort must have n entries (or none)");
     last_th = VectorXd::Zero(p);
+    set_inertias(P.model.inertias, P.model.armature);  // D̂ = M(q) of the implicit update
+    ax[0] = -model.gravity;
   }
 
   void sample(double t) {
@@ -364,7 +444,7 @@ struct Core {
     xdes.resize(kdim);
     xd.setZero(m);
     xdd.setZero(m);
-    if (traj_kind == 1) {  // Circle: c, u, w (k each), radius, omega, phase
+    if (traj_kind == PATH_CIRCLE) {  // Circle: c, u, w (k each), radius, omega, phase
       double r = tp[3 * k], om = tp[3 * k + 1], ph = tp[3 * k + 2] + om * t;
       double cs = std::cos(ph), sn = std::sin(ph);
       for (int i = 0; i < k; ++i) {
@@ -373,9 +453,9 @@ struct Core {
         xd[i] = r * om * (cs * wi - sn * ui);
         xdd[i] = -r * om * om * radial;
       }
-    } else if (traj_kind == 2) {  // Fixed position
+    } else if (traj_kind == PATH_FIXED) {  // Fixed position
       for (int i = 0; i < k; ++i) xdes[i] = tp[i];
-    } else if (traj_kind == 3) {  // MinimumJerk: p0, p1 (k each), duration
+    } else if (traj_kind == PATH_MINIMUM_JERK) {  // MinimumJerk: p0, p1 (k each), duration
       double T = tp[2 * k], sc = std::min(std::max(t / T, 0.0), 1.0);
       bool inside = 0.0 < t && t < T;
       double s2 = sc * sc, s3 = s2 * sc, s4 = s3 * sc, s5 = s4 * sc;
@@ -395,10 +475,10 @@ struct Core {
 
   double base_w(double t, double& ratio) const {
     switch (w_kind) {
-      case 0: ratio = 0.0; return wp[0];
-      case 1: ratio = (1.0 + wp[0]) / (t + 1.0); return std::pow(t + 1.0, 1.0 + wp[0]);
-      case 2: ratio = wp[0]; return std::exp(wp[0] * t);
-      default: {
+      case W_CONSTANT: ratio = 0.0; return wp[0];
+      case W_POWER: ratio = (1.0 + wp[0]) / (t + 1.0); return std::pow(t + 1.0, 1.0 + wp[0]);
+      case W_EXPONENTIAL: ratio = wp[0]; return std::exp(wp[0] * t);
+      default: {  // W_PAPER
         double b = wp[0], c = wp[1], ke = wp[2], kp = wp[3];
         double inv = ke * std::exp(-b * t) + kp * std::pow(t + 1.0, -c);
         double dinv = -b * ke * std::exp(-b * t) - c * kp * std::pow(t + 1.0, -c - 1.0);
@@ -441,7 +521,7 @@ struct Core {
       edot_ = xdot - xd_;
     };
     if constexpr (M == 6 || M == Eigen::Dynamic) {
-      if (task_kind == 1) {
+      if (task_kind == TASK_POSE) {
         const Eigen::Matrix3d Em = oMf.rotation() * target.rotation().transpose();
         double theta;
         const Eigen::Vector3d lg3 = pin::log3(Em, theta);
@@ -605,7 +685,7 @@ struct Core {
   //   Δθ̂ = -T w² Γ⁻¹ Yᵀ (c D̂ + T² w² Y Γ⁻¹ Yᵀ)⁻¹ c D̂ s - T σ Γ⁻¹ θ̂,
   // and τ += Y Δθ̂ (τ_k = Y θ̂_{k+1} - K_r s_k, eq. (18)). Y (n, p) is formed here, by the two
   // regressor calls of rac/robot/regressor.py (Y(q, x, a) - Y_0(q, y, 0)), at compute()'s x, y, a.
-  // D_ null: D̂ = M(q) of the controller's model (set_inertias), by CRBA.
+  // D_ null: D̂ = M(q) of the controller's model (CoreParams.model's inertias), by CRBA.
   void implicit(const double* q_, const double* th_, const double* D_, double dt, double c, double* tau_,
                 double* dth_) {
     Eigen::Map<const VectorXd> q(q_, n), th(th_, p);
@@ -657,8 +737,6 @@ struct Core {
     data_m = pin::Data(model);
     has_inertias = true;
   }
-
-  static void reset_ax0(Core& c) { c.ax[0] = -c.model.gravity; }
 
   // the fused closed-loop right-hand side's plant (set_plant) and its torque buffer
   std::shared_ptr<NativePlant> plant;
@@ -763,20 +841,56 @@ NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
   mod.attr("source_hash") = RAC_SOURCE_HASH;
   if (_import_array() < 0) throw nb::python_error();
+  nb::enum_<Code>(mod, "Code")
+      .value("OK", OK).value("SHAPE", SHAPE).value("NONFINITE", NONFINITE).value("TOO_LARGE", TOO_LARGE)
+      .value("BAD_DT", BAD_DT).value("SINGULAR", SINGULAR).value("BAD_TORQUE", BAD_TORQUE)
+      .value("BAD_THETA", BAD_THETA).value("BAD_INPUT", BAD_INPUT).value("EFFORT", EFFORT);
+  nb::enum_<TaskKind>(mod, "TaskKind").value("rows", TASK_ROWS).value("pose", TASK_POSE);
+  nb::enum_<PathKind>(mod, "PathKind")
+      .value("circle", PATH_CIRCLE).value("fixed", PATH_FIXED).value("minimum_jerk", PATH_MINIMUM_JERK)
+      .value("fixed_pose", PATH_FIXED_POSE);
+  nb::enum_<WeightKind>(mod, "WeightKind")
+      .value("constant", W_CONSTANT).value("power", W_POWER).value("exponential", W_EXPONENTIAL)
+      .value("paper", W_PAPER);
+  nb::class_<ModelArrays>(mod, "ModelArrays", "A fixed-base Pinocchio model as plain arrays (see _core.cpp)")
+      .def(nb::init<>())
+      .def_rw("joint_types", &ModelArrays::joint_types)
+      .def_rw("joint_axes", &ModelArrays::joint_axes)
+      .def_rw("joint_parents", &ModelArrays::joint_parents)
+      .def_rw("joint_placements", &ModelArrays::joint_placements)
+      .def_rw("gravity", &ModelArrays::gravity)
+      .def_rw("inertias", &ModelArrays::inertias)
+      .def_rw("armature", &ModelArrays::armature);
+  nb::class_<CoreParams>(mod, "CoreParams", "The core's parameters by name (see _core.cpp)")
+      .def(nb::init<>())
+      .def_rw("model", &CoreParams::model)
+      .def_rw("task", &CoreParams::task)
+      .def_rw("frame_parent", &CoreParams::frame_parent)
+      .def_rw("frame_placement", &CoreParams::frame_placement)
+      .def_rw("row0", &CoreParams::row0)
+      .def_rw("dim", &CoreParams::dim)
+      .def_rw("path", &CoreParams::path)
+      .def_rw("path_params", &CoreParams::path_params)
+      .def_rw("weighting", &CoreParams::weighting)
+      .def_rw("weighting_params", &CoreParams::weighting_params)
+      .def_rw("saturated", &CoreParams::saturated)
+      .def_rw("w_max", &CoreParams::w_max)
+      .def_rw("quadratic", &CoreParams::quadratic)
+      .def_rw("lam_M", &CoreParams::lam_M)
+      .def_rw("center", &CoreParams::center)
+      .def_rw("gamma", &CoreParams::gamma)
+      .def_rw("lam", &CoreParams::lam)
+      .def_rw("min_singular_value", &CoreParams::min_singular_value)
+      .def_rw("theta_bar", &CoreParams::theta_bar)
+      .def_rw("sigma0", &CoreParams::sigma0)
+      .def_rw("sigma_width", &CoreParams::sigma_width)
+      .def_rw("adapt", &CoreParams::adapt)
+      .def_rw("K_r", &CoreParams::K_r)
+      .def_rw("Gamma_inv", &CoreParams::Gamma_inv)
+      .def_rw("embedding", &CoreParams::embedding)
+      .def_rw("effort", &CoreParams::effort);
   nb::class_<Core>(mod, "Core")
-      .def("__init__",
-           [](Core* self, const VectorXi& types, const MatrixXd& axes, const VectorXi& parents,
-              const MatrixXd& placements, int frame_parent, const VectorXd& frame_placement,
-              const VectorXd& gravity, int task_kind, int row0, int m, int traj_kind, const VectorXd& traj_params,
-              int w_kind, const VectorXd& w_params, bool w_sat, double w_max, bool quad, const MatrixXd& lamM,
-              const VectorXd& center, double gamma, double lam, double msv, const MatrixXd& Kr,
-              const MatrixXd& Gi, double theta_bar, double sigma0, double sigma_width, bool adapt,
-              const MatrixXd& E) {
-             new (self) Core(types, axes, parents, placements, frame_parent, frame_placement, gravity, task_kind,
-                             row0, m, traj_kind, traj_params, w_kind, w_params, w_sat, w_max, quad, lamM, center,
-                             gamma, lam, msv, Kr, Gi, theta_bar, sigma0, sigma_width, adapt, E);
-             Core::reset_ax0(*self);
-           })
+      .def(nb::init<const CoreParams&>(), nb::arg("params"))
       .def("step",
            [](Core& c, double t, nb::handle q_, nb::handle qd_, double dt, nb::handle th_, nb::handle tau_,
               nb::handle thn_) -> int {
@@ -792,7 +906,7 @@ NB_MODULE(_core, mod) {
            [](Core& c, double t, In q, In qd, double dt, In th, nb::ndarray<const double, nb::ndim<2>, nb::c_contig,
               nb::device::cpu> D, double cs, Out tau, Out th_new) -> int {
              // step()'s checks and bookkeeping, with the implicit update instead of the explicit one
-             // D: (n, n) D̂, or (0, 0) for M(q) of the model given to set_inertias
+             // D: (n, n) D̂, or (0, 0) for M(q) of the controller's model (CoreParams.model)
              bool own_D = D.shape(0) == 0 && D.shape(1) == 0 && c.has_inertias;
              if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)th_new.shape(0) != c.p ||
                  (!own_D && ((int)D.shape(0) != c.n || (int)D.shape(1) != c.n)))
@@ -828,15 +942,13 @@ NB_MODULE(_core, mod) {
              for (int j = 0; j < c.p; ++j) so += thdp[j];
              return std::isfinite(so) ? OK : BAD_TORQUE;
            })
-      .def("set_inertias", &Core::set_inertias)
-      .def("set_plant",
-           [](Core& c, const VectorXi& types, const MatrixXd& axes, const VectorXi& parents, const MatrixXd& placements,
-              const VectorXd& gravity, const MatrixXd& inertias, const VectorXd& armature, const VectorXd& friction) {
-             if ((int)types.size() != c.n) throw std::invalid_argument("the plant has another number of joints");
-             c.plant = std::make_shared<NativePlant>(types, axes, parents, placements, gravity, inertias, armature,
-                                                     friction);
+      .def("set_plant",  // the plant of closed_loop: q̈ = ABA(model, q, q̇, τ - friction ⊙ q̇)
+           [](Core& c, const ModelArrays& arm, const VectorXd& friction) {
+             if ((int)arm.joint_types.size() != c.n) throw std::invalid_argument("the plant has another number of joints");
+             c.plant = std::make_shared<NativePlant>(arm, friction);
              c.cl_tau = VectorXd::Zero(c.n);
-           })
+           },
+           nb::arg("model"), nb::arg("friction"))
       .def("plant_acceleration",  // q̈ of the plant set by set_plant, as pin.aba (for the tests)
            [](Core& c, nb::handle q_, nb::handle qd_, nb::handle tau_, nb::handle qdd_) -> int {
              VecArg q(q_, false), qd(qd_, false), tau(tau_, false), qdd(qdd_, true);
@@ -868,7 +980,6 @@ NB_MODULE(_core, mod) {
              c.plant->acceleration(qp, qdp, taup, ydp + n);
              return OK;
            })
-      .def("set_effort", [](Core& c, const VectorXd& lim) { if ((int)lim.size() == c.n) c.effort = lim; })
       .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
       .def("signals",
            [](Core& c, bool of_step) {

@@ -46,6 +46,16 @@ class Weighting:
         """ẇ_t."""
         return self.ratio(t) * self.value(t)
 
+    def native_spec(self) -> dict | None:
+        """This weighting as plain data for a native backend: ``{"kind": ..., parameter: value}``
+        (``constant``: c; ``power``: alpha; ``exponential``: b; ``paper``: b, c, k_exp, k_pow;
+        :class:`Saturated` adds its own); None for any other weighting (a user's, or a subclass of
+        a built-in one, whose methods may differ)."""
+        kind, names = _NATIVE.get(type(self), (None, ()))
+        if kind is None:
+            return None
+        return {"kind": kind, **{k: float(getattr(self, k)) for k in names}}
+
 
 @dataclass(frozen=True)
 class Constant(Weighting):
@@ -158,6 +168,19 @@ class Saturated(Weighting):
 
     def ratio(self, t):
         return 0.0 if self.base.value(t) >= self.w_max else self.base.ratio(t)
+
+    def native_spec(self) -> dict | None:
+        """``{"kind": "saturated", "w_max": w_max, "base": the base's native_spec() or None}``; None in
+        a subclass."""
+        if type(self) is not Saturated:
+            return None
+        describe = getattr(self.base, "native_spec", None)
+        return {"kind": "saturated", "w_max": float(self.w_max), "base": describe() if describe is not None else None}
+
+
+#: the built-in weightings a native backend implements: kind and parameters of Weighting.native_spec
+_NATIVE = {Constant: ("constant", ("c",)), Power: ("power", ("alpha",)), Exponential: ("exponential", ("b",)),
+           PaperWeighting: ("paper", ("b", "c", "k_exp", "k_pow"))}
 
 
 def _before_start(kind: str, t: float):

@@ -255,6 +255,17 @@ class PinocchioRegressor:
             E = E @ self.transform
         return E
 
+    def native_spec(self, robot: Robot | None = None) -> dict:
+        """This regressor as plain data for a native backend, which forms Y from the model's standard
+        regressor: ``{"kind": "standard_embedding", "embedding": E (10 n, p)}`` with Y = Y_std E.
+
+        Raises:
+            ValueError: ``robot`` (the controller's) has another number of joints than this regressor's.
+        """
+        if robot is not None and robot.model.nv != self.robot.model.nv:
+            raise ValueError("the regressor was built for another robot")
+        return {"kind": "standard_embedding", "embedding": self.standard_embedding()}
+
     def parameters_of(self, robot: Robot) -> np.ndarray:
         """The parameter vector (p,) of a model of the same structure (e.g. the true plant)."""
         th = robot.standard_parameters()

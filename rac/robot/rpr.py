@@ -132,6 +132,32 @@ class RPRRegressor:
             [t1[2], t2[2], a12, t4[2], 0.0],
         ])
 
+    def native_spec(self, robot) -> dict:
+        """This regressor as plain data for a native backend: ``{"kind": "standard_embedding",
+        "embedding": E (30, 5)}`` with Y = Y_std E on ``robot`` (the RPR arm the controller uses), E
+        from its base parameters and :func:`paper_transform`.
+
+        Raises:
+            ValueError: Y_std E is not this closed form on ``robot`` (checked on random states; it
+                is exact for the RPR URDF).
+        """
+        from .regressor import StandardRegressor, base_parameters
+
+        bp = base_parameters(robot)
+        T = paper_transform(robot, bp)
+        E = np.zeros((10 * robot.nq, bp.n_base))
+        E[bp.indices, np.arange(bp.n_base)] = 1.0
+        E = E @ T
+        rng = np.random.default_rng(5)
+        Ys = StandardRegressor(robot)
+        for _ in range(5):
+            q = robot.random_configuration(rng)
+            qd, v, a = rng.standard_normal((3, robot.nq))
+            Yr = self.compute(q, qd, v, a)
+            if np.abs(Ys(q, qd, v, a) @ E - Yr).max() > 1e-12 * max(1.0, np.abs(Yr).max()):
+                raise ValueError("the closed-form RPR regressor does not match this model's standard regressor")
+        return {"kind": "standard_embedding", "embedding": E}
+
     def parameters_of(self, robot=None) -> np.ndarray:
         """θ of the paper (from Table 1). A plant with another payload has other θ: see
         :func:`theta_from_masses`."""

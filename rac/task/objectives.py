@@ -115,6 +115,13 @@ class Quadratic:
         """∇²H = M, shape (n, n)."""
         return self.M
 
+    def native_spec(self) -> dict | None:
+        """This objective as plain data for a native backend: ``{"kind": "quadratic", "M": (n, n),
+        "center": (n,)}``; None in a subclass (its methods may differ)."""
+        if type(self) is not Quadratic:
+            return None
+        return {"kind": "quadratic", "M": self.M.copy(), "center": np.asarray(self.center, dtype=float).copy()}
+
     def check(self, n: int) -> None:
         _check_n(self.n, n)
 
@@ -133,6 +140,12 @@ class Zero:
 
     def hessian(self, q):
         return np.zeros((self.n, self.n))
+
+    def native_spec(self) -> dict | None:
+        """``{"kind": "zero"}`` for a native backend; None in a subclass (its methods may differ)."""
+        if type(self) is not Zero:
+            return None
+        return {"kind": "zero"}
 
     def check(self, n: int) -> None:
         _check_n(self.n, n)

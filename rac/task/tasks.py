@@ -107,6 +107,27 @@ class Task:
         m = self.dim
         return (as_vector(x_d, m, "x_d"), as_vector(xd_dot, m, "xd_dot"), as_vector(xd_ddot, m, "xd_ddot"))
 
+    def native_spec(self) -> dict | None:
+        """This task as plain data, for a backend that implements the built-in tasks itself (the
+        adaptive law's Python hot path and native core), or None when a subclass changes the
+        kinematics (``evaluate``, ``error``, ``error_rate``, ``_frame_kinematics``; a Pose's
+        ``_split`` too), which only its own methods know.
+
+        Returns:
+            ``{"kind": "rows" | "pose", "frame_id": int, "frame_parent_joint": int,
+            "frame_placement": (4, 4) homogeneous placement of the frame in that joint,
+            "rows": the rows (ints) of the frame's world-aligned Jacobian the task uses}``.
+        """
+        base = Pose if isinstance(self, Pose) else Task
+        names = ("evaluate", "error", "error_rate", "_frame_kinematics") + (("_split",) if base is Pose else ())
+        cls = type(self)
+        if any(getattr(cls, k) is not getattr(base, k) for k in names):
+            return None
+        frame = self.robot.model.frames[self.frame_id]
+        return {"kind": "pose" if base is Pose else "rows", "frame_id": int(self.frame_id),
+                "frame_parent_joint": int(frame.parentJoint), "frame_placement": np.array(frame.placement.homogeneous),
+                "rows": tuple(int(i) for i in np.arange(6)[self._rows])}
+
     def value(self, q: np.ndarray):
         """K(q) only (a copy)."""
         m, d = self.robot.model, self.robot.data

@@ -114,6 +114,15 @@ class Circle:
             xdd.append(rom * radial)
         return np.array(x), np.array(xd), np.array(xdd)
 
+    def native_spec(self) -> dict | None:
+        """This path as plain data for a native backend: ``{"kind": "circle", "center", "u", "w" (k,),
+        "radius", "omega" (rad/s, signed), "phase"}`` with x_d = center + radius (cos φ u + sin φ w),
+        φ = phase + omega t; None in a subclass (its methods may differ)."""
+        if type(self) is not Circle:
+            return None
+        return {"kind": "circle", "center": self._c.copy(), "u": self._u.copy(), "w": self._w.copy(),
+                "radius": self.radius, "omega": self._omega, "phase": self.phase}
+
 
 @dataclass(frozen=True)
 class Fixed:
@@ -137,6 +146,15 @@ class Fixed:
             return self.x, np.zeros(6), np.zeros(6)
         x = np.asarray(self.x, dtype=float)
         return x, np.zeros_like(x), np.zeros_like(x)
+
+    def native_spec(self) -> dict | None:
+        """This target as plain data for a native backend: ``{"kind": "fixed", "x": (m,)}``, or for an
+        SE3 ``{"kind": "fixed_pose", "rotation": (3, 3), "translation": (3,)}``; None in a subclass."""
+        if type(self) is not Fixed:
+            return None
+        if hasattr(self.x, "rotation"):
+            return {"kind": "fixed_pose", "rotation": np.array(self.x.rotation), "translation": np.array(self.x.translation)}
+        return {"kind": "fixed", "x": np.asarray(self.x, dtype=float)}
 
 
 def _endpoints(start, goal, cls: str) -> tuple[np.ndarray, np.ndarray]:
@@ -197,6 +215,14 @@ class MinimumJerk:
         f, fd, fdd = minimum_jerk_law(t, self.duration)
         d = self._d
         return self._p0 + f * d, fd * d, fdd * d
+
+    def native_spec(self) -> dict | None:
+        """This path as plain data for a native backend: ``{"kind": "minimum_jerk", "start", "goal"
+        (k,), "duration" (s)}`` (the time law of :func:`minimum_jerk_law`); None in a subclass."""
+        if type(self) is not MinimumJerk:
+            return None
+        return {"kind": "minimum_jerk", "start": np.asarray(self.start, dtype=float),
+                "goal": np.asarray(self.goal, dtype=float), "duration": self.duration}
 
 
 def _rotation(R, name: str) -> np.ndarray:
