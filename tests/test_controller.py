@@ -208,3 +208,81 @@ def test_panda_pose_task_closed_loop(panda):
     e_pos, e_rot = np.linalg.norm(res.e[:, :3], axis=1), np.linalg.norm(res.e[:, 3:], axis=1)
     assert e_pos.max() < 2e-3 and e_rot.max() < 2e-3
     assert e_pos[-1] < 1e-4 and e_rot[-1] < 1e-4
+
+
+def test_control_output_is_a_deprecated_alias_of_adaptive_output():
+    """The adaptive law's output is AdaptiveOutput; ControlOutput still imports, with a DeprecationWarning."""
+    import importlib
+
+    from rac.controllers import AdaptiveOutput, ControllerOutput
+
+    assert issubclass(AdaptiveOutput, ControllerOutput)
+    for module in ("rac", "rac.controllers", "rac.controllers.adaptive"):
+        with pytest.warns(DeprecationWarning, match="AdaptiveOutput"):
+            assert getattr(importlib.import_module(module), "ControlOutput") is AdaptiveOutput
+    import rac
+
+    assert "ControlOutput" not in rac.__all__ and "AdaptiveOutput" in rac.__all__
+    with pytest.raises(AttributeError):
+        rac.NoSuchName
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_desired_rotation_hook(panda, backend):
+    """R_d(t) of a Pose task: the output's target when it holds it, else the trajectory's; never
+    forcing a lazy output; None for a position task."""
+    import pinocchio as pin
+
+    from rac.controllers.adaptive import native_available
+    from rac.controllers.adaptive.output import LazyOutput
+    from rac.robot.regressor import PinocchioRegressor
+    from rac.task.tasks import Pose, Position
+    from rac.task.trajectories import Fixed
+
+    if backend == "native" and not native_available():
+        pytest.skip("native step not built")
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    task = Pose(panda, "panda_hand_tcp")
+    M0 = task.value(q0)
+    target = pin.SE3(pin.exp3(np.array([0.05, -0.02, 0.03])) @ M0.rotation, M0.translation)
+    reg = PinocchioRegressor(panda)
+    ctrl = AdaptiveController(task, Fixed(target), reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0,
+                              theta_hat0=reg.parameters_of(panda), backend=backend)
+    assert ctrl.backend == backend
+    out = ctrl.output(0.2, q0, np.zeros(7), ctrl.theta_hat0)
+    np.testing.assert_array_equal(ctrl.desired_rotation(0.2, out), target.rotation)
+    np.testing.assert_array_equal(ctrl.desired_rotation(0.2), target.rotation)
+    if backend == "native":
+        assert isinstance(out, LazyOutput) and out.target_if_computed is None  # not computed by asking
+        assert "target" not in vars(out)
+        out.Y  # noqa: B018 - computes the lazy fields
+    assert out.target_if_computed is out.target
+    np.testing.assert_array_equal(ctrl.desired_rotation(0.2, out), target.rotation)
+    pos = AdaptiveController(Position(panda, "panda_hand_tcp"), Fixed(M0.translation), reg, K_r=20.0,
+                             Gamma_inv=0.5, gamma=5.0, lam=-1.0, backend=backend)
+    assert pos.desired_rotation(0.2, pos.output(0.2, q0, np.zeros(7), pos.theta_hat0)) is None
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_the_explicit_steps_effort_warning_points_at_the_caller(panda, backend):
+    import warnings
+
+    from rac.controllers.adaptive import native_available
+    from rac.errors import EffortLimitWarning
+    from rac.robot.regressor import PinocchioRegressor
+    from rac.task.tasks import Position
+    from rac.task.trajectories import Fixed
+
+    if backend == "native" and not native_available():
+        pytest.skip("native step not built")
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    task = Position(panda, "panda_hand_tcp")
+    reg = PinocchioRegressor(panda)
+    ctrl = AdaptiveController(task, Fixed(task.value(q0)), reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0,
+                              theta_hat0=50.0 * np.ones(reg.n_params), backend=backend)
+    assert ctrl.backend == backend
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        ctrl.step(0.1, q0, np.full(7, 0.2), 1e-3)
+    hits = [x for x in w if issubclass(x.category, EffortLimitWarning)]
+    assert hits and hits[0].filename == __file__

@@ -1,6 +1,9 @@
 """Controllers: the interface (``base.py``), the paper's adaptive law (the package ``adaptive/``),
 Theorem 1's Lyapunov function (``lyapunov.py``), and
-Niemeyer and Slotine's scheme of section 6.5 (``niemeyer_slotine.py``)."""
+Niemeyer and Slotine's scheme of section 6.5 (``niemeyer_slotine.py``).
+
+It may import the layers below it (rac.analysis, rac.task, rac.robot and the shared modules);
+only the adaptive law's native backend (``adaptive/native.py``) imports the native core ``rac._native``."""
 
 from .base import Controller, ControllerOutput
 from .adaptive import AdaptiveController, AdaptiveOutput

@@ -17,8 +17,8 @@ from contextlib import contextmanager
 import numpy as np
 import pinocchio as pin
 
-from .. import _native
 from ..controllers import AdaptiveController
+from ..controllers.adaptive import native_available, native_unavailable_reason
 from ..errors import EffortLimitWarning
 from ..task.objectives import Quadratic
 from ..robot.regressor import PinocchioRegressor
@@ -196,10 +196,10 @@ def run(repeat: int = 2000, sim: bool = True, progress=None, integrators: bool =
     ``progress``: a :class:`rac.progress.Progress` or None. ``integrators``: also time the paper's
     run with every method of :data:`rac.sim.integrate.METHODS` (key ``integrators``).
     """
-    backends = ["python"] + (["native"] if _native.available() else [])
+    backends = ["python"] + (["native"] if native_available() else [])
     print(f"machine: {machine()}")
-    if not _native.available():
-        print(f"native step: not available ({_native.unavailable_reason()})")
+    if not native_available():
+        print(f"native step: not available ({native_unavailable_reason()})")
     out: dict = {"machine": machine(), "controllers": {}}
     rng = np.random.default_rng(0)
     rows = []
