@@ -417,8 +417,8 @@ def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None, on_samp
     re-raises. ``on_sample(t, sample)`` is handed to the simulator (progress, a viewer).
 
     Raises:
-        RacError subclasses for a bad config (unknown robot or frame, a task the arm is
-        not redundant for, ...).
+        RacError: (subclasses) for a bad config (unknown robot or frame, a task the arm is
+            not redundant for, ...).
     """
     cfg = (cfg or ArmConfig()).resolved()
     ctrl, plant, q0, extras = build(cfg)
