@@ -4,6 +4,9 @@ site_description: Adaptive control of kinematically redundant robot arms (Luo, A
 docs_dir: docs
 site_dir: site
 strict: true
+# pages as viewer.html next to img/ and figures/: the raw <img> tags resolve the same on the
+# site, on GitHub and from file://
+use_directory_urls: false
 exclude_docs: |
   _griffe_rest.py
 
