@@ -6,6 +6,7 @@ import sys
 import numpy as np
 import pytest
 
+from pages import si_value, si_values, table, value_after
 from rac.cli import main
 from rac.experiments import report as report_mod
 from rac.experiments.section6 import EXPERIMENTS
@@ -207,36 +208,60 @@ def test_no_progress_off_a_terminal_and_unknown_experiment(tmp_path, capsys):
     assert "no_such_run" in err and all(name in err for name in EXPERIMENTS)
 
 
+def _finds(claim: str) -> str:
+    """The "rac" cell of docs/section6.md's "What it finds" row starting with ``claim``."""
+    return table("section6", "claim of section 6", "rac", "verdict").cell(claim, "rac")
+
+
+def _ns(run: str, column: str) -> str:
+    """A cell of docs/section6.md's table of the Niemeyer–Slotine runs."""
+    return table("section6", "run", "λ_s", "max |τ|").cell(f"`{run}`", column)
+
+
 @pytest.mark.slow
-def test_the_numbers_the_readme_publishes(tmp_path):
-    """README, 'Section 6 reproduced': the full-length baselines and the zero dynamics, with tolerances."""
+def test_the_numbers_the_docs_publish(tmp_path):
+    """docs/section6.md, "What it finds" and the Niemeyer–Slotine runs: the full-length baselines
+    and the zero dynamics, each figure read from its table cell, with the tolerances below."""
     from rac.experiments.section6 import reproduce_all
 
     m = reproduce_all(tmp_path, only=["zero_dynamics", "nonadaptive", "nonadaptive_true_theta", "ns_p5", "ns_p200",
                                       "ns_p5_printed", "ns_p200_printed", "ns_printed_sign"],
                       figures=False, report=False, save_results=False)
     ex = m["experiments"]
-    assert ex["ns_p5_printed"]["tau_max"] == pytest.approx(4.9e3, rel=0.02)
-    assert ex["ns_p200_printed"]["tau_max"] == pytest.approx(21e3, rel=0.03)
-    assert ex["ns_printed_sign"]["diverged"]["t"] == pytest.approx(1.1, abs=0.05)
-    assert max(ex[k]["r1_min"] for k in ("ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed")) < -0.14
-    assert ex["nonadaptive"]["e_rms_last_5s"] == pytest.approx(2.2e-3, rel=0.05)
-    assert ex["nonadaptive_true_theta"]["e_rms_last_5s"] < 5e-8
-    assert ex["ns_p5"]["e_rms_last_5s"] == pytest.approx(3.0e-3, rel=0.05)
-    per = np.array(ex["ns_p5"]["e_rms_per_s"])
+    # the Niemeyer–Slotine runs: first torques, the printed sign's divergence, r1 leaving its range
+    assert ex["ns_p5_printed"]["tau_max"] == pytest.approx(si_value(_ns("ns_p5_printed", "max |τ|")), rel=0.02)
+    assert ex["ns_p200_printed"]["tau_max"] == pytest.approx(si_value(_ns("ns_p200_printed", "max |τ|")), rel=0.03)
+    assert ex["ns_p5"]["tau_max"] == pytest.approx(si_value(_ns("ns_p5", "max |τ|")), rel=0.02)
+    assert ex["ns_p200"]["tau_max"] == pytest.approx(si_value(_ns("ns_p200", "max |τ|")), rel=0.02)
+    assert ex["ns_printed_sign"]["diverged"]["t"] == pytest.approx(
+        value_after(_ns("ns_printed_sign", "max |τ|"), "diverges at t ="), abs=0.05)
+    for run in ("ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed"):
+        assert ex[run]["r1_min"] == pytest.approx(si_value(_ns(run, "lowest r1")), abs=0.01), run
+        assert ex[run]["joint_limit_violations"] > 0  # "leaves its range in every comparison run"
+    # What it finds
+    cell = _finds("non-adaptive law")
+    assert ex["nonadaptive"]["e_rms_last_5s"] == pytest.approx(value_after(cell, "5–10 s ="), rel=0.05)
+    assert ex["nonadaptive_true_theta"]["e_rms_last_5s"] < 5 * value_after(cell, "about")  # about 1e-8 m
+    cell = _finds("Niemeyer–Slotine, P = 5I")
+    assert ex["ns_p5"]["e_rms_last_5s"] == pytest.approx(value_after(cell, "5–10 s ="), rel=0.05)
+    per = np.array(ex["ns_p5"]["e_rms_per_s"])  # "as over 1–5 s"
     assert np.sqrt(np.mean(per[1:5] ** 2)) == pytest.approx(np.sqrt(np.mean(per[5:] ** 2)), rel=0.1)
-    assert ex["ns_p200"]["e_rms_last_5s"] == pytest.approx(0.52e-3, rel=0.05)
-    assert ex["ns_p5"]["theta_error_final"] == pytest.approx(6.3, abs=0.1)
-    assert ex["ns_p200"]["theta_error_final"] == pytest.approx(1.9, abs=0.1)
-    assert ex["ns_p5"]["tau_max"] == pytest.approx(215, rel=0.02)
-    assert ex["ns_p5"]["r1_min"] == pytest.approx(-0.15, abs=0.01)
+    assert ex["ns_p5"]["theta_error_final"] == pytest.approx(value_after(cell, "‖â − a‖ ="), abs=0.1)
+    cell = _finds("Niemeyer–Slotine, P = 200I")
+    assert ex["ns_p200"]["e_rms_last_5s"] == pytest.approx(si_values(cell)[0], rel=0.05)
+    assert ex["ns_p200"]["theta_error_final"] == pytest.approx(value_after(cell, "‖â − a‖ ="), abs=0.1)
+    cell = _finds("attractive equilibria")
+    centred, printed = cell.split("with the printed 0.8")
+    attractive = si_values(centred.split("attractive at")[1].split("repelling")[0])  # 0.572 and 0.671
+    repelling = si_values(centred.split("repelling at")[1])  # 0.252 and 1.451
     z = m["zero_dynamics"]
     att = sorted(round(e["q"]["r1"], 3) for e in z["equilibria"] if e["stable"])
     rep = sorted(round(e["q"]["r1"], 3) for e in z["equilibria"] if not e["stable"])
-    assert att[0] == pytest.approx(0.572, abs=2e-3) and att[-1] == pytest.approx(0.671, abs=2e-3)
-    assert rep[0] == pytest.approx(0.252, abs=2e-3) and rep[-1] == pytest.approx(1.451, abs=2e-3)
-    assert z["flow_from_q0"]["q_final"]["r1"] == pytest.approx(0.572, abs=2e-3)
-    assert z["by_h_center"]["0.8"]["flow_from_q0"]["q_final"]["r1"] == pytest.approx(0.778, abs=2e-3)
+    assert att[0] == pytest.approx(attractive[0], abs=2e-3) and att[-1] == pytest.approx(attractive[1], abs=2e-3)
+    assert rep[0] == pytest.approx(repelling[0], abs=2e-3) and rep[-1] == pytest.approx(repelling[1], abs=2e-3)
+    assert z["flow_from_q0"]["q_final"]["r1"] == pytest.approx(attractive[0], abs=2e-3)
+    assert z["by_h_center"]["0.8"]["flow_from_q0"]["q_final"]["r1"] == pytest.approx(
+        value_after(printed, "settles at r1 ="), abs=2e-3)
 
 
 def test_committed_report_stands_on_its_own():
@@ -244,7 +269,8 @@ def test_committed_report_stands_on_its_own():
 
     root = Path(__file__).resolve().parents[1]
     readme = (root / "README.md").read_text()
-    assert "docs/reproduction.md" in readme and "../shared" not in readme
+    assert "docs/reproduction.md" in readme and "../shared" not in readme  # linked, and self-contained
+    assert "reproduction.md" in (root / "mkdocs.yml").read_text()  # a page of the site
     doc = (root / "docs" / "reproduction.md").read_text()
     assert "Quick run" not in doc and "## Errata" in doc
     links = [ln.split("](", 1)[1].rstrip(")") for ln in doc.splitlines() if ln.startswith("![")]
