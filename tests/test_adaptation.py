@@ -1,5 +1,6 @@
 """The implicit adaptation update (rac.controllers.adaptation): its algebra, the stability
-argument of its docstring, and the README's comparison with the explicit update at 1 kHz."""
+argument of its docstring, and the comparison with the explicit update at 1 kHz that
+docs/sampled-loops.md publishes (each figure read from its table cell)."""
 
 from __future__ import annotations
 
@@ -9,12 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pages import si_values, table
 from rac.controllers.adaptation import (C_MIN, auto_inertia_scale, implicit_increment, velocity_loop_number)
 from rac.errors import GainError
 from rac.experiments.paper import PaperConfig, build_adaptive
 
 ROOT = Path(__file__).resolve().parent.parent
-README = (ROOT / "README.md").read_text()
 
 
 def _random_problem(rng, n=4, p=9):
@@ -122,7 +123,7 @@ def test_update_options_are_validated(rpr):
             make(update="implicit", inertia_scale=bad)
 
 
-# -- the README's comparison (slow: 11 sampled runs of 10 s) ---------------------------------------
+# -- docs/sampled-loops.md's tables (slow: 11 sampled runs of 10 s, then 6 noisy ones) ------------
 def _script():
     spec = importlib.util.spec_from_file_location("sampled_adaptation", ROOT / "scripts" / "sampled_adaptation.py")
     mod = importlib.util.module_from_spec(spec)
@@ -130,8 +131,13 @@ def _script():
     return mod
 
 
-def _in_readme(text: str) -> None:
-    assert text in README, f"README.md no longer prints {text!r}: update the README or this test"
+def _published(run: str, column: str) -> list[float]:
+    """The numbers (SI) of a cell of the explicit/implicit table: RMS / max |e|, or a divergence time."""
+    return si_values(table("sampled-loops", "run", "explicit, paper's w_t", "implicit").cell(run, column))
+
+
+def _noise(level: str, column: str) -> float:
+    return si_values(table("sampled-loops", "noise on q̇").cell(level, column))[-1]
 
 
 @pytest.fixture(scope="module")
@@ -149,57 +155,54 @@ def _rms_max(row):
     return row["e_rms_late"], row["e_max_late"]
 
 
+EXPLICIT, CAPPED, IMPLICIT, FIXED = ("explicit, paper's w_t", "explicit, w_t capped", "implicit, paper's w_t",
+                                     "non-adaptive")
+
+
 @pytest.mark.slow
-def test_readme_table_rpr(rpr_table):
-    t = rpr_table
-    assert t["explicit"]["diverged_at"] == pytest.approx(0.20, abs=0.01)
-    assert t["w_max"] == pytest.approx(2.06, abs=0.01)
-    rms, mx = _rms_max(t["explicit, capped"])
-    assert rms == pytest.approx(1.16e-3, rel=0.02) and mx == pytest.approx(1.89e-3, rel=0.02)
-    rms, mx = _rms_max(t["implicit"])
-    assert rms == pytest.approx(0.86e-6, rel=0.1) and mx == pytest.approx(4.6e-6, rel=0.1)
+def test_published_table_rpr(rpr_table):
+    t, run = rpr_table, "RPR, the paper's run"
+    assert t["explicit"]["diverged_at"] == pytest.approx(_published(run, EXPLICIT)[0], abs=0.01)
+    w_max, rms, mx = _published(run, CAPPED)  # w_max = 2.1: 1.16 / 1.89 mm
+    assert t["w_max"] == pytest.approx(w_max, abs=0.05)
+    got = _rms_max(t["explicit, capped"])
+    assert got == pytest.approx((rms, mx), rel=0.02)
+    got = _rms_max(t["implicit"])
+    assert got == pytest.approx(_published(run, IMPLICIT), rel=0.1)  # µm-level figures move more with round-off
     assert t["implicit"]["tau_max"] < 150.0  # the continuous run's 120 N m plus the sampled start
     assert t["implicit"]["theta_hat_norm_max"] < 7.5  # σ-modification still bounds θ̂ (θ̄ = 7)
-    _in_readme("| RPR, the paper's run (θ̂(0) = 0) | diverges at t = 0.20 s | w_max = 2.1: 1.16 / 1.89 mm | "
-               "0.86 / 4.6 µm | |")
 
 
 @pytest.mark.slow
-def test_readme_table_panda(panda_table):
+def test_published_table_panda(panda_table):
     t = panda_table
-    assert t["w_max"] == pytest.approx(6.8, abs=0.05)
-    for start, t_div in (("nominal", 2.34), ("zero", 2.29)):
-        assert t[f"{start}, explicit"]["diverged_at"] == pytest.approx(t_div, abs=0.02)
-    expected = {"nominal, explicit, capped": (0.109e-3, 0.172e-3), "nominal, implicit": (0.25e-6, 0.71e-6),
-                "nominal, non-adaptive": (2.76e-3, 3.52e-3), "zero, explicit, capped": (1.35e-3, 1.98e-3),
-                "zero, implicit": (1.2e-6, 3.3e-6), "zero, non-adaptive": (92e-3, 124e-3)}
-    for key, (rms, mx) in expected.items():
-        got = _rms_max(t[key])
-        tol = 0.1 if "implicit" in key else 0.02  # µm-level figures move more with round-off
-        assert got[0] == pytest.approx(rms, rel=tol) and got[1] == pytest.approx(mx, rel=tol), key
-    # the implicit update beats today's cap by two orders of magnitude from either start
-    for start in ("nominal", "zero"):
+    for start, run in (("nominal", "Panda, 1 kg payload"), ("zero", "Panda, same")):
+        assert t[f"{start}, explicit"]["diverged_at"] == pytest.approx(_published(run, EXPLICIT)[0], abs=0.02)
+        capped = _published(run, CAPPED)  # "w_max = 6.8: 0.109 / 0.172 mm" or "1.35 / 1.98 mm"
+        if len(capped) == 3:
+            assert t["w_max"] == pytest.approx(capped[0], abs=0.05)
+        for key, column, tol in ((CAPPED, "explicit, capped", 0.02), (IMPLICIT, "implicit", 0.1),
+                                 (FIXED, "non-adaptive", 0.02)):  # µm-level figures move more with round-off
+            got = _rms_max(t[f"{start}, {column}"])
+            assert got == pytest.approx(_published(run, key)[-2:], rel=tol), (run, key)
+        # the implicit update beats the cap by two orders of magnitude from either start
         assert t[f"{start}, implicit"]["e_rms_late"] < 0.01 * t[f"{start}, explicit, capped"]["e_rms_late"]
-    _in_readme("| Panda, 1 kg payload the model lacks, θ̂(0) = URDF | diverges at t = 2.34 s | "
-               "w_max = 6.8: 0.109 / 0.172 mm | 0.25 / 0.71 µm | 2.76 / 3.52 mm |")
-    _in_readme("| Panda, same, θ̂(0) = 0 | diverges at t = 2.29 s | 1.35 / 1.98 mm | 1.2 / 3.3 µm | 92 / 124 mm |")
 
 
 @pytest.mark.slow
-def test_readme_noise_figures():
+def test_published_noise_figures():
     """Measurement noise: the implicit update beats the cap at 0.001 rad/s, drifts and diverges
     at 0.01 rad/s with the unbounded w_t, and the σ-modification of eq. (23) prevents that."""
     script = _script()
+    sigma = "implicit, σ-modification"
     low = script.noisy_panda_cases(1e-3)
-    assert low["implicit"]["e_rms_late"] == pytest.approx(0.0067e-3, rel=0.1)
-    assert low["explicit, capped"]["e_rms_late"] == pytest.approx(0.109e-3, rel=0.03)
+    assert low["implicit"]["e_rms_late"] == pytest.approx(_noise("0.001", IMPLICIT), rel=0.1)
+    assert low["implicit, sigma"]["e_rms_late"] == pytest.approx(_noise("0.001", sigma), rel=0.1)
+    assert low["explicit, capped"]["e_rms_late"] == pytest.approx(_noise("0.001", "explicit, w_t capped"), rel=0.03)
     high = script.noisy_panda_cases(1e-2)
-    assert high["implicit"]["diverged_at"] == pytest.approx(4.04, abs=0.1)
-    assert high["implicit, sigma"]["e_rms_late"] == pytest.approx(0.104e-3, rel=0.05)
-    assert high["explicit, capped"]["e_rms_late"] == pytest.approx(0.126e-3, rel=0.05)
-    _in_readme("implicit update tracks Panda to 0.0067 mm RMS (the cap: 0.109 mm); at 0.01 rad/s it\n"
-               "diverges at t = 4.04 s")
-    _in_readme("(θ̄ = 1.2 ‖θ̂(0)‖, σ0 = 1e4: 0.104 mm RMS; the cap: 0.126 mm)")
+    assert high["implicit"]["diverged_at"] == pytest.approx(_noise("0.01", IMPLICIT), abs=0.1)
+    assert high["implicit, sigma"]["e_rms_late"] == pytest.approx(_noise("0.01", sigma), rel=0.05)
+    assert high["explicit, capped"]["e_rms_late"] == pytest.approx(_noise("0.01", "explicit, w_t capped"), rel=0.05)
 
 
 def _twins(make):

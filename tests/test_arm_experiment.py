@@ -4,6 +4,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from pages import si_value, table, value_after
 from rac.task import objectives, trajectories
 from rac.cli import main
 from rac.errors import NotRedundantError
@@ -183,28 +184,33 @@ def test_example_panda_mujoco_payload():
     assert rows["adaptive"]["e_rms_last_2s"] < 0.25 * rows["fixed"]["e_rms_last_2s"]
 
 
-README = (__import__("pathlib").Path(__file__).resolve().parent.parent / "README.md").read_text()
+def _benchmark(controller: str) -> str:
+    """A cell of docs/real-arms.md's Panda/MuJoCo benchmark table (RMS |e| over the last 5 s)."""
+    return table("real-arms", "controller", "RMS |e|").cell(controller, "RMS |e|")
 
 
 @pytest.mark.slow
-def test_readme_benchmark_figures():
-    """The README's Panda/MuJoCo benchmark table (scripts/panda_mujoco_benchmark.py), pinned to
-    the last digit printed (± 2 units there)."""
+def test_published_benchmark_figures():
+    """docs/real-arms.md's Panda/MuJoCo benchmark table (scripts/panda_mujoco_benchmark.py), each
+    figure read from its cell and pinned to ± 2 units of the last digit printed there (± 0.1 µm
+    for the µm figures)."""
     bench = _script("panda_mujoco_benchmark")
     rows = bench.cases(bench.BASE)
     runs = {name: run_arm(cfg) for name, cfg in rows.items()}
     e = {name: r.metrics["e_rms_last_5s"] for name, r in runs.items()}
     assert all(r.failure is None for r in runs.values())
-    assert e["non-adaptive"] == pytest.approx(2.86e-3, abs=0.02e-3)
-    assert e["adaptive, nominal theta_hat(0), safe_w_max cap"] == pytest.approx(0.160e-3, abs=0.002e-3)
-    assert e["adaptive, theta_hat(0) = 0, safe_w_max cap"] == pytest.approx(1.32e-3, abs=0.02e-3)
-    assert e["adaptive, nominal theta_hat(0), implicit update"] == pytest.approx(1.2e-6, abs=0.1e-6)
-    assert e["adaptive, theta_hat(0) = 0, implicit update"] == pytest.approx(1.6e-6, abs=0.1e-6)
+    capped = table("real-arms", "controller", "RMS |e|").row("adaptive from the nominal θ̂(0), w_t capped")
+    for name, row, tol in (("non-adaptive", "non-adaptive", 0.02e-3),
+                           ("adaptive, nominal theta_hat(0), safe_w_max cap", "adaptive from the nominal θ̂(0), w_t capped",
+                            0.002e-3),
+                           ("adaptive, theta_hat(0) = 0, safe_w_max cap", "adaptive from θ̂(0) = 0, w_t capped", 0.02e-3),
+                           ("adaptive, nominal theta_hat(0), implicit update", "adaptive from the nominal θ̂(0), implicit",
+                            0.1e-6),
+                           ("adaptive, theta_hat(0) = 0, implicit update", "adaptive from θ̂(0) = 0, implicit", 0.1e-6)):
+        assert e[name] == pytest.approx(si_value(_benchmark(row)), abs=tol), name
     assert runs["adaptive, theta_hat(0) = 0, implicit update"].extras["w_max"] is None  # no cap
-    assert runs["non-adaptive"].extras["w_max"] == pytest.approx(7.11, abs=0.005)
-    for text in ("| 2.86 mm |", "safe_w_max = 7.11 | 0.160 mm |", "safe_w_max = 7.11 | 1.32 mm |",
-                 "(no cap) | 1.2 µm |", "(no cap) | 1.6 µm |"):
-        assert text in README, f"README.md no longer prints {text!r}"
+    assert runs["non-adaptive"].extras["w_max"] == pytest.approx(value_after(capped["controller"], "safe_w_max ="),
+                                                                   abs=0.005)
 
 
 def test_known_arm_start_configurations_are_well_conditioned():

@@ -4,12 +4,12 @@ physically impossible torques reported."""
 
 import json
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 import rac
+from pages import table, text, value_after
 from rac.cli import main
 from rac.errors import (EffortLimitWarning, IntegratorStalledError, NonFiniteError, ResourceError,
                         SimulationDivergedError)
@@ -18,7 +18,11 @@ from rac.sim import simulate
 from rac.sim._guards import check_memory, record_bytes
 from rac.sim.excursions import limit_excursions, summary
 
-README = (Path(__file__).resolve().parent.parent / "README.md").read_text()
+
+
+def _guard(name: str) -> str:
+    """The "what rac does" cell of docs/errors.md's table of the two guards."""
+    return table("errors", "guard", "the case", "what rac does").cell(name, "what rac does")
 
 
 @pytest.fixture(scope="module")
@@ -58,9 +62,10 @@ def test_collapsing_step_stops_early_with_the_remedy():
     assert err.t < 0.05
     assert "step has collapsed" in err.reason and "sigma_width > 0" in err.reason
     assert err.partial is not None and 2000 <= err.partial.info["steps_accepted"] <= 2600
-    assert err.t == pytest.approx(0.0147, abs=0.0005)
     assert isinstance(err, SimulationDivergedError)
-    assert "on the paper's run after 2 250 steps (t = 0.0147 s" in README
+    published = _guard("integrator stall")  # after 2 250 steps (t = 0.0147 s, about a second) instead of ...
+    assert err.partial.info["steps_accepted"] == pytest.approx(value_after(published, "steps: after"), abs=300)
+    assert err.t == pytest.approx(value_after(published, "t ="), abs=0.0005)
 
 
 def test_output_that_would_not_fit_is_refused_up_front(paper):
@@ -70,8 +75,10 @@ def test_output_that_would_not_fit_is_refused_up_front(paper):
     assert isinstance(info.value, MemoryError)
     # the estimate: 2 copies x 8 bytes x (3n + p + 3m + 3n + 3) floats per sample
     assert record_bytes(ctrl, 10) == 2 * 8 * (9 + 5 + 6 + 9 + 3) * 10
-    assert record_bytes(ctrl, 10**8 + 1) / 2**30 == pytest.approx(47.7, abs=0.05)
-    assert "1e8 samples, about 47.7 GiB" in README
+    published = table("errors", "guard", "the case").row("memory")
+    assert value_after(published["the case"], "at 1 ms,") == 1e8  # --duration 1e5 at 1 ms, 1e8 samples
+    assert record_bytes(ctrl, 10**8 + 1) / 2**30 == pytest.approx(value_after(published["what rac does"], "about"),
+                                                                 abs=0.05)  # GiB
     with pytest.raises(ResourceError, match="more than the"):
         check_memory(ctrl, 1.0, 1e-3, available=1000)
     check_memory(ctrl, 1.0, 1e-3, available=10**9)  # 1001 samples fit
@@ -150,8 +157,11 @@ def test_cli_summary_reports_effort_excursions(capsys):
     assert "effort limit exceeded" in line and "shoulder_lift_joint" in line
     ratio = float(line.split("max ")[1].split("x")[0])
     samples = int(line.split("exceeded in ")[1].split()[0])
-    assert ratio == pytest.approx(44.8, rel=0.05) and samples == pytest.approx(169, abs=5)  # README's figures
-    assert "169 samples (shoulder_pan_joint, …, max 44.8x the limit)" in README
+    # docs/errors.md shows the same command's output: its limits line, within 5 % and 5 samples
+    shown = [ln for ln in text("errors").splitlines() if ln.startswith("limits: effort limit exceeded")]
+    assert len(shown) == 1
+    assert ratio == pytest.approx(value_after(shown[0], "max"), rel=0.05)
+    assert samples == pytest.approx(value_after(shown[0], "exceeded in"), abs=5)
 
 
 def test_metrics_report_limit_excursions(tmp_path):

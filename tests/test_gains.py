@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pages import si_value, table
 from rac import AdaptiveController, Circle, PinocchioPlant, PinocchioRegressor, Position, Quadratic, simulate_sampled
 from rac.controllers.adaptation import velocity_loop_number
 from rac.errors import GainError, SimulationDivergedError
@@ -17,7 +18,7 @@ Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
 def test_shaped_velocity_gain_has_the_stated_kappa(panda):
     g = shaped_gains(panda, Q0, 1e-3)
     M = panda.mass_matrix(Q0)
-    np.testing.assert_allclose(g.K_r, 100.0 * M, rtol=1e-12)  # κ = 0.1 at 1 kHz: the README's 100 M(q0)
+    np.testing.assert_allclose(g.K_r, 100.0 * M, rtol=1e-12)  # κ = 0.1 at 1 kHz: the docs' 100 M(q0)
     assert velocity_loop_number(g.K_r, M, 1e-3) == pytest.approx(0.1, rel=1e-9)
     assert max_period(g.K_r, M) == pytest.approx(1e-3, rel=1e-9)
     assert M[6, 6] == pytest.approx(0.0067, abs=0.0002)  # the light wrist
@@ -67,18 +68,19 @@ def test_scalar_gain_50_is_unstable_on_panda_at_1ms_and_the_shaped_gain_is_not(p
     assert np.linalg.norm(shaped.e, axis=1)[-1] < 5e-3  # an unknown 0.5 kg payload, no adaptation
 
 
-def test_readme_gain_figures(panda):
-    from pathlib import Path
+def test_published_gain_figures(panda):
+    """docs/sampled-loops.md's table of Panda's gains, each figure read from its cell and pinned
+    to half a unit of its last digit."""
+    def published(quantity):
+        return si_value(table("sampled-loops", "quantity", "value").cell(quantity, "value"))
 
-    readme = (Path(__file__).resolve().parent.parent / "README.md").read_text()
     M = panda.mass_matrix(Q0)
-    assert M[6, 6] == pytest.approx(0.0067, abs=0.00005)
-    assert np.linalg.eigvalsh(M)[0] == pytest.approx(0.0062, abs=0.00005)
-    assert velocity_loop_number(50.0 * np.eye(7), M, 1e-3) == pytest.approx(8.1, abs=0.05)
-    assert velocity_loop_number(50.0 * np.eye(7), M, 1e-4) == pytest.approx(0.81, abs=0.005)
-    text = ("(M₇₇ = 0.0067 kg m² at the q0 above, λ_min(M) = 0.0062), so a scalar K_r = 50 I has\n"
-            "κ = 8.1 at 1 ms and diverges (it runs at 0.1 ms, κ = 0.81)")
-    assert text in readme
+    assert M[6, 6] == pytest.approx(published("M₇₇"), abs=0.00005)
+    assert np.linalg.eigvalsh(M)[0] == pytest.approx(published("λ_min(M)"), abs=0.00005)
+    assert velocity_loop_number(50.0 * np.eye(7), M, 1e-3) == pytest.approx(published("κ of K_r = 50 I at T = 1 ms"),
+                                                                          abs=0.05)
+    assert velocity_loop_number(50.0 * np.eye(7), M, 1e-4) == pytest.approx(
+        published("κ of K_r = 50 I at T = 0.1 ms"), abs=0.005)
 
 
 def test_rule3_on_panda_is_the_stated_value(panda):

@@ -1,11 +1,11 @@
 import json
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 import rac
+from pages import si_value, table
 from rac.controllers.saturation import Limited
 from rac.errors import LimitError
 from rac.sim import PinocchioPlant, SimulationResult, simulate, simulate_sampled
@@ -68,7 +68,7 @@ def _hold(robot, duration=1.0):
     return rac.AdaptiveController(task, traj, reg, K_r=100 * robot.mass_matrix(Q0), Gamma_inv=0.02, gamma=10.0,
                                   lam=-1.0, objective=rac.Quadratic(Q0, 1.0), theta_hat0=reg.parameters_of(robot),
                                   weighting=rac.Saturated(rac.PaperWeighting(), 7.0),
-                                  backend="python")  # the README's figures are the Python path's (chaotic run)
+                                  backend="python")  # the published figures are the Python path's (chaotic run)
 
 
 @pytest.mark.parametrize("kind", ["pinocchio", "mujoco"])
@@ -110,13 +110,12 @@ def test_no_windup_while_saturated(panda):
     d_frozen = np.linalg.norm(frozen.theta_hat - th0, axis=1)
     assert d_plain[-1] > 1e3 and d_plain[-1] > 2 * d_plain[1000]  # still growing
     assert d_frozen.max() < 1.0
-    # the README's figures
-    # the README's figures (the plain run's exact value is round-off sensitive: only its order)
-    assert d_plain[-1] > 1e4 and d_frozen[-1] == pytest.approx(0.38, abs=0.006)
-    assert np.linalg.norm(th0) == pytest.approx(4.4, abs=0.05)
-    readme = " ".join((Path(__file__).resolve().parent.parent / "README.md").read_text().split())
-    assert "1 kHz is above 1e4 and still growing without the rule (‖θ̂(0)‖ = 4.4;" in readme
-    assert "chaotic) and 0.38 with it (Python backend;" in readme
+    # docs/real-arms.md's figures, read from its table (the plain run's exact value is round-off
+    # sensitive: only its order, "above 1e4")
+    published = table("real-arms", "after 2 s", "‖θ̂ − θ̂(0)‖")
+    assert d_plain[-1] > si_value(published.cell("the plain law", "‖θ̂ − θ̂(0)‖"))
+    assert d_frozen[-1] == pytest.approx(si_value(published.cell("`Limited`, Python", "‖θ̂ − θ̂(0)‖")), abs=0.006)
+    assert np.linalg.norm(th0) == pytest.approx(si_value(published.cell("for scale", "‖θ̂ − θ̂(0)‖")), abs=0.05)
     limited = frozen.signal("limited")[:-1]
     assert limited[1000:].min() == 1.0  # saturated throughout the second half...
     assert d_frozen[-1] == d_frozen[1000]  # ...and θ̂ did not move there

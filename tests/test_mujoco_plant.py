@@ -5,13 +5,18 @@ import pytest
 pytest.importorskip("mujoco")
 
 import rac  # noqa: E402
+from pages import si_value, table  # noqa: E402
 from rac.errors import PlantMismatchError, PlantOptionError, RobotLoadError  # noqa: E402
 from rac.robot import Robot, load_robot  # noqa: E402
 from rac.sim import PinocchioPlant, simulate_sampled  # noqa: E402
 from rac.sim.mujoco_plant import MuJoCoPlant  # noqa: E402
 
 Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
-README = (__import__("pathlib").Path(__file__).resolve().parent.parent / "README.md").read_text()
+
+
+def _agreement(check: str) -> float:
+    """The bound docs/real-arms.md publishes for one of its plant-agreement checks."""
+    return si_value(table("real-arms", "check", "agreement").cell(check, "agreement"))
 
 
 def test_compiled_model_has_pinocchios_dynamics(panda, rng):
@@ -33,8 +38,7 @@ def test_compiled_model_has_pinocchios_dynamics(panda, rng):
 @pytest.mark.parametrize("name", ["ur5", "kinova"])
 def test_other_arms_compile_and_agree(name, request):
     plant = MuJoCoPlant(request.getfixturevalue(name), payload_mass=0.5)
-    assert max(plant.check_errors.values()) < 1e-12
-    assert "on Panda, UR5 and Kinova they agree to better\nthan 1e-12" in README
+    assert max(plant.check_errors.values()) < _agreement("M(q), C(q, q̇)q̇, g(q) at load time")  # 1e-12
 
 
 def test_locked_joints_keep_their_pose():
@@ -107,11 +111,11 @@ def test_same_sampled_run_on_both_plants(panda):
     b = simulate_sampled(ctrl, PinocchioPlant(panda, **kw), Q0, duration=1.0)
     c = simulate_sampled(ctrl, MuJoCoPlant(panda, integrator="Euler", **kw), Q0, duration=1.0)
     assert np.abs(b.q[-1] - b.q[0]).max() > 0.01  # the arm moved
-    np.testing.assert_allclose(a.q, b.q, atol=1e-9)
-    np.testing.assert_allclose(a.theta_hat, b.theta_hat, atol=1e-9)
-    np.testing.assert_allclose(c.q, b.q, atol=1e-4)
-    assert np.abs(c.q - b.q).max() > 1e-9  # a different integrator does differ
-    assert "agrees to 1e-9 rad (both RK4 at the same sub-steps; MuJoCo's Euler is\nwithin 1e-4 rad)" in README
+    same, euler = _agreement("the same 1 kHz adaptive run"), _agreement("the same run with MuJoCo's")  # 1e-9, 1e-4
+    np.testing.assert_allclose(a.q, b.q, atol=same)
+    np.testing.assert_allclose(a.theta_hat, b.theta_hat, atol=same)
+    np.testing.assert_allclose(c.q, b.q, atol=euler)
+    assert np.abs(c.q - b.q).max() > same  # a different integrator does differ
     # V is known on both (no armature), and the plants' θ are the same
     np.testing.assert_allclose(a.theta_true, b.theta_true)
 
