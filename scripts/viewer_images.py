@@ -1,11 +1,11 @@
-"""Make the README's viewer pictures (docs/img/) with the viewer and headless Chromium.
+"""Make the viewer pictures of README.md and docs/viewer.md (docs/img/) with the viewer and headless Chromium.
 
     python scripts/viewer_images.py [--out docs/img]
 
 * ``rpr_circle.png``: the paper's run (section 6.6) replayed from its .npz, at t = 9.9 s:
   the RPR arm, the desired circle (green) and the end-effector trace (magenta);
 * ``panda.png``: Panda tracking a 0.1 m circle with the adaptive law (position task,
-  the README's own-loop example) for one lap, replayed at its end.
+  the docs' torque-loop example) for one lap, replayed at its end.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@ Runs the paper's 10 s run alternately without and with a LivePublisher (and, wit
 the wall and CPU time of the run, and the time spent inside the publisher (wall and
 CPU of the simulating thread) relative to the run without viewer. On a shared,
 loaded machine wall times are noisy; the publisher's CPU time is what streaming
-costs the simulation itself. Used for the figures in README, "Viewer".
+costs the simulation itself. Used for the figures in docs/viewer.md.
 """
 
 from __future__ import annotations

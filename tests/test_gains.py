@@ -84,7 +84,7 @@ def test_published_gain_figures(panda):
 
 
 def test_rule3_on_panda_is_the_stated_value(panda):
-    """The docstring's g ≈ 0.005 for Panda at q0 (probe: the regressor at rest on the README's circle, w₀ = 8.33)."""
+    """The docstring's g ≈ 0.005 for Panda at q0 (probe: the regressor at rest on the docs' circle, w₀ = 8.33)."""
     from rac import PaperWeighting
 
     task = Position(panda, "panda_hand_tcp")

@@ -11,7 +11,7 @@ Rules (what :func:`shaped_gains` applies):
 
 1. **K_r = k M(q0)**, k = κ / T (1/s): the velocity loop then has one time constant 1/k
    in every direction, however light a joint is (the wrist of Panda, M₇₇ ≈ 0.0067 kg m²
-   at the README's q0, would otherwise set the limit). Stability needs κ < 2; the
+   at the docs' q0, would otherwise set the limit). Stability needs κ < 2; the
    default κ = 0.1 (k = 100 1/s at 1 kHz) leaves a factor 20 for the change of M(q) along
    the path, unmodelled actuator dynamics and delay, and it keeps c = 1 in the implicit
    adaptation update (which needs κ ≤ 1 for that). A diagonal or scalar K_r is limited by
@@ -21,7 +21,7 @@ Rules (what :func:`shaped_gains` applies):
    initial weight w₀ is critically damped: the pair (s, Y θ̃) obeys
    s̈ + k ṡ + ω_f² s = 0 with ω_f² = w₀² g λ_max(M⁻¹ Y Yᵀ), so g = (k / (2 w₀))² /
    λ_max(M⁻¹ Y Yᵀ) for a regressor Y at a representative state. It is a conservative
-   start (on Panda at the README's q0 it gives g ≈ 0.005, and the README's 4× larger
+   start (on Panda at the docs' q0 it gives g ≈ 0.005, and the docs' 4× larger
    0.02 tracks better): a larger g adapts faster with an underdamped fast mode, and with
    the explicit update it needs the cap of :mod:`rac.controllers.weighting` sooner. The implicit
    update is stable for any g and any growth of w_t (measurement noise aside).

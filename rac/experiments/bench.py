@@ -2,8 +2,8 @@
 on the Python and the native path, and the simulator's real-time factor on the paper's run.
 
 Prints figures (best of several batches, the ``rnea`` yardstick measured next to each
-controller in the same run) and returns them; asserts nothing. The README's Performance
-table comes from this output.
+controller in the same run) and returns them; asserts nothing. docs/performance.md's
+tables come from this output.
 """
 
 from __future__ import annotations

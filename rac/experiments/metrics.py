@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-#: version of metrics.json (README, "metrics.json"): 2 added the section 6 baselines and ``zero_dynamics``;
+#: version of metrics.json (docs/metrics.md): 2 added the section 6 baselines and ``zero_dynamics``;
 #: every key of format 1 keeps its meaning
 METRICS_FORMAT = "rac.metrics/2"
 

@@ -131,7 +131,7 @@ def run_adaptive(cfg: PaperConfig | None = None, on_sample=None) -> SimulationRe
 
 
 def adaptive_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
-    """The ``experiments.adaptive`` block of metrics.json (see README, 'metrics.json').
+    """The ``experiments.adaptive`` block of metrics.json (see docs/metrics.md).
 
     ``e_rms_last_5s`` is the RMS of |e| over the last ``window`` s, or over the whole run
     if it is shorter (``--quick``: 2 s); ``e_rms_window_s`` is the span it covers.

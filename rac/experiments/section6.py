@@ -1,7 +1,7 @@
 """All of the paper's section 6: zero dynamics, the non-adaptive and Niemeyer–Slotine baselines, our law.
 
 :func:`reproduce_all` runs every experiment, writes ``metrics.json`` (format
-:data:`rac.experiments.metrics.METRICS_FORMAT`, documented in the README), one ``.npz`` per
+:data:`rac.experiments.metrics.METRICS_FORMAT`, documented in docs/metrics.md), one ``.npz`` per
 closed-loop run, ``zero_dynamics.npz``, the figures (if matplotlib is installed) and
 ``report.md``. The experiments, by their metrics.json names:
 
@@ -152,7 +152,7 @@ def run_specs(cfg: PaperConfig) -> dict[str, RunSpec]:
 
 
 def run_metrics(res: SimulationResult, cfg: PaperConfig) -> dict:
-    """The metrics of one run: the keys of ``experiments.adaptive`` plus a few more (README)."""
+    """The metrics of one run: the keys of ``experiments.adaptive`` plus a few more (docs/metrics.md)."""
     block = adaptive_metrics(res)
     q_paper = to_paper(res.q)
     en = np.linalg.norm(res.e, axis=1)

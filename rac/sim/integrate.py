@@ -13,7 +13,7 @@ adaptation gain grows like w_t², so the closed loop is non-stiff early and stif
 late in the run; LSODA switches between Adams and BDF formulas by itself. Measured
 on the paper's 10 s run at rtol 1e-7 (same figures to 4 digits with every method):
 LSODA 3.7 s, Radau 5.1 s, DOP853 5.4 s, RK45 5.9 s, BDF 8.2 s, fixed RK4 (0.25 ms) 8.2 s
-(the README's "Performance" section has the current figures, from ``rac bench``).
+(docs/performance.md has the current figures, from ``rac bench``).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import numpy as np
 SCIPY_METHODS = ("RK45", "DOP853", "Radau", "BDF", "LSODA")
 METHODS = SCIPY_METHODS + ("rk4",)
 ALIASES = {"dopri5": "RK45"}
-#: default method of rac.simulate (chosen by measurement on the paper run, see the README)
+#: default method of rac.simulate (chosen by measurement on the paper run, see docs/performance.md)
 DEFAULT_METHOD = "LSODA"
 
 

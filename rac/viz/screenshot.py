@@ -1,6 +1,6 @@
 """Screenshots of a meshcat page (live or exported) with headless Chromium.
 
-Used by the tests and to make the README's pictures. Chromium renders WebGL in
+Used by the tests and to make the docs' pictures. Chromium renders WebGL in
 software (SwiftShader) when started with ``--disable-gpu --enable-unsafe-swiftshader``;
 ``--virtual-time-budget`` lets the page run that many milliseconds of its own
 (virtual) time before the picture is taken, so the scene has arrived and rendered.
