@@ -5,6 +5,7 @@ that the Google-style parser leaves as they are. Before parsing, it rewrites
   *optional* cross-references: a link when the target is on a page of the site, plain code
   otherwise (so a role naming a private or undocumented object is no broken reference);
 * ``.. math::`` blocks into fenced ``latex`` code blocks (the source, readable as it is);
+* reST simple tables (columns under runs of ``=``) into pipe tables;
 * a paragraph ending in ``::`` (reST's "literal block follows") into one ending in ``:``.
 
 mkdocs.yml loads it (``extensions: [docs/_griffe_rest.py]``); it changes nothing in rac.
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import html
 import re
+import unicodedata
 
 import griffe
 
@@ -61,11 +63,46 @@ def _math(lines: list[str]) -> list[str]:
     return out
 
 
+_RULE = re.compile(r"^(\s*)(=+(?: +=+)+)\s*$")
+
+
+def _simple_tables(lines: list[str]) -> list[str]:
+    out, i = [], 0
+    while i < len(lines):
+        top = _RULE.match(lines[i])
+        if not top:
+            out.append(lines[i])
+            i += 1
+            continue
+        indent, rule = top.group(1), top.group(2)
+        spans = [(m.start() + len(indent), m.end() + len(indent)) for m in re.finditer(r"=+", rule)]
+        rows, j, rules = [], i + 1, 1
+        while j < len(lines) and rules < 3:
+            if _RULE.match(lines[j]):
+                rules += 1
+            elif lines[j].strip():
+                # columns are display columns: a combining mark (the hat of θ̂) takes none
+                line = lines[j]
+                starts = [k for k, ch in enumerate(line) if not unicodedata.combining(ch)]
+                at = [starts[a] if a < len(starts) else len(line) for a, _ in spans] + [len(line)]
+                rows.append([line[at[k]:at[k + 1]].strip() for k in range(len(spans))])
+            j += 1
+        if rules < 3 or not rows:  # not a table after all
+            out.append(lines[i])
+            i += 1
+            continue
+        def row(cells):
+            return indent + "| " + " | ".join(c.replace("|", "\\|") for c in cells) + " |"
+        out += ["", row(rows[0]), indent + "|" + "---|" * len(spans), *(row(r) for r in rows[1:]), ""]
+        i = j
+    return out
+
+
 def rewrite(text: str, module: str = "") -> str:
     """The docstring ``text`` with the reST constructs above turned into Markdown; ``module``
     (a dotted path) qualifies the roles' relative names."""
     text = _ROLE.sub(lambda m: _role(m, module), text)
-    lines = _math(text.splitlines())
+    lines = _simple_tables(_math(text.splitlines()))
     lines = [re.sub(r"(\S)::$", r"\1:", ln) for ln in lines]
     return "\n".join(lines)
 
