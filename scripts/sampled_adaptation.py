@@ -12,10 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 import rac
+from rac.robot.registry import KNOWN_ROBOTS
 from rac.experiments.paper import PaperConfig, build_adaptive
 
 PERIOD = 1e-3
-PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+PANDA_Q0 = np.array(KNOWN_ROBOTS["panda"].q0)
 
 
 def _summary(run, window: float) -> dict:

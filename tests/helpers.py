@@ -6,8 +6,10 @@ import inspect
 
 import numpy as np
 
-PANDA_FINGERS = ["panda_finger_joint1", "panda_finger_joint2"]
-PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+from rac.robot.registry import KNOWN_ROBOTS
+
+PANDA_FINGERS = list(KNOWN_ROBOTS["panda"].locked_joints)
+PANDA_Q0 = np.array(KNOWN_ROBOTS["panda"].q0)
 
 
 def rpr_config(rng):

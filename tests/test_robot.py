@@ -140,3 +140,21 @@ def test_geometry_for_viewers():
     p = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"], with_geometry=True)
     assert p.nq == 7 and p.visual_model.ngeoms > 7
     assert max(g.parentJoint for g in p.visual_model.geometryObjects) <= p.model.njoints - 1
+
+
+def test_one_registry_holds_every_robot_default():
+    """Frames, q0 and locked joints come from rac.robot.registry alone: the arm experiments, the
+    benchmark and the viewer read the same entries (the UR5 q0 once differed between two copies)."""
+    from rac.experiments import arm, bench
+    from rac.robot.registry import KNOWN_ROBOTS, arm_defaults, known_robot
+    from rac.viz.meshcat_viewer import default_frame
+
+    assert arm.KNOWN_ARMS == arm_defaults() and set(arm.KNOWN_ARMS) == {"panda", "ur5", "kinova"}
+    assert tuple(bench.UR5_Q0) == KNOWN_ROBOTS["ur5"].q0 and tuple(bench.PANDA_Q0) == KNOWN_ROBOTS["panda"].q0
+    assert known_robot("no-such-robot") is None
+    for name in ("rpr", "panda", "ur5"):
+        entry = known_robot(name)
+        robot = load_robot(name, locked_joints=list(entry.locked_joints))
+        assert default_frame(robot) == entry.frame
+        if entry.q0 is not None:
+            assert len(entry.q0) == robot.nq

@@ -37,6 +37,7 @@ from ..controllers.saturation import Limited
 from ..errors import RacError, SimulationDivergedError
 from ..robot.regressor import PinocchioRegressor
 from ..robot import load_robot
+from ..robot.registry import arm_defaults
 from .. import sim as _sim
 from ..sim import PinocchioPlant, SimulationResult
 from ..task.tasks import make_task
@@ -49,24 +50,8 @@ class ExperimentConfigError(RacError, ValueError):
     """A field of :class:`ArmConfig` has a value the experiment cannot use."""
 
 
-@dataclass(frozen=True)
-class ArmDefaults:
-    """What rac assumes for a known arm: controlled frame, start configuration, locked joints."""
-
-    frame: str
-    q0: tuple
-    locked_joints: tuple = ()
-
-
-#: Defaults by robot name. At these q0 (inside the joint limits) the smallest singular value
-#: of the position Jacobian is 0.28 m (Panda, UR5) and 0.19 m (Kinova): away from the arms'
-#: singular sets.
-KNOWN_ARMS = {
-    "panda": ArmDefaults("panda_hand_tcp", (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8),
-                         ("panda_finger_joint1", "panda_finger_joint2")),
-    "ur5": ArmDefaults("tool0", (0.0, -1.2, 1.5, -1.9, -1.57, 0.0)),
-    "kinova": ArmDefaults("j2s6s200_end_effector", (0.0, 2.9, 1.3, -2.07, 1.4, 0.0)),
-}
+#: the arms with defaults (frame, q0, locked joints): :data:`rac.robot.registry.KNOWN_ROBOTS`
+KNOWN_ARMS = arm_defaults()
 
 TASKS = ("planar", "position", "pose")
 PATHS = ("circle", "line", "minjerk")

@@ -23,6 +23,7 @@ from ..errors import EffortLimitWarning
 from ..task.objectives import Quadratic
 from ..robot.regressor import PinocchioRegressor
 from ..robot import load_robot
+from ..robot.registry import KNOWN_ROBOTS
 from ..task.tasks import Pose, Position
 from ..task.trajectories import Circle, Fixed
 
@@ -38,8 +39,10 @@ def _time_us(f, repeat: int, batches: int = 7) -> float:
     return best * 1e6
 
 
-PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
-UR5_Q0 = np.array([0.3, -1.2, 1.5, -1.0, 1.2, 0.4])
+PANDA = KNOWN_ROBOTS["panda"]
+UR5 = KNOWN_ROBOTS["ur5"]
+PANDA_Q0 = np.array(PANDA.q0)
+UR5_Q0 = np.array(UR5.q0)
 
 
 def _arm_controller(robot, frame: str, q0: np.ndarray, kind: str, backend: str,
@@ -61,8 +64,8 @@ def _arm_controller(robot, frame: str, q0: np.ndarray, kind: str, backend: str,
 
 def _panda_controller(backend: str = "python"):
     """(robot, controller, q0) of the Panda position benchmark (kept for scripts that import it)."""
-    robot = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
-    return robot, _arm_controller(robot, "panda_hand_tcp", PANDA_Q0, "position", backend), PANDA_Q0
+    robot = load_robot("panda", locked_joints=list(PANDA.locked_joints))
+    return robot, _arm_controller(robot, PANDA.frame, PANDA_Q0, "position", backend), PANDA_Q0
 
 
 def _cases(backend: str):
@@ -71,17 +74,17 @@ def _cases(backend: str):
 
     rpr_ctrl, _, q_rpr = build_adaptive(PaperConfig())
     rpr_ctrl.set_backend(backend)
-    panda = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
+    panda = load_robot("panda", locked_joints=list(PANDA.locked_joints))
     ur5 = load_robot("ur5")
     return [
         ("rpr (planar task, closed-form Y, 5 parameters)", rpr_ctrl, q_rpr),
         ("panda position (7 joints, 3-D, 43 base parameters)",
-         _arm_controller(panda, "panda_hand_tcp", PANDA_Q0, "position", backend), PANDA_Q0),
+         _arm_controller(panda, PANDA.frame, PANDA_Q0, "position", backend), PANDA_Q0),
         ("panda pose (7 joints, 6-D, 43 base parameters)",
-         _arm_controller(panda, "panda_hand_tcp", PANDA_Q0, "pose", backend), PANDA_Q0),
-        ("ur5 position (6 joints, 3-D)", _arm_controller(ur5, "tool0", UR5_Q0, "position", backend), UR5_Q0),
+         _arm_controller(panda, PANDA.frame, PANDA_Q0, "pose", backend), PANDA_Q0),
+        ("ur5 position (6 joints, 3-D)", _arm_controller(ur5, UR5.frame, UR5_Q0, "position", backend), UR5_Q0),
         ("panda position, update=\"implicit\" (as above)",
-         _arm_controller(panda, "panda_hand_tcp", PANDA_Q0, "position", backend, update="implicit"), PANDA_Q0),
+         _arm_controller(panda, PANDA.frame, PANDA_Q0, "position", backend, update="implicit"), PANDA_Q0),
     ]
 
 

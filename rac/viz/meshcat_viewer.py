@@ -37,6 +37,7 @@ import pinocchio as pin
 
 from ..errors import ViewerDisconnectedError, ViewerError
 from ..robot import Robot, load_robot
+from ..robot.registry import known_robot
 from .server import MeshcatServer, require_meshcat
 from .shapes import tube
 
@@ -49,9 +50,6 @@ CAMERA_FOV = 75.0
 #: warn when an exported HTML file is larger than this (bytes)
 HTML_WARN_BYTES = 100_000_000
 
-#: a robot's end-effector frame when none is given
-DEFAULT_FRAMES = {"rpr": "ee", "panda": "panda_hand_tcp", "ur5": "tool0", "ur3": "tool0", "ur10": "tool0",
-                  "kinova": "j2s6s200_end_effector"}
 
 
 class _Window:
@@ -207,7 +205,8 @@ def _with_geometry(robot: Robot | str) -> Robot:
 
 def default_frame(robot: Robot) -> str:
     """The end-effector frame rac uses for a robot (the last frame of the model otherwise)."""
-    name = DEFAULT_FRAMES.get(robot.name)
+    known = known_robot(robot.name)
+    name = known.frame if known is not None else None
     if name and robot.model.existFrame(name):
         return name
     return robot.model.frames[len(robot.model.frames) - 1].name

@@ -8,10 +8,9 @@ from pathlib import Path
 
 from ..errors import RacError, ResultFileError, RunFileError, RunFileNotFoundError
 from ..robot import Robot, load_robot
+from ..robot.registry import RUN_FILE_ROBOTS
 from ..sim.result import SimulationResult
 
-#: robots tried, in order, when a run file does not say which robot it belongs to
-KNOWN_ROBOTS = ("rpr", "panda", "kinova")
 
 
 def load_run(path: str | Path) -> SimulationResult:
@@ -39,7 +38,7 @@ def load_run(path: str | Path) -> SimulationResult:
 
 def robot_for_run(res: SimulationResult, path, robot: str | Robot | None = None) -> Robot:
     """The robot a run belongs to: ``robot`` if given (checked against the run's joints),
-    else the one named in the run's info, else the first of :data:`KNOWN_ROBOTS` whose
+    else the one named in the run's info, else the first of :data:`rac.robot.registry.RUN_FILE_ROBOTS` whose
     joint names match (joints the run lacks are locked at neutral).
 
     Raises:
@@ -66,7 +65,7 @@ def robot_for_run(res: SimulationResult, path, robot: str | Robot | None = None)
                 f"{path} is a run of another robot: its joints are {names or f'{n} unnamed joints'}, "
                 f"{r.name} has {r.joint_names}")
         return r
-    for name in KNOWN_ROBOTS:
+    for name in RUN_FILE_ROBOTS:
         try:
             r = load(name)
         except RacError:  # pragma: no cover - an example-robot-data without this robot
