@@ -7,8 +7,10 @@ allowed, in the form ``"<name> must be <allowed>, got <value>"``.
 
 from __future__ import annotations
 
+import functools
 import math
 import operator
+import warnings
 
 import numpy as np
 
@@ -166,3 +168,23 @@ def callable_arg(f, name: str, signature: str):
     if not callable(f):
         raise bad(name, f, f"a callable {signature}")
     return f
+
+
+def renamed_argument(old: str, new: str):
+    """Decorator: accept the keyword ``old`` as a deprecated name of ``new`` for one release
+    (a DeprecationWarning names both; giving both is an ArgumentError)."""
+
+    def deco(f):
+        @functools.wraps(f)
+        def wrapper(*args, **kwargs):
+            if old in kwargs:
+                if new in kwargs:
+                    raise ArgumentError(f"{f.__name__}() got both {new}= and {old}= (its deprecated name): give {new}=")
+                warnings.warn(f"{f.__name__}({old}=...) is deprecated, use {new}= (the same value)", DeprecationWarning,
+                              stacklevel=2)
+                kwargs[new] = kwargs.pop(old)
+            return f(*args, **kwargs)
+
+        return wrapper
+
+    return deco

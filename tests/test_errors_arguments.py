@@ -327,7 +327,7 @@ def test_property_newer_paths_objectives_gains(rpr, a, b, c, d):
     _finite_or_rac(lambda: objectives.Manipulability(rac.PlanarPosition(rpr, "ee"), a))
     _finite_or_rac(lambda: redundancy.Damping(a, b))
     _finite_or_rac(lambda: gains.velocity_gain(a, b, c))
-    _finite_or_rac(lambda: gains.max_period(a, b, c))
+    _finite_or_rac(lambda: gains.max_dt(a, b, c))
     _finite_or_rac(lambda: gains.adaptation_gain(a, b, c, d))
     _finite_or_rac(lambda: gains.shaped_gains(rpr, a, b))
 

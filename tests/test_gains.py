@@ -9,7 +9,9 @@ import pytest
 from rac import AdaptiveController, Circle, PinocchioPlant, PinocchioRegressor, Position, Quadratic, simulate_sampled
 from rac.controllers.adaptation import velocity_loop_number
 from rac.errors import GainError, SimulationDivergedError
-from rac.controllers.gains import adaptation_gain, max_period, shaped_gains, velocity_gain
+from rac.controllers.gains import adaptation_gain, max_dt, shaped_gains, velocity_gain
+from rac.robot import load_robot
+import rac
 
 Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
 
@@ -19,7 +21,7 @@ def test_shaped_velocity_gain_has_the_stated_kappa(panda):
     M = panda.mass_matrix(Q0)
     np.testing.assert_allclose(g.K_r, 100.0 * M, rtol=1e-12)  # κ = 0.1 at 1 kHz: the README's 100 M(q0)
     assert velocity_loop_number(g.K_r, M, 1e-3) == pytest.approx(0.1, rel=1e-9)
-    assert max_period(g.K_r, M) == pytest.approx(1e-3, rel=1e-9)
+    assert max_dt(g.K_r, M) == pytest.approx(1e-3, rel=1e-9)
     assert M[6, 6] == pytest.approx(0.0067, abs=0.0002)  # the light wrist
     # a scalar K_r is limited by the lightest direction of M
     assert velocity_loop_number(50.0 * np.eye(7), M, 1e-3) == pytest.approx(1e-3 * 50 / np.linalg.eigvalsh(M)[0])
@@ -94,3 +96,33 @@ def test_rule3_on_panda_is_the_stated_value(panda):
     g = shaped_gains(panda, Q0, 1e-3, Y=Y, w0=PaperWeighting().value(0.0))
     assert g.Gamma_inv == pytest.approx(0.005, rel=0.05)
     assert g.k == pytest.approx(100.0)
+
+
+def test_control_period_is_dt_and_old_names_warn():
+    """One name for the control period: dt (s). The old keyword period= and max_period still work
+    for one release, with a DeprecationWarning, and give the same values."""
+    import warnings
+
+    from rac.controllers import gains
+    from rac.controllers.weighting import safe_w_max
+
+    robot = load_robot("rpr")
+    q0 = np.array([0.3, 0.8, 0.4])
+    new = shaped_gains(robot, q0, dt=1e-3)
+    assert new.dt == 1e-3
+    with pytest.warns(DeprecationWarning, match="period"):
+        old = shaped_gains(robot, q0, period=1e-3)
+    np.testing.assert_array_equal(old.K_r, new.K_r)
+    with pytest.warns(DeprecationWarning, match="Gains.dt"):
+        assert old.period == 1e-3
+    M = robot.mass_matrix(q0)
+    with pytest.warns(DeprecationWarning, match="max_dt"):
+        assert gains.max_period(new.K_r, M) == gains.max_dt(new.K_r, M)
+    Y = np.ones((3, 2))
+    with pytest.warns(DeprecationWarning):
+        assert safe_w_max(period=1e-3, Y=Y, Gamma_inv=np.eye(2), D=M) == safe_w_max(1e-3, Y, np.eye(2), M)
+    with pytest.raises(rac.errors.ArgumentError, match="both dt= and period="):
+        shaped_gains(robot, q0, dt=1e-3, period=1e-3)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        shaped_gains(robot, q0, 1e-3)  # positional: no warning

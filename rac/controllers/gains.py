@@ -16,7 +16,7 @@ Rules (what :func:`shaped_gains` applies):
    the path, unmodelled actuator dynamics and delay, and it keeps c = 1 in the implicit
    adaptation update (which needs κ ≤ 1 for that). A diagonal or scalar K_r is limited by
    the lightest direction: K_r = 50 I on Panda at 1 ms has κ = 8.1 and diverges.
-2. **Sample period**: given K_r, T ≤ κ / λ_max(M⁻¹ K_r) (:func:`max_period`).
+2. **Sample period**: given K_r, T ≤ κ / λ_max(M⁻¹ K_r) (:func:`max_dt`).
 3. **Γ⁻¹ = g I** with g such that the continuous fast mode of the adaptation at the
    initial weight w₀ is critically damped: the pair (s, Y θ̃) obeys
    s̈ + k ṡ + ω_f² s = 0 with ω_f² = w₀² g λ_max(M⁻¹ Y Yᵀ), so g = (k / (2 w₀))² /
@@ -50,13 +50,14 @@ def _check_positive(x: float, name: str) -> float:
     return float(x)
 
 
-def velocity_gain(M: np.ndarray, period: float, kappa: float = KAPPA) -> np.ndarray:
+@chk.renamed_argument("period", "dt")
+def velocity_gain(M: np.ndarray, dt: float, kappa: float = KAPPA) -> np.ndarray:
     """K_r = (κ / T) M (n, n), N m s/rad: rule 1 of the module docstring.
 
     Raises:
         GainError: κ not in (0, 2) (κ ≥ 2 is unstable when sampled) or T ≤ 0.
     """
-    _check_positive(period, "period")
+    _check_positive(dt, "dt (the control period, s)")
     kappa = chk.as_float(kappa, "kappa")
     if not (np.isfinite(kappa) and 0 < kappa < 2):
         raise GainError(f"kappa must be in (0, 2) (a sampled velocity loop is unstable at κ >= 2), got {kappa}")
@@ -64,17 +65,25 @@ def velocity_gain(M: np.ndarray, period: float, kappa: float = KAPPA) -> np.ndar
     if M.ndim != 2 or M.shape[0] != M.shape[1]:
         raise ShapeError(f"M must be a square matrix, got shape {M.shape}")
     M = chk.gain_matrix(M, M.shape[0], "M")
-    return (kappa / period) * 0.5 * (M + M.T)
+    return (kappa / dt) * 0.5 * (M + M.T)
 
 
-def max_period(K_r: np.ndarray, M: np.ndarray, kappa: float = KAPPA) -> float:
-    """The largest T (s) with T λ_max(M⁻¹ K_r) ≤ κ: rule 2."""
+def max_dt(K_r: np.ndarray, M: np.ndarray, kappa: float = KAPPA) -> float:
+    """The largest control period T = dt (s) with T λ_max(M⁻¹ K_r) ≤ κ: rule 2."""
     kappa = _check_positive(kappa, "kappa")
     M = chk.as_array(M, "M")
     if M.ndim != 2 or M.shape[0] != M.shape[1]:
         raise ShapeError(f"M must be a square matrix, got shape {M.shape}")
     n = M.shape[0]
     return kappa / velocity_loop_number(chk.gain_matrix(K_r, n, "K_r"), chk.gain_matrix(M, n, "M"), 1.0)
+
+
+def max_period(K_r: np.ndarray, M: np.ndarray, kappa: float = KAPPA) -> float:
+    """Deprecated name of :func:`max_dt`."""
+    import warnings
+
+    warnings.warn("max_period is deprecated, use max_dt", DeprecationWarning, stacklevel=2)
+    return max_dt(K_r, M, kappa)
 
 
 def adaptation_gain(Y: np.ndarray, M: np.ndarray, k: float, w0: float = 1.0) -> float:
@@ -107,32 +116,41 @@ class Gains:
     """Gains from :func:`shaped_gains`.
 
     Attributes:
-        K_r: (n, n), N m s/rad.   k: its rate κ / T (1/s).   kappa: κ.   period: T (s).
+        K_r: (n, n), N m s/rad.   k: its rate κ / T (1/s).   kappa: κ.   dt: the control period T (s).
         Gamma_inv: g of Γ⁻¹ = g I, or None when no probe regressor was given.
     """
 
     K_r: np.ndarray
     k: float
     kappa: float
-    period: float
+    dt: float
     Gamma_inv: float | None
 
+    @property
+    def period(self) -> float:
+        """Deprecated name of :attr:`dt`."""
+        import warnings
 
-def shaped_gains(robot, q0, period: float, *, kappa: float = KAPPA, Y: np.ndarray | None = None,
+        warnings.warn("Gains.period is deprecated, use Gains.dt", DeprecationWarning, stacklevel=2)
+        return self.dt
+
+
+@chk.renamed_argument("period", "dt")
+def shaped_gains(robot, q0, dt: float, *, kappa: float = KAPPA, Y: np.ndarray | None = None,
                  w0: float = 1.0) -> Gains:
     """K_r = (κ/T) M(q0) and, given a probe regressor ``Y``, the Γ⁻¹ of rule 3.
 
     Args:
         robot: the controller's model (:class:`rac.robot.Robot`).
         q0: the configuration the inertia is taken at (n,).
-        period: sample period T (s).
+        dt: the control (sample) period T (s).
         kappa: κ in (0, 2).
         Y: regressor (n, p) at a representative state, e.g. ``ctrl.evaluate(0, q0, 0, θ̂).Y``.
         w0: w_t at t = 0.
     """
     q0 = robot.check_q(q0, "q0")
     M = robot.mass_matrix(q0)
-    K_r = velocity_gain(M, period, kappa)
-    k = kappa / period
+    K_r = velocity_gain(M, dt, kappa)
+    k = kappa / dt
     g = None if Y is None else adaptation_gain(Y, M, k, w0)
-    return Gains(K_r=K_r, k=k, kappa=float(kappa), period=float(period), Gamma_inv=g)
+    return Gains(K_r=K_r, k=k, kappa=float(kappa), dt=float(dt), Gamma_inv=g)

@@ -164,13 +164,14 @@ def _before_start(kind: str, t: float):
     raise chk.bad("t", t, f"> -1 s for the {kind} weighting (it is defined for t >= 0)")
 
 
-def safe_w_max(period: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarray, margin: float = 0.5) -> float:
-    """w_max = margin / (T √(λ_max(Y Γ⁻¹ Yᵀ) / λ_min(D))) for a sample period T (s).
+@chk.renamed_argument("period", "dt")
+def safe_w_max(dt: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarray, margin: float = 0.5) -> float:
+    """w_max = margin / (T √(λ_max(Y Γ⁻¹ Yᵀ) / λ_min(D))) for the control period T = ``dt`` (s).
 
     ``Y`` (n, p) should be the largest regressor expected along the task, ``D`` (n, n) the
     inertia matrix there.
     """
-    period, margin = chk.positive(period, "period", what=" (s)"), chk.positive(margin, "margin")
+    dt, margin = chk.positive(dt, "dt", what=" (s)"), chk.positive(margin, "margin")
     Y = chk.check_finite(chk.as_array(Y, "Y"), "Y")
     if Y.ndim != 2 or Y.size == 0:
         raise chk.ShapeError(f"Y must be a non-empty matrix (n, p), got shape {Y.shape}")
@@ -181,5 +182,5 @@ def safe_w_max(period: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarra
     lam_d = float(np.linalg.eigvalsh(D)[0])
     if not lam_y > 0:
         raise chk.bad("Y", Y, "a regressor with Y Gamma^-1 Y^T != 0 (here it is zero: no w_max bound)")
-    return margin / (period * math.sqrt(lam_y / lam_d))
+    return margin / (dt * math.sqrt(lam_y / lam_d))
 
