@@ -124,7 +124,7 @@ def test_update_options_are_validated(rpr):
 
 # -- the README's comparison (slow: 11 sampled runs of 10 s) ---------------------------------------
 def _script():
-    spec = importlib.util.spec_from_file_location("sampled_adaptation", ROOT / "scripts" / "sampled_adaptation.py")
+    spec = importlib.util.spec_from_file_location("sampled_adaptation", ROOT / "scripts" / "tools" / "sampled_adaptation.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

@@ -154,7 +154,8 @@ def _script(name):
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parent.parent / "scripts" / f"{name}.py"
+    scripts = Path(__file__).resolve().parent.parent / "scripts"
+    path = scripts / f"{name}.py" if (scripts / f"{name}.py").exists() else scripts / "tools" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -188,7 +189,7 @@ README = (__import__("pathlib").Path(__file__).resolve().parent.parent / "README
 
 @pytest.mark.slow
 def test_readme_benchmark_figures():
-    """The README's Panda/MuJoCo benchmark table (scripts/panda_mujoco_benchmark.py), pinned to
+    """The README's Panda/MuJoCo benchmark table (scripts/tools/panda_mujoco_benchmark.py), pinned to
     the last digit printed (± 2 units there)."""
     bench = _script("panda_mujoco_benchmark")
     rows = bench.cases(bench.BASE)

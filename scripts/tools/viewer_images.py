@@ -1,6 +1,6 @@
 """Make the README's viewer pictures (docs/img/) with the viewer and headless Chromium.
 
-    python scripts/viewer_images.py [--out docs/img]
+    python scripts/tools/viewer_images.py [--out docs/img]
 
 * ``rpr_circle.png``: the paper's run (section 6.6) replayed from its .npz, at t = 9.9 s:
   the RPR arm, the desired circle (green) and the end-effector trace (magenta);

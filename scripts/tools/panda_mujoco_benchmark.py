@@ -13,8 +13,8 @@ each with the paper's w_t capped at rac.safe_w_max for the 1 ms period (the expl
 sampled update), and, where this rac has it, with the implicit update
 (AdaptiveController(update="implicit")) and the paper's w_t uncapped.
 
-    python scripts/panda_mujoco_benchmark.py            # ~1 min
-    python scripts/panda_mujoco_benchmark.py --duration 4   # shorter
+    python scripts/tools/panda_mujoco_benchmark.py            # ~1 min
+    python scripts/tools/panda_mujoco_benchmark.py --duration 4   # shorter
 """
 
 from __future__ import annotations

@@ -2,7 +2,7 @@
 """The sampled adaptation update compared at 1 kHz: explicit (with and without today's cap on
 w_t) versus implicit (no cap), on the paper's RPR run and on Panda with an unknown payload.
 
-    python scripts/sampled_adaptation.py          # prints the README's table (about a minute)
+    python scripts/tools/sampled_adaptation.py          # prints the README's table (about a minute)
 
 Each row is one ``rac.simulate_sampled`` run; tests/test_adaptation.py pins the figures.
 """

@@ -1,6 +1,6 @@
 """Cost of streaming the paper's run (rac.experiments.paper.run_adaptive) to a live viewer.
 
-    python scripts/viewer_overhead.py [--repeat 5] [--browser] [--fps 30]
+    python scripts/tools/viewer_overhead.py [--repeat 5] [--browser] [--fps 30]
 
 Runs the paper's 10 s run alternately without and with a LivePublisher (and, with
 ``--browser``, with a headless Chromium connected to the page). Prints, as medians:
