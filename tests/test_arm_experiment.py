@@ -155,7 +155,8 @@ def _script(name):
     import importlib.util
     from pathlib import Path
 
-    path = Path(__file__).resolve().parent.parent / "scripts" / f"{name}.py"
+    scripts = Path(__file__).resolve().parent.parent / "scripts"
+    path = scripts / f"{name}.py" if (scripts / f"{name}.py").exists() else scripts / "tools" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(name, path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
@@ -191,7 +192,7 @@ def _benchmark(controller: str) -> str:
 
 @pytest.mark.slow
 def test_published_benchmark_figures():
-    """docs/real-arms.md's Panda/MuJoCo benchmark table (scripts/panda_mujoco_benchmark.py), each
+    """docs/real-arms.md's Panda/MuJoCo benchmark table (scripts/tools/panda_mujoco_benchmark.py), each
     figure read from its cell and pinned to ± 2 units of the last digit printed there (± 0.1 µm
     for the µm figures)."""
     bench = _script("panda_mujoco_benchmark")
