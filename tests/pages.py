@@ -105,7 +105,8 @@ UNITS = {"kN m": 1e3, "N m": 1.0, "mm": 1e-3, "µm": 1e-6, "µs": 1e-6, "ms": 1e
 _UNIT = "|".join(re.escape(u) for u in sorted(UNITS, key=len, reverse=True))
 # a number not glued to a word (σ0, r1, M₇₇ are names) nor an argument (q(0), q̇(0));
 # "2 250" and "500 000" are one number
-_NUMBER = re.compile(r"(?<![\w.])(?<![\w\u0300-\u036f]\()([−-]?(?:\d{1,3}(?: \d{3})+(?![\d.])|\d+(?:\.\d+)?(?:e[−+-]?\d+)?))(?!\w)")
+_NUMBER = re.compile(r"(?<![\w.])(?<![\w\u0300-\u036f]\()"
+                     r"([−-]?(?:\d{1,3}(?: \d{3})+(?![\d.])|\d+(?:\.\d+)?(?:e[−+-]?\d+)?))(?!\w)")
 _AFTER = re.compile(rf"\s*(?:({_UNIT})(?![\w/²])|/\s*)")
 
 

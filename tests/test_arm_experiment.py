@@ -201,13 +201,12 @@ def test_published_benchmark_figures():
     e = {name: r.metrics["e_rms_last_5s"] for name, r in runs.items()}
     assert all(r.failure is None for r in runs.values())
     capped = table("real-arms", "controller", "RMS |e|").row("adaptive from the nominal θ̂(0), w_t capped")
+    nominal, zero = "adaptive from the nominal θ̂(0)", "adaptive from θ̂(0) = 0"
     for name, row, tol in (("non-adaptive", "non-adaptive", 0.02e-3),
-                           ("adaptive, nominal theta_hat(0), safe_w_max cap", "adaptive from the nominal θ̂(0), w_t capped",
-                            0.002e-3),
-                           ("adaptive, theta_hat(0) = 0, safe_w_max cap", "adaptive from θ̂(0) = 0, w_t capped", 0.02e-3),
-                           ("adaptive, nominal theta_hat(0), implicit update", "adaptive from the nominal θ̂(0), implicit",
-                            0.1e-6),
-                           ("adaptive, theta_hat(0) = 0, implicit update", "adaptive from θ̂(0) = 0, implicit", 0.1e-6)):
+                           ("adaptive, nominal theta_hat(0), safe_w_max cap", f"{nominal}, w_t capped", 0.002e-3),
+                           ("adaptive, theta_hat(0) = 0, safe_w_max cap", f"{zero}, w_t capped", 0.02e-3),
+                           ("adaptive, nominal theta_hat(0), implicit update", f"{nominal}, implicit", 0.1e-6),
+                           ("adaptive, theta_hat(0) = 0, implicit update", f"{zero}, implicit", 0.1e-6)):
         assert e[name] == pytest.approx(si_value(_benchmark(row)), abs=tol), name
     assert runs["adaptive, theta_hat(0) = 0, implicit update"].extras["w_max"] is None  # no cap
     assert runs["non-adaptive"].extras["w_max"] == pytest.approx(value_after(capped["controller"], "safe_w_max ="),

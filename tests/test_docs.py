@@ -23,11 +23,9 @@ import re
 import shlex
 import subprocess
 import sys
-import tomllib
 from pathlib import Path
 
 import pytest
-
 from pages import DOCS, ROOT, markdown_files, si_value, si_values, table, text, value_after
 
 MARKER = re.compile(r"^<!--\s*docs-test:\s*(\w+)\s*(.*?)\s*-->$")
@@ -222,8 +220,15 @@ def _shell_commands():
                     yield f"{_rel(path)}:{line + 1 + k}", shlex.split(row.split("&&")[0])
 
 
+def _extras() -> set[str]:
+    """The optional-dependency groups of pyproject.toml (no tomllib before Python 3.11)."""
+    body = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
+    section = body.split("[project.optional-dependencies]", 1)[1].split("\n[", 1)[0]
+    return set(re.findall(r"^([\w-]+)\s*=", section, flags=re.MULTILINE))
+
+
 def test_shell_commands_exist():
-    extras = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"])
+    extras = _extras()
     commands = re.search(r"\{([\w,]+)\}", _help()).group(1).split(",")
     bad, seen = [], set()
     for where, argv in _shell_commands():

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from pages import si_values, table, value_after
+
 from rac.experiments.paper import PaperConfig, adaptive_metrics, run_adaptive
 from rac.robot.rpr import to_paper
 
