@@ -308,3 +308,20 @@ def test_page_reader():
     assert value_after("a\nlong  line: 120 N m (at", "long line:") == pytest.approx(120)
     t = table("sampled-loops", "run", "non-adaptive")
     assert t.cell("Panda, same", "non-adaptive") == "92 / 124 mm"
+
+
+def test_metrics_page_documents_every_key(tmp_path):
+    """docs/metrics.md names every key a run writes: the top level, an experiment's block and
+    the zero-dynamics block (a short run with each kind of experiment)."""
+    import json
+
+    from rac.cli import main
+
+    out = tmp_path / "run"
+    assert main(["reproduce", "--out", str(out), "--only", "adaptive", "ns_p5", "zero_dynamics", "--duration", "0.3",
+                 "--no-figures", "--quiet"]) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    page = text("metrics")
+    keys = set(m) | set(m["experiments"]["adaptive"]) | set(m["experiments"]["ns_p5"]) | set(m["zero_dynamics"])
+    missing = sorted(k for k in keys if f'"{k}"' not in page)
+    assert not missing, f"docs/metrics.md does not name {missing}"
