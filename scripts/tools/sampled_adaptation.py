@@ -2,7 +2,7 @@
 """The sampled adaptation update compared at 1 kHz: explicit (with and without today's cap on
 w_t) versus implicit (no cap), on the paper's RPR run and on Panda with an unknown payload.
 
-    python scripts/sampled_adaptation.py          # prints the README's table (about a minute)
+    python scripts/tools/sampled_adaptation.py    # prints docs/sampled-loops.md's table (about a minute)
 
 Each row is one ``rac.simulate_sampled`` run; tests/test_adaptation.py pins the figures.
 """
@@ -12,10 +12,11 @@ from __future__ import annotations
 import numpy as np
 
 import rac
+from rac.robot.registry import KNOWN_ROBOTS
 from rac.experiments.paper import PaperConfig, build_adaptive
 
 PERIOD = 1e-3
-PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+PANDA_Q0 = np.array(KNOWN_ROBOTS["panda"].q0)
 
 
 def _summary(run, window: float) -> dict:
