@@ -168,7 +168,7 @@ def test_a_failure_inside_the_fused_rhs_is_the_python_paths_error(panda, monkeyp
     f = _fused(ctrl, plant)
     assert f is not None
     y = np.concatenate([Q0, np.zeros(7), ctrl.theta_hat0])
-    assert f(0.0, y, np.empty_like(y)) == 5  # σ_min(J) < 10: singular
+    assert f(0.0, y, np.empty_like(y)) == _native.Code.SINGULAR  # σ_min(J) < 10
     with pytest.raises(SingularJacobianError):
         _python_rhs(ctrl, plant, 0.0, y)
 

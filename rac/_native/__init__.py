@@ -1,7 +1,7 @@
 """rac's optional native core (C++ against Pinocchio's headers, nanobind bindings): a leaf.
 
 Build it with ``python -m rac._native.build`` after ``pip install -e ".[native]"``
-(see README, "Performance"). Without it, everything runs in Python.
+(see docs/performance.md). Without it, everything runs in Python.
 
 This package imports nothing of rac: it takes plain data (numbers, arrays, strings) and
 Pinocchio models, never rac objects. What it offers:
@@ -12,7 +12,10 @@ Pinocchio models, never rac objects. What it offers:
   name for name (``tests/test_native.py`` checks both the source and the extension).
 * :func:`model_arrays`: a fixed-base Pinocchio model as the plain arrays the core takes (a
   ValueError names a joint it does not implement).
-* :func:`make_core`: the compiled ``Core`` from the fields of its ``CoreParams`` by name.
+* :func:`make_core`: the compiled ``Core`` from the fields of its ``CoreParams`` by name
+  (:func:`model_struct`: a ``ModelArrays``, e.g. for ``Core.set_plant``).
+* :func:`closed_loop`: transitional, for a simulator that does not yet ask the controller's
+  ``closed_loop_rhs`` hook itself (duck-typed; to be removed with that caller).
 
 The one backend that uses it is :mod:`rac.controllers.adaptive.native`, which describes an
 :class:`~rac.controllers.AdaptiveController` to it through its parts' ``native_spec()``.

@@ -107,7 +107,7 @@ def core_params(ctrl) -> dict:
     if ts is None:
         raise ValueError(f"the task is a user-defined {type(task).__name__}: it runs in Python")
     rows = tuple(ts["rows"])
-    if rows != tuple(range(rows[0], rows[0] + len(rows))):
+    if not rows or rows != tuple(range(rows[0], rows[0] + len(rows))):
         raise ValueError("the task's rows are not contiguous")
     ps = _spec(ctrl.trajectory)
     if ps is None:
@@ -250,8 +250,8 @@ class NativeBackend:
         if code == Code.BAD_THETA:
             raise NonFiniteError(f"theta_hat would become non-finite at t = {t:g}: theta_hat + dt * theta_hat_dot "
                                  f"with dt = {dt:g}; theta_hat is left unchanged")
-        raise RuntimeError(f"native step failed with code {Code(code).name if code in Code._value2member_map_ else code}"
-                           " (inputs passed the Python checks)")  # pragma: no cover
+        name = Code(code).name if code in set(Code) else code  # pragma: no cover - the core's codes are above
+        raise RuntimeError(f"native step failed with code {name} (inputs passed the Python checks)")  # pragma: no cover
 
     def closed_loop(self, dynamics):
         """``f(t, y, ydot) -> code``: ẏ = (q̇, q̈, θ̂̇) of the closed loop y = (q, q̇, θ̂) in one native call,
