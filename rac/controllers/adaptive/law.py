@@ -44,6 +44,7 @@ import numpy as np
 from ..._checks import as_vector, gain_matrix
 from ...errors import GainError, NativeFallbackWarning, NativeUnavailableError
 from ...robot import Robot
+from ...robot.dynamics import RigidBodyDynamics
 from ...task.objectives import Zero, check_objective
 from ...task.redundancy import MIN_SINGULAR_VALUE, Damping
 from ...task.tasks import Pose, Task
@@ -358,7 +359,7 @@ class AdaptiveController(Controller):
         self._last_out, self._last_rec = out, None
 
     # -- the hooks of the simulators ----------------------------------------------------------
-    def closed_loop_rhs(self, dynamics) -> Callable[[float, np.ndarray, np.ndarray], int] | None:
+    def closed_loop_rhs(self, dynamics: RigidBodyDynamics) -> Callable[[float, np.ndarray, np.ndarray], int] | None:
         """The continuous closed loop's right-hand side in one native call, or None.
 
         ``f(t, y, ydot) -> code`` writes ẏ = (q̇, q̈, θ̂̇) for y = (q, q̇, θ̂) into ``ydot``: this
