@@ -90,7 +90,7 @@ def unavailable_reason() -> str:
 
 
 class Code(enum.IntEnum):
-    """What the core's ``step``, ``step_implicit``, ``rates`` and ``closed_loop`` return (``enum Code`` in ``_core.cpp``)."""
+    """What the core's ``step``, ``step_implicit``, ``rates`` and ``closed_loop`` return (``enum Code``)."""
 
     OK = 0  #: done
     SHAPE = 1  #: a vector of the wrong length

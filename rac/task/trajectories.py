@@ -153,7 +153,8 @@ class Fixed:
         if type(self) is not Fixed:
             return None
         if hasattr(self.x, "rotation"):
-            return {"kind": "fixed_pose", "rotation": np.array(self.x.rotation), "translation": np.array(self.x.translation)}
+            return {"kind": "fixed_pose", "rotation": np.array(self.x.rotation),
+                    "translation": np.array(self.x.translation)}
         return {"kind": "fixed", "x": np.asarray(self.x, dtype=float)}
 
 
