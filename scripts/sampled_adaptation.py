@@ -46,7 +46,7 @@ def rpr_cases(duration: float = 10.0) -> dict:
         ctrl, plant, q0 = build_adaptive(cfg, weighting=weighting)
         ctrl.update = update
         plant.substeps = 4
-        out[name] = _summary(lambda: rac.simulate_sampled(ctrl, plant, q0, duration=duration, period=PERIOD), 5.0)
+        out[name] = _summary(lambda: rac.simulate_sampled(ctrl, plant, q0, duration=duration, dt=PERIOD), 5.0)
     return out
 
 
@@ -88,7 +88,7 @@ def panda_cases(duration: float = 10.0, payload: float = 1.0) -> dict:
             ctrl = controller(theta0, **kw)
             plant = make_plant(payload)
             out[f"{start}, {name}"] = _summary(
-                lambda: rac.simulate_sampled(ctrl, plant, q0, duration=duration, period=PERIOD), 5.0)
+                lambda: rac.simulate_sampled(ctrl, plant, q0, duration=duration, dt=PERIOD), 5.0)
     return out
 
 

@@ -115,7 +115,7 @@ def test_step_at_1khz_agrees_with_continuous_run(rpr):
     assert np.abs(cont.q[-1] - q0).max() > 0.5  # the arm really moves
     gaps = []
     for dt in (1e-3, 2.5e-4):
-        res = simulate_sampled(ctrl, plant, q0, duration=T, period=dt)
+        res = simulate_sampled(ctrl, plant, q0, duration=T, dt=dt)
         assert res.t[-1] == pytest.approx(T)
         gaps.append(max(np.abs(res.q[-1] - cont.q[-1]).max(), 0.1 * np.abs(res.theta_hat[-1] - cont.theta_hat[-1]).max()))
     assert gaps[0] < 2e-3
@@ -192,10 +192,10 @@ def test_sampled_loop_needs_w_max(rpr):
     w_max = safe_w_max(dt, probe.Y, ctrl.Gamma_inv, plant.mass_matrix(q0))
     plant.substeps = 4  # RK4 steps of the plant per period
     with pytest.raises(SimulationDivergedError) as info:
-        simulate_sampled(ctrl, plant, q0, duration=1.0, period=dt)
+        simulate_sampled(ctrl, plant, q0, duration=1.0, dt=dt)
     assert info.value.t < 0.5
     capped, _, _ = build_adaptive(PaperConfig(), weighting=Saturated(PaperWeighting(), w_max))
-    res = simulate_sampled(capped, plant, q0, duration=2.0, period=dt)
+    res = simulate_sampled(capped, plant, q0, duration=2.0, dt=dt)
     assert np.abs(res.tau).max() < 200.0
     assert np.linalg.norm(res.e[-1]) < 0.01
 

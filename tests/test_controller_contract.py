@@ -112,7 +112,7 @@ def test_computed_torque_runs_through_both_simulators(computed_torque, rpr):
     assert en[-1] < 1e-5 and en[0] > 1e-3  # starts 3.3 mm off, converges
     assert res.theta_hat.shape == (len(res.t), 0)
     assert "V" not in res.signals and res.signals["qdd_ref"].shape == (len(res.t), 3)
-    sampled = simulate_sampled(computed_torque, PinocchioPlant(rpr), q0, duration=1.0, period=1e-3)
+    sampled = simulate_sampled(computed_torque, PinocchioPlant(rpr), q0, duration=1.0, dt=1e-3)
     assert np.linalg.norm(sampled.e[-1]) < 1e-4
     np.testing.assert_allclose(sampled.q[-1], res.q[-1], atol=1e-3)
 
@@ -120,10 +120,10 @@ def test_computed_torque_runs_through_both_simulators(computed_torque, rpr):
 def test_a_plant_written_here_runs_through_simulate_sampled(rpr):
     ctrl, aba, q0 = build_adaptive(PaperConfig(), adapt=False, theta_hat0=THETA_PAPER)
     plant = SemiImplicitEulerPlant(rpr)
-    res = simulate_sampled(ctrl, plant, q0, duration=0.5, period=1e-3)
+    res = simulate_sampled(ctrl, plant, q0, duration=0.5, dt=1e-3)
     assert plant.advanced == len(res.t) - 1
     # same loop on the ABA plant (RK4 inside each period): the two integrations agree
-    ref = simulate_sampled(ctrl, aba, q0, duration=0.5, period=1e-3)
+    ref = simulate_sampled(ctrl, aba, q0, duration=0.5, dt=1e-3)
     assert np.abs(res.q - ref.q).max() < 5e-4
     assert np.linalg.norm(res.e[-1]) < 0.6 * np.linalg.norm(res.e[0])
     # the ODE driver needs the plant's forward dynamics and says so
@@ -144,7 +144,7 @@ def test_simulators_record_what_the_controller_returned(rpr):
         np.testing.assert_allclose(res.signals["v"][i], out.signals["v"], atol=1e-12)
     # the sampled loop records step()'s own output and the estimate used for it
     seen.clear()
-    res = simulate_sampled(ctrl, plant, q0, duration=0.05, period=1e-3, on_sample=lambda t, s: seen.append(s))
+    res = simulate_sampled(ctrl, plant, q0, duration=0.05, dt=1e-3, on_sample=lambda t, s: seen.append(s))
     assert len(seen) == len(res.t)
     for s in seen[:-1]:
         out = ctrl.evaluate(s.t, s.q, s.qd, s.theta_hat)

@@ -130,7 +130,7 @@ def test_simulate_sampled_and_plant_mismatch(paper, panda):
         simulate_sampled(None, paper[1], paper[2], duration=0.01)
     ctrl, plant, q0 = paper
     with pytest.raises(ArgumentError, match="period must be a finite number > 0"):
-        simulate_sampled(ctrl, plant, q0, duration=0.1, period=0.0)
+        simulate_sampled(ctrl, plant, q0, duration=0.1, dt=0.0)
     with pytest.raises(ArgumentError, match="plant must be a Plant with the controller's n = 3 joints"):
         simulate(ctrl, PinocchioPlant(panda), q0, duration=0.01)
 

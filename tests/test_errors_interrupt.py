@@ -30,7 +30,7 @@ def _interrupt_at(t_stop):
 @pytest.mark.parametrize("driver", [simulate, simulate_sampled])
 def test_interrupted_simulation_keeps_its_partial_result(driver):
     ctrl, plant, q0 = build_adaptive(PaperConfig())
-    kw = {} if driver is simulate else {"period": 1e-4}
+    kw = {} if driver is simulate else {"dt": 1e-4}
     with pytest.raises(KeyboardInterrupt) as info:
         driver(ctrl, plant, q0, duration=1.0, on_sample=_interrupt_at(0.05), **kw)
     part = info.value.partial

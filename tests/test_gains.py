@@ -53,7 +53,7 @@ def _non_adaptive_run(panda, K_r, period, duration=0.5):
     ctrl = AdaptiveController(task, traj, reg, K_r=K_r, Gamma_inv=0.02, gamma=10.0, lam=-1.0,
                               objective=Quadratic(Q0, 1.0), theta_hat0=reg.parameters_of(panda), adapt=False)
     plant = PinocchioPlant(panda, payload_mass=0.5, payload_frame="panda_hand_tcp", substeps=4)
-    return simulate_sampled(ctrl, plant, Q0, duration=duration, period=period)
+    return simulate_sampled(ctrl, plant, Q0, duration=duration, dt=period)
 
 
 def test_scalar_gain_50_is_unstable_on_panda_at_1ms_and_the_shaped_gain_is_not(panda):

@@ -133,5 +133,5 @@ def test_sampled_loop_tracks(rpr):
 
     ctrl = _rpr_ctrl(rpr)
     res = simulate_sampled(ctrl, PinocchioPlant(rpr), from_paper(np.array([0.3, 0.7, -0.7])), duration=1.0,
-                           period=1e-3)
+                           dt=1e-3)
     assert np.linalg.norm(res.e, axis=1)[-100:].max() < 0.02 and ctrl.theta_hat.any()

@@ -203,7 +203,7 @@ def test_pose_runs_record_the_desired_rotation(panda, tmp_path, loop):
         res = simulate(ctrl, plant, q0, duration=0.4, output_period=0.01)
     else:
         run = Limited(ctrl, effort="urdf") if loop == "limited" else ctrl
-        res = simulate_sampled(run, plant, q0, duration=0.4, period=1e-3)
+        res = simulate_sampled(run, plant, q0, duration=0.4, dt=1e-3)
     assert res.R_d is not None and res.R_d.shape == (len(res.t), 3, 3)
     for k in range(0, len(res.t), 7):
         target = ctrl.evaluate(res.t[k], res.q[k], res.qd[k], res.theta_hat[k]).target
@@ -226,7 +226,6 @@ def test_desired_rotation_never_forces_a_lazy_output(panda):
     """The native path's outputs compute ``target`` only when read (a Python re-evaluation): the
     recorder's R_d then comes from the trajectory, with the same value, and the output stays lazy."""
     from rac.controllers.adaptive import _LazyOutput
-    from rac.sim.desired import desired_rotation
 
     ctrl, path, q0 = _pose_controller(panda)
     full = ctrl.evaluate(0.2, q0, np.zeros(7), ctrl.theta_hat0)
@@ -235,7 +234,7 @@ def test_desired_rotation_never_forces_a_lazy_output(panda):
         raise AssertionError("the lazy fields were computed")
 
     lazy = _LazyOutput(fill, tau=full.tau, theta_hat_dot=full.theta_hat_dot, x=full.x, x_d=full.x_d, e=full.e)
-    R_d = desired_rotation(ctrl)
+    R_d = ctrl.desired_rotation  # the Controller hook the recorder asks (rac.controllers.base)
     np.testing.assert_allclose(R_d(0.2, lazy), path.sample(0.2)[0].rotation, atol=0)
     np.testing.assert_allclose(R_d(0.2, full), full.target.rotation, atol=0)
     assert "target" not in vars(lazy)

@@ -96,7 +96,7 @@ def run(a) -> int:
     from ..experiments.arm import ExperimentConfigError, build, execute
     from ..io import check_output_dir
     from ..progress import Progress
-    from ..sim.excursions import limit_excursions, summary
+    from ..sim.limits import summary
 
     if not (a.w_max in ("safe", "none") or _positive_number(a.w_max)):
         raise ExperimentConfigError(f"--w-max must be 'safe', 'none' or a number > 0, got {a.w_max!r}")
@@ -127,7 +127,7 @@ def run(a) -> int:
         print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, RMS over the last {m['e_rms_window_s']:.3g} s {m['e_rms_last_5s']:.3e}"
               f"{V}; {m['wall_time_s']:.1f} s wall")
         lim, names = m["limits"], run_.result.joint_names
-        print(f"limits: {summary(limit_excursions(run_.result, plant))}")
+        print(f"limits: {summary(lim)}")
         print(f"outside position limits: {_names(names, lim['position']['fraction'], lim['position']['first_t'])}")
         print(f"above velocity limits: {_names(names, lim['velocity']['fraction'], lim['velocity']['first_t'])}")
         eff = lim["effort"].get("requested", lim["effort"])

@@ -14,9 +14,29 @@ drive any controller through this interface only:
 
 A non-adaptive controller has ``p = 0`` (θ̂ is an empty vector) or simply returns a
 zero θ̂̇. Writing one takes a constructor, :meth:`evaluate` and the attributes
-``robot``, ``n``, ``p``, ``theta_hat0``; :class:`Controller` supplies ``step``,
-``reset`` and the bookkeeping (see ``tests/test_controller_contract.py`` for a
-computed-torque controller in ~30 lines).
+``robot``, ``n``, ``p``, ``theta_hat0`` (:meth:`Controller.__init__` sets them, or the
+constructor does); :class:`Controller` supplies ``theta_hat`` (θ̂(0) until the first
+step), ``last_output``, ``step``, ``reset`` and the bookkeeping (see
+``tests/test_controller_contract.py`` for a computed-torque controller in ~30 lines, and
+``tests/test_contracts.py`` for one that sets nothing else). A joint-space controller
+returns outputs without ``x``, ``x_d``, ``e`` (they default to None; its result then has
+empty ``(N, 0)`` arrays for them).
+
+**What the simulators use, and nothing else.** The attributes ``robot``, ``n``, ``p``,
+``theta_hat0``, ``theta_hat``, ``last_output``, ``regressor`` (the parameterisation of
+θ̂, for the plant's true θ and Theorem 1's V; None by default) and ``task`` (the task
+whose error the outputs carry; None by default), the methods :meth:`~Controller.evaluate`,
+:meth:`~Controller.rates`, :meth:`~Controller.output`, :meth:`~Controller.step`,
+:meth:`~Controller.reset`, :meth:`~Controller.lyapunov`, and two optional hooks whose
+defaults are the documented fallbacks:
+
+* :meth:`Controller.closed_loop_rhs` (default None: the simulator calls ``rates`` and the
+  plant's acceleration): a fused closed-loop right-hand side, for instance native code;
+* :meth:`Controller.desired_rotation` (default None: no ``R_d`` signal): the desired
+  end-effector rotation of a pose task, recorded as the result's signal ``R_d``.
+
+A controller that wraps another subclasses :class:`ControllerWrapper`, which delegates
+all of these (the fused right-hand side only while the wrapper leaves τ and θ̂̇ alone).
 
 **Checks every controller gets.** A subclass's ``evaluate`` is wrapped once, when
 the class is defined (:meth:`Controller.__init_subclass__`): its inputs are checked
@@ -39,11 +59,17 @@ import math
 import operator
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 import numpy as np
 
 from ..errors import ArgumentError, EffortLimitWarning, NonFiniteError, RacError, ShapeError
+
+if TYPE_CHECKING:  # annotations only
+    from ..robot.dynamics import RigidBodyDynamics
+
+#: a fused closed-loop right-hand side ``f(t, y, ydot) -> code`` (:meth:`Controller.closed_loop_rhs`)
+ClosedLoopRHS = Callable[[float, np.ndarray, np.ndarray], int]
 
 
 @dataclass
@@ -53,19 +79,23 @@ class ControllerOutput:
     Attributes:
         tau: joint torques (n,), N m (revolute) or N (prismatic).
         theta_hat_dot: θ̂̇ (p,); zeros for a non-adaptive controller.
-        x: task value K(q) (k,): the position (k = m, or 3 for a 6-D pose task).
-        x_d: desired task value (k,), same convention as ``x``.
-        e: task error (m,) (eq. (8) for the adaptive law).
+        x: task value K(q) (k,): the position (k = m, or 3 for a 6-D pose task); None
+            (default) for a controller without a task.
+        x_d: desired task value (k,), same convention as ``x``; None without a task.
+        e: task error (m,) (eq. (8) for the adaptive law); None without a task.
         signals: further named signals, scalars or arrays of fixed shape, recorded by
             the simulators under these names (for the adaptive law: ``v``, ``a``,
             ``rho``, ``w``, ``sigma``, ``damping``).
+
+    A controller's outputs either all carry ``x``, ``x_d``, ``e`` or none does: the
+    simulators size the result from the first one.
     """
 
     tau: np.ndarray
     theta_hat_dot: np.ndarray
-    x: np.ndarray
-    x_d: np.ndarray
-    e: np.ndarray
+    x: np.ndarray | None = None
+    x_d: np.ndarray | None = None
+    e: np.ndarray | None = None
     signals: Mapping[str, Any] = field(default_factory=dict)
 
 
@@ -126,12 +156,20 @@ def _checked(f, name: str):
 class Controller(abc.ABC):
     """Interface of a joint-torque controller for a fixed-base arm.
 
-    Attributes every implementation sets in its constructor:
+    Attributes every implementation sets in its constructor (or by :meth:`__init__`):
         robot: the controller's model (:class:`rac.robot.Robot`).
         n: number of joints.
         p: number of estimated parameters (0 for a non-adaptive controller).
         theta_hat0: initial estimate (p,).
-        theta_hat: current estimate (p,), used and advanced by :meth:`step`.
+
+    Attributes with defaults:
+        theta_hat: current estimate (p,), used and advanced by :meth:`step`; θ̂(0) until the
+            first step or :meth:`reset` (a constructor may set it).
+        last_output: output of the last :meth:`step` (None before the first one).
+        regressor: the regressor whose parameterisation θ̂ is in (the simulators ask the
+            plant for its θ in it, for Theorem 1's V), or None (default).
+        task: the end-effector task whose value and error the outputs carry
+            (:class:`rac.task.tasks.Task`), or None (default: a joint-space controller).
     """
 
     robot: Any
@@ -141,6 +179,37 @@ class Controller(abc.ABC):
     theta_hat: np.ndarray
     #: output of the last :meth:`step` (None before the first one)
     last_output: ControllerOutput | None = None
+    #: the parameterisation of θ̂ (``compute`` and ``n_params``; ``parameters_of`` for a plant's θ), or None
+    regressor: Any = None
+    #: the task the outputs' x, x_d, e belong to, or None
+    task: Any = None
+
+    def __init__(self, robot, p: int = 0, theta_hat0=None):
+        """Set ``robot``, ``n`` = robot.nq, ``p``, ``theta_hat0`` (default zeros) and ``theta_hat``.
+
+        A subclass may call it or set these itself.
+        """
+        self.robot = robot
+        self.n = int(robot.nq)
+        self.p = operator.index(p)
+        th0 = np.zeros(self.p) if theta_hat0 is None else np.array(theta_hat0, dtype=float)
+        if th0.shape != (self.p,):
+            raise ShapeError(f"theta_hat0 must have shape ({self.p},), got {th0.shape}")
+        self.theta_hat0 = th0
+        self.theta_hat = th0.copy()
+        self.last_output = None
+
+    def __getattr__(self, name):
+        """θ̂ of a controller whose constructor set only θ̂(0): θ̂(0), from the first use on."""
+        if name == "theta_hat":
+            try:
+                th0 = self.theta_hat0
+            except AttributeError:
+                raise AttributeError(f"{type(self).__name__} has no theta_hat0: a Controller's constructor sets "
+                                     "robot, n, p and theta_hat0 (p,) (or calls Controller.__init__)") from None
+            self.theta_hat = np.array(th0, dtype=float)
+            return self.theta_hat
+        raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
 
     def __init_subclass__(cls, **kwargs):
         """Wrap the subclass's ``evaluate`` (and ``rates`` and ``output``, if it has its own) with the
@@ -199,6 +268,33 @@ class Controller(abc.ABC):
         """
         return None
 
+    def closed_loop_rhs(self, dynamics: RigidBodyDynamics) -> ClosedLoopRHS | None:
+        """A fused right-hand side of the closed loop with a plant of these dynamics, or None (default).
+
+        Args:
+            dynamics: the plant's forward dynamics (:meth:`rac.sim.Plant.rigid_body_dynamics`).
+
+        Returns:
+            ``f(t, y, ydot) -> code``: for y = (q, q̇, θ̂) (2n + p,) it writes ẏ = (q̇, q̈, θ̂̇)
+            into ``ydot`` (the same values as :meth:`rates` and the plant's acceleration) and
+            returns 0, or a non-zero code where the simulator must compute that call by the
+            Python path (which raises the real error: a singular Jacobian, a non-finite
+            value). None: :func:`rac.simulate` calls :meth:`rates` and the plant's
+            acceleration (the fallback, always correct).
+        """
+        return None
+
+    def desired_rotation(self, t: float, output: ControllerOutput) -> np.ndarray | None:
+        """The desired end-effector rotation R_d(t) (3, 3) of a pose task at a recorded sample, or
+        None (default: no such task).
+
+        The simulators ask it once, at the first sample; if it returns an array, they record it
+        at every sample as the result's signal ``R_d`` (:attr:`rac.sim.SimulationResult.R_d`).
+        ``output`` is the controller's output there (the implementation must not make a lazy
+        output compute what it has not computed yet, if it can read R_d elsewhere).
+        """
+        return None
+
     def reset(self, theta_hat0=None) -> None:
         """Set θ̂ back to θ̂(0) (or to a new θ̂(0), shape (p,)) and forget the last output."""
         if theta_hat0 is not None:
@@ -251,7 +347,7 @@ class Controller(abc.ABC):
         except (TypeError, ValueError):
             ok = False
         if not ok:
-            raise ArgumentError(f"dt must be > 0 and finite (the sample period, s), got {dt!r}")
+            raise ArgumentError(f"dt must be > 0 and finite (the control period, s), got {dt!r}")
 
     def _check_inputs(self, t, q, qd, theta_hat):
         """q, qd, θ̂ as float arrays of shapes (n,), (n,), (p,), all finite, t finite."""
@@ -370,6 +466,108 @@ class Controller(abc.ABC):
             self.last_output = out
         if self.p:
             self.theta_hat = self._advanced(t, out.theta_hat_dot, dt)
+
+
+class ControllerWrapper(Controller):
+    """A controller that wraps another (``inner``) and changes part of it, losing nothing else.
+
+    Every member is the inner controller's: ``robot``, ``n``, ``p``, ``theta_hat`` (the
+    inner one is used and advanced), ``theta_hat0``, ``regressor``, ``task``,
+    :meth:`evaluate`, :meth:`rates`, :meth:`output`, :meth:`step` and its ``last_output``,
+    :meth:`reset`, :meth:`lyapunov`, :meth:`desired_rotation` and :meth:`closed_loop_rhs`;
+    any other attribute (a trajectory, gains) is read from ``inner`` too. A subclass
+    overrides what it changes; one that overrides :meth:`evaluate` (it changes τ or θ̂̇)
+    gets :meth:`rates`, :meth:`output` and :meth:`step` computed from its own ``evaluate``
+    (as :class:`Controller` does) and no fused right-hand side (:meth:`closed_loop_rhs` is
+    None: the inner one would skip the change).
+
+    Args:
+        inner: the wrapped :class:`Controller`.
+    """
+
+    def __init__(self, inner: Controller):
+        if not isinstance(inner, Controller):
+            raise ArgumentError(f"inner must be a rac.Controller, got {type(inner).__name__}")
+        self.inner = inner
+        self.robot = inner.robot
+        self.n, self.p = inner.n, inner.p
+        self.last_output = None
+
+    def _changes_outputs(self) -> bool:
+        """True if a subclass overrides :meth:`evaluate`."""
+        return type(self).evaluate is not ControllerWrapper.evaluate
+
+    # θ̂ lives in the wrapped controller
+    @property
+    def theta_hat(self) -> np.ndarray:
+        return self.inner.theta_hat
+
+    @theta_hat.setter
+    def theta_hat(self, value) -> None:
+        self.inner.theta_hat = value
+
+    @property
+    def theta_hat0(self) -> np.ndarray:
+        return self.inner.theta_hat0
+
+    @property
+    def regressor(self):
+        """The wrapped controller's regressor (the simulators ask the plant for θ in it)."""
+        return self.inner.regressor
+
+    @property
+    def task(self):
+        """The wrapped controller's task."""
+        return self.inner.task
+
+    def evaluate(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControllerOutput:
+        return self.inner.evaluate(t, q, qd, theta_hat)
+
+    evaluate._rac_checked = True  # the inner controller checks its own
+
+    def rates(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray):
+        if self._changes_outputs():
+            return Controller.rates(self, t, q, qd, theta_hat)
+        return self.inner.rates(t, q, qd, theta_hat)
+
+    rates._rac_checked = True  # checked by the inner controller, or by the subclass's evaluate
+
+    def output(self, t: float, q: np.ndarray, qd: np.ndarray, theta_hat: np.ndarray) -> ControllerOutput:
+        if self._changes_outputs():
+            return self.evaluate(t, q, qd, theta_hat)
+        return self.inner.output(t, q, qd, theta_hat)
+
+    output._rac_checked = True
+
+    def step(self, t: float, q, qd, dt: float) -> np.ndarray:
+        if self._changes_outputs():
+            return Controller.step(self, t, q, qd, dt)
+        tau = self.inner.step(t, q, qd, dt)
+        self.last_output = self.inner.last_output
+        return tau
+
+    def reset(self, theta_hat0=None) -> None:
+        self.inner.reset(theta_hat0)
+        self.last_output = None
+
+    def lyapunov(self, output, D, theta_hat, theta_true):
+        return self.inner.lyapunov(output, D, theta_hat, theta_true)
+
+    def desired_rotation(self, t: float, output: ControllerOutput) -> np.ndarray | None:
+        return self.inner.desired_rotation(t, output)
+
+    def closed_loop_rhs(self, dynamics: RigidBodyDynamics) -> ClosedLoopRHS | None:
+        """The inner controller's, while the wrapper leaves τ and θ̂̇ alone (else None)."""
+        cls = type(self)
+        if (self._changes_outputs() or cls.rates is not ControllerWrapper.rates
+                or cls.output is not ControllerWrapper.output):
+            return None
+        return self.inner.closed_loop_rhs(dynamics)
+
+    def __getattr__(self, name):  # a trajectory, gains... of the wrapped controller
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)
 
 
 def check_regressor_fits(regressor, robot, p: int) -> None:

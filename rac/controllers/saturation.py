@@ -31,10 +31,10 @@ import numpy as np
 
 from ..errors import EffortLimitWarning, LimitError
 from ..robot.limits import TorqueLimiter
-from .base import Controller, ControllerOutput
+from .base import Controller, ControllerOutput, ControllerWrapper
 
 
-class Limited(Controller):
+class Limited(ControllerWrapper):
     """A controller whose torque is limited, with θ̂ frozen while the limit acts.
 
     Args:
@@ -50,13 +50,16 @@ class Limited(Controller):
     Recorded signals (besides the wrapped controller's): ``tau_unlimited`` (n,) the
     torque before the limits, ``limited`` (1.0 in samples where a limit acted, else 0.0).
     ``frozen_samples`` counts the samples whose update was skipped.
+
+    As a :class:`~rac.controllers.base.ControllerWrapper` it keeps the wrapped controller's
+    ``regressor`` (so the simulators still know the plant's θ and Theorem 1's V),
+    ``task``, :meth:`lyapunov` and :meth:`desired_rotation` (a pose run's ``R_d``); it has
+    no fused right-hand side (:meth:`closed_loop_rhs` is None), since it changes τ.
     """
 
     def __init__(self, controller: Controller, effort=None, rate=None, freeze_adaptation: bool = True,
                  initial_torque=None):
-        self.inner = controller
-        self.robot = controller.robot
-        self.n, self.p = controller.n, controller.p
+        super().__init__(controller)
         if isinstance(effort, str) and effort != "urdf":
             raise LimitError(f"effort must be 'urdf', a number, an (n,) array or None, got {effort!r}")
         if isinstance(effort, str):
@@ -64,25 +67,6 @@ class Limited(Controller):
         self.limiter = TorqueLimiter(self.n, effort=effort, rate=rate, initial=initial_torque)
         self.freeze_adaptation = bool(freeze_adaptation)
         self.frozen_samples = 0
-        self.last_output = None
-
-    # θ̂ lives in the wrapped controller
-    @property
-    def theta_hat(self) -> np.ndarray:
-        return self.inner.theta_hat
-
-    @theta_hat.setter
-    def theta_hat(self, value) -> None:
-        self.inner.theta_hat = value
-
-    @property
-    def theta_hat0(self) -> np.ndarray:
-        return self.inner.theta_hat0
-
-    @property
-    def regressor(self):
-        """The wrapped controller's regressor (the simulators ask the plant for θ in it)."""
-        return getattr(self.inner, "regressor", None)
 
     def _limited(self, out: ControllerOutput, tau: np.ndarray, acted: bool, thd=None) -> ControllerOutput:
         signals = dict(out.signals)
@@ -121,15 +105,10 @@ class Limited(Controller):
         return tau
 
     def reset(self, theta_hat0=None) -> None:
-        self.inner.reset(theta_hat0)
+        super().reset(theta_hat0)
         self.limiter.reset()
         self.frozen_samples = 0
-        self.last_output = None
 
-    def lyapunov(self, output, D, theta_hat, theta_true):
-        return self.inner.lyapunov(output, D, theta_hat, theta_true)
-
-    def __getattr__(self, name):  # task, trajectory, gains... of the wrapped controller
-        if name == "inner":
-            raise AttributeError(name)
-        return getattr(self.inner, name)
+    def closed_loop_rhs(self, dynamics):
+        """None: the limits change τ (and θ̂̇), which the wrapped controller's fused call would skip."""
+        return None

@@ -370,7 +370,7 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
 def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
     """The metrics block of an arm run: the keys of ``rac reproduce``'s ``adaptive`` block
     (without the RPR-specific ``r1_final``, ``q_final_paper``; with ``q_final``) plus
-    ``limits`` (:func:`rac.sim.limits.limit_report`) and, for a pose task, the position (m)
+    ``limits`` (:func:`rac.sim.limits.limit_report`, the one limit report) and, for a pose task, the position (m)
     and orientation (rad) parts of the RMS error.
 
     ``e_rms_last_5s`` is over the last ``window`` s, or the whole run if it is shorter;
@@ -437,7 +437,7 @@ def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str 
             res = _sim.simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
                                 on_sample=on_sample)
         else:
-            res = _sim.simulate_sampled(ctrl, plant, q0, duration=cfg.duration, period=1.0 / cfg.rate,
+            res = _sim.simulate_sampled(ctrl, plant, q0, duration=cfg.duration, dt=1.0 / cfg.rate,
                                         on_sample=on_sample)
     except SimulationDivergedError as exc:
         failure, res = exc, exc.partial
@@ -450,9 +450,9 @@ def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str 
         raise
     block = arm_metrics(res) if res is not None and len(res) > 1 else {}
     if block:
-        from ..sim.excursions import limit_excursions
+        from ..sim.limits import excursions_view
 
-        block["limit_excursions"] = limit_excursions(res, plant)  # as in rac reproduce's block
+        block["limit_excursions"] = excursions_view(block["limits"])  # as in rac reproduce's block (deprecated)
     if failure is not None:
         block["diverged"] = {"t": failure.t, "reason": failure.reason}
     if isinstance(ctrl, Limited):

@@ -44,8 +44,7 @@ from ..controllers import NiemeyerSlotineController
 from ..errors import RacError, SimulationDivergedError
 from ..io import atomic_write_text, atomic_writer, check_output_dir
 from ..progress import Progress
-from ..sim.excursions import limit_excursions
-from ..sim.limits import limit_report
+from ..sim.limits import excursions_view, result_report
 from ..task.objectives import paper_objective
 from ..robot import load_robot
 from ..robot.rpr import RPRRegressor, from_paper, to_paper
@@ -203,9 +202,11 @@ def run_experiment(spec: RunSpec, cfg: PaperConfig, *, on_sample=None,
         failure, res = exc, getattr(exc, "partial", None)
     block = run_metrics(res, cfg) if res is not None and len(res) > 1 else {}
     if res is not None:
-        block["limit_excursions"] = limit_excursions(res, plant)
-        # per joint, as rac simulate's blocks (the recorder computes it for every result, partial ones too)
-        block["limits"] = res.limits or limit_report(res.t, res.q, res.qd, res.tau, plant)
+        # the one limit report, per joint, as rac simulate's blocks (the recorder computes it for every result,
+        # partial ones too); limit_excursions: its coarse figures in the old layout (deprecated duplicate)
+        report = result_report(res, plant)
+        block["limit_excursions"] = excursions_view(report)
+        block["limits"] = report
     block["title"] = spec.title
     block["controller"] = type(ctrl).__name__
     block["gains"] = spec.gains

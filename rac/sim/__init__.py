@@ -3,7 +3,7 @@
 from .drivers import Sample, simulate, simulate_sampled
 from .integrate import DEFAULT_METHOD, METHODS
 from .pinocchio_plant import PinocchioPlant
-from .plant import Plant
+from .plant import Plant, PlantWrapper
 from .result import SimulationResult
 from ..robot.limits import TorqueLimiter
 
@@ -15,5 +15,5 @@ def __getattr__(name):  # MuJoCoPlant needs the optional extra `mujoco`: import 
         return MuJoCoPlant
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
-__all__ = ["DEFAULT_METHOD", "METHODS", "MuJoCoPlant", "PinocchioPlant", "TorqueLimiter", "Plant", "Sample", "SimulationResult", "simulate",
-           "simulate_sampled"]
+__all__ = ["DEFAULT_METHOD", "METHODS", "MuJoCoPlant", "PinocchioPlant", "TorqueLimiter", "Plant", "PlantWrapper",
+           "Sample", "SimulationResult", "simulate", "simulate_sampled"]

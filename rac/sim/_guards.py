@@ -39,7 +39,8 @@ def record_bytes(controller, n_samples: int) -> int:
     float64, and twice that because the result is cut out of the preallocated arrays at the end.
     """
     n, p = int(controller.n), int(controller.p)
-    m = int(getattr(getattr(controller, "task", None), "dim", n) or n)
+    task = controller.task  # None: a joint-space controller (counted as m = n, an upper bound)
+    m = int(task.dim) if task is not None else n
     floats = 3 * n + p + 3 * m + 3 * n + 3 + (9 if m == 6 else 0)
     return 2 * 8 * floats * int(n_samples)
 
@@ -48,15 +49,16 @@ def _gib(b: float) -> str:
     return f"{b / 2**30:.3g} GiB"
 
 
-def check_memory(controller, duration: float, period: float, available: int | None = None) -> None:
-    """ResourceError if recording the run would need more memory than is available."""
-    n_samples = int(round(duration / period)) + 1
+def check_memory(controller, duration: float, output_period: float, available: int | None = None) -> None:
+    """ResourceError if recording the run (a sample every ``output_period`` s: a simulator's output period
+    or a sampled loop's control period dt) would need more memory than is available."""
+    n_samples = int(round(duration / output_period)) + 1
     need = record_bytes(controller, n_samples)
     avail = available_memory() if available is None else available
     if avail is not None and need > avail:
         raise ResourceError(
-            f"duration = {duration:g} s at an output period of {period:g} s is {n_samples:.3g} samples; recording "
-            f"them needs about {_gib(need)}, more than the {_gib(avail)} of memory available: shorten the "
+            f"duration = {duration:g} s at an output period of {output_period:g} s is {n_samples:.3g} samples; "
+            f"recording them needs about {_gib(need)}, more than the {_gib(avail)} of memory available: shorten the "
             f"duration or lengthen the output period (rac simulate/reproduce --duration)")
 
 

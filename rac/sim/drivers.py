@@ -3,13 +3,19 @@
 * :func:`simulate`: the continuous closed loop as one ODE with state y = (q, q̇, θ̂)
   (n + n + p), so an error-controlled integrator treats the adaptation law like
   the mechanics (integrators: :mod:`rac.sim.integrate`).
-* :func:`simulate_sampled`: a sampled torque loop, ``controller.step`` every period
-  with τ held while the plant advances itself (:meth:`rac.sim.Plant.advance`).
+* :func:`simulate_sampled`: a sampled torque loop, ``controller.step`` every control
+  period dt with τ held while the plant advances itself (:meth:`rac.sim.Plant.advance`).
 
 Both record, at each output time, exactly what the controller returned there (one
 evaluation per sample, never repeated afterwards), Theorem 1's V where the
 controller provides a Lyapunov function and the plant knows its θ, and hand each
 sample to an optional ``on_sample(t, sample)`` callback (a live viewer, progress).
+
+The drivers use only what :class:`~rac.controllers.Controller` and :class:`~rac.sim.Plant`
+declare (:mod:`rac.controllers.base`, :mod:`rac.sim.plant`): the optional fast paths are
+the plant's :meth:`~rac.sim.Plant.rigid_body_dynamics` and the controller's
+:meth:`~rac.controllers.Controller.closed_loop_rhs`, a pose run's desired rotation is the
+controller's :meth:`~rac.controllers.Controller.desired_rotation`.
 
 A run that leaves the admissible region (non-finite state, |q̇| or |θ̂| above a
 bound, a singular Jacobian, a failing or collapsing integrator step) stops with
@@ -34,11 +40,10 @@ from ..controllers.base import Controller, ControllerOutput
 from ..errors import (ArgumentError, EffortLimitWarning, LimitError, NonFiniteError, SimulationDivergedError,
                       SingularJacobianError)
 from ._guards import check_memory, stall_monitor
-from .desired import SIGNAL as DESIRED_ROTATION, desired_rotation
+from .integrate import DEFAULT_METHOD, canonical_method, rk4_steps, scipy_solver
 from .limits import limit_report
-from .integrate import DEFAULT_METHOD, SCIPY_METHODS, canonical_method, rk4_steps, scipy_solver
 from .plant import Plant
-from .result import SimulationResult
+from .result import DESIRED_ROTATION, SimulationResult
 
 
 @dataclass
@@ -61,7 +66,11 @@ class Sample:
 
 
 class _Recorder:
-    """Preallocated per-sample arrays, filled from the controller's outputs."""
+    """Preallocated per-sample arrays, filled from the controller's outputs.
+
+    The arrays of x, x_d, e are kept only if the first output has them; R_d only if the
+    controller's ``desired_rotation`` gives one at the first sample.
+    """
 
     def __init__(self, controller: Controller, plant: Plant, times: np.ndarray, theta_true, on_sample):
         self.ctrl, self.plant, self.times = controller, plant, times
@@ -71,39 +80,46 @@ class _Recorder:
         self.q = np.empty((N, n))
         self.qd = np.empty((N, n))
         self.theta_hat = np.empty((N, p))
-        self.tau = self.x = self.x_d = self.e = None
+        self.tau = self.x = self.x_d = self.e = self.R_d = None
         self.signals: dict = {}
         self.count = 0
         self.tau_applied: np.ndarray | None = None  # what the plant applied (sampled loops)
-        self.R_d = desired_rotation(controller)  # pose tasks: the desired rotation, signal R_d
 
     def applied(self, i: int, tau) -> None:
-        """Note the torque the plant applied over the period starting at sample i."""
+        """Note the torque the plant applied over the period starting at sample i (None: unknown)."""
         if tau is None:
             return
         if self.tau_applied is None:
             self.tau_applied = np.full((len(self.times), self.ctrl.n), np.nan)
         self.tau_applied[i] = tau
 
-    def _alloc(self, out: ControllerOutput) -> None:
+    def _alloc(self, t: float, out: ControllerOutput):
+        """Size the arrays from the first output; returns the first R_d (or None)."""
         N = len(self.times)
-        full = lambda a: np.full((N,) + np.shape(a), np.nan)  # noqa: E731
+        full = lambda a: None if a is None else np.full((N,) + np.shape(a), np.nan)  # noqa: E731
         self.tau, self.x, self.x_d, self.e = full(out.tau), full(out.x), full(out.x_d), full(out.e)
         self.signals = {k: full(v) for k, v in out.signals.items()}
         self.signals["V"] = np.full(N, np.nan)
-        if self.R_d is not None:
-            self.signals[DESIRED_ROTATION] = np.full((N, 3, 3), np.nan)
+        R = self.ctrl.desired_rotation(t, out)
+        if R is not None:
+            self.R_d = self.signals[DESIRED_ROTATION] = np.full((N, 3, 3), np.nan)
+        return R
 
     def record(self, t: float, q, qd, th, out: ControllerOutput) -> None:
         i = self.count
-        if self.tau is None:
-            self._alloc(out)
-        self.q[i], self.qd[i], self.theta_hat[i] = q, qd, th
-        self.tau[i], self.x[i], self.x_d[i], self.e[i] = out.tau, out.x, out.x_d, out.e
+        first = self.tau is None
+        R = self._alloc(t, out) if first else None
+        self.q[i], self.qd[i], self.theta_hat[i], self.tau[i] = q, qd, th, out.tau
+        if self.x is not None:
+            self.x[i] = out.x
+        if self.x_d is not None:
+            self.x_d[i] = out.x_d
+        if self.e is not None:
+            self.e[i] = out.e
         for k, v in out.signals.items():
             self.signals[k][i] = v
         if self.R_d is not None:
-            self.signals[DESIRED_ROTATION][i] = self.R_d(t, out)
+            self.R_d[i] = R if first else self.ctrl.desired_rotation(t, out)
         V = None
         if self.theta_true is not None:
             V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
@@ -116,9 +132,9 @@ class _Recorder:
     def result(self, info: dict) -> SimulationResult:
         N = self.count
         cut = lambda a: a[:N].copy()  # noqa: E731
+        none = np.empty((N, 0))  # x, x_d, e of a controller without a task
         if self.tau is None:  # nothing recorded
-            n = self.ctrl.n
-            self.tau = self.x = self.x_d = self.e = np.empty((0, n))
+            self.tau = np.empty((0, self.ctrl.n))
         q = cut(self.q)
         signals = {k: cut(v) for k, v in self.signals.items()}
         if "V" in signals and np.isnan(signals["V"]).all():
@@ -136,10 +152,11 @@ class _Recorder:
                                       signals.get("tau_unlimited"))
         return SimulationResult(
             t=self.times[:N].astype(float), q=q, qd=cut(self.qd), tau=cut(self.tau), theta_hat=cut(self.theta_hat),
-            x=cut(self.x), x_d=cut(self.x_d), e=cut(self.e), signals=signals,
+            x=none if self.x is None else cut(self.x), x_d=none if self.x_d is None else cut(self.x_d),
+            e=none if self.e is None else cut(self.e), signals=signals,
             theta_true=None if self.theta_true is None else np.asarray(self.theta_true, dtype=float),
             joint_limit_violations=entries, joint_limit_samples=int(outside.any(axis=1).sum()),
-            joint_names=list(getattr(self.plant, "joint_names", [])), info=info,
+            joint_names=list(self.plant.joint_names), info=info,
         )
 
 
@@ -199,11 +216,11 @@ PLANT_CHECK_EVERY = 100
 _FAILURES = (SingularJacobianError, NonFiniteError, ArgumentError)
 
 
-def _evaluate(controller: Controller, t: float, q, qd, th, check=None, y=None, method: str = "evaluate"):
-    """The controller's ``evaluate`` (or ``rates``, ``output``) at one state; a failure is reported as a
-    state blow-up first if the state is one."""
+def _evaluate(f, t: float, q, qd, th, check=None, y=None):
+    """``f(t, q, qd, th)`` (a controller's ``evaluate`` or ``output``) at one state; a failure is reported
+    as a state blow-up first if the state is one."""
     try:
-        return getattr(controller, method)(t, q, qd, th)
+        return f(t, q, qd, th)
     except _FAILURES as exc:
         _failed(t, q, qd, th, exc, check, y)
 
@@ -218,48 +235,32 @@ def _failed(t: float, q, qd, th, exc: Exception, check=None, y=None):
     raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
 
 
-def _acceleration(plant: Plant):
-    """``plant.acceleration`` for the closed-loop right-hand side, or the plant's own faster equivalent
-    (``plant._rhs_acceleration()``: the same q̈, possibly in a buffer the next call reuses, which the
-    right-hand side copies at once)."""
-    fast = getattr(plant, "_rhs_acceleration", None)
-    f = fast() if fast is not None else None
-    return plant.acceleration if f is None else f
-
-
-def _fused_rhs(controller: Controller, plant: Plant):
-    """The native closed-loop right-hand side (:func:`rac._native.closed_loop`) for this controller and
-    plant, or None: the same ẏ as the Python one (controller.rates, plant.acceleration), faster."""
-    if getattr(controller, "_native", None) is None:
-        return None
-    from .. import _native
-
-    f, _ = _native.closed_loop(controller, plant)
-    return f
-
-
-def _joints(controller) -> int:
-    """n of a controller, or ArgumentError if it is not a rac.Controller."""
+# -- what both drivers share: the arguments, the start, the run's info and its ending ---------------------
+def _joints(controller, plant) -> int:
+    """n of a controller and a plant with n joints, or ArgumentError naming the one that is not."""
     if not isinstance(controller, Controller):
         raise chk.bad("controller", controller, "a rac.Controller (for example rac.AdaptiveController)")
-    return controller.n
+    n = controller.n
+    if not isinstance(plant, Plant) or plant.n != n:
+        has = plant.n if isinstance(plant, Plant) else f"none: a {type(plant).__name__}, not a rac.sim.Plant"
+        raise chk.bad("plant", plant, f"a Plant with the controller's n = {n} joints (it has {has})")
+    return n
 
 
-def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: float, period: float):
-    """Validated initial state (copies), the plant's θ for V, and the output times."""
-    n = _joints(controller)
+def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: float, period: float,
+           name: str, what: str = " (s)"):
+    """Validated initial state (copies), the plant's θ for V, and the output times (every ``period`` s,
+    the argument ``name``)."""
+    n = controller.n
     q0 = controller.robot.check_q(q0, "q0").copy()
     qd0 = np.zeros(n) if qd0 is None else controller.robot.check_q(qd0, "qd0").copy()
-    if getattr(plant, "n", None) != n:
-        raise chk.bad("plant", plant, f"a Plant with the controller's n = {n} joints (it has "
-                      f"{getattr(plant, 'n', None)})")
     duration = chk.positive(duration, "duration", what=" (s)")
-    period = chk.positive(period, "the output/sample period", what=" (s)")
+    period = chk.positive(period, name, what=what)
     if period > duration:
-        raise chk.bad("the output/sample period", period, f"<= duration = {duration:g} s")
+        raise chk.bad(name, period, f"<= duration = {duration:g} s")
     check_memory(controller, duration, period)
     if theta_true is None:
-        theta_true = plant.true_parameters(getattr(controller, "regressor", None))
+        theta_true = plant.true_parameters(controller.regressor)
     if theta_true is not None:
         theta_true = np.asarray(theta_true, dtype=float)
         if theta_true.shape != (controller.p,):
@@ -269,81 +270,56 @@ def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: 
     return q0, qd0, theta_true, times
 
 
-def simulate(
-    controller: Controller,
-    plant: Plant,
-    q0,
-    qd0=None,
-    duration: float = 10.0,
-    *,
-    output_period: float = 1e-3,
-    method: str = DEFAULT_METHOD,
-    rtol: float = 1e-7,
-    atol: float = 1e-9,
-    max_step: float = np.inf,
-    substeps: int = 1,
-    qd_max: float = 1e3,
-    theta_max: float = 1e6,
-    theta_true=None,
-    max_steps: int = 500_000,
-    on_sample: Callable[[float, Sample], None] | None = None,
-) -> SimulationResult:
-    """Simulate the continuous closed loop from (q0, q̇0, θ̂(0) = controller.theta_hat0).
-
-    Args:
-        controller: any :class:`~rac.controllers.Controller` (its ``theta_hat`` is not touched).
-        plant: the simulated arm (same joint structure as the controller's robot); it must
-            implement :meth:`~rac.sim.Plant.acceleration`.
-        q0, qd0: initial joint state (n,) (qd0 defaults to zeros).
-        duration: s.
-        output_period: sampling period of the result (s).
-        method: one of :data:`rac.sim.integrate.METHODS` (default ``"LSODA"``; ``"dopri5"``
-            means ``"RK45"``).
-        rtol, atol: tolerances of the error-controlled methods.
-        max_step: largest step of the error-controlled methods (s).
-        substeps: ``rk4`` steps per output period.
-        qd_max: bound on |q̇_i| (rad/s or m/s); exceeding it is divergence.
-        theta_max: bound on |θ̂_i|; exceeding it is divergence.
-        theta_true: the plant's θ in the controller's parameterisation, for V; by default
-            ``plant.true_parameters(controller.regressor)``.
-        max_steps: budget of integrator steps; exceeding it stops the run with
-            SimulationDivergedError (a stiff or discontinuous closed loop).
-        on_sample: called as ``on_sample(t, sample)`` after each recorded sample.
-
-    With the native step built, a natively running AdaptiveController and a plain
-    :class:`~rac.sim.PinocchioPlant` (no torque limiter, no disturbance), the right-hand side
-    is one native call (:func:`rac._native.closed_loop`, the same values bit for bit);
-    ``info["native_rhs"]`` says whether it was used. A plain PinocchioPlant's parameters
-    (friction, armature, inertias) are read once, at the start: changing them during the run
-    (from ``on_sample``) raises ArgumentError; a plant that changes is a disturbance or a subclass.
-
-    Raises:
-        SimulationDivergedError: see the module docstring (with ``partial`` results).
-        ArgumentError: the plant's parameters changed during the run (checked every
-            :data:`PLANT_CHECK_EVERY` samples and at the end).
-    """
-    n = _joints(controller)
-    method = canonical_method(method)
-    if getattr(plant, "torque_rate_limit", None) is not None:
-        raise LimitError("the plant has a torque-rate limit (torque_rate_limit), which needs a sampled loop: "
-                         "use simulate_sampled, or drop the limit for the continuous simulate")
-    substeps = chk.integer(substeps, "substeps", 1)
-    rtol, atol = chk.positive(rtol, "rtol"), chk.positive(atol, "atol")
-    max_step = chk.positive(max_step, "max_step", allow_inf=True)
+def _bounds(qd_max, theta_max, on_sample) -> tuple[float, float]:
+    """The divergence bounds, checked; and on_sample, if given, callable."""
     qd_max = chk.positive(qd_max, "qd_max", allow_inf=True)
     theta_max = chk.positive(theta_max, "theta_max", allow_inf=True)
-    max_steps = chk.integer(max_steps, "max_steps", 1)
     if on_sample is not None:
         chk.callable_arg(on_sample, "on_sample", "(t, sample)")
-    q0, qd0, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, output_period)
-    hint = (f" (fixed-step rk4 with h = {output_period / substeps:.3g} s is unstable here: raise substeps, or "
-            f"use an error-controlled method such as {DEFAULT_METHOD})") if method == "rk4" else ""
-    check = _Checks(n, qd_max, theta_max, hint)
-    rec = _Recorder(controller, plant, times, theta_true, on_sample)
-    stats = {"steps": 0, "nfev": 0}
+    return qd_max, theta_max
 
-    # the right-hand side runs ~5000 times per simulated second: bound once, no per-call look-ups
-    rates, accel, concat, n2 = controller.rates, _acceleration(plant), np.concatenate, 2 * n
+
+class _RunInfo:
+    """``info`` of a result: the driver's settings, its counters, the wall time since the start, and
+    whether (and why not) the run completed."""
+
+    def __init__(self, settings: dict, counters: Callable[[], dict]):
+        self.settings, self.counters = settings, counters
+        self.wall0 = time.perf_counter()
+
+    def __call__(self, complete: bool, reason: str | None = None) -> dict:
+        d = {**self.settings, **self.counters(), "wall_time_s": time.perf_counter() - self.wall0,
+             "complete": complete}
+        if reason is not None:
+            d["reason"] = reason
+        return d
+
+
+def _run(rec: _Recorder, times: np.ndarray, info: _RunInfo, loop: Callable[[], None]) -> SimulationResult:
+    """Run ``loop`` and return the recorded result; a divergence or an interruption carries the result up
+    to there (``partial``, with ``info["complete"]`` False and the reason)."""
+    try:
+        loop()
+    except SimulationDivergedError as err:
+        err.partial = rec.result(info(False, str(err)))
+        raise
+    except KeyboardInterrupt as exc:  # keep what was computed; the caller decides what to write
+        t_last = float(times[rec.count - 1]) if rec.count else 0.0
+        exc.partial = rec.result(info(False, f"interrupted (KeyboardInterrupt) after t = {t_last:.6g} s"))
+        raise
+    return rec.result(info(True))
+
+
+# -- the continuous closed loop ------------------------------------------------------------------------------
+def _fused_rhs(controller: Controller, dynamics):
+    """The controller's fused closed-loop right-hand side for these plant dynamics, or None."""
+    return controller.closed_loop_rhs(dynamics)
+
+
+def _python_rhs(controller: Controller, accel, check: _Checks, stats: dict, n: int):
+    """ẏ = (q̇, q̈, θ̂̇) from ``controller.rates`` and ``accel`` (the plant's acceleration)."""
+    # it runs ~5000 times per simulated second: bound once, no per-call look-ups
+    rates, concat, n2 = controller.rates, np.concatenate, 2 * n
 
     def rhs(t, y):
         q, qd, th = y[:n], y[n:n2], y[n2:]
@@ -354,66 +330,68 @@ def simulate(
         stats["nfev"] += 1
         return concat((qd, accel(t, q, qd, tau), thd))
 
-    fused = _fused_rhs(controller, plant)
-    if fused is not None:  # controller and plant in one native call; the Python path for what it refuses
-        python_rhs, size, empty = rhs, 2 * n + controller.p, np.empty
+    return rhs
 
-        def rhs(t, y):
-            ydot = empty(size)
-            if fused(t, y, ydot):  # a failure (or an unusual y): the Python path computes it, or raises
-                return python_rhs(t, y)
-            stats["nfev"] += 1
-            return ydot
 
-    # the fast paths read the plant's parameters once: a plant changed during the run is refused
-    fingerprint = getattr(plant, "_parameters_fingerprint", None)
-    fast = fused is not None or not hasattr(accel, "__self__")  # not the plant's own bound acceleration
-    frozen = fingerprint() if fingerprint is not None and fast else None
-    last = len(times) - 1
+def _with_fused(fused, python_rhs, size: int, stats: dict):
+    """The fused right-hand side, with the Python one for each call it refuses (which computes it, or
+    raises the real error)."""
+    empty = np.empty
 
-    def sample(i, y, rate: bool = True):
-        """Record sample i at state y; returns ẏ there (the controller's output reused) if ``rate``."""
-        if frozen is not None and (i % PLANT_CHECK_EVERY == 0 or i == last) and fingerprint() != frozen:
+    def rhs(t, y):
+        ydot = empty(size)
+        if fused(t, y, ydot):
+            return python_rhs(t, y)
+        stats["nfev"] += 1
+        return ydot
+
+    return rhs
+
+
+class _PlantWatch:
+    """The fast paths read the plant's dynamics once: a plant whose dynamics changed during the run (its
+    fingerprint, or no longer a plain description) is refused instead of being ignored."""
+
+    def __init__(self, plant: Plant, dynamics):
+        self.plant = plant
+        self.frozen = None if dynamics is None else dynamics.fingerprint()
+
+    def __call__(self, t: float) -> None:
+        if self.frozen is None:
+            return
+        now = self.plant.rigid_body_dynamics()
+        if now is None or now.fingerprint() != self.frozen:
             raise ArgumentError(f"the plant's parameters (friction, armature or inertias) changed during the run "
-                                f"(seen at t = {times[i]:.6g} s): simulate reads them once, at the start; model a "
+                                f"(seen at t = {t:.6g} s): simulate reads them once, at the start; model a "
                                 "plant that changes with a disturbance or a Plant subclass")
-        q, qd, th = y[:n], y[n:n2], y[n2:]
-        out = _evaluate(controller, times[i], q, qd, th, check, y, "output")  # evaluate's values, fast
-        rec.record(times[i], q, qd, th, out)
+
+
+class _Sampler:
+    """Records sample i at state y (the controller's ``output`` there); returns ẏ there from it."""
+
+    def __init__(self, controller: Controller, rec: _Recorder, accel, check: _Checks, watch: _PlantWatch,
+                 times: np.ndarray):
+        self.output, self.rec, self.accel, self.check, self.watch = controller.output, rec, accel, check, watch
+        self.times, self.last, self.n = times, len(times) - 1, controller.n
+
+    def __call__(self, i: int, y: np.ndarray, rate: bool = True):
+        t, n = self.times[i], self.n
+        if i % PLANT_CHECK_EVERY == 0 or i == self.last:
+            self.watch(t)
+        q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
+        out = _evaluate(self.output, t, q, qd, th, self.check, y)  # evaluate's values, fast
+        self.rec.record(t, q, qd, th, out)
         if rate:
-            return concat((qd, accel(times[i], q, qd, out.tau), out.theta_hat_dot))
+            return np.concatenate((qd, self.accel(t, q, qd, out.tau), out.theta_hat_dot))
         return None
 
-    wall0 = time.perf_counter()
-    y = np.concatenate([q0, qd0, controller.theta_hat0])
 
-    def info(complete: bool, reason: str | None = None) -> dict:
-        d = {"method": method, "rtol": rtol if method != "rk4" else None,
-             "atol": atol if method != "rk4" else None, "substeps": substeps if method == "rk4" else None,
-             "steps_accepted": stats["steps"], "rhs_evaluations": stats["nfev"], "native_rhs": fused is not None,
-             "wall_time_s": time.perf_counter() - wall0, "complete": complete}
-        if reason is not None:
-            d["reason"] = reason
-        return d
-
-    try:
-        check(0.0, y)
-        k1 = sample(0, y)
-        if method == "rk4":
-            for i in range(1, len(times)):
-                y = rk4_steps(rhs, times[i - 1], y, times[i], int(substeps), k1=k1, check=check)
-                stats["steps"] += int(substeps)
-                k1 = sample(i, y)
-        else:
-            _scipy_loop(method, rhs, y, times, rtol, atol, max_step, max_steps, check, sample, stats)
-    except SimulationDivergedError as err:
-        err.partial = rec.result(info(False, str(err)))
-        raise
-    except KeyboardInterrupt as exc:  # keep what was computed; the caller decides what to write
-        t_last = float(times[rec.count - 1]) if rec.count else 0.0
-        exc.partial = rec.result(info(False, f"interrupted (KeyboardInterrupt) after t = {t_last:.6g} s"))
-        raise
-    return rec.result(info(True))
+def _rk4_loop(rhs, y, k1, times, substeps: int, check, sample, stats) -> None:
+    """Fixed-step RK4, ``substeps`` steps per output period, each first stage k1 the sample's ẏ."""
+    for i in range(1, len(times)):
+        y = rk4_steps(rhs, times[i - 1], y, times[i], substeps, k1=k1, check=check)
+        stats["steps"] += substeps
+        k1 = sample(i, y)
 
 
 def _scipy_loop(method, rhs, y0, times, rtol, atol, max_step, max_steps, check, sample, stats):
@@ -448,6 +426,144 @@ def _scipy_loop(method, rhs, y0, times, rtol, atol, max_step, max_steps, check, 
             i += 1
 
 
+def simulate(
+    controller: Controller,
+    plant: Plant,
+    q0,
+    qd0=None,
+    duration: float = 10.0,
+    *,
+    output_period: float = 1e-3,
+    method: str = DEFAULT_METHOD,
+    rtol: float = 1e-7,
+    atol: float = 1e-9,
+    max_step: float = np.inf,
+    substeps: int = 1,
+    qd_max: float = 1e3,
+    theta_max: float = 1e6,
+    theta_true=None,
+    max_steps: int = 500_000,
+    on_sample: Callable[[float, Sample], None] | None = None,
+) -> SimulationResult:
+    """Simulate the continuous closed loop from (q0, q̇0, θ̂(0) = controller.theta_hat0).
+
+    Args:
+        controller: any :class:`~rac.controllers.Controller` (its ``theta_hat`` is not touched).
+        plant: the simulated arm, a :class:`~rac.sim.Plant` with the controller's n joints; it
+            must implement :meth:`~rac.sim.Plant.acceleration`.
+        q0, qd0: initial joint state (n,) (qd0 defaults to zeros).
+        duration: s.
+        output_period: sampling period of the result (s).
+        method: one of :data:`rac.sim.integrate.METHODS` (default ``"LSODA"``; ``"dopri5"``
+            means ``"RK45"``).
+        rtol, atol: tolerances of the error-controlled methods.
+        max_step: largest step of the error-controlled methods (s).
+        substeps: ``rk4`` steps per output period.
+        qd_max: bound on |q̇_i| (rad/s or m/s); exceeding it is divergence.
+        theta_max: bound on |θ̂_i|; exceeding it is divergence.
+        theta_true: the plant's θ in the controller's parameterisation, for V; by default
+            ``plant.true_parameters(controller.regressor)``.
+        max_steps: budget of integrator steps; exceeding it stops the run with
+            SimulationDivergedError (a stiff or discontinuous closed loop).
+        on_sample: called as ``on_sample(t, sample)`` after each recorded sample.
+
+    The fast paths: where the plant describes its dynamics as plain data
+    (:meth:`~rac.sim.Plant.rigid_body_dynamics`: a plain :class:`~rac.sim.PinocchioPlant`, no
+    torque limiter, no disturbance), the right-hand side binds that acceleration once, and if
+    the controller offers a fused right-hand side for it
+    (:meth:`~rac.controllers.Controller.closed_loop_rhs`: a natively running
+    AdaptiveController), ẏ is one call (the same values bit for bit); ``info["native_rhs"]``
+    says whether it was used. Otherwise ``controller.rates`` and ``plant.acceleration``.
+    The described parameters (friction, armature, inertias) are read once, at the start:
+    changing them during the run (from ``on_sample``) raises ArgumentError; a plant that
+    changes is a disturbance or a subclass.
+
+    Raises:
+        SimulationDivergedError: see the module docstring (with ``partial`` results).
+        ArgumentError: the plant's parameters changed during the run (checked every
+            :data:`PLANT_CHECK_EVERY` samples and at the end).
+        LimitError: the plant has a torque-rate limit (it needs a sampled loop).
+    """
+    n = _joints(controller, plant)
+    method = canonical_method(method)
+    if plant.torque_rate_limit is not None:
+        raise LimitError("the plant has a torque-rate limit (torque_rate_limit), which needs a sampled loop: "
+                         "use simulate_sampled, or drop the limit for the continuous simulate")
+    substeps = chk.integer(substeps, "substeps", 1)
+    rtol, atol = chk.positive(rtol, "rtol"), chk.positive(atol, "atol")
+    max_step = chk.positive(max_step, "max_step", allow_inf=True)
+    qd_max, theta_max = _bounds(qd_max, theta_max, on_sample)
+    max_steps = chk.integer(max_steps, "max_steps", 1)
+    q0, qd0, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, output_period,
+                                        "output_period")
+    hint = (f" (fixed-step rk4 with h = {output_period / substeps:.3g} s is unstable here: raise substeps, or "
+            f"use an error-controlled method such as {DEFAULT_METHOD})") if method == "rk4" else ""
+    check = _Checks(n, qd_max, theta_max, hint)
+    rec = _Recorder(controller, plant, times, theta_true, on_sample)
+    stats = {"steps": 0, "nfev": 0}
+
+    dynamics = plant.rigid_body_dynamics()  # the fast path, or None: the plant's own acceleration
+    accel = plant.acceleration if dynamics is None else dynamics.acceleration_function()
+    rhs = _python_rhs(controller, accel, check, stats, n)
+    fused = None if dynamics is None else _fused_rhs(controller, dynamics)
+    if fused is not None:  # controller and plant in one call; the Python path for what it refuses
+        rhs = _with_fused(fused, rhs, 2 * n + controller.p, stats)
+    sample = _Sampler(controller, rec, accel, check, _PlantWatch(plant, dynamics), times)
+
+    info = _RunInfo({"method": method, "rtol": rtol if method != "rk4" else None,
+                     "atol": atol if method != "rk4" else None, "substeps": substeps if method == "rk4" else None},
+                    lambda: {"steps_accepted": stats["steps"], "rhs_evaluations": stats["nfev"],
+                             "native_rhs": fused is not None})
+    y = np.concatenate([q0, qd0, controller.theta_hat0])
+
+    def loop():
+        check(0.0, y)
+        k1 = sample(0, y)
+        if method == "rk4":
+            _rk4_loop(rhs, y, k1, times, substeps, check, sample, stats)
+        else:
+            _scipy_loop(method, rhs, y, times, rtol, atol, max_step, max_steps, check, sample, stats)
+
+    return _run(rec, times, info, loop)
+
+
+# -- the sampled torque loop ---------------------------------------------------------------------------------
+#: the default control period of simulate_sampled, s (1 kHz)
+DEFAULT_DT = 1e-3
+
+
+def _control_period(dt, period) -> float:
+    """dt, or the deprecated ``period`` keyword (with a DeprecationWarning); the default 1 ms."""
+    if period is not None:
+        if dt is not None:
+            raise ArgumentError("give the control period as dt only (period is its deprecated name)")
+        warnings.warn("simulate_sampled(period=...) is deprecated: the control period is dt (s), as in "
+                      "Controller.step and Plant.advance", DeprecationWarning, stacklevel=3)
+        return period
+    return DEFAULT_DT if dt is None else dt
+
+
+def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float, check: _Checks,
+                  rec: _Recorder) -> None:
+    """``controller.step`` at each sample but the last (a pure evaluation), the plant advanced by dt."""
+    last = len(times) - 1
+    for k, t in enumerate(times):
+        check(t, np.concatenate([q, qd, controller.theta_hat]))
+        th = controller.theta_hat.copy()
+        if k == last:
+            rec.record(t, q, qd, th, _evaluate(controller.evaluate, t, q, qd, th))
+            break
+        try:
+            tau = controller.step(t, q, qd, dt)
+        except SingularJacobianError as exc:
+            raise _singular(t, q, exc) from exc
+        except NonFiniteError as exc:
+            raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
+        rec.record(t, q, qd, th, controller.last_output)
+        q, qd = plant.advance(t, q, qd, tau, dt)
+        rec.applied(k, plant.last_applied_torque)
+
+
 def simulate_sampled(
     controller: Controller,
     plant: Plant,
@@ -455,71 +571,50 @@ def simulate_sampled(
     qd0=None,
     duration: float = 1.0,
     *,
-    period: float = 1e-3,
+    dt: float | None = None,
     qd_max: float = 1e3,
     theta_max: float = 1e6,
     theta_true=None,
     on_sample: Callable[[float, Sample], None] | None = None,
+    period: float | None = None,
 ) -> SimulationResult:
-    """Simulate a sampled torque loop: ``controller.step`` every ``period`` s, τ held
+    """Simulate a sampled torque loop: ``controller.step`` every control period ``dt`` s, τ held
     (zero-order hold) while the plant advances itself (:meth:`rac.sim.Plant.advance`).
 
     This is how the controller runs on a real arm; compare with :func:`simulate`
-    (the continuous closed loop) to see what sampling costs. ``controller.theta_hat``
-    is reset to θ̂(0) first and holds the final estimate afterwards. The result has one
-    sample per period: what ``step`` returned (its ``last_output``); ``theta_hat[k]``
-    is the estimate used for ``tau[k]``. The last sample is a pure evaluation (no step).
+    (the continuous closed loop) to see what sampling costs. ``plant.reset()`` and
+    ``controller.reset()`` are called first (θ̂ back to θ̂(0)); ``controller.theta_hat``
+    holds the final estimate afterwards. The result has one sample per period: what
+    ``step`` returned (its ``last_output``); ``theta_hat[k]`` is the estimate used for
+    ``tau[k]``; the signal ``tau_applied`` is the plant's ``last_applied_torque`` after
+    each period, where the plant reports it. The last sample is a pure evaluation (no step).
+
+    Args:
+        controller, plant, q0, qd0, duration, qd_max, theta_max, theta_true, on_sample: as
+            for :func:`simulate`.
+        dt: the control period, s (default 1e-3: 1 kHz).
+        period: deprecated name of ``dt`` (a DeprecationWarning; removed in the next release).
+
+    ``info["dt"]`` (and, for metrics that read it, ``info["period"]``) is the control period.
 
     Raises:
         SimulationDivergedError: non-finite state, |q̇| or |θ̂| above the bounds, or a
             singular Jacobian, with the time and the partial result.
+        LimitError: the plant declares a torque-rate limit that its ``advance`` cannot
+            apply (:mod:`rac.sim.plant`), or advances by integrating a rate-limited
+            plant's acceleration: the limit would be lost.
     """
-    n = _joints(controller)
-    qd_max = chk.positive(qd_max, "qd_max", allow_inf=True)
-    theta_max = chk.positive(theta_max, "theta_max", allow_inf=True)
-    if on_sample is not None:
-        chk.callable_arg(on_sample, "on_sample", "(t, sample)")
-    q, qd, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, period)
+    dt = _control_period(dt, period)
+    n = _joints(controller, plant)
+    qd_max, theta_max = _bounds(qd_max, theta_max, on_sample)
+    q, qd, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, dt, "the control period",
+                                      " (s, argument dt)")
     check = _Checks(n, qd_max, theta_max)
     rec = _Recorder(controller, plant, times, theta_true, on_sample)
     controller.reset()
-    if hasattr(plant, "reset"):
-        plant.reset()  # a plant's torque-rate limiter starts afresh
-    wall0 = time.perf_counter()
-
-    def info(complete: bool, reason: str | None = None) -> dict:
-        d = {"method": f"sampled {period:g} s", "period": period, "plant_substeps": getattr(plant, "substeps", None),
-             "steps_accepted": len(times) - 1, "wall_time_s": time.perf_counter() - wall0, "complete": complete}
-        if reason is not None:
-            d["reason"] = reason
-        return d
-
-    quiet = warnings.catch_warnings()  # effort excursions are reported in the result, not warned per step
-    quiet.__enter__()
-    warnings.simplefilter("ignore", EffortLimitWarning)
-    try:
-        for k, t in enumerate(times):
-            check(t, np.concatenate([q, qd, controller.theta_hat]))
-            th = controller.theta_hat.copy()
-            if k == len(times) - 1:
-                rec.record(t, q, qd, th, _evaluate(controller, t, q, qd, th))
-                break
-            try:
-                tau = controller.step(t, q, qd, period)
-            except SingularJacobianError as exc:
-                raise _singular(t, q, exc) from exc
-            except NonFiniteError as exc:
-                raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
-            rec.record(t, q, qd, th, controller.last_output)
-            q, qd = plant.advance(t, q, qd, tau, period)
-            rec.applied(k, getattr(plant, "last_applied_torque", None))
-    except SimulationDivergedError as err:
-        err.partial = rec.result(info(False, str(err)))
-        raise
-    except KeyboardInterrupt as exc:
-        t_last = float(times[rec.count - 1]) if rec.count else 0.0
-        exc.partial = rec.result(info(False, f"interrupted (KeyboardInterrupt) after t = {t_last:.6g} s"))
-        raise
-    finally:
-        quiet.__exit__(None, None, None)
-    return rec.result(info(True))
+    plant.reset()  # a plant's torque-rate limiter starts afresh
+    info = _RunInfo({"method": f"sampled {dt:g} s", "period": dt, "dt": dt, "plant_substeps": plant.substeps},
+                    lambda: {"steps_accepted": len(times) - 1})
+    with warnings.catch_warnings():  # effort excursions are reported in the result, not warned per step
+        warnings.simplefilter("ignore", EffortLimitWarning)
+        return _run(rec, times, info, lambda: _sampled_loop(controller, plant, q, qd, times, dt, check, rec))

@@ -48,7 +48,7 @@ from ..errors import PlantMismatchError, PlantOptionError, RobotLoadError
 from ..robot import Robot
 from ..robot.limits import TorqueLimiter, effort_limiter
 from .pinocchio_plant import PinocchioPlant
-from .plant import Plant
+from .plant import Plant, rate_limited
 
 #: MuJoCo integrators by name (MuJoCo's ``mjtIntegrator``)
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
@@ -135,7 +135,8 @@ class MuJoCoPlant(Plant):
         integrator: one of :data:`INTEGRATORS` (default ``"RK4"``).
         torque_limits: saturate τ at the URDF's effort limits (True), at given limits
             (scalar or (n,), N m), or not (False).
-        torque_rate_limit: in a sampled loop, limit |τ̇_i| (N m/s; libfranka: 1000).
+        torque_rate_limit: in a sampled loop, limit |τ̇_i| (N m/s; libfranka: 1000), applied by
+            :meth:`advance` (:meth:`acceleration` then raises LimitError, :mod:`rac.sim.plant`).
         enforce_joint_limits: let MuJoCo enforce the URDF position limits (hard stops);
             default False (excursions are reported, as with the Pinocchio plant).
         check_states: number of random states for the load-time comparison (>= 1).
@@ -151,6 +152,9 @@ class MuJoCoPlant(Plant):
         check_errors: the largest relative differences found at load time
             (``{"M": ..., "bias": ..., "gravity": ...}``).
         last_applied_torque: (n,) the torque applied over the last :meth:`advance`.
+
+    :meth:`rigid_body_dynamics` is None (the plant's dynamics are MuJoCo's, not a
+    description of Pinocchio's): :func:`rac.simulate` calls :meth:`acceleration`.
 
     Raises:
         RobotLoadError: no URDF, or MuJoCo's compiler rejects it (say, a singular inertia).
@@ -292,17 +296,6 @@ class MuJoCoPlant(Plant):
         return worst
 
     # -- Plant interface -----------------------------------------------------------------
-    def reset(self) -> None:
-        """Forget the torque-rate limiter's previous output (a sampled loop calls this first)."""
-        if self.limiter is not None:
-            self.limiter.reset()
-        self.last_applied_torque = None
-
-    @property
-    def torque_rate_limit(self):
-        """The torque-rate limit (n,) N m/s, or None."""
-        return None if self.limiter is None else self.limiter.rate
-
     def _set(self, d, t, q, qd, tau):
         d.time = t
         d.qpos[self._qadr] = q
@@ -311,8 +304,15 @@ class MuJoCoPlant(Plant):
         d.qfrc_applied[self._vadr] = tau
 
     def acceleration(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q̈ (n,) from MuJoCo's forward dynamics under τ (effort-saturated if enabled), damping and friction."""
+        """q̈ (n,) from MuJoCo's forward dynamics under τ (effort-saturated if enabled), damping and friction.
+
+        Raises:
+            LimitError: the plant has a torque-rate limit, which acts only across the periods of
+                :meth:`advance` (see :mod:`rac.sim.plant`).
+        """
         if self.limiter is not None:
+            if self.limiter.rate is not None:
+                raise rate_limited(self)
             tau = self.limiter.saturate(tau)
         self._set(self._query, t, q, qd, tau)
         self._mj.mj_forward(self.mj_model, self._query)

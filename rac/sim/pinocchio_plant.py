@@ -22,8 +22,10 @@ from .. import _checks as chk
 from .._checks import as_vector
 from ..errors import PlantOptionError
 from ..robot import Robot
+from ..robot.dynamics import RigidBodyDynamics
 from ..robot.limits import TorqueLimiter, effort_limiter
-from .plant import Plant
+from .plant import Plant, rate_limited
+
 
 
 def add_payload(model: pin.Model, robot: Robot, mass: float, frame: str | None) -> str:
@@ -61,11 +63,13 @@ class PinocchioPlant(Plant):
             ``model.armature``; URDF has no such field).
         torque_limits: saturate τ at the URDF's effort limits (True), at given limits
             (scalar or (n,), N m), or not (False, default).
-        torque_rate_limit: in a sampled loop, limit |τ̇_i| (N m/s; libfranka: 1000); the
-            continuous :func:`rac.simulate` refuses a plant with one.
+        torque_rate_limit: in a sampled loop, limit |τ̇_i| (N m/s; libfranka: 1000), applied by
+            :meth:`advance`; the continuous :func:`rac.simulate` refuses a plant with one, and
+            its :meth:`acceleration` raises LimitError (:mod:`rac.sim.plant`).
 
     After each :meth:`advance`, ``last_applied_torque`` (n,) is the torque the plant
-    applied over the period.
+    applied over the period. :meth:`rigid_body_dynamics` describes the plain plant (no
+    limiter, no disturbance) for :func:`rac.simulate`'s fast path.
     """
 
     def __init__(
@@ -109,23 +113,19 @@ class PinocchioPlant(Plant):
         self.last_applied_torque: np.ndarray | None = None
 
     @property
-    def torque_rate_limit(self):
-        """The torque-rate limit (n,) N m/s, or None."""
-        return None if self.limiter is None else self.limiter.rate
-
-    def reset(self) -> None:
-        """Forget the torque-rate limiter's previous output (a sampled loop calls this first)."""
-        if self.limiter is not None:
-            self.limiter.reset()
-        self.last_applied_torque = None
-
-    @property
     def model(self) -> pin.Model:
         return self.robot.model
 
     def acceleration(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """q̈ (n,) by ABA under τ (effort-saturated if enabled), friction and disturbance."""
+        """q̈ (n,) by ABA under τ (effort-saturated if enabled), friction and disturbance.
+
+        Raises:
+            LimitError: the plant has a torque-rate limit, which acts only across the periods of
+                :meth:`advance` (see :mod:`rac.sim.plant`).
+        """
         if self.limiter is not None:
+            if self.limiter.rate is not None:
+                raise rate_limited(self)
             tau = self.limiter.saturate(tau)
         return self._acceleration(t, q, qd, tau)
 
@@ -145,29 +145,17 @@ class PinocchioPlant(Plant):
         z = rk4_steps(f, t, np.concatenate([q, qd]), t + dt, self.substeps)
         return z[:n], z[n:]
 
-    def _parameters_fingerprint(self) -> bytes:
-        """The plant's parameters as the simulator's fast paths read them once, at the start of a run
-        (friction, armature, the bodies' inertias): :func:`rac.simulate` compares this during the run
-        and refuses a plant changed under it instead of ignoring the change."""
-        from .._native import _inertia_rows
-
-        return (np.asarray(self.friction, dtype=float).tobytes() + np.asarray(self.model.armature).tobytes()
-                + _inertia_rows(self.model).tobytes())
-
-    def _rhs_acceleration(self):
-        """:meth:`acceleration` as the simulators' closed-loop right-hand side calls it, bound once:
-        ``(t, q, qd, tau) -> q̈``, the same values without the per-call look-ups (and without
-        friction when there is none). None with a torque limiter or a disturbance, or in a subclass
-        that overrides the dynamics: the right-hand side then calls :meth:`acceleration`."""
+    def rigid_body_dynamics(self) -> RigidBodyDynamics | None:
+        """q̈ = ABA(model, q, q̇, τ − f q̇) as plain data (the plant's model, data and friction, not
+        copies: a change to them shows in its ``fingerprint``), or None with a torque limiter or a
+        disturbance, or in a subclass that overrides the dynamics (:meth:`acceleration` or
+        ``_acceleration``): :func:`rac.simulate` then calls :meth:`acceleration`."""
         cls = type(self)
         if (self.limiter is not None or self.disturbance is not None
                 or cls.acceleration is not PinocchioPlant.acceleration
                 or cls._acceleration is not PinocchioPlant._acceleration):
             return None
-        aba, model, data, friction = pin.aba, self.robot.model, self.robot.data, self.friction
-        if not friction.any():  # τ - 0 q̇ is τ
-            return lambda t, q, qd, tau: aba(model, data, q, qd, tau)
-        return lambda t, q, qd, tau: aba(model, data, q, qd, tau - friction * qd)
+        return RigidBodyDynamics(self.robot.model, self.robot.data, self.friction)
 
     def _acceleration(self, t, q, qd, tau):
         u = tau - self.friction * qd

@@ -23,6 +23,8 @@ from ..errors import ResultFileError
 from ..io import atomic_writer
 
 FORMAT = "rac.SimulationResult/2"
+#: the signal name of a pose run's desired rotation (N, 3, 3) (:meth:`rac.controllers.Controller.desired_rotation`)
+DESIRED_ROTATION = "R_d"
 _OLD_FORMATS = ("rac.SimulationResult/1",)
 
 
@@ -34,7 +36,8 @@ class SimulationResult:
         t: (N,) s.   q, qd: (N, n).   tau: (N, n) the torque the controller returned.
         theta_hat: (N, p) the estimate used for ``tau`` at that sample.
         x: (N, k) task position (k = m, or 3 for a pose task).   x_d: (N, k).
-        e: (N, m) task error.
+        e: (N, m) task error. A controller without a task (its outputs carry no x, x_d, e)
+            gives empty (N, 0) arrays for the three.
         signals: named signals the controller returned at each sample, (N, ...) each;
             ``V`` is Theorem 1's Lyapunov function when the plant's θ was known; ``R_d``
             (N, 3, 3) the desired rotation of a pose task (:attr:`R_d`).
@@ -72,11 +75,11 @@ class SimulationResult:
     @property
     def R_d(self) -> np.ndarray | None:
         """Desired end-effector rotation (N, 3, 3) of a pose run (the desired pose is (x_d, R_d)), or None."""
-        return self.signals.get("R_d")
+        return self.signals.get(DESIRED_ROTATION)
 
     @property
     def limits(self) -> dict:
-        """Per-joint position, velocity and effort limit figures (see :func:`rac.sim.limits.limit_report`)."""
+        """Per-joint position, velocity and effort limit figures (see :func:`rac.sim.limits.limit_report`): the one limit report."""
         return self.info.get("limits", {})
 
     # the adaptive law's signals, by their old attribute names
