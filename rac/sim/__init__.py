@@ -1,4 +1,11 @@
-"""Simulation: the Plant interface and plants, integrators, closed-loop drivers, results."""
+"""Simulation: the Plant interface (and PlantWrapper) and plants, integrators, closed-loop drivers, results.
+
+The drivers (:mod:`rac.sim.drivers`) use only what :class:`Plant` and
+:class:`rac.controllers.Controller` declare. Layer: ``rac.sim`` may import ``rac.controllers``,
+``rac.analysis``, ``rac.task``, ``rac.robot`` and the shared modules, never ``rac.viz``,
+``rac.experiments``, ``rac.cli`` nor the native core ``rac._native`` (its backends reach it
+through the Controller hooks).
+"""
 
 from .drivers import Sample, simulate, simulate_sampled
 from .integrate import DEFAULT_METHOD, METHODS
@@ -14,6 +21,7 @@ def __getattr__(name):  # MuJoCoPlant needs the optional extra `mujoco`: import 
 
         return MuJoCoPlant
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 __all__ = ["DEFAULT_METHOD", "METHODS", "MuJoCoPlant", "PinocchioPlant", "TorqueLimiter", "Plant", "PlantWrapper",
            "Sample", "SimulationResult", "simulate", "simulate_sampled"]

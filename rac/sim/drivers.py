@@ -96,8 +96,9 @@ class _Recorder:
     def _alloc(self, t: float, out: ControllerOutput):
         """Size the arrays from the first output; returns the first R_d (or None)."""
         N = len(self.times)
-        full = lambda a: None if a is None else np.full((N,) + np.shape(a), np.nan)  # noqa: E731
-        self.tau, self.x, self.x_d, self.e = full(out.tau), full(out.x), full(out.x_d), full(out.e)
+        full = lambda a: np.full((N,) + np.shape(a), np.nan)  # noqa: E731
+        task = lambda a: None if a is None else full(a)  # noqa: E731  (x, x_d, e: optional)
+        self.tau, self.x, self.x_d, self.e = full(out.tau), task(out.x), task(out.x_d), task(out.e)
         self.signals = {k: full(v) for k, v in out.signals.items()}
         self.signals["V"] = np.full(N, np.nan)
         R = self.ctrl.desired_rotation(t, out)
@@ -386,6 +387,16 @@ class _Sampler:
         return None
 
 
+def _continuous_loop(method, rhs, y, times, check, sample, stats, substeps, rtol, atol, max_step, max_steps):
+    """Integrate from y at times[0], recording every output time (the first sample's ẏ is RK4's first stage)."""
+    check(0.0, y)
+    k1 = sample(0, y)
+    if method == "rk4":
+        _rk4_loop(rhs, y, k1, times, substeps, check, sample, stats)
+    else:
+        _scipy_loop(method, rhs, y, times, rtol, atol, max_step, max_steps, check, sample, stats)
+
+
 def _rk4_loop(rhs, y, k1, times, substeps: int, check, sample, stats) -> None:
     """Fixed-step RK4, ``substeps`` steps per output period, each first stage k1 the sample's ẏ."""
     for i in range(1, len(times)):
@@ -515,16 +526,8 @@ def simulate(
                     lambda: {"steps_accepted": stats["steps"], "rhs_evaluations": stats["nfev"],
                              "native_rhs": fused is not None})
     y = np.concatenate([q0, qd0, controller.theta_hat0])
-
-    def loop():
-        check(0.0, y)
-        k1 = sample(0, y)
-        if method == "rk4":
-            _rk4_loop(rhs, y, k1, times, substeps, check, sample, stats)
-        else:
-            _scipy_loop(method, rhs, y, times, rtol, atol, max_step, max_steps, check, sample, stats)
-
-    return _run(rec, times, info, loop)
+    return _run(rec, times, info, lambda: _continuous_loop(method, rhs, y, times, check, sample, stats, substeps,
+                                                           rtol, atol, max_step, max_steps))
 
 
 # -- the sampled torque loop ---------------------------------------------------------------------------------
