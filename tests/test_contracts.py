@@ -260,9 +260,12 @@ def test_a_wrapper_of_a_rate_limited_plant_honours_the_limit_or_is_refused(rpr):
     np.testing.assert_array_equal(wrapped.q, bare.q)
     np.testing.assert_array_equal(wrapped.signal("tau_applied"), bare.signal("tau_applied"))
     assert wrapped.limits["applied"] == bare.limits["applied"]
-    # a wrapper of the user's that advances the inner plant: the limit acts (the applied torque is unknown)
+    # a wrapper of the user's that advances the inner plant: the limit acts (the applied torque is unknown,
+    # and the result says so)
     stepping = simulate_sampled(ctrl, SteppingWrapper(_rate_limited(rpr)), Q0, **kw)
     np.testing.assert_array_equal(stepping.q, bare.q)
+    assert "tau_applied" not in stepping.signals and "last_applied_torque" in stepping.info["not_recorded"]["tau_applied"]
+    assert "tau_applied" not in bare.info["not_recorded"]  # (V: the PD controller has no regressor)
     # ... one that integrates the inner acceleration: refused, with what would be lost
     with pytest.raises(LimitError, match="torque-rate limit.*lose the limit"):
         simulate_sampled(ctrl, DelegatingPlant(_rate_limited(rpr)), Q0, **kw)
@@ -286,8 +289,12 @@ def test_a_wrapper_keeps_V_and_the_fast_path(rpr):
     assert np.isfinite(res.V).all()
     np.testing.assert_array_equal(res.q, ref.q)
     np.testing.assert_array_equal(res.V, ref.V)
+    assert "not_recorded" not in res.info
     limited = simulate(Limited(ctrl, effort=1e4), plant, q0, duration=0.2)
     assert np.isfinite(limited.V).all() and limited.theta_true is not None
+    # a plant that does not know its parameters: no V, and the result says why
+    blind = simulate(ctrl, DelegatingPlant(plant), q0, duration=0.05)
+    assert "V" not in blind.signals and "true_parameters" in blind.info["not_recorded"]["V"]
     np.testing.assert_allclose(limited.q, ref.q, atol=1e-9)
 
 

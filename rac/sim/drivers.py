@@ -20,7 +20,10 @@ controller's :meth:`~rac.controllers.Controller.desired_rotation`.
 A run that leaves the admissible region (non-finite state, |q̇| or |θ̂| above a
 bound, a singular Jacobian, a failing or collapsing integrator step) stops with
 :class:`~rac.errors.SimulationDivergedError`, which says when and why and carries
-the result up to the last good sample. Joint-limit excursions of the plant are not
+the result up to the last good sample. What a run could not record is said in
+``info["not_recorded"]`` (``V``: the controller has no regressor or Lyapunov function, or
+the plant does not know its parameters; ``tau_applied``: the plant's ``advance`` did not
+report the torque it applied), never silently left out. Joint-limit excursions of the plant are not
 errors: they are counted and reported in the result (``info["limits"]``: position,
 velocity and effort excursions per joint, and the plant's torque saturation,
 see :func:`rac.sim.limits.limit_report`).
@@ -72,10 +75,12 @@ class _Recorder:
     controller's ``desired_rotation`` gives one at the first sample.
     """
 
-    def __init__(self, controller: Controller, plant: Plant, times: np.ndarray, theta_true, on_sample):
+    def __init__(self, controller: Controller, plant: Plant, times: np.ndarray, theta_true, on_sample,
+                 sampled: bool = False):
         self.ctrl, self.plant, self.times = controller, plant, times
-        self.theta_true = theta_true
+        self.theta_true, self.no_V = _true_parameters(controller, plant, theta_true)
         self.on_sample = on_sample
+        self.sampled = sampled  # a sampled loop: the plant reports the torque it applied
         n, p, N = controller.n, controller.p, len(times)
         self.q = np.empty((N, n))
         self.qd = np.empty((N, n))
@@ -149,6 +154,13 @@ class _Recorder:
         applied = None if self.tau_applied is None else cut(self.tau_applied)
         if applied is not None:
             signals["tau_applied"] = applied
+        missing = {}  # what the run could not record, and why (the contracts' fallbacks, said)
+        if "V" not in signals and N:
+            missing["V"] = self.no_V or "the controller's lyapunov() gave None (it has no Lyapunov function)"
+        if self.sampled and applied is None and N > 1:
+            missing["tau_applied"] = "the plant's advance() did not report the torque it applied (last_applied_torque)"
+        if missing:
+            info["not_recorded"] = missing
         info["limits"] = limit_report(self.times[:N], q, cut(self.qd), cut(self.tau), self.plant, applied,
                                       signals.get("tau_unlimited"))
         return SimulationResult(
@@ -248,10 +260,8 @@ def _joints(controller, plant) -> int:
     return n
 
 
-def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: float, period: float,
-           name: str, what: str = " (s)"):
-    """Validated initial state (copies), the plant's θ for V, and the output times (every ``period`` s,
-    the argument ``name``)."""
+def _start(controller: Controller, q0, qd0, duration: float, period: float, name: str, what: str = " (s)"):
+    """Validated initial state (copies) and the output times (every ``period`` s, the argument ``name``)."""
     n = controller.n
     q0 = controller.robot.check_q(q0, "q0").copy()
     qd0 = np.zeros(n) if qd0 is None else controller.robot.check_q(qd0, "qd0").copy()
@@ -260,15 +270,23 @@ def _start(controller: Controller, plant: Plant, q0, qd0, theta_true, duration: 
     if period > duration:
         raise chk.bad(name, period, f"<= duration = {duration:g} s")
     check_memory(controller, duration, period)
-    if theta_true is None:
-        theta_true = plant.true_parameters(controller.regressor)
-    if theta_true is not None:
-        theta_true = np.asarray(theta_true, dtype=float)
-        if theta_true.shape != (controller.p,):
-            theta_true = None  # the plant's parameterisation is not the controller's
     n_out = int(round(duration / period)) + 1
     times = np.arange(n_out) * period
-    return q0, qd0, theta_true, times
+    return q0, qd0, times
+
+
+def _true_parameters(controller: Controller, plant: Plant, theta_true):
+    """(the plant's θ in the controller's parameterisation or None, why it is None or None)."""
+    if theta_true is None:
+        if controller.regressor is None:
+            return None, "the controller has no regressor (Controller.regressor is None)"
+        theta_true = plant.true_parameters(controller.regressor)
+        if theta_true is None:
+            return None, "the plant does not know its parameters in the controller's regressor (true_parameters)"
+    theta_true = np.asarray(theta_true, dtype=float)
+    if theta_true.shape != (controller.p,):  # the plant's parameterisation is not the controller's
+        return None, f"the plant's parameters have shape {theta_true.shape}, not the controller's ({controller.p},)"
+    return theta_true, None
 
 
 def _bounds(qd_max, theta_max, on_sample) -> tuple[float, float]:
@@ -505,8 +523,7 @@ def simulate(
     max_step = chk.positive(max_step, "max_step", allow_inf=True)
     qd_max, theta_max = _bounds(qd_max, theta_max, on_sample)
     max_steps = chk.integer(max_steps, "max_steps", 1)
-    q0, qd0, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, output_period,
-                                        "output_period")
+    q0, qd0, times = _start(controller, q0, qd0, duration, output_period, "output_period")
     hint = (f" (fixed-step rk4 with h = {output_period / substeps:.3g} s is unstable here: raise substeps, or "
             f"use an error-controlled method such as {DEFAULT_METHOD})") if method == "rk4" else ""
     check = _Checks(n, qd_max, theta_max, hint)
@@ -610,10 +627,9 @@ def simulate_sampled(
     dt = _control_period(dt, period)
     n = _joints(controller, plant)
     qd_max, theta_max = _bounds(qd_max, theta_max, on_sample)
-    q, qd, theta_true, times = _start(controller, plant, q0, qd0, theta_true, duration, dt, "the control period",
-                                      " (s, argument dt)")
+    q, qd, times = _start(controller, q0, qd0, duration, dt, "the control period", " (s, argument dt)")
     check = _Checks(n, qd_max, theta_max)
-    rec = _Recorder(controller, plant, times, theta_true, on_sample)
+    rec = _Recorder(controller, plant, times, theta_true, on_sample, sampled=True)
     controller.reset()
     plant.reset()  # a plant's torque-rate limiter starts afresh
     info = _RunInfo({"method": f"sampled {dt:g} s", "period": dt, "dt": dt, "plant_substeps": plant.substeps},
