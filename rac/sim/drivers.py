@@ -386,21 +386,22 @@ class _PlantWatch:
 
 
 class _Sampler:
-    """Records sample i at state y (the controller's ``output`` there); returns ẏ there from it."""
+    """Records sample i at state y (the controller's ``output`` there); returns ẏ there from it if
+    ``with_ydot`` (RK4's first stage)."""
 
     def __init__(self, controller: Controller, rec: _Recorder, accel, check: _Checks, watch: _PlantWatch,
                  times: np.ndarray):
         self.output, self.rec, self.accel, self.check, self.watch = controller.output, rec, accel, check, watch
         self.times, self.last, self.n = times, len(times) - 1, controller.n
 
-    def __call__(self, i: int, y: np.ndarray, rate: bool = True):
+    def __call__(self, i: int, y: np.ndarray, with_ydot: bool = True):
         t, n = self.times[i], self.n
         if i % PLANT_CHECK_EVERY == 0 or i == self.last:
             self.watch(t)
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
         out = _evaluate(self.output, t, q, qd, th, self.check, y)  # evaluate's values, fast
         self.rec.record(t, q, qd, th, out)
-        if rate:
+        if with_ydot:
             return np.concatenate((qd, self.accel(t, q, qd, out.tau), out.theta_hat_dot))
         return None
 

@@ -33,6 +33,10 @@ loop, so only an ``advance`` can apply it. The rule every plant follows:
 delegates every member to ``inner`` (robot, limits, limiter, rate limit, reset, advance,
 the torque applied, mass matrix, true parameters and, while it leaves the dynamics alone,
 the fast path), so that nothing of the inner plant is lost; it overrides what it changes.
+A plant written otherwise (holding another plant as an attribute) is a plant of its own:
+what it does not declare takes the defaults here, and a result says what that left out
+(``info["not_recorded"]``: no ``V`` without :meth:`~Plant.true_parameters`, no
+``tau_applied`` without :attr:`~Plant.last_applied_torque`; ``info["native_rhs"]``).
 """
 
 from __future__ import annotations
