@@ -3,6 +3,11 @@
 * :mod:`.paper`: the configuration (:class:`PaperConfig`) and the section 6.6 run.
 * :mod:`.section6`: every experiment of section 6 and :func:`reproduce_all` (``rac reproduce``).
 * :mod:`.report`: report.md, one row per claim, and the errata.
+* :mod:`.metrics`: what every metrics.json shares (format, RMS window).
+* :mod:`.arm`: any arm (``rac simulate``); :mod:`.bench`: ``rac bench``.
+
+May import every layer below it (viz, sim, controllers, analysis, task, robot and the shared
+modules); only :mod:`rac.cli` imports it.
 """
 
 from .paper import PaperConfig, adaptive_metrics, build_adaptive, run_adaptive

@@ -2,6 +2,10 @@
 
 Importing this package does not import meshcat; the viewer classes are loaded on
 first use, so that ``rac`` works without the extra.
+
+The viewer only reads results or listens to a run: it may import the simulation layer and
+those below it (sim, controllers, analysis, task, robot, shared modules), never the
+experiments or the command line.
 """
 
 from __future__ import annotations
