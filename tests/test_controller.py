@@ -286,3 +286,31 @@ def test_the_explicit_steps_effort_warning_points_at_the_caller(panda, backend):
         ctrl.step(0.1, q0, np.full(7, 0.2), 1e-3)
     hits = [x for x in w if issubclass(x.category, EffortLimitWarning)]
     assert hits and hits[0].filename == __file__
+
+
+def test_only_the_native_backend_imports_the_native_core():
+    """In the adaptive package (its __init__ included, which import-linter's package-wide contract
+    cannot single out), only native.py imports rac._native; and rac._native imports nothing of rac."""
+    import ast
+    from pathlib import Path
+
+    import rac
+
+    root = Path(rac.__file__).parent
+
+    def imports(path, package):
+        out = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                out |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
+                mod = ".".join(base + ([node.module] if node.module else []))
+                out |= {mod} | {f"{mod}.{a.name}" for a in node.names}
+        return out
+
+    for path in sorted((root / "controllers" / "adaptive").glob("*.py")):
+        uses = any(m == "rac._native" or m.startswith("rac._native.") for m in imports(path, "rac.controllers.adaptive"))
+        assert uses == (path.name == "native.py"), path.name
+    leaf = imports(root / "_native" / "__init__.py", "rac._native") | imports(root / "_native" / "build.py", "rac._native")
+    assert not {m for m in leaf if m.startswith("rac.") and not m.startswith("rac._native")}, leaf

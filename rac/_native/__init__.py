@@ -14,8 +14,6 @@ Pinocchio models, never rac objects. What it offers:
   ValueError names a joint it does not implement).
 * :func:`make_core`: the compiled ``Core`` from the fields of its ``CoreParams`` by name
   (:func:`model_struct`: a ``ModelArrays``, e.g. for ``Core.set_plant``).
-* :func:`closed_loop`: transitional, for a simulator that does not yet ask the controller's
-  ``closed_loop_rhs`` hook itself (duck-typed; to be removed with that caller).
 
 The one backend that uses it is :mod:`rac.controllers.adaptive.native`, which describes an
 :class:`~rac.controllers.AdaptiveController` to it through its parts' ``native_spec()``.
@@ -188,30 +186,3 @@ def _require():
     if _core is None:
         raise RuntimeError(unavailable_reason())
     return _core
-
-
-def closed_loop(ctrl, plant):
-    """Transitional, for a simulator that does not call the controller's ``closed_loop_rhs`` hook
-    itself yet: (f, "") with ``f`` = ``ctrl.closed_loop_rhs(description of plant)``, or (None, reason).
-
-    Duck-typed (this leaf imports nothing of rac): the plant describes itself through
-    ``rigid_body_dynamics()`` when it has it; a plain PinocchioPlant without it (no torque
-    limiter, no disturbance) is described from its model and friction.
-    """
-    hook = getattr(ctrl, "closed_loop_rhs", None)
-    if hook is None or getattr(ctrl, "_native", None) is None:
-        return None, "the controller does not run natively"
-    describe = getattr(plant, "rigid_body_dynamics", None)
-    if describe is not None:
-        dynamics = describe()
-    elif type(plant).__name__ == "PinocchioPlant" and plant._rhs_acceleration() is not None:
-        from types import SimpleNamespace
-
-        dynamics = SimpleNamespace(model=plant.model, data=plant.model.createData(),
-                                   friction=np.asarray(plant.friction, dtype=float))
-    else:
-        dynamics = None
-    if dynamics is None:
-        return None, "the plant is not a plain PinocchioPlant (no torque limiter, no disturbance)"
-    f = hook(dynamics)
-    return (f, "") if f is not None else (None, "the controller's closed_loop_rhs declined this plant")

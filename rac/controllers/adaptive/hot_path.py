@@ -13,7 +13,7 @@ read (:meth:`HotPath.materialize`). ``tests/test_fast_path.py`` pins this path t
 ``evaluate`` (1e-12); a change to the law goes into both, through the controller's shared
 ``_torque`` (eq. (18)) and ``_rate`` (eq. (22)) where possible.
 
-Imports: numpy, pinocchio, and rac's task, controllers and errors layers; never ``rac._native``.
+Imports: numpy, pinocchio, rac.task and its sibling modules in rac.controllers; never ``rac._native``.
 """
 
 from __future__ import annotations
