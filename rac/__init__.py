@@ -4,7 +4,8 @@ Implements Luo, Ahmad & Zribi, "Adaptive control of kinematically redundant
 robots" (Purdue TR-EE 92-22, 1992) on Pinocchio models.
 """
 
-from .controllers import AdaptiveController, AdaptiveOutput, Controller, ControllerOutput, NiemeyerSlotineController
+from .controllers import (AdaptiveController, AdaptiveOutput, Controller, ControllerOutput, ControllerWrapper,
+                          NiemeyerSlotineController)
 from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundError, RobotLoadError, ShapeError,
                      SimulationDivergedError, SingularJacobianError, TrajectoryError, UnknownFrameError, UnknownRobotError,
                      UnsupportedModelError)
@@ -14,7 +15,7 @@ from .task.redundancy import Damping
 from .robot.regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
 from .robot import Robot, load_robot
 from .robot.rpr import RPRRegressor
-from .sim import PinocchioPlant, Plant, Sample, SimulationResult, simulate, simulate_sampled
+from .sim import PinocchioPlant, Plant, PlantWrapper, Sample, SimulationResult, simulate, simulate_sampled
 from .task.tasks import PlanarPosition, Pose, Position, make_task
 from .task.trajectories import Circle, Fixed, FromCallable, Line, MinimumJerk, PosePath
 from .controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
@@ -22,10 +23,10 @@ from .controllers.weighting import Constant, Exponential, PaperWeighting, Power,
 __version__ = "0.1.0"
 
 __all__ = [
-    "AdaptiveController", "NiemeyerSlotineController", "AdaptiveOutput", "Controller", "ControllerOutput", "PinocchioPlant", "Sample", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
+    "AdaptiveController", "NiemeyerSlotineController", "AdaptiveOutput", "Controller", "ControllerOutput", "ControllerWrapper", "PinocchioPlant", "Sample", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
     "make_task", "Quadratic", "paper_objective", "PinocchioRegressor", "RPRRegressor", "BaseParameters",
     "base_parameters", "standard_regressor", "Constant", "Power", "Exponential", "PaperWeighting", "Saturated",
-    "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "simulate", "simulate_sampled", "SimulationResult",
+    "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "PlantWrapper", "simulate", "simulate_sampled", "SimulationResult",
     "RacError", "GainError", "NotRedundantError", "RobotFileNotFoundError", "RobotLoadError", "ShapeError",
     "SimulationDivergedError", "SingularJacobianError", "UnknownFrameError", "UnknownRobotError",
     "UnsupportedModelError", "TrajectoryError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",
