@@ -4,21 +4,38 @@ Implements Luo, Ahmad & Zribi, "Adaptive control of kinematically redundant
 robots" (Purdue TR-EE 92-22, 1992) on Pinocchio models.
 """
 
-from .controllers import (AdaptiveController, AdaptiveOutput, Controller, ControllerOutput, ControllerWrapper,
-                          NiemeyerSlotineController)
-from .errors import (GainError, NotRedundantError, RacError, RobotFileNotFoundError, RobotLoadError, ShapeError,
-                     SimulationDivergedError, SingularJacobianError, TrajectoryError, UnknownFrameError, UnknownRobotError,
-                     UnsupportedModelError)
+from .controllers import (
+    AdaptiveController,
+    AdaptiveOutput,
+    Controller,
+    ControllerOutput,
+    ControllerWrapper,
+    NiemeyerSlotineController,
+)
 from .controllers.gains import Gains, shaped_gains
-from .task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
-from .task.redundancy import Damping
-from .robot.regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
+from .controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
+from .errors import (
+    GainError,
+    NotRedundantError,
+    RacError,
+    RobotFileNotFoundError,
+    RobotLoadError,
+    ShapeError,
+    SimulationDivergedError,
+    SingularJacobianError,
+    TrajectoryError,
+    UnknownFrameError,
+    UnknownRobotError,
+    UnsupportedModelError,
+)
 from .robot import Robot, load_robot
+from .robot.regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
 from .robot.rpr import RPRRegressor
 from .sim import PinocchioPlant, Plant, PlantWrapper, Sample, SimulationResult, simulate, simulate_sampled
+from .task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
+from .task.redundancy import Damping
 from .task.tasks import PlanarPosition, Pose, Position, make_task
 from .task.trajectories import Circle, Fixed, FromCallable, Line, MinimumJerk, PosePath
-from .controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
 
 __version__ = "0.1.0"
 

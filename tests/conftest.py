@@ -1,9 +1,8 @@
 import numpy as np
 import pytest
+from helpers import PANDA_FINGERS
 
 from rac.robot import load_robot
-
-from helpers import PANDA_FINGERS
 
 
 @pytest.fixture(scope="session")

@@ -9,9 +9,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
 from pages import si_values, table
-from rac.controllers.adaptation import (C_MIN, auto_inertia_scale, implicit_increment, velocity_loop_number)
+
+from rac.controllers.adaptation import C_MIN, auto_inertia_scale, implicit_increment, velocity_loop_number
 from rac.errors import GainError
 from rac.experiments.paper import PaperConfig, build_adaptive
 
@@ -225,9 +225,9 @@ def test_hot_path_implicit_step_equals_the_evaluate_version(config, rpr, panda, 
     equal the evaluate-based implicit_step to 1e-12 over 45 samples (the automatic c is refreshed
     every AUTO_REFRESH = 20 samples and after a reset, which happens at sample 30)."""
     from rac.controllers import AdaptiveController
-    from rac.task.objectives import Quadratic
     from rac.robot.regressor import PinocchioRegressor, base_parameters
     from rac.robot.rpr import paper_transform
+    from rac.task.objectives import Quadratic
     from rac.task.tasks import Position
     from rac.task.trajectories import Circle
 

@@ -3,14 +3,14 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
-
 from pages import si_value, table, value_after
-from rac.task import objectives, trajectories
+
 from rac.cli import main
 from rac.errors import NotRedundantError
 from rac.experiments.arm import ArmConfig, ExperimentConfigError, arm_metrics, run_arm
 from rac.experiments.paper import adaptive_metrics
 from rac.sim import SimulationResult
+from rac.task import objectives, trajectories
 
 
 def _rms_last(res, window):

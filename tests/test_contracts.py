@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rac.controllers import AdaptiveController, Controller, ControllerOutput, NiemeyerSlotineController
+from rac.controllers import Controller, ControllerOutput, NiemeyerSlotineController
 from rac.controllers.base import ControllerWrapper
 from rac.controllers.saturation import Limited
 from rac.errors import ArgumentError, LimitError

@@ -2,16 +2,16 @@ import numpy as np
 import pytest
 
 from rac.controllers import AdaptiveController
+from rac.controllers.lyapunov import lyapunov_rate
+from rac.controllers.weighting import Constant
 from rac.errors import GainError, ShapeError, SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.controllers.lyapunov import lyapunov_rate
-from rac.task.objectives import Quadratic, paper_objective
-from rac.sim import PinocchioPlant as Plant
 from rac.robot.rpr import THETA_PAPER, RPRRegressor
+from rac.sim import PinocchioPlant as Plant
 from rac.sim import simulate, simulate_sampled
+from rac.task.objectives import Quadratic, paper_objective
 from rac.task.tasks import PlanarPosition
 from rac.task.trajectories import Circle
-from rac.controllers.weighting import Constant
 
 
 def _ctrl(rpr, **kw):
@@ -133,10 +133,11 @@ def test_regressor_must_fit_robot(panda):
 
 def _panda_setup(panda, kind):
     import pinocchio as pin
+
+    from rac.controllers.weighting import PaperWeighting
     from rac.robot.regressor import PinocchioRegressor
     from rac.task.tasks import Pose, Position
     from rac.task.trajectories import FromCallable
-    from rac.controllers.weighting import PaperWeighting
 
     q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
     reg = PinocchioRegressor(panda)
@@ -183,8 +184,8 @@ def test_panda_closed_loop(panda):
 def test_sampled_loop_needs_w_max(rpr):
     """rac.controllers.weighting's claim: at 1 kHz the paper's unbounded w_t destabilises the loop
     (within 0.5 s on this arm), while w capped at safe_w_max(1 ms) keeps it bounded."""
-    from rac.errors import SimulationDivergedError
     from rac.controllers.weighting import PaperWeighting, Saturated, safe_w_max
+    from rac.errors import SimulationDivergedError
 
     dt = 1e-3
     ctrl, plant, q0 = build_adaptive(PaperConfig())

@@ -14,10 +14,10 @@ import pytest
 
 from rac.controllers import AdaptiveController, Controller, ControllerOutput, NiemeyerSlotineController
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.task.objectives import Quadratic
-from rac.task.redundancy import pseudo_inverse
 from rac.robot.rpr import THETA_PAPER, RPRRegressor
 from rac.sim import PinocchioPlant, Plant, simulate, simulate_sampled
+from rac.task.objectives import Quadratic
+from rac.task.redundancy import pseudo_inverse
 from rac.task.tasks import PlanarPosition
 from rac.task.trajectories import Circle
 

@@ -17,12 +17,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import central_difference, concrete_subclasses, module_classes_with
 
 import rac.task.trajectories as trajectories
-from rac.task.tasks import Pose, PlanarPosition, Position, Task
 from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, Weighting
-
-from helpers import central_difference, concrete_subclasses, module_classes_with
+from rac.task.tasks import PlanarPosition, Pose, Position, Task
 
 # -- examples -----------------------------------------------------------------------------
 TASK_EXAMPLES = {

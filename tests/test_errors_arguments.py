@@ -8,11 +8,11 @@ from hypothesis import strategies as st
 
 import rac
 from rac.cli import main
+from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 from rac.errors import ArgumentError, GainError, RacError, RobotLoadError, ShapeError
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.sim import PinocchioPlant, simulate, simulate_sampled
 from rac.task.trajectories import Circle, Fixed, FromCallable, MinimumJerk
-from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 
 
 @pytest.fixture(scope="module")

@@ -7,17 +7,21 @@ import warnings
 
 import numpy as np
 import pytest
+from pages import table, text, value_after
 
 import rac
-from pages import table, text, value_after
 from rac.cli import main
-from rac.errors import (EffortLimitWarning, IntegratorStalledError, NonFiniteError, ResourceError,
-                        SimulationDivergedError)
+from rac.errors import (
+    EffortLimitWarning,
+    IntegratorStalledError,
+    NonFiniteError,
+    ResourceError,
+    SimulationDivergedError,
+)
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.sim import simulate
 from rac.sim._guards import check_memory, record_bytes
 from rac.sim.excursions import limit_excursions, summary
-
 
 
 def _guard(name: str) -> str:

@@ -14,15 +14,15 @@ import pinocchio as pin
 import pytest
 
 from rac.controllers import AdaptiveController, Controller
+from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 from rac.errors import EffortLimitWarning, ShapeError, SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.task.objectives import Quadratic, Zero, paper_objective
 from rac.robot.regressor import PinocchioRegressor, base_parameters
 from rac.robot.rpr import RPRRegressor, paper_transform
 from rac.sim import PinocchioPlant, simulate
+from rac.task.objectives import Quadratic, Zero, paper_objective
 from rac.task.tasks import PlanarPosition, Pose, Position
 from rac.task.trajectories import Circle, Fixed, FromCallable, MinimumJerk
-from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 
 # random states at the paper gains ask for torques beyond URDF effort limits: the warning is expected here
 pytestmark = pytest.mark.filterwarnings("ignore::rac.errors.EffortLimitWarning")

@@ -5,14 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from pages import si_value, table
+
+import rac
 from rac import AdaptiveController, Circle, PinocchioPlant, PinocchioRegressor, Position, Quadratic, simulate_sampled
 from rac.controllers.adaptation import velocity_loop_number
-from rac.errors import GainError, SimulationDivergedError
 from rac.controllers.gains import adaptation_gain, max_dt, shaped_gains, velocity_gain
+from rac.errors import GainError, SimulationDivergedError
 from rac.robot import load_robot
-import rac
 
 Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
 

@@ -3,13 +3,13 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from pages import si_value, table
 
 import rac
-from pages import si_value, table
 from rac.controllers.saturation import Limited
 from rac.errors import LimitError
-from rac.sim import PinocchioPlant, SimulationResult, simulate, simulate_sampled
 from rac.robot.limits import TorqueLimiter
+from rac.sim import PinocchioPlant, SimulationResult, simulate, simulate_sampled
 from rac.sim.limits import limit_report
 
 Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])

@@ -4,8 +4,9 @@ import pytest
 
 pytest.importorskip("mujoco")
 
-import rac  # noqa: E402
 from pages import si_value, table  # noqa: E402
+
+import rac  # noqa: E402
 from rac.errors import PlantMismatchError, PlantOptionError, RobotLoadError  # noqa: E402
 from rac.robot import Robot, load_robot  # noqa: E402
 from rac.sim import PinocchioPlant, simulate_sampled  # noqa: E402

@@ -16,11 +16,10 @@ from rac import _native
 from rac.controllers import AdaptiveController
 from rac.errors import SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.task.objectives import Quadratic
-from rac.robot.regressor import PinocchioRegressor
-from rac.sim import PinocchioPlant, simulate
 from rac.robot.dynamics import RigidBodyDynamics
-from rac.sim import drivers
+from rac.robot.regressor import PinocchioRegressor
+from rac.sim import PinocchioPlant, drivers, simulate
+from rac.task.objectives import Quadratic
 from rac.task.tasks import Pose, Position
 from rac.task.trajectories import Circle, Fixed
 

@@ -2,13 +2,12 @@
 
 import numpy as np
 import pytest
+from helpers import rpr_config
 
 from rac import GainError, NiemeyerSlotineController, PinocchioPlant, RPRRegressor, ShapeError
 from rac.robot.regressor import PinocchioRegressor
 from rac.task.tasks import PlanarPosition, Position
 from rac.task.trajectories import Circle
-
-from helpers import rpr_config
 
 
 def _rpr_ctrl(rpr, **kw):

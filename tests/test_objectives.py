@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import module_classes_with
 
 import rac.task.objectives as objectives
 from rac.errors import GainError, ShapeError
 from rac.task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, fd_hessian, paper_objective
 from rac.task.tasks import PlanarPosition, Pose, Position
-
-from helpers import module_classes_with
 
 
 def _rosen(q):

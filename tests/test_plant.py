@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from rac.errors import ShapeError
-from rac.sim import PinocchioPlant as Plant
 from rac.robot.rpr import theta_from_masses, theta_from_robot
+from rac.sim import PinocchioPlant as Plant
 
 
 def test_plant_is_aba_with_friction_and_disturbance(rpr, rng):

@@ -1,11 +1,11 @@
 import numpy as np
 import pytest
+from helpers import rpr_config
 
 from rac.errors import SingularJacobianError
-from rac.task.redundancy import null_space_basis, redundancy
 from rac.robot.rpr import paper_null_vector
-from rac.task.tasks import PlanarPosition, Position, Pose
-from helpers import rpr_config
+from rac.task.redundancy import null_space_basis, redundancy
+from rac.task.tasks import PlanarPosition, Pose, Position
 
 
 def _check_identities(J, N):
@@ -91,12 +91,12 @@ def test_singular_jacobian_raises(rpr):
 
 
 # -- damped mode ------------------------------------------------------------------------------
+from rac.controllers.references import compute_references  # noqa: E402
+from rac.controllers.weighting import PaperWeighting  # noqa: E402
 from rac.errors import GainError  # noqa: E402
 from rac.task.objectives import Quadratic  # noqa: E402
 from rac.task.redundancy import Damping, damped_pseudo_inverse, pseudo_inverse  # noqa: E402
-from rac.controllers.references import compute_references  # noqa: E402
 from rac.task.trajectories import Line  # noqa: E402
-from rac.controllers.weighting import PaperWeighting  # noqa: E402
 
 DAMPING = Damping(threshold=0.1, max_damping=0.05)
 

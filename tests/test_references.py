@@ -1,10 +1,10 @@
 import numpy as np
 
-from rac.task.objectives import Quadratic, paper_objective
 from rac.controllers.references import compute_references, reference_velocity
+from rac.controllers.weighting import PaperWeighting
+from rac.task.objectives import Quadratic, paper_objective
 from rac.task.tasks import PlanarPosition, Position
 from rac.task.trajectories import Circle
-from rac.controllers.weighting import PaperWeighting
 
 
 def _refs(task, traj, obj, wfun, t, q, qd, gamma=3.0, lam=-0.7):

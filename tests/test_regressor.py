@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
+from helpers import rpr_config
 
 from rac.robot.regressor import PinocchioRegressor, base_parameters, standard_regressor
 from rac.robot.rpr import THETA_PAPER, RPRRegressor, paper_transform
-from helpers import rpr_config
 
 
 def _reference_torque(robot, q, qd, v, a):

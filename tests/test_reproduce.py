@@ -5,8 +5,8 @@ import sys
 
 import numpy as np
 import pytest
-
 from pages import si_value, si_values, table, value_after
+
 from rac.cli import main
 from rac.experiments import report as report_mod
 from rac.experiments.section6 import EXPERIMENTS

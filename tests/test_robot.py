@@ -2,12 +2,17 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yourdfpy
+from helpers import rpr_config
 
-from rac.errors import (RobotFileNotFoundError, RobotLoadError, UnknownFrameError, UnknownRobotError,
-                        UnsupportedModelError)
+from rac.errors import (
+    RobotFileNotFoundError,
+    RobotLoadError,
+    UnknownFrameError,
+    UnknownRobotError,
+    UnsupportedModelError,
+)
 from rac.robot import builtin_urdf, load_robot
 from rac.robot.rpr import THETA_PAPER, paper_inertia, paper_kinematics, theta_from_masses
-from helpers import rpr_config
 
 
 def test_rpr_structure(rpr):

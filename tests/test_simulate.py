@@ -1,12 +1,12 @@
 import numpy as np
 import pytest
 
+from rac.controllers.lyapunov import lyapunov_rate
+from rac.controllers.weighting import Constant
 from rac.errors import SimulationDivergedError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.controllers.lyapunov import lyapunov_rate
 from rac.robot.rpr import THETA_PAPER
 from rac.sim import SimulationResult, simulate
-from rac.controllers.weighting import Constant
 
 
 @pytest.fixture(scope="module")
@@ -120,9 +120,9 @@ def test_singular_jacobian_stops_the_run_with_time_and_place(rpr):
     """H pulling the arm to r1 = 0, φ2 = π/2 (singular, section 6.1) along the self-motion
     manifold of a fixed target: the run stops there and says when and where."""
     from rac.controllers import AdaptiveController
-    from rac.task.objectives import Quadratic
-    from rac.sim import PinocchioPlant as Plant
     from rac.robot.rpr import RPRRegressor
+    from rac.sim import PinocchioPlant as Plant
+    from rac.task.objectives import Quadratic
     from rac.task.tasks import PlanarPosition
     from rac.task.trajectories import Fixed
 

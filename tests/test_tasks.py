@@ -1,10 +1,10 @@
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import rpr_config
 
 from rac.errors import NotRedundantError, ShapeError, UnknownFrameError
 from rac.task.tasks import PlanarPosition, Pose, Position, make_task
-from helpers import rpr_config
 
 EPS = 1e-6
 

@@ -11,8 +11,14 @@ import pinocchio as pin
 import pytest
 
 from rac.cli import main
-from rac.errors import (RacError, RunFileError, RunFileNotFoundError, ViewerDisconnectedError, ViewerError,
-                        ViewerUnavailableError)
+from rac.errors import (
+    RacError,
+    RunFileError,
+    RunFileNotFoundError,
+    ViewerDisconnectedError,
+    ViewerError,
+    ViewerUnavailableError,
+)
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.robot import load_robot
 from rac.robot.rpr import Q0_PAPER, from_paper
@@ -420,7 +426,7 @@ def test_reproduce_view_streams_the_paper_run(tmp_path, capsys):
 def test_self_motion_animation_from_a_given_path(viewer):
     """A manifold traced elsewhere, given as (s, q(s)): an open path plays there and back, so
     the animation has twice its duration in frames."""
-    from rac.viz.animate import animate_self_motion, SELF_MOTION_RATE
+    from rac.viz.animate import SELF_MOTION_RATE, animate_self_motion
 
     path = animation_path(PlanarPosition(load_robot("rpr"), "ee"), Q0, ds=0.02)
     n = animate_self_motion(viewer, (path.s, path.q), viewer.ee_position(Q0), fps=30)

@@ -14,9 +14,9 @@ from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.robot import load_robot
 from rac.robot.rpr import Q0_PAPER, from_paper
 from rac.sim import simulate
-from rac.viz.server import wait_for_browser
 from rac.viz.meshcat_viewer import MeshcatViewer
 from rac.viz.screenshot import HeadlessBrowser, find_chromium, screenshot
+from rac.viz.server import wait_for_browser
 from rac.viz.stream import LivePublisher, path_points
 
 W, H = 480, 360

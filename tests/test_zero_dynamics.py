@@ -6,10 +6,10 @@ import pytest
 from scipy.optimize import minimize_scalar
 
 from rac import GainError, ShapeError, SingularJacobianError, paper_objective
-from rac.task.redundancy import pseudo_inverse
-from rac.robot.rpr import R2, from_paper, to_paper
-from rac.task.tasks import PlanarPosition, Pose, Position
 from rac.analysis import zero_dynamics as zd
+from rac.robot.rpr import R2, from_paper, to_paper
+from rac.task.redundancy import pseudo_inverse
+from rac.task.tasks import PlanarPosition, Pose, Position
 
 Q0 = from_paper(np.array([0.3, 0.7, -0.7]))
 

@@ -12,8 +12,8 @@ def add_parser(sub) -> None:
 
 
 def run(a) -> int:
-    from ..robot.regressor import base_parameters
     from ..robot import load_robot
+    from ..robot.regressor import base_parameters
 
     robot = load_robot(a.robot, locked_joints=a.lock or ())
     print(robot.summary())

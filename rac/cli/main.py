@@ -21,8 +21,8 @@ import os
 import sys
 import traceback
 
-from .commands import COMMANDS
 from ..errors import RacError, SimulationDivergedError
+from .commands import COMMANDS
 
 EXIT_OK = 0
 EXIT_FAILURE = 1

@@ -8,8 +8,8 @@ from dataclasses import fields
 from ..errors import SimulationDivergedError
 from ..experiments.section6 import EXPERIMENTS, RUNS
 from ..sim.integrate import DEFAULT_METHOD, METHODS
-from ._view import add_view_argument, paper_view
 from ._args import finite_float, fraction, nonnegative_float, positive_float, positive_int
+from ._view import add_view_argument, paper_view
 
 #: the rac files a reproduce run writes in --out (besides the manifest run.json, report.md and the figures)
 OUTPUTS = ("metrics.json", "zero_dynamics.npz") + tuple(f"{name}.npz" for name in RUNS)

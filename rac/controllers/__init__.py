@@ -5,8 +5,8 @@ Niemeyer and Slotine's scheme of section 6.5 (``niemeyer_slotine.py``).
 It may import the layers below it (rac.analysis, rac.task, rac.robot and the shared modules);
 only the adaptive law's native backend (``adaptive/native.py``) imports the native core ``rac._native``."""
 
-from .base import Controller, ControllerOutput, ControllerWrapper
 from .adaptive import AdaptiveController, AdaptiveOutput
+from .base import Controller, ControllerOutput, ControllerWrapper
 from .niemeyer_slotine import NiemeyerSlotineController, NiemeyerSlotineOutput
 
 __all__ = ["AdaptiveController", "AdaptiveOutput", "Controller", "ControllerOutput", "ControllerWrapper",

@@ -35,9 +35,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .adaptation import velocity_loop_number
 from .. import _checks as chk
 from ..errors import GainError, ShapeError
+from .adaptation import velocity_loop_number
 
 #: default velocity-loop number κ = T λ_max(M⁻¹K_r)
 KAPPA = 0.1

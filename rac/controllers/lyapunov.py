@@ -14,7 +14,6 @@ from __future__ import annotations
 import numpy as np
 
 
-
 def lyapunov(ctrl, D: np.ndarray, out, theta_hat: np.ndarray,
              theta_true: np.ndarray, Gamma: np.ndarray | None = None) -> float:
     """V of Theorem 1 at one state (D: true inertia (n, n); out: the controller output there)."""

@@ -48,9 +48,9 @@ import numpy as np
 
 from .._checks import as_vector, gain_matrix
 from ..errors import GainError, RacError
+from ..robot import Robot
 from ..task.objectives import Quadratic, check_objective
 from ..task.redundancy import MIN_SINGULAR_VALUE, redundancy
-from ..robot import Robot
 from ..task.tasks import Pose, Task, TaskState
 from .base import Controller, ControllerOutput, check_regressor_fits
 

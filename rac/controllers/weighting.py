@@ -25,8 +25,8 @@ with light wrists, see scripts/panda_loop.py).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 

@@ -32,17 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import sim as _sim
 from ..controllers import AdaptiveController
 from ..controllers.saturation import Limited
+from ..controllers.weighting import Constant, PaperWeighting, Saturated, safe_w_max
 from ..errors import RacError, SimulationDivergedError
-from ..robot.regressor import PinocchioRegressor
 from ..robot import load_robot
 from ..robot.registry import arm_defaults
-from .. import sim as _sim
+from ..robot.regressor import PinocchioRegressor
 from ..sim import PinocchioPlant, SimulationResult
 from ..task.tasks import make_task
 from ..task.trajectories import Circle, FromCallable
-from ..controllers.weighting import Constant, PaperWeighting, Saturated, safe_w_max
 from .metrics import METRICS_FORMAT, RMS_WINDOW, rms_window
 
 

@@ -20,10 +20,10 @@ import pinocchio as pin
 from ..controllers import AdaptiveController
 from ..controllers.adaptive import native_available, native_unavailable_reason
 from ..errors import EffortLimitWarning
-from ..task.objectives import Quadratic
-from ..robot.regressor import PinocchioRegressor
 from ..robot import load_robot
 from ..robot.registry import KNOWN_ROBOTS
+from ..robot.regressor import PinocchioRegressor
+from ..task.objectives import Quadratic
 from ..task.tasks import Pose, Position
 from ..task.trajectories import Circle, Fixed
 

@@ -25,15 +25,15 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..controllers import AdaptiveController
-from ..task.objectives import paper_objective
-from ..sim import PinocchioPlant
+from ..controllers.weighting import PaperWeighting
 from ..robot import load_robot
 from ..robot.rpr import Q0_PAPER, RPRRegressor, from_paper, to_paper
-from ..sim import DEFAULT_METHOD, SimulationResult, simulate
+from ..sim import DEFAULT_METHOD, PinocchioPlant, SimulationResult, simulate
+from ..task.objectives import paper_objective
 from ..task.tasks import PlanarPosition
 from ..task.trajectories import Circle
-from ..controllers.weighting import PaperWeighting
 from .metrics import RMS_WINDOW, rms_window
+
 
 @dataclass
 class PaperConfig:

@@ -40,18 +40,18 @@ from typing import Callable
 
 import numpy as np
 
+from ..analysis import zero_dynamics as zd
 from ..controllers import NiemeyerSlotineController
+from ..controllers.weighting import Constant
 from ..errors import RacError, SimulationDivergedError
 from ..io import atomic_write_text, atomic_writer, check_output_dir
 from ..progress import Progress
-from ..sim.limits import excursions_view, result_report
-from ..task.objectives import paper_objective
 from ..robot import load_robot
 from ..robot.rpr import RPRRegressor, from_paper, to_paper
 from ..sim import PinocchioPlant, SimulationResult, simulate
+from ..sim.limits import excursions_view, result_report
+from ..task.objectives import paper_objective
 from ..task.tasks import PlanarPosition
-from ..controllers.weighting import Constant
-from ..analysis import zero_dynamics as zd
 from . import paper as paper_mod
 from .metrics import METRICS_FORMAT
 from .paper import PaperConfig, adaptive_metrics, build_adaptive

@@ -7,12 +7,12 @@ The drivers (:mod:`rac.sim.drivers`) use only what :class:`Plant` and
 through the Controller hooks).
 """
 
+from ..robot.limits import TorqueLimiter
 from .drivers import Sample, simulate, simulate_sampled
 from .integrate import DEFAULT_METHOD, METHODS
 from .pinocchio_plant import PinocchioPlant
 from .plant import Plant, PlantWrapper
 from .result import SimulationResult
-from ..robot.limits import TorqueLimiter
 
 
 def __getattr__(name):  # MuJoCoPlant needs the optional extra `mujoco`: import it on first use

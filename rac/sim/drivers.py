@@ -40,8 +40,14 @@ import numpy as np
 
 from .. import _checks as chk
 from ..controllers.base import Controller, ControllerOutput
-from ..errors import (ArgumentError, EffortLimitWarning, LimitError, NonFiniteError, SimulationDivergedError,
-                      SingularJacobianError)
+from ..errors import (
+    ArgumentError,
+    EffortLimitWarning,
+    LimitError,
+    NonFiniteError,
+    SimulationDivergedError,
+    SingularJacobianError,
+)
 from ._guards import check_memory, stall_monitor
 from .integrate import DEFAULT_METHOD, canonical_method, rk4_steps, scipy_solver
 from .limits import limit_report

@@ -27,7 +27,6 @@ from ..robot.limits import TorqueLimiter, effort_limiter
 from .plant import Plant, rate_limited
 
 
-
 def add_payload(model: pin.Model, robot: Robot, mass: float, frame: str | None) -> str:
     """Add a point mass (kg) at the origin of ``frame`` to ``model`` (a copy of ``robot.model``).
 

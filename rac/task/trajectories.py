@@ -14,9 +14,9 @@ targets, ω_d and ω̇_d).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
-import math
 
 import numpy as np
 import pinocchio as pin

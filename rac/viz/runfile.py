@@ -12,7 +12,6 @@ from ..robot.registry import RUN_FILE_ROBOTS
 from ..sim.result import SimulationResult
 
 
-
 def load_run(path: str | Path) -> SimulationResult:
     """:meth:`SimulationResult.load` with one clear error per failure.
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 import rac
-from rac.robot.registry import KNOWN_ROBOTS
 from rac.experiments.paper import PaperConfig, build_adaptive
+from rac.robot.registry import KNOWN_ROBOTS
 
 PERIOD = 1e-3
 PANDA_Q0 = np.array(KNOWN_ROBOTS["panda"].q0)

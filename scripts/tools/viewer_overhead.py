@@ -53,8 +53,8 @@ def main() -> None:
                     continue
                 browser = None
                 if case.endswith("Chromium"):  # connected for this run only (it renders on our cores)
-                    from rac.viz.server import wait_for_browser
                     from rac.viz.screenshot import HeadlessBrowser
+                    from rac.viz.server import wait_for_browser
 
                     browser = HeadlessBrowser(v.url, size=(640, 480))
                     if not wait_for_browser(v.server, 60):
