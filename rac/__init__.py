@@ -40,10 +40,12 @@ from .task.trajectories import Circle, Fixed, FromCallable, Line, MinimumJerk, P
 __version__ = "0.1.0"
 
 __all__ = [
-    "AdaptiveController", "NiemeyerSlotineController", "AdaptiveOutput", "Controller", "ControllerOutput", "ControllerWrapper", "PinocchioPlant", "Sample", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
+    "AdaptiveController", "NiemeyerSlotineController", "AdaptiveOutput", "Controller", "ControllerOutput",
+    "ControllerWrapper", "PinocchioPlant", "Sample", "Robot", "load_robot", "PlanarPosition", "Position", "Pose",
     "make_task", "Quadratic", "paper_objective", "PinocchioRegressor", "RPRRegressor", "BaseParameters",
     "base_parameters", "standard_regressor", "Constant", "Power", "Exponential", "PaperWeighting", "Saturated",
-    "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "PlantWrapper", "simulate", "simulate_sampled", "SimulationResult",
+    "safe_w_max", "Circle", "Fixed", "MinimumJerk", "FromCallable", "Plant", "PlantWrapper", "simulate",
+    "simulate_sampled", "SimulationResult",
     "RacError", "GainError", "NotRedundantError", "RobotFileNotFoundError", "RobotLoadError", "ShapeError",
     "SimulationDivergedError", "SingularJacobianError", "UnknownFrameError", "UnknownRobotError",
     "UnsupportedModelError", "TrajectoryError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",

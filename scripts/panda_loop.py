@@ -59,7 +59,8 @@ def run(duration: float = 4.0, dt: float = 1e-3, verbose: bool = True) -> dict:
     out = {"e_max": errors.max(), "e_max_last_1s": last.max(), "step_us": step_time / len(errors) * 1e6,
            "w_max": w_max}
     if verbose:
-        print(f"w_max = {w_max:.3g}; max |e| {out['e_max'] * 1e3:.2f} mm, over the last second {out['e_max_last_1s'] * 1e3:.3f} mm; "
+        print(f"w_max = {w_max:.3g}; max |e| {out['e_max'] * 1e3:.2f} mm, "
+              f"over the last second {out['e_max_last_1s'] * 1e3:.3f} mm; "
               f"controller step {out['step_us']:.1f} us")
     return out
 

@@ -125,7 +125,8 @@ def test_update_options_are_validated(rpr):
 
 # -- docs/sampled-loops.md's tables (slow: 11 sampled runs of 10 s, then 6 noisy ones) ------------
 def _script():
-    spec = importlib.util.spec_from_file_location("sampled_adaptation", ROOT / "scripts" / "tools" / "sampled_adaptation.py")
+    spec = importlib.util.spec_from_file_location("sampled_adaptation",
+                                                  ROOT / "scripts" / "tools" / "sampled_adaptation.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

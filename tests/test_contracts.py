@@ -264,7 +264,8 @@ def test_a_wrapper_of_a_rate_limited_plant_honours_the_limit_or_is_refused(rpr):
     # and the result says so)
     stepping = simulate_sampled(ctrl, SteppingWrapper(_rate_limited(rpr)), Q0, **kw)
     np.testing.assert_array_equal(stepping.q, bare.q)
-    assert "tau_applied" not in stepping.signals and "last_applied_torque" in stepping.info["not_recorded"]["tau_applied"]
+    assert ("tau_applied" not in stepping.signals
+            and "last_applied_torque" in stepping.info["not_recorded"]["tau_applied"])
     assert "tau_applied" not in bare.info["not_recorded"]  # (V: the PD controller has no regressor)
     # ... one that integrates the inner acceleration: refused, with what would be lost
     with pytest.raises(LimitError, match="torque-rate limit.*lose the limit"):

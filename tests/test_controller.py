@@ -117,7 +117,8 @@ def test_step_at_1khz_agrees_with_continuous_run(rpr):
     for dt in (1e-3, 2.5e-4):
         res = simulate_sampled(ctrl, plant, q0, duration=T, dt=dt)
         assert res.t[-1] == pytest.approx(T)
-        gaps.append(max(np.abs(res.q[-1] - cont.q[-1]).max(), 0.1 * np.abs(res.theta_hat[-1] - cont.theta_hat[-1]).max()))
+        gaps.append(max(np.abs(res.q[-1] - cont.q[-1]).max(),
+                        0.1 * np.abs(res.theta_hat[-1] - cont.theta_hat[-1]).max()))
     assert gaps[0] < 2e-3
     assert gaps[1] < gaps[0] / 2.5
     # step() leaves the controller holding the final estimate
@@ -311,7 +312,9 @@ def test_only_the_native_backend_imports_the_native_core():
         return out
 
     for path in sorted((root / "controllers" / "adaptive").glob("*.py")):
-        uses = any(m == "rac._native" or m.startswith("rac._native.") for m in imports(path, "rac.controllers.adaptive"))
+        uses = any(m == "rac._native" or m.startswith("rac._native.")
+                   for m in imports(path, "rac.controllers.adaptive"))
         assert uses == (path.name == "native.py"), path.name
-    leaf = imports(root / "_native" / "__init__.py", "rac._native") | imports(root / "_native" / "build.py", "rac._native")
+    leaf = (imports(root / "_native" / "__init__.py", "rac._native")
+            | imports(root / "_native" / "build.py", "rac._native"))
     assert not {m for m in leaf if m.startswith("rac.") and not m.startswith("rac._native")}, leaf

@@ -68,7 +68,8 @@ WEIGHTING_EXAMPLES = {
 # -- completeness ---------------------------------------------------------------------------
 def test_every_task_has_an_example():
     # rac's own tasks (other test files define user tasks to exercise the generic paths)
-    missing = [c.__name__ for c in concrete_subclasses(Task) if c.__module__.startswith("rac.") and c not in TASK_EXAMPLES]
+    missing = [c.__name__ for c in concrete_subclasses(Task)
+               if c.__module__.startswith("rac.") and c not in TASK_EXAMPLES]
     assert not missing, f"add these Task classes to TASK_EXAMPLES: {missing}"
 
 

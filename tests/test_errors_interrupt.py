@@ -47,7 +47,8 @@ def test_cli_ctrl_c_is_one_line_and_130(tmp_path, capsys, monkeypatch):
     assert main(["reproduce", "--out", str(out), "--only", "adaptive", "--duration", "1"]) == 130
     err = capsys.readouterr().err
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("rac: interrupted; what it computed is in") and "Traceback" not in err
+    assert (len(lines) == 1 and lines[0].startswith("rac: interrupted; what it computed is in")
+            and "Traceback" not in err)
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["complete"] is False and "interrupted" in metrics["reason"]
     assert SimulationResult.load(out / "adaptive.npz").info["complete"] is False

@@ -92,7 +92,8 @@ def _controller(robots, case):
     else:
         x0 = task.value(q0)
         traj = {"circle": Circle(center=tuple(x0 - 0.05 * np.eye(len(x0))[0]), radius=0.05, period=3.0),
-                "fixed": Fixed(x0), "minjerk": MinimumJerk(tuple(x0), tuple(x0 + 0.05), 2.0)}[extra.get("traj", "circle")]
+                "fixed": Fixed(x0),
+                "minjerk": MinimumJerk(tuple(x0), tuple(x0 + 0.05), 2.0)}[extra.get("traj", "circle")]
     if name == "rpr":
         reg = RPRRegressor()
     elif extra.get("reg") == "standard":

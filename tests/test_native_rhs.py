@@ -161,8 +161,8 @@ def test_simulate_with_the_fused_rhs_is_the_python_run(monkeypatch, method):
 def test_a_failure_inside_the_fused_rhs_is_the_python_paths_error(panda, monkeypatch):
     reg = PinocchioRegressor(panda)
     task = Position(panda, "panda_hand_tcp")
-    ctrl = AdaptiveController(task, Fixed(task.value(Q0)), reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0, min_singular_value=10.0,
-                              theta_hat0=reg.parameters_of(panda), backend="native")
+    ctrl = AdaptiveController(task, Fixed(task.value(Q0)), reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0,
+                              min_singular_value=10.0, theta_hat0=reg.parameters_of(panda), backend="native")
     plant = PinocchioPlant(panda)
     f = _fused(ctrl, plant)
     assert f is not None

@@ -192,5 +192,6 @@ def test_manipulability_objective_raises_manipulability_in_self_motion(panda):
         J = task.evaluate(q, np.zeros(7)).J
         return (np.eye(7) - np.linalg.pinv(J) @ J) @ obj.gradient(q)
 
-    assert np.linalg.norm(projected_gradient(res.q[-1])) < 0.1 * np.linalg.norm(projected_gradient(q0))  # 16x smaller after 1 s
+    # 16x smaller after 1 s
+    assert np.linalg.norm(projected_gradient(res.q[-1])) < 0.1 * np.linalg.norm(projected_gradient(q0))
     assert np.linalg.norm(res.e, axis=1).max() < 1e-4

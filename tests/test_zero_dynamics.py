@@ -203,8 +203,9 @@ LINK = """<link name="l{i}"><inertial><origin xyz="0.5 0 0"/><mass value="1"/>
 
 def test_a_closed_self_motion_is_one_loop(tmp_path):
     """A planar 3R arm (unit links) holding its tip at distance 2.54: the wrist's circle (radius 1
-    around the tip) is partly beyond the two first links' reach of 2, so the self-motion is one loop (elbow up, stretched, elbow down, back), with no winding
-    joint. With stop_when_closed the path runs q0 → q0 once."""
+    around the tip) is partly beyond the two first links' reach of 2, so the self-motion is one
+    loop (elbow up, stretched, elbow down, back), with no winding joint. With stop_when_closed
+    the path runs q0 → q0 once."""
     from rac.robot import load_robot
 
     links = "".join(LINK.format(i=i, parent="base" if i == 1 else f"l{i - 1}", x=0 if i == 1 else 1)

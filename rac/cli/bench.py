@@ -7,7 +7,8 @@ from ._args import positive_int
 
 def add_parser(sub) -> None:
     p = sub.add_parser("bench", help="time step/evaluate against rnea (Python and native) and the paper run")
-    p.add_argument("--repeat", type=positive_int, default=2000, help="calls per timing batch (best of 7 batches, best of 3 rounds)")
+    p.add_argument("--repeat", type=positive_int, default=2000,
+                   help="calls per timing batch (best of 7 batches, best of 3 rounds)")
     p.add_argument("--no-sim", action="store_true", help="skip the paper runs")
     p.add_argument("--integrators", action="store_true",
                    help="also run the paper's run with every integration method (about a minute more)")

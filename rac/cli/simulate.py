@@ -25,15 +25,18 @@ def add_parser(sub) -> None:
     p.add_argument("--path", choices=PATHS, default="circle",
                    help="circle (--radius, --period), line or minjerk (--displacement in --move-time)")
     p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position (default for known arms)")
-    p.add_argument("--q0", type=finite_float, nargs="*", help="initial joint positions (default: the arm's, else neutral)")
+    p.add_argument("--q0", type=finite_float, nargs="*",
+                   help="initial joint positions (default: the arm's, else neutral)")
     p.add_argument("--radius", type=positive_float, default=0.1, help="circle radius, m (default 0.1)")
     p.add_argument("--period", type=positive_float, default=4.0, help="circle period, s (default 4)")
     p.add_argument("--displacement", type=finite_float, nargs="+", default=[0.1, 0.0, 0.0],
                    help="line/minjerk: goal - start, m (default 0.1 0 0)")
-    p.add_argument("--move-time", dest="move_time", type=positive_float, default=2.0, help="line/minjerk time, s (default 2)")
+    p.add_argument("--move-time", dest="move_time", type=positive_float, default=2.0,
+                   help="line/minjerk time, s (default 2)")
     p.add_argument("--duration", type=positive_float, default=4.0, help="simulated time, s (default 4)")
     p.add_argument("--kr", type=positive_float, default=100.0, help="K_r = kr * M(q0), 1/s (default 100)")
-    p.add_argument("--gamma-inv", dest="gamma_inv", type=positive_float, default=0.02, help="Gamma^-1 (scalar, default 0.02)")
+    p.add_argument("--gamma-inv", dest="gamma_inv", type=positive_float, default=0.02,
+                   help="Gamma^-1 (scalar, default 0.02)")
     p.add_argument("--gamma", type=positive_float, default=10.0, help="gamma of eq. (9), 1/s (default 10)")
     p.add_argument("--lam", type=nonzero_float, default=-1.0, help="lambda of eq. (9) (default -1)")
     p.add_argument("--objective", choices=OBJECTIVES, default="quadratic", help="null-space H (default quadratic)")
@@ -53,7 +56,8 @@ def add_parser(sub) -> None:
     p.add_argument("--payload", type=nonnegative_float, default=0.0, help="extra mass at the frame in the plant, kg")
     p.add_argument("--armature", type=nonnegative_float, default=0.0, help="plant rotor inertia, kg m^2")
     p.add_argument("--damping", type=nonnegative_float, default=0.0, help="plant joint damping, N m s/rad")
-    p.add_argument("--friction", type=nonnegative_float, default=0.0, help="plant Coulomb friction, N m (--plant mujoco)")
+    p.add_argument("--friction", type=nonnegative_float, default=0.0,
+                   help="plant Coulomb friction, N m (--plant mujoco)")
     p.add_argument("--torque-limits", dest="torque_limits", action="store_true",
                    help="the plant saturates tau at the URDF effort limits")
     p.add_argument("--torque-rate-limit", dest="torque_rate_limit", type=positive_float,
@@ -124,7 +128,8 @@ def run(a) -> int:
           f"{cfg.path} path; {cfg.plant} plant, {loop}")
     if m:
         V = "" if m["lyapunov_initial"] is None else f"; V {m['lyapunov_initial']:.4g} -> {m['lyapunov_final']:.4g}"
-        print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, RMS over the last {m['e_rms_window_s']:.3g} s {m['e_rms_last_5s']:.3e}"
+        print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, "
+              f"RMS over the last {m['e_rms_window_s']:.3g} s {m['e_rms_last_5s']:.3e}"
               f"{V}; {m['wall_time_s']:.1f} s wall")
         lim, names = m["limits"], run_.result.joint_names
         print(f"limits: {summary(lim)}")

@@ -45,9 +45,9 @@ g_i) the loop splits into scalar modes with α_i = T² w² g_i ≥ 0 (α = (ω_f
 So the implicit update needs no cap on w_t, only a sampled velocity loop (κ < 2) and
 c ≤ 4 - 2κ. ``inertia_scale="auto"`` (the default) takes c = min(1, 2 - κ), half that bound,
 from κ = T λ_max(D̂⁻¹ K_r), recomputed every :data:`AUTO_REFRESH` samples (floored at
-:data:`C_MIN`): c = 1 for gains that
-follow the rule κ ≤ 1 of :mod:`rac.controllers.gains`, c = 0.19 for the paper's RPR gains at q0 and
-1 kHz (K_r = 50 I, λ_min(D) = 0.0276 kg m², κ = 1.81). A model inertia that is wrong by D̂ = D / r scales β by 1/r (β < c / r): the
+:data:`C_MIN`): c = 1 for gains that follow the rule κ ≤ 1 of :mod:`rac.controllers.gains`,
+c = 0.19 for the paper's RPR gains at q0 and 1 kHz (K_r = 50 I, λ_min(D) = 0.0276 kg m²,
+κ = 1.81). A model inertia that is wrong by D̂ = D / r scales β by 1/r (β < c / r): the
 update stays stable for a model up to (4 - 2κ)/c times heavier than the arm (2× at
 κ = 1, c = 1); a model lighter than the arm is always on the safe side. The σ-term of
 eq. (23) is applied explicitly; it is a contraction for T σ λ_max(Γ⁻¹) < 2.

@@ -266,7 +266,8 @@ def main(argv=None) -> int:
     import argparse
 
     ap = argparse.ArgumentParser(prog="rac bench", description=__doc__)
-    ap.add_argument("--repeat", type=int, default=2000, help="calls per timing batch (best of 7 batches, best of 3 rounds)")
+    ap.add_argument("--repeat", type=int, default=2000,
+                    help="calls per timing batch (best of 7 batches, best of 3 rounds)")
     ap.add_argument("--no-sim", action="store_true", help="skip the paper runs")
     ap.add_argument("--integrators", action="store_true", help="also run the paper's run with every method")
     a = ap.parse_args(argv)

@@ -56,7 +56,8 @@ class PaperConfig:
     sigma0: float = 20.0
     sigma_width: float = 0.01
     theta_hat0: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
-    # weighting w_t^-1 = k_exp exp(-b t) + k_pow (t + 1)^-c (section 6.6; values in rac.controllers.weighting.PaperWeighting)
+    # weighting w_t^-1 = k_exp exp(-b t) + k_pow (t + 1)^-c
+    # (section 6.6; values in rac.controllers.weighting.PaperWeighting)
     b: float = PaperWeighting.b
     c: float = PaperWeighting.c
     k_exp: float = PaperWeighting.k_exp

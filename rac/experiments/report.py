@@ -401,7 +401,8 @@ def write_report(metrics: dict, path: str | Path, figure_prefix: str = "") -> Pa
         f"* Niemeyer–Slotine (section 6.5): K_D = {cfg.get('ns_K_D')} I, P = {cfg.get('ns_P_low')} I and "
         f"{cfg.get('ns_P_high')} I, λ_s = {cfg.get('ns_lambda_s')} (the printed {cfg.get('ns_lambda_s_printed')} "
         f"is run too), Λ = {cfg.get('ns_Lambda') or cfg.get('gamma')} I (not given), ẋ_r sign "
-        f"\"{cfg.get('ns_error_sign')}\", f = ½qᵀq, â(0) = 0; integrated with {cfg.get('ns_method') or cfg.get('method')} "
+        f"\"{cfg.get('ns_error_sign')}\", f = ½qᵀq, â(0) = 0; "
+        f"integrated with {cfg.get('ns_method') or cfg.get('method')} "
         f"(our law's runs: {cfg.get('method')}).",
         _lambda_s_note(metrics),
         f"* zero dynamics (sections 5, 6.3): manifold traced over s ∈ [−{cfg.get('zd_s_span')}, "

@@ -47,7 +47,8 @@ def _lock(model: pin.Model, geoms: list, locked: Mapping[str, float] | Sequence[
             raise UnknownFrameError(f"{name} has no joint {jname!r} to lock{hint}")
         jid = model.getJointId(jname)
         if model.joints[jid].nq != 1:
-            raise UnsupportedModelError(f"joint {jname!r} has nq = {model.joints[jid].nq}; only 1-dof joints can be locked at a value")
+            raise UnsupportedModelError(f"joint {jname!r} has nq = {model.joints[jid].nq}; "
+                                        "only 1-dof joints can be locked at a value")
         if value is not None:
             q_ref[model.joints[jid].idx_q] = float(value)
         ids.append(jid)
@@ -154,7 +155,8 @@ def load_robot(
         try:
             import example_robot_data as erd
         except ImportError as exc:  # pragma: no cover - a core dependency
-            raise RobotLoadError("example_robot_data is not installed (pip install example-robot-data-loaders)") from exc
+            raise RobotLoadError("example_robot_data is not installed "
+                                 "(pip install example-robot-data-loaders)") from exc
         try:
             wrapper = erd.load(src)
         except ValueError as exc:

@@ -79,7 +79,8 @@ class SimulationResult:
 
     @property
     def limits(self) -> dict:
-        """Per-joint position, velocity and effort limit figures (see :func:`rac.sim.limits.limit_report`): the one limit report."""
+        """Per-joint position, velocity and effort limit figures (see :func:`rac.sim.limits.limit_report`):
+        the one limit report."""
         return self.info.get("limits", {})
 
     # the adaptive law's signals, by their old attribute names

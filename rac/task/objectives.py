@@ -40,7 +40,8 @@ from ..errors import GainError, ShapeError
 HESSIAN_FD_STEP = 6e-6
 
 
-def fd_hessian(gradient: Callable[[np.ndarray], np.ndarray], q: np.ndarray, step: float = HESSIAN_FD_STEP) -> np.ndarray:
+def fd_hessian(gradient: Callable[[np.ndarray], np.ndarray], q: np.ndarray,
+               step: float = HESSIAN_FD_STEP) -> np.ndarray:
     """∇²H (n, n) by central differences of an exact gradient, symmetrised.
 
     Column j is (∇H(q + h e_j) - ∇H(q - h e_j)) / 2h, error O(h²) + O(ε_mach / h)

@@ -231,7 +231,8 @@ def projector_derivative(J: np.ndarray, J_pinv: np.ndarray, J_pinv_dot: np.ndarr
     return -J_pinv_dot @ J - J_pinv @ Jdot
 
 
-def redundancy(J: np.ndarray, Jdot: np.ndarray | None = None, min_singular_value: float = MIN_SINGULAR_VALUE) -> Redundancy:
+def redundancy(J: np.ndarray, Jdot: np.ndarray | None = None,
+               min_singular_value: float = MIN_SINGULAR_VALUE) -> Redundancy:
     """All of J⁺, P_J, (J Jᵀ)⁻¹ and, if J̇ is given, d(J⁺)/dt and Ṗ_J."""
     J_pinv, A = pseudo_inverse(J, min_singular_value)
     P = null_projector(J, J_pinv)

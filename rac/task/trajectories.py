@@ -91,7 +91,8 @@ class Circle:
         object.__setattr__(self, "_cuw", tuple(zip(c.tolist(), u.tolist(), w.tolist())))
 
     @classmethod
-    def through(cls, point, radius: float, period: float, start_angle: float = 0.0, clockwise: bool = False) -> "Circle":
+    def through(cls, point, radius: float, period: float, start_angle: float = 0.0,
+                clockwise: bool = False) -> "Circle":
         """The circle that is at ``point`` at t = 0, at angle ``start_angle`` seen from its centre."""
         p = np.asarray(point, dtype=float)
         d = np.zeros_like(p)

@@ -13,8 +13,8 @@ from __future__ import annotations
 _LAZY = {
     "MeshcatViewer": "meshcat_viewer", "MeshcatServer": "server", "LivePublisher": "stream",
     "path_points": "stream", "animate": "animate", "replay": "animate", "animate_self_motion": "animate",
-    "trace_self_motion": "selfmotion", "SelfMotionPath": "selfmotion", "animation_path": "selfmotion", "load_run": "runfile",
-    "robot_for_run": "runfile",
+    "trace_self_motion": "selfmotion", "SelfMotionPath": "selfmotion", "animation_path": "selfmotion",
+    "load_run": "runfile", "robot_for_run": "runfile",
 }
 
 __all__ = sorted(_LAZY)

@@ -30,7 +30,8 @@ def _summary(run, window: float) -> dict:
     return {"diverged_at": diverged,
             "e_max_late": float(en[late].max()) if late.any() else None,
             "e_rms_late": float(np.sqrt(np.mean(en[late] ** 2))) if late.any() else None,
-            "tau_max": float(np.abs(res.tau).max()), "theta_hat_norm_max": float(np.linalg.norm(res.theta_hat, axis=1).max()),
+            "tau_max": float(np.abs(res.tau).max()),
+            "theta_hat_norm_max": float(np.linalg.norm(res.theta_hat, axis=1).max()),
             "result": res}
 
 

@@ -4,8 +4,10 @@
 
     \\tau &= Y(q, \\dot q, v, a)\\, \\hat\\theta - K_r (\\dot q - v)                      && \\text{(eq. (18))} \\\\
     \\rho &= w_t (\\dot q - v)                                                            && \\text{(eq. (20))} \\\\
-    \\dot{\\hat\\theta} &= -\\Gamma^{-1} Y^T \\rho\\, w_t - \\sigma(t) \\Gamma^{-1} \\hat\\theta  && \\text{(eq. (22))} \\\\
-    \\sigma(t) &= 0 \\text{ if } \\|\\hat\\theta\\| \\le \\bar\\theta, \\; \\sigma_0 \\text{ otherwise} && \\text{(eq. (23))}
+    \\dot{\\hat\\theta} &= -\\Gamma^{-1} Y^T \\rho\\, w_t - \\sigma(t) \\Gamma^{-1} \\hat\\theta
+                                                                                          && \\text{(eq. (22))} \\\\
+    \\sigma(t) &= 0 \\text{ if } \\|\\hat\\theta\\| \\le \\bar\\theta, \\; \\sigma_0 \\text{ otherwise}
+                                                                                          && \\text{(eq. (23))}
 
 with v from eq. (28) and a from eq. (27) and eq. (29) (:mod:`rac.controllers.references`).
 
