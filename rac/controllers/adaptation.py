@@ -71,6 +71,7 @@ from typing import Callable
 import numpy as np
 from scipy.linalg.lapack import dposv as _posv
 
+from .. import _checks as chk
 from ..errors import GainError, ShapeError
 
 UPDATES = ("explicit", "implicit")
@@ -93,21 +94,24 @@ def check_update(update: str, inertia_scale) -> None:
         raise GainError(f"inertia_scale (c of the implicit update) must be 'auto' or in (0, 1], got {inertia_scale}")
 
 
-def velocity_loop_number(K_r: np.ndarray, D: np.ndarray, period: float) -> float:
+@chk.renamed_argument("period", "dt")
+def velocity_loop_number(K_r: np.ndarray, D: np.ndarray, dt: float) -> float:
     """κ = T λ_max(D⁻¹ K_r): the sampled velocity loop needs κ < 2 (module docstring)."""
     L = np.linalg.cholesky(D)
     Li = np.linalg.inv(L)
-    return float(period * np.linalg.eigvalsh(Li @ K_r @ Li.T)[-1])
+    return float(dt * np.linalg.eigvalsh(Li @ K_r @ Li.T)[-1])
 
 
-def auto_inertia_scale(K_r: np.ndarray, D_hat: np.ndarray, period: float) -> float:
+@chk.renamed_argument("period", "dt")
+def auto_inertia_scale(K_r: np.ndarray, D_hat: np.ndarray, dt: float) -> float:
     """c = min(1, (4 - 2κ)/2), half the stability bound c < 4 - 2κ, floored at C_MIN."""
-    kappa = velocity_loop_number(K_r, D_hat, period)
+    kappa = velocity_loop_number(K_r, D_hat, dt)
     return float(min(1.0, max(2.0 - kappa, C_MIN)))
 
 
+@chk.renamed_argument("period", "dt")
 def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.ndarray, D_hat: np.ndarray,
-                       period: float, sigma: float, theta_hat: np.ndarray, inertia_scale: float = 1.0) -> np.ndarray:
+                       dt: float, sigma: float, theta_hat: np.ndarray, inertia_scale: float = 1.0) -> np.ndarray:
     """Δθ̂ (p,) of the implicit update, update (I) of the module docstring.
 
     Args:
@@ -116,22 +120,22 @@ def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.nda
         w: w_t.
         Gamma_inv: Γ⁻¹ (p, p).
         D_hat: model inertia D̂ (n, n), SPD.
-        period: T (s).
+        dt: the control period T (s).
         sigma: σ of eq. (23) at θ̂_k.
         theta_hat: θ̂_k (p,).
         inertia_scale: c in (0, 1].
     """
     PYt = Gamma_inv @ Y.T  # (p, n)
     cD = inertia_scale * D_hat
-    Tw2 = period * w * w
-    S = cD + (period * Tw2) * (Y @ PYt)  # c D̂ + T² w² Y Γ⁻¹ Yᵀ, SPD
+    Tw2 = dt * w * w
+    S = cD + (dt * Tw2) * (Y @ PYt)  # c D̂ + T² w² Y Γ⁻¹ Yᵀ, SPD
     r = cD @ s
     _, x, info = _posv(S, r)  # Cholesky solve, ~1 µs (numpy's solve: ~4 µs of Python around LAPACK)
     if info != 0:  # S not numerically SPD (a user inertia function that is not): LU as before
         x = np.linalg.solve(S, r)
     d = -Tw2 * (PYt @ x)
     if sigma:
-        d -= (period * sigma) * (Gamma_inv @ theta_hat)
+        d -= (dt * sigma) * (Gamma_inv @ theta_hat)
     return d
 
 
