@@ -225,7 +225,7 @@ def test_position_runs_record_no_desired_rotation(adaptive_run, tmp_path):
 def test_desired_rotation_never_forces_a_lazy_output(panda):
     """The native path's outputs compute ``target`` only when read (a Python re-evaluation): the
     recorder's R_d then comes from the trajectory, with the same value, and the output stays lazy."""
-    from rac.controllers.adaptive import _LazyOutput
+    from rac.controllers.adaptive.output import LazyOutput
 
     ctrl, path, q0 = _pose_controller(panda)
     full = ctrl.evaluate(0.2, q0, np.zeros(7), ctrl.theta_hat0)
@@ -233,7 +233,7 @@ def test_desired_rotation_never_forces_a_lazy_output(panda):
     def fill():
         raise AssertionError("the lazy fields were computed")
 
-    lazy = _LazyOutput(fill, tau=full.tau, theta_hat_dot=full.theta_hat_dot, x=full.x, x_d=full.x_d, e=full.e)
+    lazy = LazyOutput(fill, tau=full.tau, theta_hat_dot=full.theta_hat_dot, x=full.x, x_d=full.x_d, e=full.e)
     R_d = ctrl.desired_rotation  # the Controller hook the recorder asks (rac.controllers.base)
     np.testing.assert_allclose(R_d(0.2, lazy), path.sample(0.2)[0].rotation, atol=0)
     np.testing.assert_allclose(R_d(0.2, full), full.target.rotation, atol=0)

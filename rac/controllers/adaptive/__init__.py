@@ -24,8 +24,4 @@ def __getattr__(name):
         warnings.warn("rac.controllers.adaptive.ControlOutput is deprecated: it is AdaptiveOutput now",
                       DeprecationWarning, stacklevel=2)
         return AdaptiveOutput
-    if name == "_LazyOutput":  # the lazy form's old private name
-        from .output import LazyOutput
-
-        return LazyOutput
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
