@@ -1,6 +1,6 @@
 """rac's optional native core (C++ against Pinocchio's headers, nanobind bindings): a leaf.
 
-Build it with ``python -m rac._native.build`` after ``pip install -e ".[native]"``
+pip builds it at install (``pip install -e ".[dev,native]"``: CMakeLists.txt, scikit-build-core)
 (see docs/performance.md). Without it, everything runs in Python.
 
 This package imports nothing of rac: it takes plain data (numbers, arrays, strings) and
