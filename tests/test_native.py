@@ -13,14 +13,14 @@ import pytest
 
 from rac import _native
 from rac.controllers import AdaptiveController
+from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 from rac.errors import NativeFallbackWarning, NativeUnavailableError, ShapeError, SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.task.objectives import Quadratic, Zero
 from rac.robot.regressor import PinocchioRegressor
 from rac.sim import simulate
+from rac.task.objectives import Quadratic, Zero
 from rac.task.tasks import Pose, Position
 from rac.task.trajectories import Circle, Fixed, FromCallable, MinimumJerk
-from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 
 REQUIRED = os.environ.get("RAC_REQUIRE_NATIVE") == "1"
 if not _native.available() and REQUIRED:
