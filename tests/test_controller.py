@@ -315,6 +315,5 @@ def test_only_the_native_backend_imports_the_native_core():
         uses = any(m == "rac._native" or m.startswith("rac._native.")
                    for m in imports(path, "rac.controllers.adaptive"))
         assert uses == (path.name == "native.py"), path.name
-    leaf = (imports(root / "_native" / "__init__.py", "rac._native")
-            | imports(root / "_native" / "build.py", "rac._native"))
+    leaf = set().union(*(imports(f, "rac._native") for f in sorted((root / "_native").glob("*.py"))))
     assert not {m for m in leaf if m.startswith("rac.") and not m.startswith("rac._native")}, leaf
