@@ -2,16 +2,16 @@ import numpy as np
 import pytest
 
 from rac.controllers import AdaptiveController
+from rac.controllers.lyapunov import lyapunov_rate
+from rac.controllers.weighting import Constant
 from rac.errors import GainError, ShapeError, SingularJacobianError
 from rac.experiments.paper import PaperConfig, build_adaptive
-from rac.controllers.lyapunov import lyapunov_rate
-from rac.task.objectives import Quadratic, paper_objective
-from rac.sim import PinocchioPlant as Plant
 from rac.robot.rpr import THETA_PAPER, RPRRegressor
+from rac.sim import PinocchioPlant as Plant
 from rac.sim import simulate, simulate_sampled
+from rac.task.objectives import Quadratic, paper_objective
 from rac.task.tasks import PlanarPosition
 from rac.task.trajectories import Circle
-from rac.controllers.weighting import Constant
 
 
 def _ctrl(rpr, **kw):
@@ -115,9 +115,10 @@ def test_step_at_1khz_agrees_with_continuous_run(rpr):
     assert np.abs(cont.q[-1] - q0).max() > 0.5  # the arm really moves
     gaps = []
     for dt in (1e-3, 2.5e-4):
-        res = simulate_sampled(ctrl, plant, q0, duration=T, period=dt)
+        res = simulate_sampled(ctrl, plant, q0, duration=T, dt=dt)
         assert res.t[-1] == pytest.approx(T)
-        gaps.append(max(np.abs(res.q[-1] - cont.q[-1]).max(), 0.1 * np.abs(res.theta_hat[-1] - cont.theta_hat[-1]).max()))
+        gaps.append(max(np.abs(res.q[-1] - cont.q[-1]).max(),
+                        0.1 * np.abs(res.theta_hat[-1] - cont.theta_hat[-1]).max()))
     assert gaps[0] < 2e-3
     assert gaps[1] < gaps[0] / 2.5
     # step() leaves the controller holding the final estimate
@@ -133,10 +134,11 @@ def test_regressor_must_fit_robot(panda):
 
 def _panda_setup(panda, kind):
     import pinocchio as pin
+
+    from rac.controllers.weighting import PaperWeighting
     from rac.robot.regressor import PinocchioRegressor
     from rac.task.tasks import Pose, Position
     from rac.task.trajectories import FromCallable
-    from rac.controllers.weighting import PaperWeighting
 
     q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
     reg = PinocchioRegressor(panda)
@@ -183,8 +185,8 @@ def test_panda_closed_loop(panda):
 def test_sampled_loop_needs_w_max(rpr):
     """rac.controllers.weighting's claim: at 1 kHz the paper's unbounded w_t destabilises the loop
     (within 0.5 s on this arm), while w capped at safe_w_max(1 ms) keeps it bounded."""
-    from rac.errors import SimulationDivergedError
     from rac.controllers.weighting import PaperWeighting, Saturated, safe_w_max
+    from rac.errors import SimulationDivergedError
 
     dt = 1e-3
     ctrl, plant, q0 = build_adaptive(PaperConfig())
@@ -192,10 +194,10 @@ def test_sampled_loop_needs_w_max(rpr):
     w_max = safe_w_max(dt, probe.Y, ctrl.Gamma_inv, plant.mass_matrix(q0))
     plant.substeps = 4  # RK4 steps of the plant per period
     with pytest.raises(SimulationDivergedError) as info:
-        simulate_sampled(ctrl, plant, q0, duration=1.0, period=dt)
+        simulate_sampled(ctrl, plant, q0, duration=1.0, dt=dt)
     assert info.value.t < 0.5
     capped, _, _ = build_adaptive(PaperConfig(), weighting=Saturated(PaperWeighting(), w_max))
-    res = simulate_sampled(capped, plant, q0, duration=2.0, period=dt)
+    res = simulate_sampled(capped, plant, q0, duration=2.0, dt=dt)
     assert np.abs(res.tau).max() < 200.0
     assert np.linalg.norm(res.e[-1]) < 0.01
 
@@ -208,3 +210,110 @@ def test_panda_pose_task_closed_loop(panda):
     e_pos, e_rot = np.linalg.norm(res.e[:, :3], axis=1), np.linalg.norm(res.e[:, 3:], axis=1)
     assert e_pos.max() < 2e-3 and e_rot.max() < 2e-3
     assert e_pos[-1] < 1e-4 and e_rot[-1] < 1e-4
+
+
+def test_control_output_is_a_deprecated_alias_of_adaptive_output():
+    """The adaptive law's output is AdaptiveOutput; ControlOutput still imports, with a DeprecationWarning."""
+    import importlib
+
+    from rac.controllers import AdaptiveOutput, ControllerOutput
+
+    assert issubclass(AdaptiveOutput, ControllerOutput)
+    for module in ("rac", "rac.controllers", "rac.controllers.adaptive"):
+        with pytest.warns(DeprecationWarning, match="AdaptiveOutput"):
+            assert getattr(importlib.import_module(module), "ControlOutput") is AdaptiveOutput
+    import rac
+
+    assert "ControlOutput" not in rac.__all__ and "AdaptiveOutput" in rac.__all__
+    with pytest.raises(AttributeError):
+        rac.NoSuchName
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_desired_rotation_hook(panda, backend):
+    """R_d(t) of a Pose task: the output's target when it holds it, else the trajectory's; never
+    forcing a lazy output; None for a position task."""
+    import pinocchio as pin
+
+    from rac.controllers.adaptive import native_available
+    from rac.controllers.adaptive.output import LazyOutput
+    from rac.robot.regressor import PinocchioRegressor
+    from rac.task.tasks import Pose, Position
+    from rac.task.trajectories import Fixed
+
+    if backend == "native" and not native_available():
+        pytest.skip("native step not built")
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    task = Pose(panda, "panda_hand_tcp")
+    M0 = task.value(q0)
+    target = pin.SE3(pin.exp3(np.array([0.05, -0.02, 0.03])) @ M0.rotation, M0.translation)
+    reg = PinocchioRegressor(panda)
+    ctrl = AdaptiveController(task, Fixed(target), reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0,
+                              theta_hat0=reg.parameters_of(panda), backend=backend)
+    assert ctrl.backend == backend
+    out = ctrl.output(0.2, q0, np.zeros(7), ctrl.theta_hat0)
+    np.testing.assert_array_equal(ctrl.desired_rotation(0.2, out), target.rotation)
+    np.testing.assert_array_equal(ctrl.desired_rotation(0.2), target.rotation)
+    if backend == "native":
+        assert isinstance(out, LazyOutput) and out.target_if_computed is None  # not computed by asking
+        assert "target" not in vars(out)
+        out.Y  # noqa: B018 - computes the lazy fields
+    assert out.target_if_computed is out.target
+    np.testing.assert_array_equal(ctrl.desired_rotation(0.2, out), target.rotation)
+    pos = AdaptiveController(Position(panda, "panda_hand_tcp"), Fixed(M0.translation), reg, K_r=20.0,
+                             Gamma_inv=0.5, gamma=5.0, lam=-1.0, backend=backend)
+    assert pos.desired_rotation(0.2, pos.output(0.2, q0, np.zeros(7), pos.theta_hat0)) is None
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_the_explicit_steps_effort_warning_points_at_the_caller(panda, backend):
+    import warnings
+
+    from rac.controllers.adaptive import native_available
+    from rac.errors import EffortLimitWarning
+    from rac.robot.regressor import PinocchioRegressor
+    from rac.task.tasks import Position
+    from rac.task.trajectories import Fixed
+
+    if backend == "native" and not native_available():
+        pytest.skip("native step not built")
+    q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+    task = Position(panda, "panda_hand_tcp")
+    reg = PinocchioRegressor(panda)
+    ctrl = AdaptiveController(task, Fixed(task.value(q0)), reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-1.0,
+                              theta_hat0=50.0 * np.ones(reg.n_params), backend=backend)
+    assert ctrl.backend == backend
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        ctrl.step(0.1, q0, np.full(7, 0.2), 1e-3)
+    hits = [x for x in w if issubclass(x.category, EffortLimitWarning)]
+    assert hits and hits[0].filename == __file__
+
+
+def test_only_the_native_backend_imports_the_native_core():
+    """In the adaptive package (its __init__ included, which import-linter's package-wide contract
+    cannot single out), only native.py imports rac._native; and rac._native imports nothing of rac."""
+    import ast
+    from pathlib import Path
+
+    import rac
+
+    root = Path(rac.__file__).parent
+
+    def imports(path, package):
+        out = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                out |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                base = package.split(".")[: len(package.split(".")) - node.level + 1] if node.level else []
+                mod = ".".join(base + ([node.module] if node.module else []))
+                out |= {mod} | {f"{mod}.{a.name}" for a in node.names}
+        return out
+
+    for path in sorted((root / "controllers" / "adaptive").glob("*.py")):
+        uses = any(m == "rac._native" or m.startswith("rac._native.")
+                   for m in imports(path, "rac.controllers.adaptive"))
+        assert uses == (path.name == "native.py"), path.name
+    leaf = set().union(*(imports(f, "rac._native") for f in sorted((root / "_native").glob("*.py"))))
+    assert not {m for m in leaf if m.startswith("rac.") and not m.startswith("rac._native")}, leaf

@@ -17,12 +17,11 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
+from helpers import central_difference, concrete_subclasses, module_classes_with
 
 import rac.task.trajectories as trajectories
-from rac.task.tasks import Pose, PlanarPosition, Position, Task
 from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, Weighting
-
-from helpers import central_difference, concrete_subclasses, module_classes_with
+from rac.task.tasks import PlanarPosition, Pose, Position, Task
 
 # -- examples -----------------------------------------------------------------------------
 TASK_EXAMPLES = {
@@ -69,7 +68,8 @@ WEIGHTING_EXAMPLES = {
 # -- completeness ---------------------------------------------------------------------------
 def test_every_task_has_an_example():
     # rac's own tasks (other test files define user tasks to exercise the generic paths)
-    missing = [c.__name__ for c in concrete_subclasses(Task) if c.__module__.startswith("rac.") and c not in TASK_EXAMPLES]
+    missing = [c.__name__ for c in concrete_subclasses(Task)
+               if c.__module__.startswith("rac.") and c not in TASK_EXAMPLES]
     assert not missing, f"add these Task classes to TASK_EXAMPLES: {missing}"
 
 

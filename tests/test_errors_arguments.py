@@ -8,11 +8,11 @@ from hypothesis import strategies as st
 
 import rac
 from rac.cli import main
+from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 from rac.errors import ArgumentError, GainError, RacError, RobotLoadError, ShapeError
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.sim import PinocchioPlant, simulate, simulate_sampled
 from rac.task.trajectories import Circle, Fixed, FromCallable, MinimumJerk
-from rac.controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated
 
 
 @pytest.fixture(scope="module")
@@ -35,15 +35,23 @@ BAD_OPTIONS = [
     (["reproduce", "--out", "{tmp}/file"], "--out must be a directory, got"),
     (["reproduce", "--out", "{tmp}/file/sub"], "is a file, not a directory"),
     (["reproduce"], "the following arguments are required: --out"),
-    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--duration", "0"], "--duration: must be a finite number > 0"),
-    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--radius", "0"], "--radius: must be a finite number > 0"),
-    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--period", "-4"], "--period: must be a finite number > 0"),
-    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--payload", "-5"], "--payload: must be a finite number >= 0"),
+    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--duration", "0"],
+     "--duration: must be a finite number > 0"),
+    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--radius", "0"],
+     "--radius: must be a finite number > 0"),
+    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--period", "-4"],
+     "--period: must be a finite number > 0"),
+    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--payload", "-5"],
+     "--payload: must be a finite number >= 0"),
     (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--lam", "0"], "--lam: must be a finite non-zero number"),
-    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--kr", "inf"], "--kr: must be a finite number > 0, got inf"),
-    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--q0", "0", "0.5"], "--q0 must have shape (3,), got (2,)"),
-    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--q0", "0", "nan", "0"], "--q0: must be a finite number"),
-    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--out", "{tmp}/file/x.npz"], "is a file, not a directory"),
+    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--kr", "inf"],
+     "--kr: must be a finite number > 0, got inf"),
+    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--q0", "0", "0.5"],
+     "--q0 must have shape (3,), got (2,)"),
+    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--q0", "0", "nan", "0"],
+     "--q0: must be a finite number"),
+    (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--out", "{tmp}/file/x.npz"],
+     "is a file, not a directory"),
     (["simulate", "rpr", "--frame", "ee", "--task", "planar", "--out", "{tmp}/file"], "--out must be a directory, got"),
     (["simulate", "rpr", "--frame", "tip", "--task", "planar"], "no frame 'tip'"),
     (["simulate", "no_such_robot", "--frame", "ee"], "no_such_robot"),
@@ -130,7 +138,7 @@ def test_simulate_sampled_and_plant_mismatch(paper, panda):
         simulate_sampled(None, paper[1], paper[2], duration=0.01)
     ctrl, plant, q0 = paper
     with pytest.raises(ArgumentError, match="period must be a finite number > 0"):
-        simulate_sampled(ctrl, plant, q0, duration=0.1, period=0.0)
+        simulate_sampled(ctrl, plant, q0, duration=0.1, dt=0.0)
     with pytest.raises(ArgumentError, match="plant must be a Plant with the controller's n = 3 joints"):
         simulate(ctrl, PinocchioPlant(panda), q0, duration=0.01)
 
@@ -327,7 +335,7 @@ def test_property_newer_paths_objectives_gains(rpr, a, b, c, d):
     _finite_or_rac(lambda: objectives.Manipulability(rac.PlanarPosition(rpr, "ee"), a))
     _finite_or_rac(lambda: redundancy.Damping(a, b))
     _finite_or_rac(lambda: gains.velocity_gain(a, b, c))
-    _finite_or_rac(lambda: gains.max_period(a, b, c))
+    _finite_or_rac(lambda: gains.max_dt(a, b, c))
     _finite_or_rac(lambda: gains.adaptation_gain(a, b, c, d))
     _finite_or_rac(lambda: gains.shaped_gains(rpr, a, b))
 

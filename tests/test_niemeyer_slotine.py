@@ -2,13 +2,12 @@
 
 import numpy as np
 import pytest
+from helpers import rpr_config
 
 from rac import GainError, NiemeyerSlotineController, PinocchioPlant, RPRRegressor, ShapeError
 from rac.robot.regressor import PinocchioRegressor
 from rac.task.tasks import PlanarPosition, Position
 from rac.task.trajectories import Circle
-
-from helpers import rpr_config
 
 
 def _rpr_ctrl(rpr, **kw):
@@ -133,5 +132,5 @@ def test_sampled_loop_tracks(rpr):
 
     ctrl = _rpr_ctrl(rpr)
     res = simulate_sampled(ctrl, PinocchioPlant(rpr), from_paper(np.array([0.3, 0.7, -0.7])), duration=1.0,
-                           period=1e-3)
+                           dt=1e-3)
     assert np.linalg.norm(res.e, axis=1)[-100:].max() < 0.02 and ctrl.theta_hat.any()

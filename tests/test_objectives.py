@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import module_classes_with
 
 import rac.task.objectives as objectives
 from rac.errors import GainError, ShapeError
 from rac.task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, fd_hessian, paper_objective
 from rac.task.tasks import PlanarPosition, Pose, Position
-
-from helpers import module_classes_with
 
 
 def _rosen(q):
@@ -193,5 +192,6 @@ def test_manipulability_objective_raises_manipulability_in_self_motion(panda):
         J = task.evaluate(q, np.zeros(7)).J
         return (np.eye(7) - np.linalg.pinv(J) @ J) @ obj.gradient(q)
 
-    assert np.linalg.norm(projected_gradient(res.q[-1])) < 0.1 * np.linalg.norm(projected_gradient(q0))  # 16x smaller after 1 s
+    # 16x smaller after 1 s
+    assert np.linalg.norm(projected_gradient(res.q[-1])) < 0.1 * np.linalg.norm(projected_gradient(q0))
     assert np.linalg.norm(res.e, axis=1).max() < 1e-4

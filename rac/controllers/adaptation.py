@@ -45,9 +45,9 @@ g_i) the loop splits into scalar modes with α_i = T² w² g_i ≥ 0 (α = (ω_f
 So the implicit update needs no cap on w_t, only a sampled velocity loop (κ < 2) and
 c ≤ 4 - 2κ. ``inertia_scale="auto"`` (the default) takes c = min(1, 2 - κ), half that bound,
 from κ = T λ_max(D̂⁻¹ K_r), recomputed every :data:`AUTO_REFRESH` samples (floored at
-:data:`C_MIN`): c = 1 for gains that
-follow the rule κ ≤ 1 of :mod:`rac.controllers.gains`, c = 0.19 for the paper's RPR gains at q0 and
-1 kHz (K_r = 50 I, λ_min(D) = 0.0276 kg m², κ = 1.81). A model inertia that is wrong by D̂ = D / r scales β by 1/r (β < c / r): the
+:data:`C_MIN`): c = 1 for gains that follow the rule κ ≤ 1 of :mod:`rac.controllers.gains`,
+c = 0.19 for the paper's RPR gains at q0 and 1 kHz (K_r = 50 I, λ_min(D) = 0.0276 kg m²,
+κ = 1.81). A model inertia that is wrong by D̂ = D / r scales β by 1/r (β < c / r): the
 update stays stable for a model up to (4 - 2κ)/c times heavier than the arm (2× at
 κ = 1, c = 1); a model lighter than the arm is always on the safe side. The σ-term of
 eq. (23) is applied explicitly; it is a contraction for T σ λ_max(Γ⁻¹) < 2.
@@ -71,6 +71,7 @@ from typing import Callable
 import numpy as np
 from scipy.linalg.lapack import dposv as _posv
 
+from .. import _checks as chk
 from ..errors import GainError, ShapeError
 
 UPDATES = ("explicit", "implicit")
@@ -93,21 +94,24 @@ def check_update(update: str, inertia_scale) -> None:
         raise GainError(f"inertia_scale (c of the implicit update) must be 'auto' or in (0, 1], got {inertia_scale}")
 
 
-def velocity_loop_number(K_r: np.ndarray, D: np.ndarray, period: float) -> float:
+@chk.renamed_argument("period", "dt")
+def velocity_loop_number(K_r: np.ndarray, D: np.ndarray, dt: float) -> float:
     """κ = T λ_max(D⁻¹ K_r): the sampled velocity loop needs κ < 2 (module docstring)."""
     L = np.linalg.cholesky(D)
     Li = np.linalg.inv(L)
-    return float(period * np.linalg.eigvalsh(Li @ K_r @ Li.T)[-1])
+    return float(dt * np.linalg.eigvalsh(Li @ K_r @ Li.T)[-1])
 
 
-def auto_inertia_scale(K_r: np.ndarray, D_hat: np.ndarray, period: float) -> float:
+@chk.renamed_argument("period", "dt")
+def auto_inertia_scale(K_r: np.ndarray, D_hat: np.ndarray, dt: float) -> float:
     """c = min(1, (4 - 2κ)/2), half the stability bound c < 4 - 2κ, floored at C_MIN."""
-    kappa = velocity_loop_number(K_r, D_hat, period)
+    kappa = velocity_loop_number(K_r, D_hat, dt)
     return float(min(1.0, max(2.0 - kappa, C_MIN)))
 
 
+@chk.renamed_argument("period", "dt")
 def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.ndarray, D_hat: np.ndarray,
-                       period: float, sigma: float, theta_hat: np.ndarray, inertia_scale: float = 1.0) -> np.ndarray:
+                       dt: float, sigma: float, theta_hat: np.ndarray, inertia_scale: float = 1.0) -> np.ndarray:
     """Δθ̂ (p,) of the implicit update, update (I) of the module docstring.
 
     Args:
@@ -116,22 +120,22 @@ def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.nda
         w: w_t.
         Gamma_inv: Γ⁻¹ (p, p).
         D_hat: model inertia D̂ (n, n), SPD.
-        period: T (s).
+        dt: the control period T (s).
         sigma: σ of eq. (23) at θ̂_k.
         theta_hat: θ̂_k (p,).
         inertia_scale: c in (0, 1].
     """
     PYt = Gamma_inv @ Y.T  # (p, n)
     cD = inertia_scale * D_hat
-    Tw2 = period * w * w
-    S = cD + (period * Tw2) * (Y @ PYt)  # c D̂ + T² w² Y Γ⁻¹ Yᵀ, SPD
+    Tw2 = dt * w * w
+    S = cD + (dt * Tw2) * (Y @ PYt)  # c D̂ + T² w² Y Γ⁻¹ Yᵀ, SPD
     r = cD @ s
     _, x, info = _posv(S, r)  # Cholesky solve, ~1 µs (numpy's solve: ~4 µs of Python around LAPACK)
     if info != 0:  # S not numerically SPD (a user inertia function that is not): LU as before
         x = np.linalg.solve(S, r)
     d = -Tw2 * (PYt @ x)
     if sigma:
-        d -= (period * sigma) * (Gamma_inv @ theta_hat)
+        d -= (dt * sigma) * (Gamma_inv @ theta_hat)
     return d
 
 

@@ -25,8 +25,8 @@ with light wrists, see scripts/panda_loop.py).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,6 +45,16 @@ class Weighting:
     def derivative(self, t: float) -> float:
         """ẇ_t."""
         return self.ratio(t) * self.value(t)
+
+    def native_spec(self) -> dict | None:
+        """This weighting as plain data for a native backend: ``{"kind": ..., parameter: value}``
+        (``constant``: c; ``power``: alpha; ``exponential``: b; ``paper``: b, c, k_exp, k_pow;
+        :class:`Saturated` adds its own); None for any other weighting (a user's, or a subclass of
+        a built-in one, whose methods may differ)."""
+        kind, names = _NATIVE.get(type(self), (None, ()))
+        if kind is None:
+            return None
+        return {"kind": kind, **{k: float(getattr(self, k)) for k in names}}
 
 
 @dataclass(frozen=True)
@@ -159,18 +169,32 @@ class Saturated(Weighting):
     def ratio(self, t):
         return 0.0 if self.base.value(t) >= self.w_max else self.base.ratio(t)
 
+    def native_spec(self) -> dict | None:
+        """``{"kind": "saturated", "w_max": w_max, "base": the base's native_spec() or None}``; None in
+        a subclass."""
+        if type(self) is not Saturated:
+            return None
+        describe = getattr(self.base, "native_spec", None)
+        return {"kind": "saturated", "w_max": float(self.w_max), "base": describe() if describe is not None else None}
+
+
+#: the built-in weightings a native backend implements: kind and parameters of Weighting.native_spec
+_NATIVE = {Constant: ("constant", ("c",)), Power: ("power", ("alpha",)), Exponential: ("exponential", ("b",)),
+           PaperWeighting: ("paper", ("b", "c", "k_exp", "k_pow"))}
+
 
 def _before_start(kind: str, t: float):
     raise chk.bad("t", t, f"> -1 s for the {kind} weighting (it is defined for t >= 0)")
 
 
-def safe_w_max(period: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarray, margin: float = 0.5) -> float:
-    """w_max = margin / (T √(λ_max(Y Γ⁻¹ Yᵀ) / λ_min(D))) for a sample period T (s).
+@chk.renamed_argument("period", "dt")
+def safe_w_max(dt: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarray, margin: float = 0.5) -> float:
+    """w_max = margin / (T √(λ_max(Y Γ⁻¹ Yᵀ) / λ_min(D))) for the control period T = ``dt`` (s).
 
     ``Y`` (n, p) should be the largest regressor expected along the task, ``D`` (n, n) the
     inertia matrix there.
     """
-    period, margin = chk.positive(period, "period", what=" (s)"), chk.positive(margin, "margin")
+    dt, margin = chk.positive(dt, "dt", what=" (s)"), chk.positive(margin, "margin")
     Y = chk.check_finite(chk.as_array(Y, "Y"), "Y")
     if Y.ndim != 2 or Y.size == 0:
         raise chk.ShapeError(f"Y must be a non-empty matrix (n, p), got shape {Y.shape}")
@@ -181,5 +205,5 @@ def safe_w_max(period: float, Y: np.ndarray, Gamma_inv: np.ndarray, D: np.ndarra
     lam_d = float(np.linalg.eigvalsh(D)[0])
     if not lam_y > 0:
         raise chk.bad("Y", Y, "a regressor with Y Gamma^-1 Y^T != 0 (here it is zero: no w_max bound)")
-    return margin / (period * math.sqrt(lam_y / lam_d))
+    return margin / (dt * math.sqrt(lam_y / lam_d))
 

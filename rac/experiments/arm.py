@@ -32,16 +32,17 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import sim as _sim
 from ..controllers import AdaptiveController
 from ..controllers.saturation import Limited
+from ..controllers.weighting import Constant, PaperWeighting, Saturated, safe_w_max
 from ..errors import RacError, SimulationDivergedError
-from ..robot.regressor import PinocchioRegressor
 from ..robot import load_robot
-from .. import sim as _sim
+from ..robot.registry import arm_defaults
+from ..robot.regressor import PinocchioRegressor
 from ..sim import PinocchioPlant, SimulationResult
 from ..task.tasks import make_task
 from ..task.trajectories import Circle, FromCallable
-from ..controllers.weighting import Constant, PaperWeighting, Saturated, safe_w_max
 from .metrics import METRICS_FORMAT, RMS_WINDOW, rms_window
 
 
@@ -49,24 +50,8 @@ class ExperimentConfigError(RacError, ValueError):
     """A field of :class:`ArmConfig` has a value the experiment cannot use."""
 
 
-@dataclass(frozen=True)
-class ArmDefaults:
-    """What rac assumes for a known arm: controlled frame, start configuration, locked joints."""
-
-    frame: str
-    q0: tuple
-    locked_joints: tuple = ()
-
-
-#: Defaults by robot name. At these q0 (inside the joint limits) the smallest singular value
-#: of the position Jacobian is 0.28 m (Panda, UR5) and 0.19 m (Kinova): away from the arms'
-#: singular sets.
-KNOWN_ARMS = {
-    "panda": ArmDefaults("panda_hand_tcp", (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8),
-                         ("panda_finger_joint1", "panda_finger_joint2")),
-    "ur5": ArmDefaults("tool0", (0.0, -1.2, 1.5, -1.9, -1.57, 0.0)),
-    "kinova": ArmDefaults("j2s6s200_end_effector", (0.0, 2.9, 1.3, -2.07, 1.4, 0.0)),
-}
+#: the arms with defaults (frame, q0, locked joints): :data:`rac.robot.registry.KNOWN_ROBOTS`
+KNOWN_ARMS = arm_defaults()
 
 TASKS = ("planar", "position", "pose")
 PATHS = ("circle", "line", "minjerk")
@@ -370,7 +355,7 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
 def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
     """The metrics block of an arm run: the keys of ``rac reproduce``'s ``adaptive`` block
     (without the RPR-specific ``r1_final``, ``q_final_paper``; with ``q_final``) plus
-    ``limits`` (:func:`rac.sim.limits.limit_report`) and, for a pose task, the position (m)
+    ``limits`` (:func:`rac.sim.limits.limit_report`, the one limit report) and, for a pose task, the position (m)
     and orientation (rad) parts of the RMS error.
 
     ``e_rms_last_5s`` is over the last ``window`` s, or the whole run if it is shorter;
@@ -417,8 +402,8 @@ def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None, on_samp
     re-raises. ``on_sample(t, sample)`` is handed to the simulator (progress, a viewer).
 
     Raises:
-        RacError subclasses for a bad config (unknown robot or frame, a task the arm is
-        not redundant for, ...).
+        RacError: (subclasses) for a bad config (unknown robot or frame, a task the arm is
+            not redundant for, ...).
     """
     cfg = (cfg or ArmConfig()).resolved()
     ctrl, plant, q0, extras = build(cfg)
@@ -437,7 +422,7 @@ def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str 
             res = _sim.simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
                                 on_sample=on_sample)
         else:
-            res = _sim.simulate_sampled(ctrl, plant, q0, duration=cfg.duration, period=1.0 / cfg.rate,
+            res = _sim.simulate_sampled(ctrl, plant, q0, duration=cfg.duration, dt=1.0 / cfg.rate,
                                         on_sample=on_sample)
     except SimulationDivergedError as exc:
         failure, res = exc, exc.partial
@@ -450,9 +435,9 @@ def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str 
         raise
     block = arm_metrics(res) if res is not None and len(res) > 1 else {}
     if block:
-        from ..sim.excursions import limit_excursions
+        from ..sim.limits import excursions_view
 
-        block["limit_excursions"] = limit_excursions(res, plant)  # as in rac reproduce's block
+        block["limit_excursions"] = excursions_view(block["limits"])  # as in rac reproduce's block (deprecated)
     if failure is not None:
         block["diverged"] = {"t": failure.t, "reason": failure.reason}
     if isinstance(ctrl, Limited):

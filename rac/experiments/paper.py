@@ -25,15 +25,15 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from ..controllers import AdaptiveController
-from ..task.objectives import paper_objective
-from ..sim import PinocchioPlant
+from ..controllers.weighting import PaperWeighting
 from ..robot import load_robot
 from ..robot.rpr import Q0_PAPER, RPRRegressor, from_paper, to_paper
-from ..sim import DEFAULT_METHOD, SimulationResult, simulate
+from ..sim import DEFAULT_METHOD, PinocchioPlant, SimulationResult, simulate
+from ..task.objectives import paper_objective
 from ..task.tasks import PlanarPosition
 from ..task.trajectories import Circle
-from ..controllers.weighting import PaperWeighting
 from .metrics import RMS_WINDOW, rms_window
+
 
 @dataclass
 class PaperConfig:
@@ -56,7 +56,8 @@ class PaperConfig:
     sigma0: float = 20.0
     sigma_width: float = 0.01
     theta_hat0: tuple = (0.0, 0.0, 0.0, 0.0, 0.0)
-    # weighting w_t^-1 = k_exp exp(-b t) + k_pow (t + 1)^-c (section 6.6; values in rac.controllers.weighting.PaperWeighting)
+    # weighting w_t^-1 = k_exp exp(-b t) + k_pow (t + 1)^-c
+    # (section 6.6; values in rac.controllers.weighting.PaperWeighting)
     b: float = PaperWeighting.b
     c: float = PaperWeighting.c
     k_exp: float = PaperWeighting.k_exp
@@ -131,7 +132,7 @@ def run_adaptive(cfg: PaperConfig | None = None, on_sample=None) -> SimulationRe
 
 
 def adaptive_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
-    """The ``experiments.adaptive`` block of metrics.json (see README, 'metrics.json').
+    """The ``experiments.adaptive`` block of metrics.json (see docs/metrics.md).
 
     ``e_rms_last_5s`` is the RMS of |e| over the last ``window`` s, or over the whole run
     if it is shorter (``--quick``: 2 s); ``e_rms_window_s`` is the span it covers.

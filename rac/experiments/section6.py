@@ -1,7 +1,7 @@
 """All of the paper's section 6: zero dynamics, the non-adaptive and Niemeyer–Slotine baselines, our law.
 
 :func:`reproduce_all` runs every experiment, writes ``metrics.json`` (format
-:data:`rac.experiments.metrics.METRICS_FORMAT`, documented in the README), one ``.npz`` per
+:data:`rac.experiments.metrics.METRICS_FORMAT`, documented in docs/metrics.md), one ``.npz`` per
 closed-loop run, ``zero_dynamics.npz``, the figures (if matplotlib is installed) and
 ``report.md``. The experiments, by their metrics.json names:
 
@@ -40,19 +40,18 @@ from typing import Callable
 
 import numpy as np
 
+from ..analysis import zero_dynamics as zd
 from ..controllers import NiemeyerSlotineController
+from ..controllers.weighting import Constant
 from ..errors import RacError, SimulationDivergedError
 from ..io import atomic_write_text, atomic_writer, check_output_dir
 from ..progress import Progress
-from ..sim.excursions import limit_excursions
-from ..sim.limits import limit_report
-from ..task.objectives import paper_objective
 from ..robot import load_robot
 from ..robot.rpr import RPRRegressor, from_paper, to_paper
 from ..sim import PinocchioPlant, SimulationResult, simulate
+from ..sim.limits import excursions_view, result_report
+from ..task.objectives import paper_objective
 from ..task.tasks import PlanarPosition
-from ..controllers.weighting import Constant
-from ..analysis import zero_dynamics as zd
 from . import paper as paper_mod
 from .metrics import METRICS_FORMAT
 from .paper import PaperConfig, adaptive_metrics, build_adaptive
@@ -152,7 +151,7 @@ def run_specs(cfg: PaperConfig) -> dict[str, RunSpec]:
 
 
 def run_metrics(res: SimulationResult, cfg: PaperConfig) -> dict:
-    """The metrics of one run: the keys of ``experiments.adaptive`` plus a few more (README)."""
+    """The metrics of one run: the keys of ``experiments.adaptive`` plus a few more (docs/metrics.md)."""
     block = adaptive_metrics(res)
     q_paper = to_paper(res.q)
     en = np.linalg.norm(res.e, axis=1)
@@ -203,9 +202,11 @@ def run_experiment(spec: RunSpec, cfg: PaperConfig, *, on_sample=None,
         failure, res = exc, getattr(exc, "partial", None)
     block = run_metrics(res, cfg) if res is not None and len(res) > 1 else {}
     if res is not None:
-        block["limit_excursions"] = limit_excursions(res, plant)
-        # per joint, as rac simulate's blocks (the recorder computes it for every result, partial ones too)
-        block["limits"] = res.limits or limit_report(res.t, res.q, res.qd, res.tau, plant)
+        # the one limit report, per joint, as rac simulate's blocks (the recorder computes it for every result,
+        # partial ones too); limit_excursions: its coarse figures in the old layout (deprecated duplicate)
+        report = result_report(res, plant)
+        block["limit_excursions"] = excursions_view(report)
+        block["limits"] = report
     block["title"] = spec.title
     block["controller"] = type(ctrl).__name__
     block["gains"] = spec.gains

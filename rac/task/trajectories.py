@@ -14,9 +14,9 @@ targets, ω_d and ω̇_d).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
-import math
 
 import numpy as np
 import pinocchio as pin
@@ -91,7 +91,8 @@ class Circle:
         object.__setattr__(self, "_cuw", tuple(zip(c.tolist(), u.tolist(), w.tolist())))
 
     @classmethod
-    def through(cls, point, radius: float, period: float, start_angle: float = 0.0, clockwise: bool = False) -> "Circle":
+    def through(cls, point, radius: float, period: float, start_angle: float = 0.0,
+                clockwise: bool = False) -> "Circle":
         """The circle that is at ``point`` at t = 0, at angle ``start_angle`` seen from its centre."""
         p = np.asarray(point, dtype=float)
         d = np.zeros_like(p)
@@ -113,6 +114,15 @@ class Circle:
             xd.append(rv * (cs * wi - sn * ui))
             xdd.append(rom * radial)
         return np.array(x), np.array(xd), np.array(xdd)
+
+    def native_spec(self) -> dict | None:
+        """This path as plain data for a native backend: ``{"kind": "circle", "center", "u", "w" (k,),
+        "radius", "omega" (rad/s, signed), "phase"}`` with x_d = center + radius (cos φ u + sin φ w),
+        φ = phase + omega t; None in a subclass (its methods may differ)."""
+        if type(self) is not Circle:
+            return None
+        return {"kind": "circle", "center": self._c.copy(), "u": self._u.copy(), "w": self._w.copy(),
+                "radius": self.radius, "omega": self._omega, "phase": self.phase}
 
 
 @dataclass(frozen=True)
@@ -137,6 +147,16 @@ class Fixed:
             return self.x, np.zeros(6), np.zeros(6)
         x = np.asarray(self.x, dtype=float)
         return x, np.zeros_like(x), np.zeros_like(x)
+
+    def native_spec(self) -> dict | None:
+        """This target as plain data for a native backend: ``{"kind": "fixed", "x": (m,)}``, or for an
+        SE3 ``{"kind": "fixed_pose", "rotation": (3, 3), "translation": (3,)}``; None in a subclass."""
+        if type(self) is not Fixed:
+            return None
+        if hasattr(self.x, "rotation"):
+            return {"kind": "fixed_pose", "rotation": np.array(self.x.rotation),
+                    "translation": np.array(self.x.translation)}
+        return {"kind": "fixed", "x": np.asarray(self.x, dtype=float)}
 
 
 def _endpoints(start, goal, cls: str) -> tuple[np.ndarray, np.ndarray]:
@@ -197,6 +217,14 @@ class MinimumJerk:
         f, fd, fdd = minimum_jerk_law(t, self.duration)
         d = self._d
         return self._p0 + f * d, fd * d, fdd * d
+
+    def native_spec(self) -> dict | None:
+        """This path as plain data for a native backend: ``{"kind": "minimum_jerk", "start", "goal"
+        (k,), "duration" (s)}`` (the time law of :func:`minimum_jerk_law`); None in a subclass."""
+        if type(self) is not MinimumJerk:
+            return None
+        return {"kind": "minimum_jerk", "start": np.asarray(self.start, dtype=float),
+                "goal": np.asarray(self.goal, dtype=float), "duration": self.duration}
 
 
 def _rotation(R, name: str) -> np.ndarray:

@@ -2,6 +2,10 @@
 
 Importing this package does not import meshcat; the viewer classes are loaded on
 first use, so that ``rac`` works without the extra.
+
+The viewer only reads results or listens to a run: it may import the simulation layer and
+those below it (sim, controllers, analysis, task, robot, shared modules), never the
+experiments or the command line.
 """
 
 from __future__ import annotations
@@ -9,8 +13,8 @@ from __future__ import annotations
 _LAZY = {
     "MeshcatViewer": "meshcat_viewer", "MeshcatServer": "server", "LivePublisher": "stream",
     "path_points": "stream", "animate": "animate", "replay": "animate", "animate_self_motion": "animate",
-    "trace_self_motion": "selfmotion", "SelfMotionPath": "selfmotion", "animation_path": "selfmotion", "load_run": "runfile",
-    "robot_for_run": "runfile",
+    "trace_self_motion": "selfmotion", "SelfMotionPath": "selfmotion", "animation_path": "selfmotion",
+    "load_run": "runfile", "robot_for_run": "runfile",
 }
 
 __all__ = sorted(_LAZY)

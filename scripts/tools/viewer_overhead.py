@@ -1,13 +1,13 @@
 """Cost of streaming the paper's run (rac.experiments.paper.run_adaptive) to a live viewer.
 
-    python scripts/viewer_overhead.py [--repeat 5] [--browser] [--fps 30]
+    python scripts/tools/viewer_overhead.py [--repeat 5] [--browser] [--fps 30]
 
 Runs the paper's 10 s run alternately without and with a LivePublisher (and, with
 ``--browser``, with a headless Chromium connected to the page). Prints, as medians:
 the wall and CPU time of the run, and the time spent inside the publisher (wall and
 CPU of the simulating thread) relative to the run without viewer. On a shared,
 loaded machine wall times are noisy; the publisher's CPU time is what streaming
-costs the simulation itself. Used for the figures in README, "Viewer".
+costs the simulation itself. Used for the figures in docs/viewer.md.
 """
 
 from __future__ import annotations
@@ -53,8 +53,8 @@ def main() -> None:
                     continue
                 browser = None
                 if case.endswith("Chromium"):  # connected for this run only (it renders on our cores)
-                    from rac.viz.server import wait_for_browser
                     from rac.viz.screenshot import HeadlessBrowser
+                    from rac.viz.server import wait_for_browser
 
                     browser = HeadlessBrowser(v.url, size=(640, 480))
                     if not wait_for_browser(v.server, 60):

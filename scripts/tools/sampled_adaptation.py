@@ -2,7 +2,7 @@
 """The sampled adaptation update compared at 1 kHz: explicit (with and without today's cap on
 w_t) versus implicit (no cap), on the paper's RPR run and on Panda with an unknown payload.
 
-    python scripts/sampled_adaptation.py          # prints the README's table (about a minute)
+    python scripts/tools/sampled_adaptation.py    # prints docs/sampled-loops.md's table (about a minute)
 
 Each row is one ``rac.simulate_sampled`` run; tests/test_adaptation.py pins the figures.
 """
@@ -13,9 +13,10 @@ import numpy as np
 
 import rac
 from rac.experiments.paper import PaperConfig, build_adaptive
+from rac.robot.registry import KNOWN_ROBOTS
 
 PERIOD = 1e-3
-PANDA_Q0 = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+PANDA_Q0 = np.array(KNOWN_ROBOTS["panda"].q0)
 
 
 def _summary(run, window: float) -> dict:
@@ -29,7 +30,8 @@ def _summary(run, window: float) -> dict:
     return {"diverged_at": diverged,
             "e_max_late": float(en[late].max()) if late.any() else None,
             "e_rms_late": float(np.sqrt(np.mean(en[late] ** 2))) if late.any() else None,
-            "tau_max": float(np.abs(res.tau).max()), "theta_hat_norm_max": float(np.linalg.norm(res.theta_hat, axis=1).max()),
+            "tau_max": float(np.abs(res.tau).max()),
+            "theta_hat_norm_max": float(np.linalg.norm(res.theta_hat, axis=1).max()),
             "result": res}
 
 
@@ -46,7 +48,7 @@ def rpr_cases(duration: float = 10.0) -> dict:
         ctrl, plant, q0 = build_adaptive(cfg, weighting=weighting)
         ctrl.update = update
         plant.substeps = 4
-        out[name] = _summary(lambda: rac.simulate_sampled(ctrl, plant, q0, duration=duration, period=PERIOD), 5.0)
+        out[name] = _summary(lambda: rac.simulate_sampled(ctrl, plant, q0, duration=duration, dt=PERIOD), 5.0)
     return out
 
 
@@ -88,7 +90,7 @@ def panda_cases(duration: float = 10.0, payload: float = 1.0) -> dict:
             ctrl = controller(theta0, **kw)
             plant = make_plant(payload)
             out[f"{start}, {name}"] = _summary(
-                lambda: rac.simulate_sampled(ctrl, plant, q0, duration=duration, period=PERIOD), 5.0)
+                lambda: rac.simulate_sampled(ctrl, plant, q0, duration=duration, dt=PERIOD), 5.0)
     return out
 
 
