@@ -37,11 +37,11 @@ set(CMAKE_CXX_EXTENSIONS OFF)
 
 find_package(Python 3.10 REQUIRED COMPONENTS Interpreter Development.Module)
 
-# nanobind, as the build environment's Python imports it (the prefix path may also hold the target
-# environment's site-packages, with another nanobind or none)
+# nanobind, as the build environment's Python imports it (scikit-build-core's prefix path also
+# holds the target environment's site-packages, with another nanobind or none)
 execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
                 OUTPUT_VARIABLE _nb_dir OUTPUT_STRIP_TRAILING_WHITESPACE ERROR_QUIET)
-find_package(nanobind CONFIG REQUIRED HINTS "${_nb_dir}")
+find_package(nanobind CONFIG REQUIRED PATHS "${_nb_dir}" NO_DEFAULT_PATH)
 
 # The cmeel prefixes (site-packages/cmeel.prefix of pin, libpinocchio, cmeel-eigen, cmeel-boost...)
 execute_process(COMMAND "${Python_EXECUTABLE}" -m cmeel cmake
