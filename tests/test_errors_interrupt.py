@@ -55,20 +55,22 @@ def test_cli_ctrl_c_is_one_line_and_130(tmp_path, capsys, monkeypatch):
 
 
 def test_sigint_to_reproduce_leaves_a_directory_marked_incomplete(tmp_path):
-    """A real Ctrl-C (SIGINT to the process) in the middle of a 120 s run of the paper's experiment.
+    """A real Ctrl-C (SIGINT to the process) in the middle of a 30 s run of the paper's experiment.
 
-    The run takes the Python step (RAC_BACKEND=python, real-time factor ~1-4 here) so that it
-    is still running when the signal arrives however fast the machine: with the native step a
-    30 s run could finish within the 3 s this test waits (a test must not race the clock)."""
+    The run takes the Python step (RAC_BACKEND=python: real-time factor ~1-4 on this machine, so
+    the run lasts 8 s or more) so that it is still running when the signal arrives: with the native
+    step (real-time factor up to ~20) a 30 s run could finish within the 2 s this test waits. A
+    longer run is no remedy: past ~18 s the paper's growing w_t makes LSODA's step collapse and the
+    stall guard stops the run by itself."""
     out = tmp_path / "run"
     env = dict(os.environ, PYTHONPATH=str(ROOT), RAC_BACKEND="python")
     p = subprocess.Popen([sys.executable, "-m", "rac.cli", "reproduce", "--out", str(out), "--only", "adaptive",
-                          "--duration", "120"], cwd=ROOT, env=env,
+                          "--duration", "30"], cwd=ROOT, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     while not (out / "run.json").exists() and time.monotonic() < deadline and p.poll() is None:
         time.sleep(0.05)
-    time.sleep(3.0)  # inside the run (120 s simulated take > 30 s on the Python step)
+    time.sleep(2.0)  # inside the run (30 s simulated take > 8 s on the Python step)
     p.send_signal(signal.SIGINT)
     stdout, stderr = p.communicate(timeout=120)
     assert p.returncode == 130, stderr
@@ -80,7 +82,7 @@ def test_sigint_to_reproduce_leaves_a_directory_marked_incomplete(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())  # complete JSON, not half a file
     assert metrics["complete"] is False
     res = SimulationResult.load(out / "adaptive.npz")
-    assert res.info["complete"] is False and 0 < res.t[-1] < 120.0
+    assert res.info["complete"] is False and 0 < res.t[-1] < 30.0
     assert metrics["experiments"]["adaptive"]["e_max"] > 0
     assert [f.name for f in out.iterdir() if f.name.endswith(".tmp")] == []
 
