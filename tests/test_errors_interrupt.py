@@ -68,7 +68,8 @@ def test_sigint_to_reproduce_leaves_a_directory_marked_incomplete(tmp_path):
                           "--duration", "30"], cwd=ROOT, env=env,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
-    while not (out / "run.json").exists() and time.monotonic() < deadline and p.poll() is None:
+    # the output directory appears when the run starts (run.json is written only at its end)
+    while not out.is_dir() and time.monotonic() < deadline and p.poll() is None:
         time.sleep(0.05)
     time.sleep(2.0)  # inside the run (30 s simulated take > 8 s on the Python step)
     p.send_signal(signal.SIGINT)
