@@ -66,6 +66,7 @@ def test_sigint_to_reproduce_leaves_a_directory_marked_incomplete(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT), RAC_BACKEND="python")
     p = subprocess.Popen([sys.executable, "-m", "rac.cli", "reproduce", "--out", str(out), "--only", "adaptive",
                           "--duration", "30"], cwd=ROOT, env=env,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
     # the output directory appears when the run starts (run.json is written only at its end)
