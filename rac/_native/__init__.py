@@ -29,7 +29,7 @@ from typing import Mapping
 
 import numpy as np
 
-_BUILD = "build it with `pip install -e \".[native]\"` in rac's source tree (a C++17 compiler; README, Performance)"
+_BUILD = "build it with `pip install -e \".[native]\"` in rac's source tree (a C++17 compiler; docs/performance.md)"
 _SOURCE = Path(__file__).with_name("_core.cpp")
 
 
