@@ -328,7 +328,168 @@ def test_replay_export_contains_the_animation(tmp_path, capsys):
     assert "16 frames" in out  # 0.5 s at 30 fps: frames at 0, 1/30, ..., 15/30 = 0.5
     text = html.read_text()
     assert "MeshCat.Viewer" in text and "http://" not in text.split("<script>", 1)[0]
-    assert text.count("fetch(\"data:application/octet-binary;base64,") > 20
+    msgs = _export_messages(text)
+    types = [m["type"] for m in msgs]
+    assert types.count("set_animation") == 1 and types[-1] == "set_animation"  # the animation last
+    assert types.index("rac_scene_end") == len(types) - 2
+    assert types.count("set_object") > 5
+    clips = {c["path"]: c["clip"] for c in msgs[-1]["animations"]}
+    arm = next(p for p in clips if "/arm/" in p)
+    assert max(len(tr["keys"]) for tr in clips[arm]["tracks"]) == 16
+    overlay = {k: v for m in msgs if m["type"] == "rac_overlay" for k, v in m["data"].items()}
+    assert overlay["t0"] == 0.0 and overlay["speed"] == 1.0 and abs(overlay["t_end"] - 0.5) < 1e-12
+    assert overlay["title"].startswith("rpr") and "planar position task" in overlay["title"]
+    assert [x[0] for x in overlay["legend"]][:3] == ["desired path", "end-effector trace",
+                                                      "target x_d (ring, drawn on top)"]
+    assert "about" in out and "s, paused, then plays" in out  # the expected load time
+
+
+def _export_messages(text: str) -> list:
+    """The scene messages embedded in an exported page, decoded, in the order the page applies them."""
+    import base64
+    import json
+    import re
+
+    import umsgpack
+
+    data = re.search(r'<script id="rac-scene" type="application/json">(.*?)</script>', text, re.S).group(1)
+    return [umsgpack.unpackb(base64.b64decode(m)) for m in json.loads(data)]
+
+
+def _served_messages(port: int, until: str = "rac_scene_end", stop=None) -> list:
+    """Connect to a server's websocket as a page does; the decoded messages up to the first of type
+    ``until``, or, with ``stop``, up to the first message m after that for which stop(m) is true."""
+    import asyncio
+
+    import tornado.websocket
+    import umsgpack
+
+    async def grab():
+        ws = await tornado.websocket.websocket_connect(f"ws://127.0.0.1:{port}/")
+        msgs, seen = [], False
+        try:
+            while True:
+                raw = await asyncio.wait_for(ws.read_message(), 60)
+                assert raw is not None, "the server closed the websocket"
+                msgs.append(umsgpack.unpackb(raw))
+                if seen and stop(msgs[-1]):
+                    break
+                if msgs[-1]["type"] == until:
+                    if stop is None:
+                        break
+                    seen = True
+        finally:
+            ws.close()
+        return msgs
+
+    return asyncio.run(grab())
+
+
+def _first(msgs, pred) -> int:
+    return next(i for i, m in enumerate(msgs) if pred(m))
+
+
+def test_a_page_that_connects_late_gets_the_scene_first(tmp_path):
+    """A page connecting after rac view loaded a replay: background, camera and grid settings, then the
+    geometry and path, the overlay, the end-of-scene marker, and the animation last (meshcat's own
+    replay sent the animation first and the background and camera last)."""
+    res, _ = _short_run(tmp_path, 0.3)
+    with MeshcatViewer("rpr") as v:
+        from rac.viz.animate import replay
+
+        replay(v, res)
+        msgs = _served_messages(v.server.web_port, until="set_animation")
+    types = [m["type"] for m in msgs]
+    path = [m.get("path", "") for m in msgs]
+    first_rac = _first(msgs, lambda m: m.get("path", "").startswith("/meshcat"))
+    assert _first(msgs, lambda m: m.get("path", "").startswith("/Background")) < first_rac
+    assert _first(msgs, lambda m: m.get("path", "").startswith("/Cameras/default")) < first_rac
+    assert _first(msgs, lambda m: m.get("path", "").startswith("/Grid")) < first_rac
+    end = types.index("rac_scene_end")
+    assert types[-1] == "set_animation" and end == len(types) - 2
+    assert any(p.endswith("/rac/path") for p in path[:end]) and any("/rac/arm/" in p for p in path[:end])
+    assert "rac_overlay" in types[:end]
+    # every geometry the animation moves came before it
+    moved = {c["path"] for c in msgs[-1]["animations"]}
+    drawn = {p for t, p in zip(types[:end], path[:end]) if t == "set_object"}
+    assert all(any(d.startswith(m) for d in drawn) for m in moved if "/arm/" in m)
+
+
+def test_a_late_page_gets_the_streamed_scene_before_any_frame(viewer):
+    """Streaming: a page that connects in the middle gets the scene (objects, their latest
+    transforms) and the end-of-scene marker before the next live frame and its time."""
+    viewer.frame_camera([Q0])
+    viewer.set_path(np.c_[np.cos(np.linspace(0, 6, 50)), np.sin(np.linspace(0, 6, 50))])
+    pub = LivePublisher(viewer, fps=1e6)
+    for k in range(3):
+        pub.publish(0.1 * k, Q0 + 0.01 * k, x_d=np.array([1.0, 0.5]))
+    assert pub.flush()
+    import threading
+
+    got = {}
+    t = threading.Thread(target=lambda: got.update(msgs=_served_messages(
+        viewer.server.web_port, stop=lambda m: m["type"] == "rac_overlay" and m["data"].get("t") == 0.5)))
+    t.start()
+    import time
+
+    deadline = time.monotonic() + 60
+    while viewer.server.stats()["connections"] < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    pub.publish(0.5, Q0 + 0.1, x_d=np.array([1.0, 0.6]), force=True)
+    pub.flush()
+    t.join(60)
+    msgs = got["msgs"]
+    types = [m["type"] for m in msgs]
+    end = types.index("rac_scene_end")
+    assert types[end - 1] == "rac_overlay" and msgs[end - 1]["data"]["t"] == pytest.approx(0.2)  # the stored time
+    arm = [i for i, m in enumerate(msgs[:end]) if "/rac/arm/" in m.get("path", "")]
+    assert arm and types[arm[0]] == "set_object"
+    # after the marker: the new frame (its time, then the arm), nothing of it before
+    after = msgs[end + 1:]
+    assert after[0]["type"] == "set_transform" and "/rac/arm/" in after[0]["path"]
+    assert not any(m["type"] == "rac_overlay" and m["data"].get("t") == pytest.approx(0.5) for m in msgs[:end])
+
+
+def test_html_to_an_unwritable_place_fails_before_the_work(tmp_path, capsys, monkeypatch):
+    """--html to a directory that cannot be created, or to a directory: one line, exit 2, no replay built."""
+    import rac.viz.animate as an
+
+    res, path = _short_run(tmp_path, 0.2)
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    called = []
+    monkeypatch.setattr(an, "replay", lambda *a, **k: called.append(1))
+    for target in (blocker / "sub" / "r.html", tmp_path):
+        assert main(["view", str(path), "--html", str(target)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "--html" in err and "Traceback" not in err
+    assert not called
+    assert main(["view", str(path), "--paused"]) == 2
+    assert "--paused is for an exported page" in capsys.readouterr().err
+
+
+def test_target_and_desired_frame_are_drawn_to_show_where_they_coincide(viewer):
+    """The target: an unlit dot and a ring wider than the RPR's 5 cm load sphere, both without depth test
+    (drawn over the arm); the desired triad is longer and thinner than the actual one."""
+    import umsgpack
+
+    viewer.frame_camera([Q0])
+    viewer.set_target(viewer.ee_position(Q0))
+    M = viewer.frame_placement(Q0)
+    viewer.set_frame("frame", M)
+    viewer.set_frame("target_frame", M, opacity=0.45)
+    msgs = [umsgpack.unpackb(m) for m in viewer._window.get_scene_messages()]
+    objs = {m["path"]: m["object"] for m in msgs if m["type"] == "set_object"}
+    dot, ring = objs["/meshcat/rac/target/dot"], objs["/meshcat/rac/target/ring"]
+    for o in (dot, ring):
+        mat = o["materials"][0]
+        assert mat["type"] == "MeshBasicMaterial" and mat["depthTest"] is False and o["object"]["renderOrder"] > 0
+        assert mat["color"] == 0xFF8C00
+    V = np.frombuffer(ring["geometries"][0]["data"]["attributes"]["position"]["array"].data, np.float32).reshape(-1, 3)
+    assert np.linalg.norm(V, axis=1).min() > 0.05  # outside the load sphere (radius 0.05 m, URDF)
+    size = {p.rsplit("/", 2)[-2] + p[-1]: o["geometries"][0] for p, o in objs.items() if "frame/" in p}
+    assert size["target_framex"]["width"] > 1.4 * size["framex"]["width"]
+    assert size["target_framex"]["height"] < size["framex"]["height"]
 
 
 def test_animate_rejects_bad_samples(viewer):

@@ -14,8 +14,9 @@ from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.robot import load_robot
 from rac.robot.rpr import Q0_PAPER, from_paper
 from rac.sim import simulate
+from rac.viz.animate import replay
 from rac.viz.meshcat_viewer import MeshcatViewer
-from rac.viz.screenshot import HeadlessBrowser, find_chromium, screenshot
+from rac.viz.screenshot import HeadlessBrowser, dump_dom, find_chromium, screenshot
 from rac.viz.server import wait_for_browser
 from rac.viz.stream import LivePublisher, path_points
 
@@ -52,6 +53,21 @@ def _blue(img):  # link 1, (0.2, 0.4, 0.8) shaded
 def _magenta(img):  # the end-effector trace
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
     return (r > 140) & (b > 0.3 * r) & (g < 0.4 * r)
+
+
+def _orange(img):  # the target x_d: unlit 0xFF8C00 (255, 140, 0), drawn over everything
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    return (r > 235) & (np.abs(g - 140) < 30) & (b < 40)
+
+
+def _rac_background(img):
+    """Fraction of the picture's corners (5 % strips left and right, where nothing is drawn) in rac's
+    background gradient: (247, 247, 247) at the top to (199, 204, 214) at the bottom, grey (r ≈ g ≈ b
+    within 16), not meshcat's default sky blue (135, 206, 250) to midnight blue (25, 25, 112)."""
+    h, w = img.shape[:2]
+    strip = np.concatenate([img[:, : w // 20].reshape(-1, 3), img[:, -w // 20:].reshape(-1, 3)])
+    grey = (np.ptp(strip, axis=1) < 20) & (strip.min(axis=1) > 185)
+    return float(grey.mean())
 
 
 def _near(mask, xy, radius):
@@ -101,6 +117,68 @@ def test_exported_replay_shows_the_arm_where_framed_and_moves(tmp_path):
     # the pictures differ where the arm is, and the trace has grown by t = 0.9
     assert np.abs(img1 - img0).max(axis=2).__gt__(60).sum() > 200
     assert _magenta(img1).sum() > _magenta(img0).sum() + 20
+    # the target x_d is visible (its ring, orange, around the load sphere that hides its centre) where
+    # the run's x_d is, at both times; and the overlay's legend swatches are in the top left corner
+    k0 = 0
+    for img, k in ((img0, k0), (img1, k1)):
+        with MeshcatViewer("rpr") as v:
+            v.frame_camera([res.q[i] for i in pick],
+                           np.vstack([v.to_world(res.x_d), [v.ee_position(q) for q in res.q]]))
+            xd = v.pixel_of(v.to_world(res.x_d[k]), W, H)
+        ora = _orange(img)
+        assert ora[: H // 3, : W // 2].sum() > 4  # the legend's target swatch
+        ring = ora.copy()
+        ring[: H // 3, : W // 2] = False
+        assert ring.sum() > 40 and _near(ring, xd, 30) > 0.9
+    legend = img0[: H // 3, : W // 2]
+    assert _magenta(legend).sum() > 10  # the trace's swatch
+    green = (legend[..., 1] > 120) & (legend[..., 0] < 0.6 * legend[..., 1]) & (legend[..., 2] < 0.6 * legend[..., 1])
+    assert green.sum() > 10  # the desired path's swatch
+    # the overlay says which run this is, and its time follows the #t= seek (speed 1: t = 0.9 s)
+    dom = dump_dom(html.as_uri() + "#t=0.9", size=(W, H))
+    assert 'data-rac-ready="1"' in dom
+    assert "rpr · planar position task" in dom and "t = 0.90 s / 1.00 s" in dom
+    assert "desired path" in dom and "end-effector trace" in dom and "target x_d" in dom
+
+
+def test_exported_replay_loads_paused_then_waits_or_plays(tmp_path, capsys):
+    """An export starts paused until it has drawn its scene: with --paused it then waits for a click
+    (the arm still at q(0), the time 0, a play button shown); without it, it plays (the time moves)."""
+    res, run = _short_run(tmp_path, 1.0)
+    html = tmp_path / "paused.html"
+    assert main(["view", str(run), "--html", str(html), "--paused", "--speed", "0.25"]) == 0
+    assert "paused, then waits for a click on play" in capsys.readouterr().out
+    img = _image(screenshot(html.as_uri(), tmp_path / "paused.png", size=(W, H), budget_ms=6000))
+    with MeshcatViewer("rpr") as v:
+        pick = np.linspace(0, len(res.q) - 1, 24).round().astype(int)
+        v.frame_camera([res.q[i] for i in pick], np.vstack([v.to_world(res.x_d), [v.ee_position(q) for q in res.q]]))
+        p0 = _load_center(v, res.q[0])
+    assert _rac_background(img) > 0.9
+    assert _near(_red(img), p0, 25) > 0.8  # at q(0) after 6 s of page time: it did not play
+    dom = dump_dom(html.as_uri(), size=(W, H), budget_ms=6000)
+    assert 'data-rac-ready="1"' in dom and "t = 0.00 s" in dom
+    assert '<button style="">' in dom or "<button>" in dom  # the play button is shown
+    html2 = tmp_path / "plays.html"
+    assert main(["view", str(run), "--html", str(html2), "--speed", "0.25"]) == 0
+    dom = dump_dom(html2.as_uri(), size=(W, H), budget_ms=6000)
+    import re
+
+    t = float(re.search(r"t = ([0-9.]+) s / 1.00 s", dom).group(1))
+    assert t > 0.0  # it played once loaded
+
+
+def test_served_replay_shows_rac_scene_within_the_first_second(tmp_path):
+    """rac view RUN.npz served: a page opened after the replay was loaded shows rac's background, its
+    camera and the arm (the load sphere where the camera puts it) 1 s after it opened."""
+    res, _ = _short_run(tmp_path, 1.0)
+    with MeshcatViewer("rpr") as v:
+        replay(v, res, speed=0.1)  # a 10 s animation: its message is the largest
+        img = _image(screenshot(v.url, tmp_path / "first.png", size=(W, H), budget_ms=1000))
+        p0 = _load_center(v, res.q[0])
+    assert _rac_background(img) > 0.9
+    red = _red(img)
+    assert red.sum() > 30 and _near(red, p0, 30) > 0.8
+    assert _blue(img).sum() > 200
 
 
 def test_live_viewer_shows_the_arm_after_publishing(tmp_path):
@@ -126,7 +204,8 @@ def test_streaming_a_simulation_delivers_frames(tmp_path):
         v.set_path(path)
         v.display(q0)
         with HeadlessBrowser(v.url, size=(320, 240)):
-            assert wait_for_browser(v.server, 60)
+            assert wait_for_browser(v.server, 60)  # the page has drawn the scene (rac_ready)
+            assert v.server.stats()["ready"] == 1
             before = v.server.stats()["forwarded"]
             pub = LivePublisher(v, fps=200, trajectory=cfg.circle(), t_end=0.5)
             res = simulate(ctrl, plant, q0, duration=0.5, on_sample=pub)
@@ -149,10 +228,21 @@ def test_panda_meshes_render(tmp_path):
     with MeshcatViewer(robot, strict=True) as v:
         v.frame_camera([q])
         v.display(q)
+        M = v.frame_placement(q)
+        v.set_target(M.translation)  # x_d at the hand, as when the task is tracked
+        v.set_frame("frame", M)
+        v.set_frame("target_frame", M, opacity=0.45)
         html = v.save_html(tmp_path / "panda.html")
         base = v.pixel_of(np.zeros(3), W, H)
         hand = v.pixel_of(v.ee_position(q), W, H)
+        L = v.pixel_of(M.translation + 1.3 * 0.12 * v.radius * M.rotation[:, 2], W, H)  # the desired z tip
     img = _image(screenshot(html.as_uri(), tmp_path / "panda.png", size=(W, H), budget_ms=8000))
+    ora = _orange(img)
+    ora[: H // 3, : W // 2] = False  # not the legend
+    assert ora.sum() > 30 and _near(ora, hand, 40) > 0.9  # the target shows at the hand
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    pale_blue = (b > 200) & (r > 120) & (r < 200) & (g > 140) & (g < 215)  # (153, 179, 240) at 0.45 opacity
+    assert _near(pale_blue, L, 25) > 0 and pale_blue.sum() > 5  # the desired triad sticks out
     grey = (img.min(axis=2) > 200) & (np.ptp(img, axis=2) < 12)  # white-grey links
     dark = img.max(axis=2) < 70  # the black joint covers
     assert grey.sum() > 2000 and dark.sum() > 100

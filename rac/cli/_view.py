@@ -85,7 +85,7 @@ class LiveView:
 
 
 def start_view(args, robot, *, trajectory=None, duration: float | None = None, q0=None,
-               frame: str | None = None) -> LiveView:
+               frame: str | None = None, title: str | None = None) -> LiveView:
     """Open a viewer for ``args.view`` (else return an inactive :class:`LiveView`).
 
     Args:
@@ -95,6 +95,7 @@ def start_view(args, robot, *, trajectory=None, duration: float | None = None, q
         duration: simulated time, s (the last sample is always sent).
         q0: the initial configuration (n,).
         frame: the end-effector frame.
+        title: the run (robot, task, controller) for the page's overlay.
     """
     if not getattr(args, "view", False):
         return LiveView()
@@ -112,11 +113,13 @@ def start_view(args, robot, *, trajectory=None, duration: float | None = None, q
         if path is not None:
             viewer.set_path(path)
         viewer.display(q0)
+        viewer.set_overlay(title=title or viewer.robot.name, t=0.0,
+                           **({"t_end": float(duration)} if duration else {}))
         interactive = sys.stdin.isatty()
         wait = args.view_wait if args.view_wait is not None else (DEFAULT_WAIT if interactive else 0.0)
         print(f"viewer: open {viewer.url}", flush=True)
         if wait > 0:
-            print(f"viewer: waiting up to {wait:g} s for a browser ...", flush=True)
+            print(f"viewer: waiting up to {wait:g} s for a browser to show the scene ...", flush=True)
             wait_for_browser(viewer.server, wait)
         pub = LivePublisher(viewer, trajectory=trajectory, t_end=duration)
     except BaseException:
@@ -132,4 +135,5 @@ def paper_view(args, cfg) -> LiveView:
     from ..robot.rpr import from_paper
 
     return start_view(args, "rpr", trajectory=cfg.circle(), duration=cfg.duration,
-                      q0=from_paper(np.asarray(cfg.q0_paper, float)), frame="ee")
+                      q0=from_paper(np.asarray(cfg.q0_paper, float)), frame="ee",
+                      title="rpr \u00b7 planar position task (paper, section 6.2) \u00b7 adaptive controller")

@@ -111,7 +111,8 @@ def run(a) -> int:
     quiet = getattr(a, "quiet", False)
     view = None
     if start_view is not None:
-        view = start_view(a, ctrl.robot, trajectory=ctrl.trajectory, duration=cfg.duration, q0=q0, frame=cfg.frame)
+        view = start_view(a, ctrl.robot, trajectory=ctrl.trajectory, duration=cfg.duration, q0=q0, frame=cfg.frame,
+                          title=f"{extras['robot']} \u00b7 {cfg.task} task at {cfg.frame} \u00b7 {type(ctrl).__name__}")
     with Progress(f"simulate {extras['robot']}", cfg.duration, enabled=False if quiet else None) as progress:
         try:
             on_sample = progress if view is None else view.chain(progress)

@@ -24,7 +24,8 @@ SELF_MOTION_LOCK = {"panda": ("panda_finger_joint1", "panda_finger_joint2")}
 DESCRIPTION = """\
   rac view RUN.npz                 replay the run in a live viewer (URL printed; play/pause and
                                    speed under Open Controls > Animations), until Enter or Ctrl-C
-  rac view RUN.npz --html FILE     the same animation as one offline HTML file
+  rac view RUN.npz --html FILE     the same animation as one offline HTML file (it loads paused, then
+                                   plays; --paused: waits for a click on play)
   rac view --self-motion [ROBOT]   the arm moving with its end-effector fixed (default rpr)"""
 
 
@@ -41,6 +42,8 @@ def add_parser(sub) -> None:
     p.add_argument("--robot", help="the run's robot, if rac cannot tell from its joint names")
     p.add_argument("--frame", help="end-effector frame (default: the robot's usual one)")
     p.add_argument("--html", metavar="FILE", help="write a standalone HTML animation instead of serving it")
+    p.add_argument("--paused", action="store_true",
+                   help="--html: once loaded the page waits for a click on play (default: it plays)")
     p.add_argument("--fps", type=positive_float, default=30.0, help="animation frames per second (default 30)")
     p.add_argument("--speed", type=positive_float, default=1.0,
                    help="simulated seconds per second of animation (default 1)")
@@ -66,18 +69,36 @@ def run(a) -> int:
     from ..viz.server import require_meshcat
 
     require_meshcat()  # one line saying how to install the extra, before any work
+    if a.html:
+        from ..io import check_output_file
+
+        check_output_file(a.html, "--html")  # an unwritable place fails here, before the work
+    elif a.paused:
+        from ..errors import ArgumentError
+
+        raise ArgumentError("--paused is for an exported page: give --html FILE too")
     if a.run is not None:
         viewer, nframes, what = _replay(a)
     else:
         viewer, nframes, what = _self_motion(a)
     try:
         if a.html:
-            path = viewer.save_html(a.html)
-            print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB): {what}, {nframes} frames; "
-                  "open it in a browser (works offline)")
+            from ..errors import OutputPathError
+            from ..viz.page import expected_load_seconds
+
+            try:
+                path = viewer.save_html(a.html, autoplay=not a.paused)
+            except OSError as exc:  # e.g. the disk filled up while writing
+                raise OutputPathError(f"--html = {a.html!r}: cannot write the file ({exc.strerror or exc})") from None
+            size = path.stat().st_size
+            lo, hi = expected_load_seconds(size)
+            then = "waits for a click on play" if a.paused else "plays"
+            print(f"wrote {path} ({size / 1e6:.1f} MB): {what}, {nframes} frames; open it in a browser (works "
+                  f"offline): it loads in about {lo:.0f}-{hi:.0f} s, paused, then {then}")
             return 0
         print(f"viewer: open {viewer.url}")
-        print(f"{what}, {nframes} frames; play/pause: 'Open Controls' > Animations", flush=True)
+        print(f"{what}, {nframes} frames; the page draws the scene, then plays; play/pause: "
+              "'Open Controls' > Animations", flush=True)
         _hold(a.hold)
         return 0
     finally:
@@ -123,6 +144,8 @@ def _self_motion(a):
     viewer = MeshcatViewer(robot, frame=frame, host=a.host, port=a.port, planar=planar)
     try:
         n = animate_self_motion(viewer, path, task.value(q0), fps=a.fps, speed=a.speed, pose=kind == "pose")
+        viewer.set_overlay(title=f"{robot.name} \u00b7 self-motion \u00b7 {kind} task at {frame} fixed",
+                           info="t: time along the self-motion")
     except BaseException:
         viewer.close()
         raise

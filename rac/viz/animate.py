@@ -70,7 +70,7 @@ def frame_times(t0: float, t1: float, fps: float, speed: float) -> np.ndarray:
 def animate(viewer: MeshcatViewer, t: np.ndarray, q: np.ndarray, *, x_d: np.ndarray | None = None,
             path: np.ndarray | None = None, fps: float = 30.0, speed: float = 1.0, trace: bool = True,
             pose: bool = False, play: bool = True, repetitions: int = 1, frame_camera: bool = True,
-            R_d: np.ndarray | None = None) -> int:
+            R_d: np.ndarray | None = None, title: str | None = None) -> int:
     """Load an animation of the arm along samples (t, q) into the viewer.
 
     Args:
@@ -87,6 +87,7 @@ def animate(viewer: MeshcatViewer, t: np.ndarray, q: np.ndarray, *, x_d: np.ndar
             second, paler triad at (x_d, R_d), which needs ``x_d`` (3-D).
         play: start playing at once.   repetitions: times to play (meshcat loops).
         frame_camera: point the camera at the arm over the whole motion.
+        title: the run, for the page's overlay (robot, task, controller).
 
     Returns:
         The number of frames.
@@ -155,6 +156,10 @@ def animate(viewer: MeshcatViewer, t: np.ndarray, q: np.ndarray, *, x_d: np.ndar
         viewer.clear_trace()
         _trace_pieces(viewer, anim, t, ee, times)
     viewer.display(Q[0])
+    overlay = {"t0": float(times[0]), "speed": float(speed), "t_end": float(times[-1])}
+    if title is not None:
+        overlay["title"] = title
+    viewer.set_overlay(**overlay)
     vis.set_animation(anim, play=play, repetitions=int(repetitions))
     return len(times)
 
@@ -203,7 +208,20 @@ def replay(viewer: MeshcatViewer, result, *, fps: float = 30.0, speed: float = 1
     R_d = result.signals.get("R_d")
     R_d = R_d[:n_ok] if pose and R_d is not None and x_d is not None and x_d.shape[1] == 3 else None
     return animate(viewer, result.t[:n_ok], result.q[:n_ok], x_d=x_d, fps=fps, speed=speed, play=play, pose=pose,
-                   R_d=R_d)
+                   R_d=R_d, title=run_title(result, viewer.robot.name))
+
+
+def run_title(result, robot: str) -> str:
+    """The overlay's line for a run: robot, task (from the task error's size or the run's
+    info), controller (from the run's info, when it was recorded)."""
+    info = result.info or {}
+    m = result.e.shape[1] if result.e.ndim == 2 else 0
+    task = info.get("task") or {2: "planar position", 3: "position", 6: "pose"}.get(m, f"{m}-D")
+    parts = [str(info.get("robot") or robot), f"{task} task"]
+    ctrl = info.get("controller")
+    if ctrl:
+        parts.append(str(ctrl))
+    return " \u00b7 ".join(parts)
 
 
 #: joint-space speed of a self-motion animation at speed 1 (rad/s, or m/s for prismatic joints)

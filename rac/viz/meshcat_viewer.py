@@ -9,8 +9,15 @@ and builds one scene under ``/meshcat/rac``:
 * ``path``: the desired end-effector path, a thin tube (green);
 * ``trace/<k>``: the actual end-effector trace, in pieces (magenta), so that a
   growing trace re-sends only its last piece;
-* ``target``: a sphere at x_d(t); ``frame`` and ``target_frame``: triads of the
-  actual and desired end-effector frames (pose tasks).
+* ``target``: x_d(t), an orange dot and a ring around it facing the camera, both drawn
+  over everything (x_d sits inside the end effector's body when the task is tracked:
+  inside the RPR's load sphere, inside Panda's hand); ``frame`` and ``target_frame``:
+  triads of the actual and desired end-effector frames (pose tasks); the desired one is
+  longer, thinner and paler, so that it shows where it coincides with the actual one.
+
+The page (:mod:`rac.viz.page`) has an overlay with the run, the time and a legend
+(:meth:`MeshcatViewer.set_overlay`); the server replays the scene to a page that
+connects late before the animation (:mod:`rac.viz._server_main`).
 
 The camera frames the content: a top view for planar arms (all joint axes along
 z), an oblique view for spatial ones. meshcat 0.3.2 keeps no camera *target*
@@ -44,7 +51,12 @@ from .shapes import tube
 ROOT = "rac"
 PATH_COLOR = 0x2CA02C
 TRACE_COLOR = 0xD6198C
-TARGET_COLOR = 0x111111
+TARGET_COLOR = 0xFF8C00
+#: the triads' axis colours (x, y, z) and the desired frame's paler ones
+FRAME_COLORS = (0xDD2222, 0x22AA22, 0x2255DD)
+TARGET_FRAME_COLORS = (0xF29999, 0x99D699, 0x99B3F0)
+#: the desired triad's length and width relative to the actual one's
+TARGET_FRAME_SCALE, TARGET_FRAME_WIDTH = 1.45, 0.5
 #: vertical field of view of meshcat's default camera, degrees
 CAMERA_FOV = 75.0
 #: warn when an exported HTML file is larger than this (bytes)
@@ -148,6 +160,19 @@ class _Window:
             self._send([b"rac_batch", umsgpack.packb(batch)])
         self.drain()
 
+    def get_scene_messages(self) -> list[bytes]:
+        """The stored scene in the order a page applies it (rac's server's ``rac_scene``)."""
+        import umsgpack
+
+        self.commit()
+        self.drain(block=True)
+        self._send([b"rac_scene"])
+        zmq = self._zmq
+        if not self._sock.poll(int(1000 * max(self.timeout, 30.0)), zmq.POLLIN):
+            raise self._fail("did not send its scene")
+        self._sent.pop(0)
+        return list(umsgpack.unpackb(self._sock.recv_multipart()[-1]))
+
     def get_scene(self) -> str:
         self.commit()
         self.drain(block=True)
@@ -162,6 +187,20 @@ class _Window:
         if not self._sock.closed:
             self._sock.close()
         self.dead = self.dead or "closed"
+
+
+def _hex(color: int) -> str:
+    return f"#{int(color):06x}"
+
+
+class _Overlay:
+    """A ``rac_overlay`` command: fields for the page's overlay (kept by rac's server)."""
+
+    def __init__(self, data: dict):
+        self.data = data
+
+    def lower(self) -> dict:
+        return {"type": "rac_overlay", "path": "", "data": self.data}
 
 
 def is_planar(robot: Robot, frame: str, samples: int = 3) -> bool:
@@ -201,6 +240,22 @@ def _with_geometry(robot: Robot | str) -> Robot:
                          unbounded_joints=robot.unbounded_joints)
     raise ViewerError(f"robot {robot.name!r} has no visual geometry: load it with "
                       "load_robot(..., with_geometry=True)")
+
+
+class _OnTop:
+    """A meshcat mesh drawn after the others (``renderOrder``); with a material without depth
+    test it shows through whatever is in front of it."""
+
+    def __new__(cls, geometry, material):
+        import meshcat.geometry as mg
+
+        class OnTop(mg.Mesh):
+            def lower(self):
+                data = super().lower()
+                data["object"]["renderOrder"] = 10
+                return data
+
+        return OnTop(geometry, material)
 
 
 def default_frame(robot: Robot) -> str:
@@ -256,9 +311,11 @@ class MeshcatViewer:
         self._has_target = False
         self._frames_shown: set[str] = set()
         self._grid_drawn = False
+        self.camera_offset = np.array([0.0, 0.0, 1.0])
+        self._legend: dict[str, list] = {}
         try:
+            self._background()  # first: a page connected now shows rac's background at once
             self._load_arm(strict)
-            self._background()
         except ViewerError:
             self.close()
             raise
@@ -448,6 +505,7 @@ class MeshcatViewer:
         obj = self._tube_object(P, radius or 0.6 * self.tube_radius, PATH_COLOR, 0.8)
         if obj is not None:
             self.vis[f"{ROOT}/path"].set_object(obj)
+            self._add_legend("path", "desired path", PATH_COLOR)
 
     @property
     def tube_radius(self) -> float:
@@ -460,21 +518,64 @@ class MeshcatViewer:
         if obj is not None:
             self.vis[f"{ROOT}/trace/{k}"].set_object(obj)
             self._trace_pieces = max(self._trace_pieces, k + 1)
+            self._add_legend("trace", "end-effector trace", TRACE_COLOR)
 
     def clear_trace(self) -> None:
         """Delete the trace."""
         self.vis[f"{ROOT}/trace"].delete()
         self._trace_pieces = 0
 
+    @property
+    def target_radius(self) -> float:
+        """Radius of the target's dot, m (its ring is :attr:`target_ring_radius`)."""
+        return float(np.clip(0.012 * self.radius, 0.006, 0.03))
+
+    @property
+    def target_ring_radius(self) -> float:
+        """Radius of the ring around the target, m: outside the end effector's body (the
+        visual geometries whose bounding box holds the end-effector point, e.g. the RPR's
+        load sphere), at least three times the dot's."""
+        return float(max(3.0 * self.target_radius, 1.1 * self._ee_body_size()))
+
+    def _ee_body_size(self, q: np.ndarray | None = None) -> float:
+        """Largest distance from the end-effector point to the far side of a visual geometry's
+        bounding box that holds the point (0 if none), m."""
+        q = self.robot.neutral() if q is None else q
+        p = self.ee_position(q)
+        size = 0.0
+        for g, T in zip(self.vmodel.geometryObjects, self.geometry_transforms(q)):
+            try:
+                g.geometry.computeLocalAABB()
+                lo, hi = np.array(g.geometry.aabb_local.min_), np.array(g.geometry.aabb_local.max_)
+            except (AttributeError, RuntimeError):
+                continue
+            local = np.linalg.solve(T, np.r_[p, 1.0])[:3]  # the point in the geometry's (scaled) frame
+            if np.all(local >= lo - 1e-9) and np.all(local <= hi + 1e-9):
+                c, h = 0.5 * (lo + hi), 0.5 * (hi - lo)
+                S = T[:3, :3]
+                size = max(size, float(np.linalg.norm(S @ (c - local)) + np.abs(S @ h).max()))
+        return size
+
     def set_target(self, x) -> None:
-        """Put the target sphere at x_d (task position (2,) or world point (3,))."""
+        """Put the target (x_d: task position (2,) or world point (3,)) there: an unlit
+        orange dot and a ring facing the camera, drawn over everything else."""
         import meshcat.geometry as mg
 
         if not self._has_target:
-            self.vis[f"{ROOT}/target"].set_object(
-                mg.Sphere(float(np.clip(0.012 * self.radius, 0.006, 0.03))),
-                mg.MeshLambertMaterial(color=TARGET_COLOR))
+            mat = mg.MeshBasicMaterial(color=TARGET_COLOR, depthTest=False, depthWrite=False)
+            self.vis[f"{ROOT}/target/dot"].set_object(_OnTop(mg.Sphere(self.target_radius), mat))
+            # the ring: a circle in the plane normal to the viewing direction
+            f = self.camera_offset / np.linalg.norm(self.camera_offset)
+            a = np.cross(f, [1.0, 0.0, 0.0] if abs(f[0]) < 0.9 else [0.0, 1.0, 0.0])
+            a /= np.linalg.norm(a)
+            b = np.cross(f, a)
+            s = np.linspace(0, 2 * np.pi, 49)
+            ring = self.target_ring_radius * (np.outer(np.cos(s), a) + np.outer(np.sin(s), b))
+            V, F = tube(ring, 0.25 * self.target_radius, sides=6)
+            mat = mg.MeshBasicMaterial(color=TARGET_COLOR, depthTest=False, depthWrite=False)
+            self.vis[f"{ROOT}/target/ring"].set_object(_OnTop(mg.TriangularMeshGeometry(V, F), mat))
             self._has_target = True
+            self._add_legend("target", "target x_d (ring, drawn on top)", TARGET_COLOR, ring=True)
         T = np.eye(4)
         T[:3, 3] = self.to_world(x)
         self.vis[f"{ROOT}/target"].set_transform(T)
@@ -488,7 +589,10 @@ class MeshcatViewer:
         if name not in self._frames_shown:
             L = float(np.clip(0.12 * self.radius, 0.05, 0.2))
             w = L / 12
-            for axis, color in enumerate((0xDD2222, 0x22AA22, 0x2255DD)):
+            colors = FRAME_COLORS
+            if name == "target_frame":  # longer, thinner, paler: visible where it coincides with "frame"
+                L, w, colors = TARGET_FRAME_SCALE * L, TARGET_FRAME_WIDTH * w, TARGET_FRAME_COLORS
+            for axis, color in enumerate(colors):
                 size = [w, w, w]
                 size[axis] = L
                 T = np.eye(4)
@@ -497,39 +601,48 @@ class MeshcatViewer:
                     mg.Box(size), mg.MeshLambertMaterial(color=color, opacity=opacity, transparent=opacity < 1))
                 self.vis[f"{node}/{'xyz'[axis]}"].set_transform(T)
             self._frames_shown.add(name)
+            if name == "target_frame":
+                self._add_legend(name, "desired frame (long, pale triad)", TARGET_FRAME_COLORS[0])
+            elif name == "frame":
+                self._add_legend(name, "end-effector frame (x red, y green, z blue)", FRAME_COLORS[0])
         M = placement.homogeneous if isinstance(placement, pin.SE3) else np.asarray(placement, float)
         self.vis[node].set_transform(M)
 
+    # -- overlay --------------------------------------------------------------------------
+    def set_overlay(self, **fields) -> None:
+        """Update the page's overlay: ``title`` (the run: robot, task, controller), ``info``
+        (a second line), ``t`` (the time of a live frame, s), ``t0`` and ``speed`` (a
+        replay's time = t0 + speed × animation time), ``t_end`` (s), ``legend``
+        (``[[label, css colour, ring?], ...]``; rac fills it as it draws). The server keeps
+        the newest value of each field for pages that connect later and for exports."""
+        data = {k: (float(v) if isinstance(v, (np.floating, np.integer)) else v) for k, v in fields.items()}
+        self._window.send(_Overlay(data))
+
+    def _add_legend(self, key: str, label: str, color: int, ring: bool = False) -> None:
+        if key in self._legend:
+            return
+        self._legend[key] = [label, _hex(color)] + ([True] if ring else [])
+        order = ("path", "trace", "target", "frame", "target_frame")
+        self.set_overlay(legend=[self._legend[k] for k in order if k in self._legend])
+
     # -- export ---------------------------------------------------------------------------
-    def static_html(self) -> str:
+    def static_html(self, autoplay: bool = True) -> str:
         """The scene as one self-contained HTML page (meshcat's viewer JavaScript inlined).
 
-        A ``#t=SECONDS`` suffix on the page's URL pauses the animation at that time of
-        the animation (simulated time divided by the replay speed), for stills.
+        The page loads the scene first (background, camera, geometry, path, overlay) and
+        the animation last, paused; once it has drawn the scene it plays (``autoplay``)
+        or waits for a click on "play" (:mod:`rac.viz.page`). A ``#t=SECONDS`` suffix on
+        the page's URL pauses the animation at that time of the animation (simulated time
+        divided by the replay speed), for stills.
         """
-        html = self._window.get_scene()
-        seek = """<script>
-(function () {
-  var m = /[#&]t=([0-9.eE+-]+)/.exec(window.location.hash);
-  if (!m) { return; }
-  var t = parseFloat(m[1]), tries = 0;
-  var timer = setInterval(function () {
-    var a = viewer.animator;
-    tries += 1;
-    if ((a && a.duration > 0) || tries > 200) {
-      clearInterval(timer);
-      if (a && a.duration > 0) { a.pause(); a.seek(Math.min(t, a.duration)); }
-    }
-  }, 20);
-})();
-</script>
-"""
-        return html.replace("</body>", seek + "</body>", 1)
+        from .page import export_page
 
-    def save_html(self, path) -> Path:
+        return export_page(self._window.get_scene_messages(), autoplay=autoplay)
+
+    def save_html(self, path, autoplay: bool = True) -> Path:
         """Write :meth:`static_html` to ``path``; warns when the file is very large."""
         path = Path(path)
-        html = self.static_html()
+        html = self.static_html(autoplay=autoplay)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(html, encoding="utf-8")
         size = path.stat().st_size

@@ -68,6 +68,33 @@ def screenshot(url: str, out: str | Path, *, size: tuple[int, int] = (640, 480),
     return out
 
 
+def dump_dom(url: str, *, size: tuple[int, int] = (640, 480), budget_ms: int = 4000, timeout: float = 120.0,
+             browser: str | None = None) -> str:
+    """The page's DOM (HTML text) as headless Chromium has it after ``budget_ms`` of page time
+    (what the page's scripts wrote: rac's overlay, its ready flag).
+
+    Raises:
+        ViewerError: no browser found, the browser failed or timed out.
+    """
+    exe = browser or find_chromium()
+    if exe is None:
+        raise ViewerError("no Chromium found (install it, e.g. apt-get install chromium, or set RAC_CHROMIUM)")
+    with tempfile.TemporaryDirectory(prefix="rac-chromium-") as profile:
+        cmd = [exe, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
+               f"--virtual-time-budget={int(budget_ms)}", "--dump-dom", url]
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+        try:
+            out, err = proc.communicate(timeout=timeout)
+        except subprocess.TimeoutExpired as exc:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+            raise ViewerError(f"{exe} took more than {timeout:g} s on {url}") from exc
+    if proc.returncode != 0 or not out:
+        tail = err.decode("utf-8", "replace").strip().splitlines()[-5:]
+        raise ViewerError(f"{exe} gave no DOM of {url} (exit {proc.returncode}): " + " | ".join(tail))
+    return out.decode("utf-8", "replace")
+
+
 class HeadlessBrowser:
     """A headless Chromium showing ``url`` until :meth:`close` (a live viewer's client).
 

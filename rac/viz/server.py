@@ -11,7 +11,13 @@ server (meshcat's ``ZMQWebSocketBridge``) as a child process of its own
 * a count of the commands it received and of the messages it forwarded to
   browsers (``stats()``), which is how the tests count streamed frames;
 * :meth:`close` (also on garbage collection and at interpreter exit) that
-  terminates the process and waits for it.
+  terminates the process and waits for it;
+* no orphans: SIGTERM and SIGHUP to this process close every server first (then the
+  signal takes its course: the handler that was there, or the default, which ends the
+  process), SIGINT is Python's KeyboardInterrupt (commands close their viewer), and the
+  server process ends by itself when this process dies in any other way (SIGKILL, a
+  crash): Linux's parent-death signal, and a poll of its parent pid elsewhere
+  (:func:`rac.viz._server_main.die_with_parent`).
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ from __future__ import annotations
 import atexit
 import json
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -58,6 +65,33 @@ def free_port(host: str = "127.0.0.1") -> int:
 
 
 _LIVE: "weakref.WeakSet[MeshcatServer]" = weakref.WeakSet()
+_PREVIOUS: dict = {}  # signal number -> the handler rac's replaced
+
+
+def _on_signal(signum, frame) -> None:
+    """SIGTERM/SIGHUP: stop every server, then let the signal do what it did before rac."""
+    _close_all()
+    previous = _PREVIOUS.get(signum, signal.SIG_DFL)
+    if callable(previous):
+        previous(signum, frame)
+        return
+    if previous == signal.SIG_IGN:
+        return
+    signal.signal(signum, signal.SIG_DFL)  # the default: the process ends by this signal
+    os.kill(os.getpid(), signum)
+
+
+def _install_signal_handlers() -> None:
+    """Once, from the main thread: SIGTERM and SIGHUP close the servers before anything else."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for sig in (getattr(signal, "SIGTERM", None), getattr(signal, "SIGHUP", None)):
+        if sig is None or signal.getsignal(sig) is _on_signal:
+            continue
+        try:
+            _PREVIOUS[sig] = signal.signal(sig, _on_signal)
+        except (ValueError, OSError):  # pragma: no cover - not allowed here
+            pass
 
 
 @atexit.register
@@ -92,7 +126,12 @@ class MeshcatServer:
         self.web_port = int(web_port) if web_port else free_port(bind)
         self.zmq_url = f"tcp://127.0.0.1:{self.zmq_port}"  # commands only ever come from this machine
         cmd = [sys.executable, "-u", "-m", "rac.viz._server_main", "--host", host,
-               "--zmq-port", str(self.zmq_port), "--web-port", str(self.web_port)]
+               "--zmq-port", str(self.zmq_port), "--web-port", str(self.web_port), "--parent-pid", str(os.getpid())]
+        if threading.current_thread() is threading.main_thread():
+            # Linux delivers the parent-death signal when the *thread* that started the child ends:
+            # only the main thread's end is the process's end
+            cmd.append("--pdeathsig")
+        _install_signal_handlers()
         env = dict(os.environ)
         here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
         env["PYTHONPATH"] = here + os.pathsep + env.get("PYTHONPATH", "")
@@ -192,11 +231,15 @@ def _terminate(proc: subprocess.Popen) -> None:
             pass
 
 
-def wait_for_browser(server, timeout: float, poll: float = 0.2) -> bool:
-    """Wait until a browser is connected to the server (True) or ``timeout`` s passed (False)."""
+def wait_for_browser(server, timeout: float, poll: float = 0.2, ready: bool = True) -> bool:
+    """Wait until a browser shows the scene (True) or ``timeout`` s passed (False).
+
+    ``ready``: a page that has received and drawn the whole stored scene (rac's page says
+    so); otherwise any connected page."""
     deadline = time.monotonic() + timeout
+    key = "ready" if ready else "websockets"
     while time.monotonic() < deadline:
-        if server.stats()["websockets"] > 0:
+        if server.stats()[key] > 0:
             return True
         time.sleep(poll)
     return False

@@ -161,6 +161,7 @@ class LivePublisher:
         v = self.viewer
         q = np.asarray(q, dtype=float)
         v.display(q)
+        v.set_overlay(t=float(t))
         if x_d is not None:
             v.set_target(np.asarray(x_d, float)[:3])
         if self.pose:
