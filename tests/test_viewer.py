@@ -484,7 +484,7 @@ def test_target_and_desired_frame_are_drawn_to_show_where_they_coincide(viewer):
     for o in (dot, ring):
         mat = o["materials"][0]
         assert mat["type"] == "MeshBasicMaterial" and mat["depthTest"] is False and o["object"]["renderOrder"] > 0
-        assert mat["color"] == 0xFF8C00
+        assert mat["color"] == 0x00C0FF
     V = np.frombuffer(ring["geometries"][0]["data"]["attributes"]["position"]["array"].data, np.float32).reshape(-1, 3)
     assert np.linalg.norm(V, axis=1).min() > 0.05  # outside the load sphere (radius 0.05 m, URDF)
     size = {p.rsplit("/", 2)[-2] + p[-1]: o["geometries"][0] for p, o in objs.items() if "frame/" in p}

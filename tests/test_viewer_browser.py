@@ -55,9 +55,9 @@ def _magenta(img):  # the end-effector trace
     return (r > 140) & (b > 0.3 * r) & (g < 0.4 * r)
 
 
-def _orange(img):  # the target x_d: unlit 0xFF8C00 (255, 140, 0), drawn over everything
+def _cyan(img):  # the target x_d: unlit 0x00C0FF (0, 192, 255), drawn over everything
     r, g, b = img[..., 0], img[..., 1], img[..., 2]
-    return (r > 235) & (np.abs(g - 140) < 30) & (b < 40)
+    return (r < 60) & (np.abs(g - 192) < 30) & (b > 225)
 
 
 def _rac_background(img):
@@ -108,6 +108,7 @@ def test_exported_replay_shows_the_arm_where_framed_and_moves(tmp_path):
         v.frame_camera([res.q[i] for i in pick], np.vstack([v.to_world(res.x_d), [v.ee_position(q) for q in res.q]]))
         k1 = int(np.argmin(np.abs(res.t - 0.9)))
         p0, p1 = _load_center(v, res.q[0]), _load_center(v, res.q[k1])
+        xd0, xd1 = (v.pixel_of(v.to_world(res.x_d[k]), W, H) for k in (0, k1))
     assert np.hypot(p1[0] - p0[0], p1[1] - p0[1]) > 20  # the arm moved on screen
     for img, p in ((img0, p0), (img1, p1)):
         red = _red(img)
@@ -117,15 +118,10 @@ def test_exported_replay_shows_the_arm_where_framed_and_moves(tmp_path):
     # the pictures differ where the arm is, and the trace has grown by t = 0.9
     assert np.abs(img1 - img0).max(axis=2).__gt__(60).sum() > 200
     assert _magenta(img1).sum() > _magenta(img0).sum() + 20
-    # the target x_d is visible (its ring, orange, around the load sphere that hides its centre) where
+    # the target x_d is visible (its ring, cyan, around the load sphere that hides its centre) where
     # the run's x_d is, at both times; and the overlay's legend swatches are in the top left corner
-    k0 = 0
-    for img, k in ((img0, k0), (img1, k1)):
-        with MeshcatViewer("rpr") as v:
-            v.frame_camera([res.q[i] for i in pick],
-                           np.vstack([v.to_world(res.x_d), [v.ee_position(q) for q in res.q]]))
-            xd = v.pixel_of(v.to_world(res.x_d[k]), W, H)
-        ora = _orange(img)
+    for img, xd in ((img0, xd0), (img1, xd1)):
+        ora = _cyan(img)
         assert ora[: H // 3, : W // 2].sum() > 4  # the legend's target swatch
         ring = ora.copy()
         ring[: H // 3, : W // 2] = False
@@ -155,16 +151,21 @@ def test_exported_replay_loads_paused_then_waits_or_plays(tmp_path, capsys):
         p0 = _load_center(v, res.q[0])
     assert _rac_background(img) > 0.9
     assert _near(_red(img), p0, 25) > 0.8  # at q(0) after 6 s of page time: it did not play
+    scene = img.copy()
+    scene[: H // 3, : W // 2] = 0  # not the legend
+    mag = _magenta(scene)
+    rows, cols = np.nonzero(mag)
+    assert np.sum(np.hypot(cols - p0[0], rows - p0[1]) > 40) == 0  # its first frame: no trace yet
     dom = dump_dom(html.as_uri(), size=(W, H), budget_ms=6000)
     assert 'data-rac-ready="1"' in dom and "t = 0.00 s" in dom
     assert '<button style="">' in dom or "<button>" in dom  # the play button is shown
     html2 = tmp_path / "plays.html"
-    assert main(["view", str(run), "--html", str(html2), "--speed", "0.25"]) == 0
+    assert main(["view", str(run), "--html", str(html2), "--speed", "0.05"]) == 0  # 20 s: still playing
     dom = dump_dom(html2.as_uri(), size=(W, H), budget_ms=6000)
     import re
 
     t = float(re.search(r"t = ([0-9.]+) s / 1.00 s", dom).group(1))
-    assert t > 0.0  # it played once loaded
+    assert t > 0.0 and '<button style="display: none;">' in dom  # it plays once loaded
 
 
 def test_served_replay_shows_rac_scene_within_the_first_second(tmp_path):
@@ -237,7 +238,7 @@ def test_panda_meshes_render(tmp_path):
         hand = v.pixel_of(v.ee_position(q), W, H)
         L = v.pixel_of(M.translation + 1.3 * 0.12 * v.radius * M.rotation[:, 2], W, H)  # the desired z tip
     img = _image(screenshot(html.as_uri(), tmp_path / "panda.png", size=(W, H), budget_ms=8000))
-    ora = _orange(img)
+    ora = _cyan(img)
     ora[: H // 3, : W // 2] = False  # not the legend
     assert ora.sum() > 30 and _near(ora, hand, 40) > 0.9  # the target shows at the hand
     r, g, b = img[..., 0], img[..., 1], img[..., 2]

@@ -9,7 +9,7 @@ and builds one scene under ``/meshcat/rac``:
 * ``path``: the desired end-effector path, a thin tube (green);
 * ``trace/<k>``: the actual end-effector trace, in pieces (magenta), so that a
   growing trace re-sends only its last piece;
-* ``target``: x_d(t), an orange dot and a ring around it facing the camera, both drawn
+* ``target``: x_d(t), a cyan dot and a ring around it facing the camera, both drawn
   over everything (x_d sits inside the end effector's body when the task is tracked:
   inside the RPR's load sphere, inside Panda's hand); ``frame`` and ``target_frame``:
   triads of the actual and desired end-effector frames (pose tasks); the desired one is
@@ -51,7 +51,7 @@ from .shapes import tube
 ROOT = "rac"
 PATH_COLOR = 0x2CA02C
 TRACE_COLOR = 0xD6198C
-TARGET_COLOR = 0xFF8C00
+TARGET_COLOR = 0x00C0FF  # cyan: none of the arms' colours (RPR: blue, orange, red; Panda: grey, black)
 #: the triads' axis colours (x, y, z) and the desired frame's paler ones
 FRAME_COLORS = (0xDD2222, 0x22AA22, 0x2255DD)
 TARGET_FRAME_COLORS = (0xF29999, 0x99D699, 0x99B3F0)
@@ -558,7 +558,7 @@ class MeshcatViewer:
 
     def set_target(self, x) -> None:
         """Put the target (x_d: task position (2,) or world point (3,)) there: an unlit
-        orange dot and a ring facing the camera, drawn over everything else."""
+        cyan dot and a ring facing the camera, drawn over everything else."""
         import meshcat.geometry as mg
 
         if not self._has_target:

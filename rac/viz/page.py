@@ -164,7 +164,8 @@ JS = r"""
   };
   RAC.startExport = function (autoplay) {
     var t = RAC.hashTime();
-    if (t !== null) { RAC.seek(t); } else if (autoplay) { RAC.play(); }
+    // paused: at the animation's start (its first frame applied: the trace not drawn yet)
+    if (t !== null) { RAC.seek(t); } else if (autoplay) { RAC.play(); } else { RAC.seek(0); }
     window.addEventListener("hashchange", function () {
       var t = RAC.hashTime();
       if (t !== null) { RAC.seek(t); }
