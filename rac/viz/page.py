@@ -175,10 +175,12 @@ JS = r"""
 """
 
 
-#: load time of an export in headless Chromium with software WebGL on a loaded 2-core machine: a fixed
-#: part (the viewer script, the first frame) and a part per MB of scene (see expected_load_seconds)
-LOAD_FIXED_S = (1.0, 3.0)
-LOAD_S_PER_MB = (0.4, 1.0)
+#: load time of an export (low, high), s: a fixed part (the viewer script, the first frame) and a part per
+#: MB of scene. Measured in headless Chromium, software WebGL, 2 cores: a 4 s Panda replay (17.7 MB, nearly
+#: all of it the COLLADA meshes) was drawn after 24-27 s with the load average at 15 (Chromium's own start
+#: 2.5 s); meshcat's page took 13-18 s on a quieter machine. A browser with a GPU is at the low end.
+LOAD_FIXED_S = (2.0, 5.0)
+LOAD_S_PER_MB = (0.7, 1.5)
 
 
 def expected_load_seconds(size_bytes: int) -> tuple[float, float]:
