@@ -12,6 +12,7 @@ import os
 import shutil
 import signal
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -23,6 +24,29 @@ BROWSERS = ("chromium", "chromium-browser", "google-chrome", "chrome")
 FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-dev-shm-usage",
          "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
          "--disable-default-apps", "--hide-scrollbars", "--mute-audio")
+
+
+def _die_with_parent() -> None:  # pragma: no cover - runs in the child between fork and exec
+    """Linux: the browser gets SIGKILL when the process (thread) that started it ends, so that a
+    killed test run or script leaves no Chromium behind."""
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            ctypes.CDLL(None).prctl(1, int(signal.SIGKILL), 0, 0, 0)  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+
+def _child_options() -> dict:
+    """Popen options for a browser: its own process group, and the parent-death signal when started from
+    the main thread (the signal follows the starting *thread*)."""
+    import threading
+
+    opts: dict = {"start_new_session": True}
+    if threading.current_thread() is threading.main_thread() and sys.platform.startswith("linux"):
+        opts["preexec_fn"] = _die_with_parent
+    return opts
 
 
 def find_chromium() -> str | None:
@@ -55,7 +79,7 @@ def screenshot(url: str, out: str | Path, *, size: tuple[int, int] = (640, 480),
         cmd = [exe, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
                f"--virtual-time-budget={int(budget_ms)}", f"--screenshot={out}", url]
         # its own process group, so that a hung browser goes away with all its helpers
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **_child_options())
         try:
             _, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired as exc:
@@ -82,7 +106,7 @@ def dump_dom(url: str, *, size: tuple[int, int] = (640, 480), budget_ms: int = 4
     with tempfile.TemporaryDirectory(prefix="rac-chromium-") as profile:
         cmd = [exe, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
                f"--virtual-time-budget={int(budget_ms)}", "--dump-dom", url]
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **_child_options())
         try:
             out, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired as exc:
@@ -110,7 +134,7 @@ class HeadlessBrowser:
         cmd = [exe, *FLAGS, f"--user-data-dir={self._profile.name}", f"--window-size={size[0]},{size[1]}",
                "--remote-debugging-port=0", url]
         self._proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                                      start_new_session=True)
+                                      **_child_options())
 
     def close(self) -> None:
         if self._proc.poll() is None:
