@@ -12,7 +12,7 @@ Both pages (served by :mod:`rac.viz._server_main`, exported by
 * ``rac_overlay`` messages (run, legend, live time) update the overlay in the top left
   corner: the run, the time (``t0 + speed × animation time`` for a replay, following the
   ``Animations`` scrubber and a ``#t=`` seek; the newest streamed time for a live run),
-  and a legend;
+  and a legend (a click on the run's line hides or shows it);
 * an export loads its scene in slices (the page shows how far it got), starts paused,
   then plays (``autoplay``) or waits for a click on "play"; ``#t=SECONDS`` (animation
   time) seeks there and stays paused, also when the hash changes later.
@@ -57,6 +57,9 @@ JS = r"""
     button.textContent = "\u25B6 play";
     button.style.display = "none";
     button.onclick = function () { RAC.play(); };
+    title.title = "click: hide or show the legend";
+    title.style.cursor = "pointer";
+    title.onclick = function () { legend.style.display = legend.style.display ? "" : "none"; };
     RAC.viewer = viewer;
     RAC.ready = false;
     RAC.status = function (text) { status.textContent = text || ""; status.style.display = text ? "" : "none"; };
