@@ -338,7 +338,7 @@ def test_replay_export_contains_the_animation(tmp_path, capsys):
     assert max(len(tr["keys"]) for tr in clips[arm]["tracks"]) == 16
     overlay = {k: v for m in msgs if m["type"] == "rac_overlay" for k, v in m["data"].items()}
     assert overlay["t0"] == 0.0 and overlay["speed"] == 1.0 and abs(overlay["t_end"] - 0.5) < 1e-12
-    assert overlay["title"].startswith("rpr") and "planar position task" in overlay["title"]
+    assert overlay["title"] == "rpr \u00b7 planar position task \u00b7 AdaptiveController"  # from the run's info
     assert [x[0] for x in overlay["legend"]][:3] == ["desired path", "end-effector trace",
                                                       "target x_d (ring, drawn on top)"]
     assert "about" in out and "s, paused, then plays" in out  # the expected load time

@@ -304,11 +304,26 @@ def _bounds(qd_max, theta_max, on_sample) -> tuple[float, float]:
     return qd_max, theta_max
 
 
-class _RunInfo:
-    """``info`` of a result: the driver's settings, its counters, the wall time since the start, and
-    whether (and why not) the run completed."""
+def _describe(controller) -> dict:
+    """What ran, for a result's ``info`` (and the viewer's overlay): ``controller`` (its class),
+    ``robot`` and ``task`` (the task's class) when the controller has them."""
+    d = {"controller": type(controller).__name__}
+    robot = getattr(controller, "robot", None)
+    if getattr(robot, "name", None):
+        d["robot"] = str(robot.name)
+    task = getattr(controller, "task", None)
+    if task is not None:
+        d["task"] = type(task).__name__
+    return d
 
-    def __init__(self, settings: dict, counters: Callable[[], dict]):
+
+class _RunInfo:
+    """``info`` of a result: what ran (:func:`_describe`), the driver's settings, its counters, the wall
+    time since the start, and whether (and why not) the run completed."""
+
+    def __init__(self, settings: dict, counters: Callable[[], dict], controller=None):
+        if controller is not None:
+            settings = {**_describe(controller), **settings}
         self.settings, self.counters = settings, counters
         self.wall0 = time.perf_counter()
 
@@ -548,7 +563,7 @@ def simulate(
     info = _RunInfo({"method": method, "rtol": rtol if method != "rk4" else None,
                      "atol": atol if method != "rk4" else None, "substeps": substeps if method == "rk4" else None},
                     lambda: {"steps_accepted": stats["steps"], "rhs_evaluations": stats["nfev"],
-                             "native_rhs": fused is not None})
+                             "native_rhs": fused is not None}, controller)
     y = np.concatenate([q0, qd0, controller.theta_hat0])
     return _run(rec, times, info, lambda: _continuous_loop(method, rhs, y, times, check, sample, stats, substeps,
                                                            rtol, atol, max_step, max_steps))
@@ -640,7 +655,7 @@ def simulate_sampled(
     controller.reset()
     plant.reset()  # a plant's torque-rate limiter starts afresh
     info = _RunInfo({"method": f"sampled {dt:g} s", "period": dt, "dt": dt, "plant_substeps": plant.substeps},
-                    lambda: {"steps_accepted": len(times) - 1})
+                    lambda: {"steps_accepted": len(times) - 1}, controller)
     with warnings.catch_warnings():  # effort excursions are reported in the result, not warned per step
         warnings.simplefilter("ignore", EffortLimitWarning)
         return _run(rec, times, info, lambda: _sampled_loop(controller, plant, q, qd, times, dt, check, rec))

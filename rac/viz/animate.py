@@ -216,7 +216,9 @@ def run_title(result, robot: str) -> str:
     info), controller (from the run's info, when it was recorded)."""
     info = result.info or {}
     m = result.e.shape[1] if result.e.ndim == 2 else 0
-    task = info.get("task") or {2: "planar position", 3: "position", 6: "pose"}.get(m, f"{m}-D")
+    names = {"PlanarPosition": "planar position", "Position": "position", "Pose": "pose"}
+    task = names.get(info.get("task"), info.get("task")) or \
+        {2: "planar position", 3: "position", 6: "pose"}.get(m, f"{m}-D")
     parts = [str(info.get("robot") or robot), f"{task} task"]
     ctrl = info.get("controller")
     if ctrl:
