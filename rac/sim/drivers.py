@@ -308,12 +308,11 @@ def _describe(controller) -> dict:
     """What ran, for a result's ``info`` (and the viewer's overlay): ``controller`` (its class),
     ``robot`` and ``task`` (the task's class) when the controller has them."""
     d = {"controller": type(controller).__name__}
-    robot = getattr(controller, "robot", None)
-    if getattr(robot, "name", None):
-        d["robot"] = str(robot.name)
-    task = getattr(controller, "task", None)
-    if task is not None:
-        d["task"] = type(task).__name__
+    name = controller.robot.name  # Controller's declared attributes: robot (a rac.Robot), task (or None)
+    if name:
+        d["robot"] = str(name)
+    if controller.task is not None:
+        d["task"] = type(controller.task).__name__
     return d
 
 
