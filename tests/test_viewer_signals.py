@@ -18,7 +18,8 @@ from rac.sim import simulate
 from rac.viz.server import free_port
 
 pytestmark = [pytest.mark.filterwarnings("ignore:zmq.eventloop.ioloop is deprecated:DeprecationWarning"),
-              pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")]
+              pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc"),
+              pytest.mark.slow]  # each starts a real rac view (seconds)
 
 #: hang guards only (s): the machine may be slow, nothing here measures time
 START, STOP = 180.0, 30.0

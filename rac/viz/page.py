@@ -110,7 +110,10 @@ JS = r"""
       queue = [];
       RAC.status("drawing the scene\u2026");
       viewer.set_dirty();
-      requestAnimationFrame(function () { requestAnimationFrame(function () {
+      var done = false;
+      function finish() {
+        if (done) { return; }
+        done = true;
         var q = queue;
         queue = null;
         q.forEach(apply);
@@ -121,7 +124,9 @@ JS = r"""
           viewer.connection.send(JSON.stringify({type: "rac_ready"}));
         }
         if (opts.onready) { opts.onready(); }
-      }); });
+      }
+      requestAnimationFrame(function () { requestAnimationFrame(finish); });
+      setTimeout(finish, 3000);  // a hidden tab runs no animation frames: go on without them
     }
     RAC.play = function () {
       var a = viewer.animator;
