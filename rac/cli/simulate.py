@@ -97,16 +97,26 @@ def _names(names, fractions, first):
 
 
 def run(a) -> int:
-    from ..experiments.arm import ExperimentConfigError, build, execute
+    from ..experiments.arm import ExperimentConfigError
     from ..io import check_output_dir
-    from ..progress import Progress
-    from ..sim.limits import summary
 
     if not (a.w_max in ("safe", "none") or _positive_number(a.w_max)):
         raise ExperimentConfigError(f"--w-max must be 'safe', 'none' or a number > 0, got {a.w_max!r}")
     out = check_output_dir(a.out, "--out") if a.out else None  # before any work
-    cfg = _config(a).resolved()
-    ctrl, plant, q0, extras = build(cfg, names={"q0": "--q0"})  # bad robots, frames, tasks fail here, before the run
+    return run_config(a, _config(a).resolved(), out)
+
+
+def run_config(a, cfg, out, names=None, before_run=None) -> int:
+    """Build and run ``cfg`` (resolved), print the summary, write ``out`` (a checked directory or
+    None); ``before_run(out)`` is called once the set-up succeeded (``rac run`` writes its
+    experiment.toml there). Shared by ``rac simulate`` and ``rac run``."""
+    from ..experiments.arm import build, execute
+    from ..progress import Progress
+    from ..sim.limits import summary
+
+    ctrl, plant, q0, extras = build(cfg, names=names or {"q0": "--q0"})  # bad robots, frames, tasks fail here
+    if before_run is not None:
+        before_run(out)
     loop = "continuous (ODE)" if cfg.rate is None else f"sampled at {cfg.rate:g} Hz"
     quiet = getattr(a, "quiet", False)
     view = None
@@ -143,7 +153,7 @@ def run(a) -> int:
             run_.failure.rac_note = f"wrote what it computed to {out} (info \"complete\": false)"
         raise run_.failure
     if out is not None:
-        print(f"wrote {out / 'run.npz'} and {out / 'metrics.json'}")
+        print(f"wrote {out / 'run.npz'} and {out / 'metrics.json'}" + (" (and experiment.toml)" if before_run else ""))
     return 0
 
 

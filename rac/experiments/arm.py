@@ -60,7 +60,27 @@ PLANTS = ("pinocchio", "mujoco")
 UPDATES = ("explicit", "implicit")
 
 
-@dataclass
+def controller_laws() -> tuple[str, ...]:
+    """The update laws this rac's AdaptiveController offers (``law=...``; today the paper's ``"gradient"``).
+
+    Read from the controller itself (a ``LAWS`` attribute of the class or of
+    :mod:`rac.controllers.adaptive`), so an experiment file's ``controller.law`` accepts a law as
+    soon as the controller has it.
+    """
+    import inspect
+
+    from ..controllers import adaptive
+
+    laws = getattr(AdaptiveController, "LAWS", None) or getattr(adaptive, "LAWS", None)
+    if laws:
+        return tuple(laws)
+    if "law" in inspect.signature(AdaptiveController).parameters:
+        default = inspect.signature(AdaptiveController).parameters["law"].default
+        return (default,) if isinstance(default, str) else ("gradient",)
+    return ("gradient",)
+
+
+@dataclass(frozen=True)
 class ArmConfig:
     """Every setting of an arm experiment (SI units; joint vectors in model order).
 
@@ -95,6 +115,8 @@ class ArmConfig:
         theta_scale: θ̂(0) = theta_scale × the URDF's base parameters (0: θ̂(0) = 0).
         adapt: False freezes θ̂ (non-adaptive).
         theta_bar, sigma0: eq. (23)'s σ-modification (default off).
+        law: the update law of θ̂ (:func:`controller_laws`: ``"gradient"``, the paper's eq. (22),
+            and any law this rac's AdaptiveController adds).
     Plant (the "true" arm, unknown to the controller):
         plant: ``"pinocchio"`` or ``"mujoco"``.   payload: extra kg at the frame.
         armature (kg m²), damping (N m s/rad; on Pinocchio: viscous friction), friction
@@ -107,6 +129,13 @@ class ArmConfig:
         rate: sample rate (Hz) of a sampled loop (``controller.step``, zero-order hold), or
             None for the continuous closed loop (ODE).
         substeps: plant steps per sample period.   output_period: ODE output period, s.
+        method, rtol, atol: the ODE integrator (:data:`rac.sim.METHODS`) and its tolerances.
+    Measurement noise (sampled loops only):
+        noise_q (rad or m), noise_qd (rad/s or m/s): standard deviations of white Gaussian noise
+            added to the q and q̇ the controller reads each period (the plant's state is exact).
+        seed: seed of the noise generator (the run is a function of the config and this seed).
+
+    Frozen: derive variants with :func:`dataclasses.replace` (a sweep point is one).
     """
 
     robot: str = "panda"
@@ -145,6 +174,13 @@ class ArmConfig:
     rate: float | None = None
     substeps: int = 10
     output_period: float = 1e-3
+    law: str = "gradient"
+    method: str = _sim.DEFAULT_METHOD
+    rtol: float = 1e-7
+    atol: float = 1e-9
+    noise_q: float = 0.0
+    noise_qd: float = 0.0
+    seed: int = 0
 
     def __post_init__(self):
         for name, allowed in (("task", TASKS), ("path", PATHS), ("objective", OBJECTIVES), ("plant", PLANTS),
@@ -163,6 +199,21 @@ class ArmConfig:
                                         "damping only (damping=...)")
         if self.torque_rate_limit is not None and self.rate is None:
             raise ExperimentConfigError("torque_rate_limit needs a sampled loop (set rate, e.g. 1000 Hz)")
+        laws = controller_laws()
+        if self.law not in laws:
+            raise ExperimentConfigError(f"law = {self.law!r}; this rac's AdaptiveController offers {', '.join(laws)}")
+        if self.method not in _sim.METHODS:
+            raise ExperimentConfigError(f"method = {self.method!r}; choose one of {', '.join(_sim.METHODS)}")
+        for name in ("rtol", "atol"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) > 0):
+                raise ExperimentConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name in ("noise_q", "noise_qd"):
+            if not (np.isfinite(getattr(self, name)) and getattr(self, name) >= 0):
+                raise ExperimentConfigError(f"{name} must be a standard deviation >= 0, got {getattr(self, name)}")
+        if (self.noise_q or self.noise_qd) and self.rate is None:
+            raise ExperimentConfigError("noise_q/noise_qd (measurement noise) need a sampled loop (set rate)")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ExperimentConfigError(f"seed must be an integer >= 0, got {self.seed!r}")
 
     def resolved(self) -> "ArmConfig":
         """This config with the known arm's defaults filled in (frame, q0, locked joints)."""
@@ -287,6 +338,8 @@ def _law_options(cfg: ArmConfig) -> dict:
 
     accepted = inspect.signature(AdaptiveController).parameters
     opts: dict = {}
+    if "law" in accepted:
+        opts["law"] = cfg.law
     if cfg.update != "explicit":
         if "update" not in accepted:
             raise ExperimentConfigError(f"update = {cfg.update!r} needs AdaptiveController(update=...), which this "
@@ -303,18 +356,26 @@ def _law_options(cfg: ArmConfig) -> dict:
     return opts
 
 
-def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
+def load_model(robot: str, locked_joints: tuple) -> tuple:
+    """(Robot, PinocchioRegressor) of a robot name or URDF path: the part of :func:`build` a sweep
+    worker caches. The plant copies the model before it adds a payload, and the runs of one worker
+    are sequential (one thread), so one model and its Data serve every run."""
+    robot_ = load_robot(robot, locked_joints=locked_joints)
+    return robot_, PinocchioRegressor(robot_)
+
+
+def build(cfg: ArmConfig, names: dict | None = None, models=None) -> tuple:
     """(controller, plant, q0 (n,), extras dict) for a resolved or unresolved config.
 
     ``names`` maps field names to what error messages call them (the CLI: ``{"q0": "--q0"}``).
+    ``models(robot, locked_joints) -> (Robot, regressor)`` replaces :func:`load_model` (a cache).
     """
     cfg = cfg.resolved()
     names = names or {}
-    robot = load_robot(cfg.robot, locked_joints=cfg.locked_joints)
+    robot, reg = (models or load_model)(cfg.robot, cfg.locked_joints)
     q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, names.get("q0", "q0"))
     task = make_task(cfg.task, robot, cfg.frame)  # raises NotRedundantError for m >= n
     traj = _path(cfg, task, q0)
-    reg = PinocchioRegressor(robot)
     theta_urdf = reg.parameters_of(robot)
     M0 = robot.mass_matrix(q0)
     K_r = cfg.kr * M0
@@ -349,6 +410,10 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
         extras["plant"] = {"kind": "pinocchio", "substeps": cfg.substeps}
     if (cfg.torque_limits or cfg.torque_rate_limit is not None) and cfg.anti_windup:
         ctrl = Limited(ctrl, effort="urdf" if cfg.torque_limits else None, rate=cfg.torque_rate_limit)
+    if cfg.noise_q or cfg.noise_qd:
+        from ..controllers.noise import MeasurementNoise
+
+        ctrl = MeasurementNoise(ctrl, q_std=cfg.noise_q, qd_std=cfg.noise_qd, seed=cfg.seed)
     return ctrl, plant, q0, extras
 
 
@@ -420,7 +485,7 @@ def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str 
     try:
         if cfg.rate is None:
             res = _sim.simulate(ctrl, plant, q0, duration=cfg.duration, output_period=cfg.output_period,
-                                on_sample=on_sample)
+                                method=cfg.method, rtol=cfg.rtol, atol=cfg.atol, on_sample=on_sample)
         else:
             res = _sim.simulate_sampled(ctrl, plant, q0, duration=cfg.duration, dt=1.0 / cfg.rate,
                                         on_sample=on_sample)
