@@ -81,6 +81,7 @@ nav:
       - Your own torque loop: torque-loop.md
       - Sampled loops and gains: sampled-loops.md
       - Conventions: conventions.md
+      - Experiment files and sweeps: experiment-files.md
   - Reproduction:
       - "Section 6: choices and results": section6.md
       - The report of a full run: reproduction.md

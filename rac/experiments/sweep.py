@@ -78,6 +78,15 @@ class Sweep:
         return math.prod(len(v) for _, v in self.grids) * max(self.n_random, 1 if not self.randoms else 0)
 
 
+def _convert(key: str, value, what: str):
+    try:
+        return convert(_BY_KEY[key], value, f"{what}: ")
+    except SweepSpecError:
+        raise
+    except ExperimentFileError as exc:
+        raise SweepSpecError(str(exc)) from None
+
+
 def _value(tok: str):
     from .files import tomllib
 
@@ -109,7 +118,7 @@ def parse_grid(spec: str, what: str = "--grid") -> tuple[str, tuple]:
 def _grid_values(key: str, values: list, what: str) -> tuple[str, tuple]:
     if not values:
         raise SweepSpecError(f"{what}: no values")
-    out = tuple(convert(_BY_KEY[key], v, f"{what}: ") for v in values)
+    out = tuple(_convert(key, v, what) for v in values)
     if len(set(map(repr, out))) != len(out):
         raise SweepSpecError(f"{what}: a value is repeated")
     return key, out
@@ -140,8 +149,8 @@ def parse_random(spec: str, what: str = "--random") -> tuple[Random, int]:
         raise SweepSpecError(f"{what}: the number of draws must be >= 1")
     r = Random(key, m.group(1), a, b)
     if r.dist == "U":  # both ends must be valid values of the key (payload >= 0...)
-        convert(_BY_KEY[key], a, f"{what}: ")
-        convert(_BY_KEY[key], b - (b - a) * 1e-12, f"{what}: ")
+        _convert(key, a, what)
+        _convert(key, b - (b - a) * 1e-12, what)
     return r, n
 
 

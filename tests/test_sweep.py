@@ -1,0 +1,237 @@
+"""rac sweep on Dask distributed: specs, points, the task, a real scheduler and workers, a killed
+worker, resume, Ctrl-C. Short RPR runs (0.2 s at 1 kHz) keep it to seconds per point."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rac.experiments import files
+
+if os.environ.get("CI"):  # CI installs the sweep extra (dev includes it): missing is a failure
+    import distributed  # noqa: F401
+    import pyarrow  # noqa: F401
+else:
+    pytest.importorskip("distributed")
+    pytest.importorskip("pyarrow")
+
+from rac.experiments import sweep as S  # noqa: E402
+
+RPR = """\
+duration = 0.2
+rate = 1000.0
+[robot]
+name = "rpr"
+frame = "ee"
+q0 = [0.0, 1.2, 0.4]
+[task]
+kind = "planar"
+"""
+
+
+@pytest.fixture(scope="module")
+def base():
+    return files.parse(RPR)
+
+
+def _one_line_error(fn, *args, **kw) -> str:
+    with pytest.raises(S.SweepSpecError) as info:
+        fn(*args, **kw)
+    msg = str(info.value)
+    assert "\n" not in msg
+    return msg
+
+
+@pytest.mark.parametrize("grids, randoms, needle", [
+    (["payload"], [], "expected KEY=V1,V2"),
+    (["payload="], [], "expected KEY=V1,V2"),
+    (["payloads=0,1"], [], "unknown key 'payloads' (did you mean payload?)"),
+    (["payload=-1,0"], [], "plant.payload: must be >= 0"),
+    (["payload=0,0"], [], "repeated"),
+    (["plant.kind=mujoco,ode"], [], "plant.kind: must be one of"),
+    ([], ["theta_scale=U(1,0)x3"], "a < b"),
+    ([], ["theta_scale=Z(0,1)x3"], "expected KEY=U(a,b)xN"),
+    ([], ["theta_scale=U(0,1)x0"], "draws must be >= 1"),
+    ([], ["robot.name=U(0,1)x2"], "not a number"),
+    ([], ["payload=U(-1,1)x2"], "plant.payload: must be >= 0"),
+    ([], ["payload=U(0,1)x2", "theta_scale=U(0,1)x3"], "one number of draws"),
+    (["theta_scale=0,1"], ["theta_scale=U(0,1)x3"], "both as a grid and at random"),
+])
+def test_bad_specs_are_one_line_errors(grids, randoms, needle):
+    assert needle in _one_line_error(S.make_sweep, grids, randoms)
+
+
+def test_bad_sweep_table_and_cli_errors(tmp_path, capsys):
+    from rac.cli import main
+
+    assert "unknown key 'grids'" in _one_line_error(S.make_sweep, table={"grids": {}})
+    assert "must be a list" in _one_line_error(S.make_sweep, table={"grid": {"payload": 1}})
+    exp = tmp_path / "e.toml"
+    exp.write_text(RPR)
+    assert main(["sweep", str(exp), "--out", str(tmp_path / "o")]) == 2
+    assert "nothing to sweep" in capsys.readouterr().err
+    assert main(["sweep", str(exp), "--grid", "controller.K_r_scale=1,-2", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "controller.K_r_scale: must be > 0" in err
+
+
+def test_points_are_grids_times_draws_seeded(base):
+    sw = S.make_sweep(["controller.K_r_scale=50,100", "payload=0,0.5,1"], ["theta_scale=U(0,1.2)x4"], seed=7)
+    pts = S.points(base, sw)
+    assert len(pts) == 2 * 3 * 4 == sw.size()
+    draws = np.random.default_rng(7).uniform(0.0, 1.2, 4)  # drawn independently of the grid
+    for i, p in enumerate(pts):
+        assert p.values["controller.theta_scale"] == draws[i % 4]
+        assert p.doc["controller"]["theta_scale"] == draws[i % 4]
+        assert p.doc["plant"]["payload"] == p.values["plant.payload"]
+    assert len({p.key for p in pts}) == len(pts)
+    again = S.points(base, S.make_sweep(["controller.K_r_scale=50,100", "payload=0,0.5,1"],
+                                        ["theta_scale=U(0,1.2)x4"], seed=7))
+    assert [p.key for p in again] == [p.key for p in pts]
+    assert S.points(base, S.make_sweep([], ["theta_scale=U(0,1.2)x4"], seed=8))[0].values != pts[0].values
+
+
+def test_a_point_with_the_cached_model_is_the_plain_run(base):
+    """run_point (worker cache, dict in) gives the metrics run_arm gives the same config."""
+    from rac.experiments.arm import run_arm
+
+    cfg = files.with_values(base, payload=0.3, theta_scale=0.4)
+    doc = files.to_document(cfg.resolved())
+    first, second = S.run_point(doc), S.run_point(doc)  # the second uses the cached model
+    direct = S.point_metrics(run_arm(cfg))
+    assert first["status"] == second["status"] == "ok"
+    for k, v in direct.items():
+        if k != "wall_time_s":
+            assert first[k] == second[k] == v, k
+
+
+def test_failing_points_are_rows(base, tmp_path):
+    sw = S.make_sweep(["task.kind=planar,pose"])  # RPR (n = 3) is not redundant for a 6-D pose task
+    run = S.run_sweep(base, sw, tmp_path, workers=0)
+    st = {r["task.kind"]: r for r in run.rows}
+    assert st["planar"]["status"] == "ok" and st["planar"]["error"] == ""
+    assert st["pose"]["status"] == "refused" and "NotRedundantError" in st["pose"]["error"]
+    assert math.isnan(st["pose"]["e_rms"])
+    bad = S.run_point({"robot": {"name": 42}})
+    assert bad["status"] == "error" and "robot.name" in bad["error"]
+
+
+def test_resume_skips_finished_points_and_interrupt_leaves_a_table(base, tmp_path):
+    sw = S.make_sweep(["controller.K_r_scale=50,100"], ["theta_scale=U(0,1)x2"], seed=3)
+    seen = []
+
+    def stop_after_two(row):
+        seen.append(row["point"])
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt) as info:
+        S.run_sweep(base, sw, tmp_path, workers=0, on_row=stop_after_two)
+    assert "2 of 4 points" in info.value.rac_note
+    table = S.read_table(tmp_path)
+    assert sorted(r["point"] for r in table) == sorted(seen)
+    rows = {r["point"]: r for r in table}
+    rows[seen[1]]["status"] = "error"  # an error point is run again
+    S.write_table(list(rows.values()), tmp_path)
+    rerun = []
+    run = S.run_sweep(base, sw, tmp_path, workers=0, on_row=lambda r: rerun.append(r["point"]))
+    assert run.skipped == 1 and run.ran == 3 and seen[0] not in rerun and seen[1] in rerun
+    final = S.read_table(tmp_path)
+    assert len(final) == 4 and len({r["point"] for r in final}) == 4
+    assert all(r["status"] == "ok" for r in final)
+    assert {r["point"]: r["point_time_s"] for r in final}[seen[0]] == rows[seen[0]]["point_time_s"]
+    other = S.make_sweep(["controller.K_r_scale=60"])
+    assert "another sweep" in _one_line_error(S.run_sweep, base, other, tmp_path, workers=0)
+
+
+# -- the real engine ------------------------------------------------------------------------------
+
+def _dask_cli() -> list[str]:
+    exe = Path(sys.executable).parent / "dask"
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "dask"]
+
+
+def _start_worker(addr: str, env: dict) -> subprocess.Popen:
+    return subprocess.Popen(_dask_cli() + ["worker", addr, "--nthreads", "1", "--no-nanny", "--host", "127.0.0.1",
+                                           "--no-dashboard"], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+@pytest.fixture(scope="module")
+def engine(tmp_path_factory):
+    """A real `dask scheduler` and two `dask worker` processes on 127.0.0.1 (random ports)."""
+    from distributed import Client
+
+    sched_file = tmp_path_factory.mktemp("dask") / "scheduler.json"
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    procs = [subprocess.Popen(_dask_cli() + ["scheduler", "--host", "127.0.0.1", "--port", "0",
+                                             "--no-dashboard", "--scheduler-file", str(sched_file)],
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
+    try:
+        for _ in range(600):  # a hang guard, not a timing
+            if sched_file.exists() and sched_file.stat().st_size:
+                break
+            time.sleep(0.1)
+        import json
+
+        addr = json.loads(sched_file.read_text())["address"]
+        procs += [_start_worker(addr, env) for _ in range(2)]
+        with Client(addr, timeout="60s") as c:
+            c.wait_for_workers(2, timeout=120)
+        yield addr, procs
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+@pytest.mark.slow
+def test_a_real_scheduler_gives_the_in_process_table(base, tmp_path, engine):
+    addr, _ = engine
+    sw = S.make_sweep(["controller.K_r_scale=50,100"], ["theta_scale=U(0,1.2)x3"], seed=11)
+    local = S.run_sweep(base, sw, tmp_path / "local", workers=0)
+    remote = S.run_sweep(base, sw, tmp_path / "remote", scheduler=addr)
+    assert remote.scheduler == addr and remote.workers == 2
+    assert [r["point"] for r in remote.rows] == [r["point"] for r in local.rows]
+    for a, b in zip(local.rows, remote.rows):
+        assert a["status"] == b["status"] == "ok"
+        assert b["worker"].startswith("tcp://127.0.0.1:")
+        for m in S.METRICS:
+            if m not in ("wall_time_s", "point_time_s"):
+                assert b[m] == pytest.approx(a[m], rel=1e-12, abs=1e-12, nan_ok=True), m
+    on_disk = S.read_table(tmp_path / "remote")
+    assert [r["point"] for r in on_disk] == [r["point"] for r in remote.rows]
+    assert len({r["worker"] for r in on_disk}) == 2  # both workers ran points
+
+
+@pytest.mark.slow
+def test_a_killed_worker_loses_no_point(base, tmp_path, engine):
+    addr, procs = engine
+    victim = procs[1]
+    sw = S.make_sweep(["controller.K_r_scale=40,60,80,100"], ["theta_scale=U(0,1)x2"], seed=5)
+
+    def kill_after_first(row):
+        if victim.poll() is None:
+            victim.kill()  # SIGKILL mid-sweep: its task is rescheduled on the other worker
+            victim.wait(timeout=20)
+
+    run = S.run_sweep(base, sw, tmp_path, scheduler=addr, on_row=kill_after_first)
+    assert victim.poll() is not None
+    table = S.read_table(tmp_path)
+    keys = [r["point"] for r in table]
+    assert len(keys) == 8 and len(set(keys)) == 8 == len(run.rows)
+    assert {p.key for p in S.points(base, sw)} == set(keys)
+    assert all(r["status"] == "ok" for r in table)  # the scheduler reran the lost worker's point
