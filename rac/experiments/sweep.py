@@ -388,7 +388,11 @@ def read_table(out: Path) -> list[dict]:
 
 @dataclass
 class SweepRun:
-    """What :func:`run_sweep` did: the rows (this sweep's points), counts, times, the cluster used."""
+    """What :func:`run_sweep` did: the rows (this sweep's points), counts, times, the cluster used.
+
+    ``extras``: ``startup_s`` (points, table, cluster start), ``compute_s`` (from the cluster up to
+    the last row written), s.
+    """
 
     rows: list[dict]
     skipped: int
@@ -517,6 +521,7 @@ def run_sweep(base: ArmConfig, sweep: Sweep, out: str | Path, *, scheduler: str 
 
     client = cluster = None
     futures = []
+    t_up = time.perf_counter()
     try:
         if todo and workers == 0:
             if on_start is not None:
@@ -530,6 +535,7 @@ def run_sweep(base: ArmConfig, sweep: Sweep, out: str | Path, *, scheduler: str 
             info = {"scheduler": client.scheduler.address, "dashboard": _dashboard(client), "workers": n}
             if on_start is not None:
                 on_start(info)
+            t_up = time.perf_counter()
             futures = [client.submit(run_point, p.doc, key=f"rac-point-{p.key}", pure=False)
                        for p in todo]
             owner = {f.key: by_key[f.key.removeprefix("rac-point-")] for f in futures}
@@ -556,7 +562,8 @@ def run_sweep(base: ArmConfig, sweep: Sweep, out: str | Path, *, scheduler: str 
             cluster.close()
     ordered = [rows[p.key] for p in pts]
     return SweepRun(ordered, len(pts) - len(todo), len(todo), time.perf_counter() - t0, info["workers"],
-                    info["scheduler"], info["dashboard"])
+                    info["scheduler"], info["dashboard"],
+                    extras={"compute_s": time.perf_counter() - t_up, "startup_s": t_up - t0})
 
 
 def _dashboard(client) -> str | None:
