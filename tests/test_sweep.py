@@ -152,6 +152,29 @@ def test_resume_skips_finished_points_and_interrupt_leaves_a_table(base, tmp_pat
     assert "another sweep" in _one_line_error(S.run_sweep, base, other, tmp_path, workers=0)
 
 
+def test_cli_writes_table_summary_and_plots(tmp_path, capsys):
+    from rac.cli import main
+
+    exp = tmp_path / "e.toml"
+    exp.write_text(RPR + '\n[sweep]\nseed = 4\n[sweep.grid]\npayload = [0, 0.5]\n')
+    out = tmp_path / "o"
+    assert main(["sweep", str(exp), "--grid", "controller.K_r_scale=60,120", "--random", "theta_scale=U(0,1)x2",
+                 "--workers", "0", "--out", str(out), "--quiet"]) == 0
+    assert "8 points (0 finished before, 8 run" in capsys.readouterr().out
+    for name in ("results.parquet", "results.csv", "summary.md", "experiment.toml", "heatmap.png", "ecdf.png",
+                 "vs_plant_payload.png", "vs_controller_K_r_scale.png", "vs_controller_theta_scale.png"):
+        assert (out / name).is_file(), name
+    rows = S.read_table(out)
+    assert [r["index"] for r in rows] == list(range(8))
+    summary = (out / "summary.md").read_text()
+    for pay, kr in ((0.0, 60.0), (0.5, 120.0)):
+        med = np.median([r["e_rms"] for r in rows if r["plant.payload"] == pay and r["controller.K_r_scale"] == kr])
+        assert f"| {pay:.4g} | {kr:.4g} | 2 | " in summary and f"{med:.3e}" in summary
+    assert main(["sweep", str(exp), "--grid", "controller.K_r_scale=60,120", "--random", "theta_scale=U(0,1)x2",
+                 "--workers", "0", "--out", str(out), "--quiet"]) == 0
+    assert "8 points (8 finished before, 0 run" in capsys.readouterr().out
+
+
 # -- the real engine ------------------------------------------------------------------------------
 
 def _dask_cli() -> list[str]:
@@ -235,3 +258,50 @@ def test_a_killed_worker_loses_no_point(base, tmp_path, engine):
     assert len(keys) == 8 and len(set(keys)) == 8 == len(run.rows)
     assert {p.key for p in S.points(base, sw)} == set(keys)
     assert all(r["status"] == "ok" for r in table)  # the scheduler reran the lost worker's point
+
+
+# -- the example study published in docs/experiment-files.md ---------------------------------------
+
+STUDY = Path(__file__).resolve().parents[1] / "docs" / "study"
+
+
+def _study_rows() -> list[dict]:
+    import csv
+
+    with open(STUDY / "results.csv") as f:
+        return list(csv.DictReader(f))
+
+
+def test_the_study_table_is_the_studys_results():
+    """The quantiles on the page are those of the committed results.csv (3 significant digits)."""
+    from pages import si_values, table
+
+    rows = _study_rows()
+    assert len(rows) == 200 and all(r["status"] == "ok" for r in rows)
+    t = table("experiment-files", "controller", "e_rms p10")
+    for label, adapt in (("gradient", "True"), ("non-adaptive", "False")):
+        sel = [r for r in rows if r["controller.adapt"] == adapt]
+        row = t.row(label)
+        e = np.percentile([float(r["e_rms"]) for r in sel], [10, 50, 90])
+        th = np.percentile([float(r["theta_error_final"]) for r in sel], [10, 50, 90])
+        got = [si_values(row[h])[0] for h in ("e_rms p10", "e_rms p50", "e_rms p90")]
+        np.testing.assert_allclose(got, e, rtol=5e-3)
+        got = [si_values(row[h])[0] for h in ("theta err p10", "theta err p50", "theta err p90")]
+        np.testing.assert_allclose(got, th, rtol=5e-3)
+
+
+@pytest.mark.slow
+def test_the_study_reruns(tmp_path):
+    """Two points of the committed study, rerun from examples/study_payloads.toml, give its rows."""
+    root = Path(__file__).resolve().parents[1]
+    exp = root / "examples" / "study_payloads.toml"
+    base = files.load(exp)
+    table = files.tomllib.loads(exp.read_text())["sweep"]
+    pts = S.points(base, S.make_sweep(table=table))
+    rows = {r["point"]: r for r in _study_rows()}
+    assert {p.key for p in pts} == set(rows)
+    for p in (pts[3], pts[150]):
+        got, want = S.run_point(p.doc), rows[p.key]
+        assert got["status"] == want["status"] == "ok"
+        for m in ("e_rms", "e_max", "tau_max", "theta_error_final"):
+            assert got[m] == pytest.approx(float(want[m]), rel=1e-6), m
