@@ -175,3 +175,14 @@ def test_noise_runs_are_functions_of_the_seed():
     c = run_arm(dataclasses.replace(base, seed=1))
     np.testing.assert_array_equal(a.result.tau, b.result.tau)
     assert not np.array_equal(a.result.tau, c.result.tau)
+
+
+def test_a_law_the_controller_adds_is_accepted(tmp_path, monkeypatch):
+    """When AdaptiveController publishes more laws (another branch adds law=...), files take them."""
+    from rac.controllers import AdaptiveController
+
+    monkeypatch.setattr(AdaptiveController, "LAWS", ("gradient", "composite"), raising=False)
+    (tmp_path / "c.toml").write_text(RPR.replace("K_r_scale = 80.0", "K_r_scale = 80.0\nlaw = \"composite\""))
+    assert files.load(tmp_path / "c.toml").law == "composite"
+    msg = _error(RPR.replace("K_r_scale = 80.0", "K_r_scale = 80.0\nlaw = \"consistent\""), tmp_path)
+    assert "offers gradient, composite" in msg

@@ -74,10 +74,14 @@ def controller_laws() -> tuple[str, ...]:
     laws = getattr(AdaptiveController, "LAWS", None) or getattr(adaptive, "LAWS", None)
     if laws:
         return tuple(laws)
-    if "law" in inspect.signature(AdaptiveController).parameters:
-        default = inspect.signature(AdaptiveController).parameters["law"].default
-        return (default,) if isinstance(default, str) else ("gradient",)
+    if "law" in inspect.signature(AdaptiveController).parameters:  # a law= without a published list:
+        return _ANNOUNCED_LAWS  # the names announced for it; the controller itself refuses the others at build
     return ("gradient",)
+
+
+#: the update laws announced for AdaptiveController(law=...) (gradient: eq. (22); the others from
+#: their reference papers), accepted when the controller takes law= but publishes no LAWS
+_ANNOUNCED_LAWS = ("gradient", "composite", "concurrent", "consistent")
 
 
 @dataclass(frozen=True)
