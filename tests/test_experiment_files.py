@@ -186,3 +186,11 @@ def test_a_law_the_controller_adds_is_accepted(tmp_path, monkeypatch):
     assert files.load(tmp_path / "c.toml").law == "composite"
     msg = _error(RPR.replace("K_r_scale = 80.0", "K_r_scale = 80.0\nlaw = \"consistent\""), tmp_path)
     assert "offers gradient, composite" in msg
+
+
+@pytest.mark.slow
+def test_the_shipped_example_runs_and_tracks(tmp_path):
+    assert main(["run", str(ROOT / "examples" / "panda_mujoco.toml"), "--out", str(tmp_path), "--quiet"]) == 0
+    doc = json.loads((tmp_path / "metrics.json").read_text())
+    assert doc["complete"] and doc["setup"]["plant"]["kind"] == "mujoco"
+    assert doc["experiments"]["arm"]["e_max"] < 0.01  # a 0.1 m circle tracked within 1 cm
