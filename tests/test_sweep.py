@@ -288,6 +288,13 @@ def test_the_study_table_is_the_studys_results():
         np.testing.assert_allclose(got, e, rtol=5e-3)
         got = [si_values(row[h])[0] for h in ("theta err p10", "theta err p50", "theta err p90")]
         np.testing.assert_allclose(got, th, rtol=5e-3)
+    # the prose: paired draws (index i and 100 + i share the payload and s), the median ratio
+    a = [float(r["e_rms"]) for r in rows if r["controller.adapt"] == "True"]
+    b = [float(r["e_rms"]) for r in rows if r["controller.adapt"] == "False"]
+    pa = [(float(r["plant.payload"]), float(r["controller.theta_scale"])) for r in rows[:100]]
+    assert pa == [(float(r["plant.payload"]), float(r["controller.theta_scale"])) for r in rows[100:]]
+    assert all(x < y for x, y in zip(a, b))
+    assert np.median(b) / np.median(a) == pytest.approx(2.7, abs=0.05)
 
 
 @pytest.mark.slow
