@@ -46,8 +46,11 @@ def main() -> None:
     setup1 = sum(r["point_time_s"] - r["wall_time_s"] for r in res[1].rows)
     n = len(res[1].rows)
     print(f"scaling: 2 workers / 1 worker = {c2 / c1:.3f} (compute time)")
-    print(f"overhead per point (1 worker): {(c1 - runs1) / n:.3f} s in all, of which set-up in the worker "
-          f"{setup1 / n:.3f} s")
+    import numpy as np
+
+    med = np.median([r["point_time_s"] - r["wall_time_s"] for r in res[1].rows])
+    print(f"overhead per point (1 worker): {(c1 - runs1) / n:.3f} s in all (compute time - sum of runs), of which "
+          f"set-up in the worker {setup1 / n:.3f} s on average (the first point loads the model), {med:.3f} s median")
     print(f"load average: {os.getloadavg()}")
 
 
