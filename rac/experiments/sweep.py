@@ -554,7 +554,8 @@ def run_sweep(base: ArmConfig, sweep: Sweep, out: str | Path, *, scheduler: str 
         for f in futures:
             if not f.done():
                 f.cancel()
-        write_table(list(rows.values()), out)
+        if rows or old:  # nothing ran and nothing was there (a scheduler that did not answer): no table
+            write_table(list(rows.values()), out)
         progress.close()
         if client is not None:
             client.close()
