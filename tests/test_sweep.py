@@ -195,6 +195,7 @@ def engine(tmp_path_factory):
 
     sched_file = tmp_path_factory.mktemp("dask") / "scheduler.json"
     env = dict(os.environ, OMP_NUM_THREADS="1")
+    addr = None
     procs = [subprocess.Popen(_dask_cli() + ["scheduler", "--host", "127.0.0.1", "--port", "0",
                                              "--no-dashboard", "--scheduler-file", str(sched_file)],
                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
@@ -211,14 +212,22 @@ def engine(tmp_path_factory):
             c.wait_for_workers(2, timeout=120)
         yield addr, procs
     finally:
-        for p in procs:
-            if p.poll() is None:
-                p.send_signal(signal.SIGTERM)
+        try:  # the scheduler shuts its workers and itself down
+            if addr:
+                with Client(addr, timeout="10s") as c:
+                    c.shutdown()
+        except Exception:
+            pass
         for p in procs:
             try:
-                p.wait(timeout=20)
+                p.wait(timeout=10)
             except subprocess.TimeoutExpired:
-                p.kill()
+                p.send_signal(signal.SIGTERM)
+                try:
+                    p.wait(timeout=5)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
 
 
 @pytest.mark.slow
