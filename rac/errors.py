@@ -152,3 +152,73 @@ class RunFileError(ResultFileError):
 
 class RunFileNotFoundError(RunFileError, FileNotFoundError):
     """A saved run (.npz) does not exist."""
+
+
+class RobotError(RacError, RuntimeError):
+    """A real arm (or a server speaking its protocol) could not be driven: the base of rac.hw's errors.
+
+    Attributes:
+        t: the robot's time (s, from the loop start) at which it happened, or None before the loop.
+        reason: what was wrong, in words.
+        partial: the run recorded up to the stop (a ``SimulationResult``) or None.
+    """
+
+    def __init__(self, reason: str, t: float | None = None, partial=None):
+        super().__init__(reason if t is None else f"{self._what} at t = {t:.4g} s: {reason}")
+        self.t = t
+        self.reason = reason
+        self.partial = partial
+
+    _what = "robot loop stopped"
+
+
+class RobotUnavailableError(RobotError, ImportError):
+    """The optional robot client library (pylibfranka, extra ``franka``) is not installed."""
+
+
+class RobotConnectionError(RobotError, ConnectionError):
+    """The robot (or simulation server) could not be reached or refused the connection."""
+
+
+class RobotModelMismatchError(RobotError, ValueError):
+    """rac's robot model does not match the robot's own (joint order, flange frame, gravity)."""
+
+
+class ConfirmationRequiredError(RacError, ValueError):
+    """A command that moves a real arm was started without its explicit confirmation (``--confirm``)."""
+
+
+class WatchdogError(RobotError):
+    """rac's watchdog stopped the torque loop (zero torque sent, motion finished): the base of its reasons."""
+
+    _what = "watchdog stopped the robot"
+
+
+class LoopOverrunError(WatchdogError):
+    """A loop iteration, or the robot's period between two states, took longer than the overrun threshold."""
+
+
+class CommandLimitError(WatchdogError):
+    """A joint position, velocity or commanded torque left the URDF's limits (the command is never clamped)."""
+
+
+class NonFiniteCommandError(WatchdogError):
+    """The measured state or the torque command was NaN or inf."""
+
+
+class ControllerFailedError(WatchdogError):
+    """The controller raised inside the torque loop (its exception is the ``__cause__``)."""
+
+
+class RobotReflexError(RobotError):
+    """The robot aborted the motion itself (libfranka's ControlException); ``errors`` names its reflexes.
+
+    Attributes:
+        errors: the robot's error flags that were set (e.g. ``["communication_constraints_violation"]``).
+    """
+
+    _what = "the robot aborted the motion"
+
+    def __init__(self, reason: str, t: float | None = None, partial=None, errors=()):
+        super().__init__(reason, t, partial)
+        self.errors = list(errors)
