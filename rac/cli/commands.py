@@ -1,6 +1,6 @@
 """One module per ``rac`` command: ``add_parser(sub)`` and ``run(args)``."""
 
-from . import bench, info, reproduce, simulate, view
+from . import bench, franka, info, reproduce, simulate, view
 
 #: the commands, in the order ``rac --help`` lists them
-COMMANDS = (info, reproduce, simulate, view, bench)
+COMMANDS = (info, reproduce, simulate, view, franka, bench)

@@ -29,8 +29,8 @@ import numpy as np
 from ..errors import LimitError
 from ..robot.limits import TorqueLimiter
 
-#: libfranka's kMaxTorqueRate (N m/s, every joint) and its 1 kHz cycle (s)
-FRANKA_TORQUE_RATE = 1000.0
+#: libfranka's torque-rate clamp (N m/s, every joint; rate_limiting.h) and its 1 kHz cycle (s)
+FRANKA_TORQUE_RATE = 1000.0 - 1e-3  # kMaxTorqueRate - kLimitEps: the clamp stays inside the robot's check
 FRANKA_PERIOD = 1e-3
 
 

@@ -38,6 +38,7 @@ import math
 import re
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -121,6 +122,8 @@ class FrankaArm:
         flange: the flange frame of ``robot`` (default ``<prefix>link8``).
         realtime: enforce a real-time kernel (libfranka's ``kEnforce``); False: ``kIgnore``.
         check: run :meth:`check_model` on connect.
+        gravity_tolerance, jacobian_tolerance: its tolerances (N m; m or rad per rad). None for the
+            gravity: compare but do not refuse (for ``gravity="libfranka"`` runs, which use the robot's own).
 
     Raises:
         RobotUnavailableError: no pylibfranka.   RobotConnectionError: nothing answers at ``host``.
@@ -128,7 +131,7 @@ class FrankaArm:
     """
 
     def __init__(self, host: str, robot: Robot, flange: str | None = None, realtime: bool = False,
-                 check: bool = True, gravity_tolerance: float = 0.5, jacobian_tolerance: float = 1e-3):
+                 check: bool = True, gravity_tolerance: float | None = 0.5, jacobian_tolerance: float = 1e-3):
         pf = _pylibfranka()
         self._pf = pf
         self.prefix, self.joint_names = arm_joints(robot)
@@ -145,7 +148,26 @@ class FrankaArm:
                                        "pylibfranka dials port 1337 of that host") from None
         self.checks: dict = {}
         if check:
-            self.checks = self.check_model(gravity_tolerance, jacobian_tolerance)
+            try:
+                self.checks = self.check_model(gravity_tolerance, jacobian_tolerance)
+            except BaseException:
+                self.close()  # a refused model leaves no connection open
+                raise
+
+    def close(self) -> None:
+        """Close the connection (the robot serves one client at a time: a second ``FrankaArm`` to the same
+        robot blocks, uninterruptibly, inside pylibfranka until the first one is closed)."""
+        self.model = None
+        self.device = None
+        import gc
+
+        gc.collect()  # the pybind11 objects close the TCP connection when they are freed
+
+    def __enter__(self) -> "FrankaArm":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     # -- state ----------------------------------------------------------------------------------------------
     def read(self):
@@ -171,7 +193,7 @@ class FrankaArm:
         J[:3] += -pin.skew(r) @ J[3:]  # v_EE = v_F + ω × r
         return J
 
-    def check_model(self, gravity_tolerance: float = 0.5, jacobian_tolerance: float = 1e-3) -> dict:
+    def check_model(self, gravity_tolerance: float | None = 0.5, jacobian_tolerance: float = 1e-3) -> dict:
         """Compare rac's model with libfranka's at the current q and two more configurations.
 
         Joint order and the flange frame: libfranka's ``zero_jacobian`` (6, 7) of its end effector
@@ -201,7 +223,7 @@ class FrankaArm:
                 f"rac's {self.robot.name} is not the arm at {self.host}: its Jacobian of {self.flange} (with the "
                 f"robot's F_T_EE) differs from libfranka's model by {dJ:.3g} (> {jacobian_tolerance:g}): another "
                 "joint order, another arm (Panda / FR3) or another flange frame")
-        if dg > gravity_tolerance:
+        if gravity_tolerance is not None and dg > gravity_tolerance:
             raise RobotModelMismatchError(
                 f"rac's {self.robot.name} has other masses than the arm at {self.host}: its gravity torques differ "
                 f"from libfranka's model by {dg:.3g} N m (> {gravity_tolerance:g}); use gravity='libfranka' or the "
@@ -252,7 +274,8 @@ class FrankaArm:
         vmax, emax = self.robot.velocity_limits, self.robot.effort_limits
         settings = {"host": self.host, "gravity": gravity, "overrun_s": overrun, "position_margin_rad": position_margin,
                     "command": shaper.to_dict(), "model_check": self.checks, "duration": duration,
-                    "robot": str(self.robot.urdf_path) if self.robot.urdf_path is not None else self.robot.name,
+                    "robot": self.robot.name if self.robot.urdf_path is None
+                    else str(Path(self.robot.urdf_path).resolve()),
                     "flange": self.flange}
         zero = pf.Torques([0.0] * 7)
         t = 0.0
@@ -313,7 +336,6 @@ class FrankaArm:
                     on_sample(t, q, qd, controller.last_output)
                 first = False
             self._finish(active, zero)
-            active = None
         except pf.ControlException as exc:
             names = self._reflexes(exc)
             err = RobotReflexError(f"{', '.join(names) or 'a control exception'} ({exc})", t, errors=names)
@@ -328,6 +350,8 @@ class FrankaArm:
             self._stop(active, zero)
             exc.partial = rec.result(self.robot, settings, False, str(exc))
             raise
+        finally:
+            del active  # the motion's handle holds the connection's resources
         return rec.result(self.robot, settings, True, None)
 
     def _name(self, idx) -> str:
