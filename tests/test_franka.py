@@ -241,7 +241,7 @@ class TestTracking:
             with pytest.raises(ControllerFailedError, match="injected") as err:
                 arm.run(ctrl, 2.0, overrun=OVERRUN)
         assert isinstance(err.value.__cause__, ZeroDivisionError)
-        assert 0.2 < err.value.partial.t[-1] < 0.3
+        assert 0.2 < err.value.t < 0.3 and err.value.partial.t[-1] < err.value.t  # recorded up to the failure
 
     def test_confirmation_is_required(self, tracking_server, fr3, capsys):
         assert _rac("franka", "--host", "127.0.0.1", "--robot", str(fr3[0])) == 2
@@ -275,21 +275,24 @@ class TestCommunicationConstraints:
 
 class TestTorqueRate:
     def test_a_step_beyond_the_rate_limit_never_reaches_the_robot(self, rate_server, fr3):
-        """A +8 N m step on joint 1 after a 1 s warm-up: with the limiter the robot (enforcing its
-        1000 N m/s) accepts the run and every written increment is ≤ 1 N m per 1 ms cycle, the step
-        arriving over 8 cycles; without it the same step is the robot's controller_torque_discontinuity."""
+        """A +3 N m step on joint 1 after a 1 s warm-up (3000 N m/s in one cycle): with the limiter the
+        robot (enforcing its 1000 N m/s) accepts the run and every written increment is ≤ 1 N m per
+        1 ms cycle, the step's first cycles rising at the limit; without it the same step is the robot's
+        controller_torque_discontinuity. The run ends 0.1 s after the step, before the push moves the
+        arm far (joint 1 is light: a held 8 N m reached its 2.62 rad/s velocity limit in 0.2 s)."""
         from rac.errors import RobotReflexError
 
-        step = lambda t, tau: tau + np.where(np.arange(7) == 0, 8.0 * (t >= 1.0), 0.0)  # noqa: E731
+        step = lambda t, tau: tau + np.where(np.arange(7) == 0, 3.0 * (t >= 1.0), 0.0)  # noqa: E731
         with _arm(fr3) as arm:
-            res = arm.run(_controller(arm), 1.5, overrun=OVERRUN, command_hook=step)
+            res = arm.run(_controller(arm), 1.1, overrun=OVERRUN, command_hook=step)
         assert res.info["complete"]
         cmd, t = res.signals["tau_command"], res.t
         assert np.abs(np.diff(cmd, axis=0)).max() <= 1.0
         k = np.searchsorted(t, 1.0)
-        assert cmd[k + 10, 0] - cmd[k - 1, 0] > 7.0  # the step did arrive, ramped
+        # the step did arrive, at the limit: its first two cycles rise by exactly 999.999 N m/s x 1 ms
+        np.testing.assert_allclose(np.diff(cmd[k - 1:k + 2, 0]), (1000.0 - 1e-3) * 1e-3, rtol=1e-9)
         with _arm(fr3) as arm:
             with pytest.raises(RobotReflexError, match="controller_torque_discontinuity"):
-                arm.run(_controller(arm), 1.5, overrun=OVERRUN, command_hook=step, torque_rate_limit=None)
+                arm.run(_controller(arm), 1.1, overrun=OVERRUN, command_hook=step, torque_rate_limit=None)
             arm.device.automatic_error_recovery()
 
