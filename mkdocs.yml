@@ -86,6 +86,7 @@ nav:
       - The report of a full run: reproduction.md
   - Equations: equations.md
   - Real arms: real-arms.md
+  - A Franka arm: franka.md
   - Viewer: viewer.md
   - Performance: performance.md
   - Errors & exit statuses: errors.md
@@ -99,6 +100,7 @@ nav:
       - rac.controllers: api/controllers.md
       - rac.analysis: api/analysis.md
       - rac.sim: api/sim.md
+      - rac.hw: api/hw.md
       - rac.experiments: api/experiments.md
       - rac.viz: api/viz.md
       - rac.errors: api/errors.md
