@@ -178,29 +178,37 @@ class TestTracking:
             FrankaArm("127.0.0.1", panda)
 
     def test_adaptive_circle_tracks_and_the_recording_replays(self, tracking_server, fr3, tmp_path):
-        """`rac franka` on a 3 cm circle (4 s, θ̂(0) = 0.8 θ): |e| stays below 15 mm and its RMS over
-        the run below 10 mm (measured: 6.6 mm and 4.1 mm over 8 s at load 13; franka-sim's armature 0.1 and damping 0.5
-        are unknown to the law). The run file loads as a rac result whose recorded x is the FR3's
-        forward kinematics of the recorded q (what a replay draws)."""
+        """`rac franka` on a 3 cm circle (8 s, θ̂(0) = 0.8 θ, the defaults): |e| stays below 15 mm and
+        its RMS over the last 5 s below 10 mm, and within a factor 2 of the figures docs/franka.md
+        publishes (6.6 mm, 4.1 mm at load 13; the factor covers the packet losses of a loaded
+        machine; franka-sim's armature 0.1 and damping 0.5 are unknown to the law). The run file
+        loads as a rac result whose recorded x is the FR3's forward kinematics of the recorded q
+        (what a replay draws)."""
         import json
+
+        from pages import si_values, table
 
         from rac.task.tasks import make_task
         from rac.viz.runfile import load_run
 
         out = tmp_path / "run"
         status = _rac("franka", "--host", "127.0.0.1", "--confirm", "--robot", str(fr3[0]), "--overrun", str(OVERRUN),
-                      "--out", str(out))
+                      "--duration", "8", "--out", str(out))
         assert status == 0
         doc = json.loads((out / "metrics.json").read_text())
         m = doc["experiments"]["franka"]
         assert doc["complete"] is True
         assert m["e_max"] < 0.015 and m["e_rms_last_5s"] < 0.010
+        page_max, page_rms = si_values(table("franka", "figure", "value").cell(
+            "tracking error: max / RMS over the last 5 s", "value"))
+        assert m["e_max"] < 2 * page_max and m["e_rms_last_5s"] < 2 * page_rms
+        assert m["e_rms_window_s"] == pytest.approx(5.0, abs=2e-3)
         for k in ("loop_period_mean_s", "loop_period_p99_s", "loop_period_max_s", "command_success_rate"):
             assert np.isfinite(m[k])
         assert 0.0 < m["command_success_rate"] <= 1.0
         assert m["loop_period_mean_s"] >= 0.999e-3  # the robot's clock: 1 ms cycles, longer when packets are lost
         res = load_run(out / "run.npz")
-        assert len(res) > 3000 and res.joint_names == [f"joint{i}" for i in range(1, 8)]
+        assert len(res) > 7000 and res.joint_names == [f"joint{i}" for i in range(1, 8)]
         task = make_task("position", _fr3_robot(fr3), "link8")
         for k in (0, len(res) // 2, len(res) - 1):
             np.testing.assert_allclose(res.x[k], task.value(res.q[k]), atol=1e-12)
