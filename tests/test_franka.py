@@ -251,6 +251,26 @@ class TestTracking:
         assert isinstance(err.value.__cause__, ZeroDivisionError)
         assert 0.2 < err.value.t < 0.3 and err.value.partial.t[-1] < err.value.t  # recorded up to the failure
 
+    def test_ctrl_c_stops_the_robot_and_keeps_the_record(self, tracking_server, fr3):
+        """A KeyboardInterrupt inside the loop (Ctrl-C lands wherever Python runs) stops the robot,
+        re-raises with the run so far, and leaves the robot ready for the next motion."""
+        with _arm(fr3) as arm:
+            ctrl = _controller(arm)
+            step = ctrl.step
+
+            def interrupted(t, q, qd, dt):
+                if t > 0.3:
+                    raise KeyboardInterrupt
+                return step(t, q, qd, dt)
+
+            ctrl.step = interrupted
+            with pytest.raises(KeyboardInterrupt) as err:
+                arm.run(ctrl, 2.0, overrun=OVERRUN)
+        part = err.value.partial
+        assert not part.info["complete"] and "interrupted" in part.info["reason"] and 0.25 < part.t[-1] <= 0.3
+        with _arm(fr3) as again:
+            assert again.run(_controller(again), 0.2, overrun=OVERRUN).info["complete"]
+
     def test_confirmation_is_required(self, tracking_server, fr3, capsys):
         assert _rac("franka", "--host", "127.0.0.1", "--robot", str(fr3[0])) == 2
         assert "--confirm" in capsys.readouterr().err
