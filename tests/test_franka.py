@@ -324,3 +324,31 @@ class TestTorqueRate:
                 arm.run(_controller(arm), 1.1, overrun=OVERRUN, command_hook=step, torque_rate_limit=None)
             arm.device.automatic_error_recovery()
 
+
+
+def test_a_model_that_is_not_seven_franka_joints_is_refused_before_connecting():
+    """Panda with its fingers (9 joints) and the paper's RPR arm are not a Franka's joint1..7."""
+    from rac.errors import RobotModelMismatchError
+    from rac.hw.franka import arm_joints
+    from rac.robot import load_robot
+
+    with pytest.raises(RobotModelMismatchError, match="joint1..7"):
+        arm_joints(load_robot("panda"))
+    with pytest.raises(RobotModelMismatchError, match="joint1..7"):
+        arm_joints(load_robot("rpr"))
+    prefix, names = arm_joints(load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"]))
+    assert prefix == "panda_" and names[-1] == "panda_joint7"
+
+
+def test_nothing_listening_is_a_connection_error():
+    """No server on port 1337 (the classes above stopped theirs): a one-line RobotConnectionError."""
+    from rac.errors import RobotConnectionError
+    from rac.hw.franka import FrankaArm
+    from rac.robot import load_robot
+
+    _server_bin()  # pylibfranka is needed (fails under CI without it)
+    if _port_busy():
+        pytest.skip("a server is listening on port 1337 here")
+    panda = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
+    with pytest.raises(RobotConnectionError, match="port 1337"):
+        FrankaArm("127.0.0.1", panda)
