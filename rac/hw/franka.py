@@ -255,8 +255,9 @@ class FrankaArm:
             The recorded run (``info["complete"]`` True).
 
         Raises:
-            WatchdogError subclasses, RobotReflexError (``partial`` set), KeyboardInterrupt
-            (``partial`` set) after stopping the robot.
+            WatchdogError: (a subclass) rac's watchdog stopped the robot; ``partial`` is the run so far.
+            RobotReflexError: the robot aborted the motion; ``partial`` is the run so far.
+            KeyboardInterrupt: Ctrl-C, after stopping the robot; ``partial`` is the run so far.
         """
         if gravity not in GRAVITY_SOURCES:
             raise ArgumentError(f"gravity must be one of {', '.join(GRAVITY_SOURCES)}, got {gravity!r}")
