@@ -13,10 +13,15 @@ Pinocchio models, never rac objects. What it offers:
 * :func:`model_arrays`: a fixed-base Pinocchio model as the plain arrays the core takes (a
   ValueError names a joint it does not implement).
 * :func:`make_core`: the compiled ``Core`` from the fields of its ``CoreParams`` by name
-  (:func:`model_struct`: a ``ModelArrays``, e.g. for ``Core.set_plant``).
+  (:func:`model_struct`: a ``ModelArrays``, e.g. for ``Core.set_plant``). A core takes any
+  number of joints: up to :data:`FIXED_MAX_JOINTS` its fixed-size path, above it (or with
+  ``dynamic_size=True``) the same code with dynamic sizes.
+* :func:`make_plant`: the compiled ``Plant`` (ABA with friction and a disturbance given as
+  data, and its classical RK4 sub-steps) of a fixed-base model.
 
-The one backend that uses it is :mod:`rac.controllers.adaptive.native`, which describes an
-:class:`~rac.controllers.AdaptiveController` to it through its parts' ``native_spec()``.
+Two backends use it: :mod:`rac.controllers.adaptive.native`, which describes an
+:class:`~rac.controllers.AdaptiveController` to it through its parts' ``native_spec()``, and
+:mod:`rac.sim.native_plant`, which does the same for a :class:`~rac.sim.PinocchioPlant`.
 """
 
 from __future__ import annotations
@@ -71,8 +76,8 @@ JOINT_CODES = {"JointModelRX": 0, "JointModelRY": 1, "JointModelRZ": 2, "JointMo
                "JointModelPZ": 5, "JointModelRevoluteUnaligned": 6, "JointModelPrismaticUnaligned": 7}
 
 
-#: the native step's compile-time bound on the number of joints (NMAX in _core.cpp)
-MAX_JOINTS = 16
+#: the bound of the native step's fixed-size path (NMAX in _core.cpp); above it, the dynamic-size path
+FIXED_MAX_JOINTS = 16
 
 
 def available() -> bool:
@@ -186,3 +191,43 @@ def _require():
     if _core is None:
         raise RuntimeError(unavailable_reason())
     return _core
+
+
+#: the disturbances the native plant implements, by the ``kind`` of their ``native_spec()``
+DISTURBANCE_KINDS = ("constant", "sinusoid", "series", "sum")
+
+
+def disturbance_terms(spec) -> list:
+    """A disturbance's ``native_spec()`` (None: none) as the core's ``DisturbanceTerm`` list (a sum's
+    terms in order; constant: ``torque``; sinusoid: ``offset``, ``amplitude``, ``omega``, ``phase``;
+    series: ``times``, ``torques``). ValueError for a kind the core does not implement."""
+    if spec is None:
+        return []
+    kind = spec.get("kind")
+    if kind == "sum":
+        return [t for s in spec["terms"] for t in disturbance_terms(s)]
+    core = _require()
+    d = core.DisturbanceTerm()
+    f = lambda name: np.ascontiguousarray(spec[name], dtype=float)  # noqa: E731
+    if kind == "constant":
+        d.kind, d.a = core.DisturbanceKind.constant, f("torque")
+    elif kind == "sinusoid":
+        d.kind, d.a, d.b, d.c, d.d = core.DisturbanceKind.sinusoid, f("offset"), f("amplitude"), f("omega"), f("phase")
+    elif kind == "series":
+        d.kind, d.times, d.values = core.DisturbanceKind.series, f("times"), f("torques")
+    else:
+        raise ValueError(f"the native plant has no disturbance {kind!r} (it has {', '.join(DISTURBANCE_KINDS)})")
+    return [d]
+
+
+def make_plant(model, friction, disturbance=None):
+    """The compiled ``Plant`` of a fixed-base Pinocchio ``model`` (its inertias and armature as they are
+    now, read through :func:`model_arrays`) with viscous ``friction`` (n,) and the disturbance whose
+    ``native_spec()`` is ``disturbance`` (None: none; :func:`disturbance_terms`). Its ``advance`` is the
+    plant's RK4 sub-steps, its ``acceleration`` q̈ (the friction is passed with each call). Raises
+    ValueError for a joint or a disturbance the core does not implement or arrays of the wrong sizes,
+    RuntimeError if the extension is not available."""
+    core = _require()
+    plant = core.Plant(model_struct(model_arrays(model)), np.asarray(friction, dtype=float))
+    plant.set_disturbance(disturbance_terms(disturbance))
+    return plant

@@ -20,6 +20,7 @@
 // closed_loop (AdaptiveController.closed_loop_rhs) is the continuous simulator's right-hand side in
 // one call: rates' τ and θ̂̇ and a rigid-body plant's q̈ by ABA (NativePlant, set_plant), as the
 // Python path computes them (tests/test_native_rhs.py checks it bit for bit against pin.aba).
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <memory>
@@ -109,12 +110,15 @@ using Eigen::VectorXi;
 typedef Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 6, 1> VecM;
 typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, 6> MatM;
 typedef Eigen::Matrix<double, 6, 10> Mat610;
-// Joint-space sizes are bounded at compile time so that Eigen inlines the small products
-// (no allocation, no kernel dispatch); rac/_native/__init__.py refuses arms with more joints.
+// Joint-space sizes. The fixed-size path (n <= NMAX) bounds them at compile time so that Eigen
+// inlines the small products (no allocation, no kernel dispatch); the dynamic-size path is the same
+// code with Eigen's dynamic sizes (CoreT<Eigen::Dynamic>), for any n (rac._native.FIXED_MAX_JOINTS).
 constexpr int NMAX = 16;
-typedef Eigen::Matrix<double, Eigen::Dynamic, 1, 0, NMAX, 1> VecN;
-typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, NMAX, NMAX> MatNN;
-typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, 6, NMAX> MatMN;
+template <int NM>
+struct JointSizes {
+  typedef Eigen::Matrix<double, Eigen::Dynamic, 1, 0, NM, 1> VecN;
+  typedef Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, NM, NM> MatNN;
+};
 
 // θ-coefficients of the bilinear form uᵀ I(θ) w of a spatial inertia with Pinocchio's dynamic
 // parameters θ = (m, h = m c, Ixx, Ixy, Iyy, Ixz, Iyz, Izz) about the body frame origin:
@@ -144,13 +148,13 @@ static inline pin::Force inertia_apply(const double* th, const pin::Motion& w) {
   return pin::Force(th[0] * wl - h.cross(wa), h.cross(wl) + Iw);
 }
 
-// Sizes of the task part for a task of dimension M (Dynamic: any m ≤ 6).
-template <int M>
+// Sizes of the task part for a task of dimension M (Dynamic: any m ≤ 6) on NM joints at most.
+template <int M, int NM>
 struct Dims {
   static constexpr int MX = M == Eigen::Dynamic ? 6 : M;
   typedef Eigen::Matrix<double, M, 1, 0, MX, 1> Vec;
   typedef Eigen::Matrix<double, M, M, 0, MX, MX> Mat;
-  typedef Eigen::Matrix<double, M, Eigen::Dynamic, M == 1 ? Eigen::RowMajor : Eigen::ColMajor, MX, NMAX> JMat;
+  typedef Eigen::Matrix<double, M, Eigen::Dynamic, M == 1 ? Eigen::RowMajor : Eigen::ColMajor, MX, NM> JMat;
 };
 
 // A = G⁻¹ and tr = trace(A) of a symmetric G (k ≤ 6) by Cholesky, G = L Lᵀ, A = L⁻ᵀ L⁻¹ (only
@@ -245,6 +249,7 @@ struct CoreParams {
   MatrixXd K_r, Gamma_inv;
   MatrixXd embedding;  // E (10 n, p): Y = Y_std E
   VectorXd effort;     // (n) |τ_i| limits for the warning (inf where none); empty: none
+  bool dynamic_size = false;  // the dynamic-size path even for n <= NMAX (tests, rac bench)
 };
 
 // Joint i (a type code of JointType) of a model built from rac._native.model_arrays.
@@ -275,19 +280,56 @@ static void check_model(const ModelArrays& a) {
                                 "gravity (3), inertias (n, 10), armature (n))");
 }
 
-// The simulated arm of rac.sim.PinocchioPlant (no limiter, no disturbance) for the fused closed-loop
-// right-hand side: its own model (true inertias, armature), friction, and ABA as pin.aba computes it.
+// One term of a plant's disturbance torque τ_d(t) (n), given as data (rac.sim.disturbances, whose
+// __call__ computes the same numbers in the same order): constant (a: τ), sinusoid (a: offset,
+// b: amplitude, c: ω = 2π f (rad/s), d: phase: τ_i = a_i + b_i sin(c_i t + d_i)), series (times (K),
+// values (K, n): linear between the knots, held beyond them). A plant's disturbance is their sum.
+enum DisturbanceKind { DIST_CONSTANT = 0, DIST_SINUSOID = 1, DIST_SERIES = 2 };
+struct DisturbanceTerm {
+  DisturbanceKind kind = DIST_CONSTANT;
+  VectorXd a, b, c, d;
+  VectorXd times;
+  MatrixXd values;
+  // adds τ_d(t) of this term to out (n), or sets it (first term), as TorqueSum does in Python
+  void eval(double t, double* out, bool first) const {
+    const int n = (int)(kind == DIST_SERIES ? values.cols() : a.size());
+    auto put = [&](int i, double x) { out[i] = first ? x : out[i] + x; };
+    if (kind == DIST_CONSTANT) {
+      for (int i = 0; i < n; ++i) put(i, a[i]);
+    } else if (kind == DIST_SINUSOID) {
+      for (int i = 0; i < n; ++i) put(i, a[i] + b[i] * std::sin(c[i] * t + d[i]));
+    } else {
+      const int K = (int)times.size();
+      const int k = (int)(std::upper_bound(times.data(), times.data() + K, t) - times.data()) - 1;
+      if (k < 0 || k >= K - 1) {  // held at the first or the last knot (also t = NaN: the last, as searchsorted)
+        const int j = k < 0 ? 0 : K - 1;
+        for (int i = 0; i < n; ++i) put(i, values(j, i));
+      } else {
+        const double w = (t - times[k]) / (times[k + 1] - times[k]);
+        for (int i = 0; i < n; ++i) put(i, values(k, i) + w * (values(k + 1, i) - values(k, i)));
+      }
+    }
+  }
+};
+
+// The simulated arm of rac.sim.PinocchioPlant: its own model (true inertias with the payload,
+// armature), q̈ = ABA(model, q, q̇, τ - F_v q̇ + τ_d(t)) as pin.aba computes it, and advance(): the
+// plant's classical RK4 sub-steps under τ held, in the order of rac.sim.integrate.rk4_steps, so the
+// numbers are the Python path's (tests/test_native_plant.py). The friction F_v is passed with each
+// call (the plant's array, read where it is); the disturbance is set once (set_disturbance).
 struct NativePlant {
   pin::Model model;
   pin::Data data;
-  VectorXd friction, u;
-  bool has_friction = false;
+  VectorXd friction, u, dist;
+  std::vector<DisturbanceTerm> terms;
+  VectorXd z, zs, k1, k2, k3, k4;  // RK4's state (q, q̇) and stages
+  int n = 0;
   NativePlant(const ModelArrays& arm, const VectorXd& friction_) {
     const VectorXi& types = arm.joint_types;
     const MatrixXd &axes = arm.joint_axes, &placements = arm.joint_placements, &inertias = arm.inertias;
     const VectorXi& parents = arm.joint_parents;
     const VectorXd &gravity = arm.gravity, &armature = arm.armature;
-    const int n = (int)types.size();
+    n = (int)types.size();
     check_model(arm);
     if (friction_.size() != n) throw std::invalid_argument("the plant's friction must have n entries");
     for (int i = 0; i < n; ++i) {
@@ -298,29 +340,86 @@ struct NativePlant {
       add_joint(model, types[i], axes.row(i).transpose(), parents[i], pin::SE3(R, Eigen::Vector3d(r[9], r[10], r[11])), i);
       // (mass, lever, rotational inertia about the centre of mass) as the Python model holds them;
       // the inertia as Symmetric3 stores it, (xx, yx, yy, zx, zy, zz)
-      const VectorXd z = inertias.row(i).transpose();
+      const VectorXd zr = inertias.row(i).transpose();
       pin::Symmetric3::Vector6 I6;
-      I6 << z[4], z[5], z[6], z[7], z[8], z[9];
-      model.inertias[i + 1] = pin::Inertia(z[0], Eigen::Vector3d(z[1], z[2], z[3]), pin::Symmetric3(I6));
+      I6 << zr[4], zr[5], zr[6], zr[7], zr[8], zr[9];
+      model.inertias[i + 1] = pin::Inertia(zr[0], Eigen::Vector3d(zr[1], zr[2], zr[3]), pin::Symmetric3(I6));
     }
     model.gravity = pin::Motion(gravity, Eigen::Vector3d::Zero());
     model.armature = armature;
     data = pin::Data(model);
     friction = friction_;
-    has_friction = friction.cwiseAbs().maxCoeff() != 0.0;
-    u = VectorXd::Zero(n);
+    u = dist = VectorXd::Zero(n);
+    z = zs = k1 = k2 = k3 = k4 = VectorXd::Zero(2 * n);
   }
-  // q̈ into qdd (n), by ABA under τ - F_v q̇
-  void acceleration(const double* q, const double* qd, const double* tau, double* qdd) {
-    const int n = (int)u.size();
-    Eigen::Map<const VectorXd> Q(q, n), QD(qd, n), T(tau, n);
-    if (has_friction) u = T - friction.cwiseProduct(QD); else u = T;
+  void set_disturbance(const std::vector<DisturbanceTerm>& ts) {
+    for (const DisturbanceTerm& d : ts) {
+      const bool series = d.kind == DIST_SERIES;
+      const bool ok = series ? (d.values.cols() == n && d.times.size() >= 1 && d.values.rows() == d.times.size())
+                             : (d.a.size() == n && (d.kind == DIST_CONSTANT ||
+                                                    (d.b.size() == n && d.c.size() == n && d.d.size() == n)));
+      if (!ok) throw std::invalid_argument("a disturbance term of the wrong sizes for the plant's n joints");
+    }
+    terms = ts;
+  }
+  // q̈ into qdd (n), by ABA under τ - F_v q̇ (F_v: fr), as rac.robot.dynamics.RigidBodyDynamics
+  void acceleration(const double* q, const double* qd, const double* tau, double* qdd, const double* fr) {
+    Eigen::Map<const VectorXd> Q(q, n), QD(qd, n);
+    for (int i = 0; i < n; ++i) u[i] = tau[i] - fr[i] * qd[i];
     pin::aba(model, data, Q, QD, u, pin::Convention::LOCAL);
     Eigen::Map<VectorXd>(qdd, n) = data.ddq;
   }
+  void acceleration(const double* q, const double* qd, const double* tau, double* qdd) {
+    acceleration(q, qd, tau, qdd, friction.data());
+  }
+  // ż = (q̇, q̈) at time s (PinocchioPlant._acceleration: u = τ - F_v q̇, then u + τ_d(s))
+  void rhs(double s, const double* zp, const double* tau, const double* fr, double* out) {
+    const double *q = zp, *qd = zp + n;
+    for (int i = 0; i < n; ++i) u[i] = tau[i] - fr[i] * qd[i];
+    if (!terms.empty()) {
+      for (size_t j = 0; j < terms.size(); ++j) terms[j].eval(s, dist.data(), j == 0);
+      for (int i = 0; i < n; ++i) u[i] = u[i] + dist[i];
+    }
+    Eigen::Map<const VectorXd> Q(q, n), QD(qd, n);
+    pin::aba(model, data, Q, QD, u, pin::Convention::LOCAL);
+    for (int i = 0; i < n; ++i) out[i] = qd[i];
+    Eigen::Map<VectorXd>(out + n, n) = data.ddq;
+  }
+  // (q, q̇) at t + dt: `substeps` classical RK4 steps under τ held (rk4_steps, operation for operation)
+  void advance(double t0, const double* q, const double* qd, const double* tau, const double* fr, double dt,
+               int substeps, double* q_out, double* qd_out) {
+    const int m = 2 * n;
+    for (int i = 0; i < n; ++i) {
+      z[i] = q[i];
+      z[n + i] = qd[i];
+    }
+    const double t1 = t0 + dt, h = (t1 - t0) / substeps, h2 = h / 2, h6 = h / 6;
+    double t = t0;
+    double *zp = z.data(), *sp = zs.data(), *a = k1.data(), *b = k2.data(), *c = k3.data(), *d = k4.data();
+    for (int k = 0; k < substeps; ++k) {
+      rhs(t, zp, tau, fr, a);
+      for (int i = 0; i < m; ++i) sp[i] = zp[i] + h2 * a[i];
+      rhs(t + h2, sp, tau, fr, b);
+      for (int i = 0; i < m; ++i) sp[i] = zp[i] + h2 * b[i];
+      rhs(t + h2, sp, tau, fr, c);
+      for (int i = 0; i < m; ++i) sp[i] = zp[i] + h * c[i];
+      rhs(t + h, sp, tau, fr, d);
+      for (int i = 0; i < m; ++i) zp[i] = zp[i] + h6 * (((a[i] + 2 * b[i]) + 2 * c[i]) + d[i]);
+      t = t0 + (k + 1) * h;
+    }
+    for (int i = 0; i < n; ++i) {
+      q_out[i] = zp[i];
+      qd_out[i] = zp[n + i];
+    }
+  }
 };
 
-struct Core {
+// The core of one controller, for at most NM joints (Eigen::Dynamic: any number); Core below holds
+// one of the two instantiations and the bindings dispatch to it.
+template <int NM>
+struct CoreT {
+  typedef typename JointSizes<NM>::VecN VecN;
+  typedef typename JointSizes<NM>::MatNN MatNN;
   pin::Model model;
   pin::Data data;
   pin::FrameIndex fid = 0;
@@ -384,13 +483,13 @@ struct Core {
     g.w = w; g.wr = wr; g.sigma = sigma;
   }
 
-  explicit Core(const CoreParams& P) {
+  explicit CoreT(const CoreParams& P) {
     check_model(P.model);
     const VectorXi& types = P.model.joint_types;
     const MatrixXd &axes = P.model.joint_axes, &placements = P.model.joint_placements;
     const VectorXi& parents = P.model.joint_parents;
     n = (int)types.size();
-    if (n > NMAX) throw std::invalid_argument("too many joints for the native step");
+    if (NM != Eigen::Dynamic && n > NM) throw std::invalid_argument("too many joints for the fixed-size path");
     auto se3 = [](const double* r) {
       Eigen::Matrix3d R;
       R << r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7], r[8];
@@ -555,7 +654,7 @@ struct Core {
   template <int M>
   int task_refs(double t, const Eigen::Map<const VectorXd>& q, const Eigen::Map<const VectorXd>& qd,
                 const pin::SE3& oMf) {
-    typedef Dims<M> D;
+    typedef Dims<M, NM> D;
     typedef typename D::Vec Vec;
     typedef typename D::Mat Mat;
     const int mm = m;
@@ -667,12 +766,16 @@ struct Core {
     pin::getFrameJacobian(model, data, fid, pin::LOCAL_WORLD_ALIGNED, J6);
     pin::getFrameJacobianTimeVariation(model, data, fid, pin::LOCAL_WORLD_ALIGNED, dJ6);
     int code;
-    switch (m) {
-      case 1: code = task_refs<1>(t, q, qd, oMf); break;
-      case 2: code = task_refs<2>(t, q, qd, oMf); break;
-      case 3: code = task_refs<3>(t, q, qd, oMf); break;
-      case 6: code = task_refs<6>(t, q, qd, oMf); break;
-      default: code = task_refs<Eigen::Dynamic>(t, q, qd, oMf);
+    if constexpr (NM == Eigen::Dynamic) {  // the dynamic-size path: the 3-D position task unrolled, the rest Dynamic
+      code = m == 3 ? task_refs<3>(t, q, qd, oMf) : task_refs<Eigen::Dynamic>(t, q, qd, oMf);
+    } else {
+      switch (m) {
+        case 1: code = task_refs<1>(t, q, qd, oMf); break;
+        case 2: code = task_refs<2>(t, q, qd, oMf); break;
+        case 3: code = task_refs<3>(t, q, qd, oMf); break;
+        case 6: code = task_refs<6>(t, q, qd, oMf); break;
+        default: code = task_refs<Eigen::Dynamic>(t, q, qd, oMf);
+      }
     }
     if (code) return code;
     // Y θ and Yᵀ s without forming Y
@@ -745,7 +848,7 @@ struct Core {
     } else {
       pin::crba(model, data_m, q);  // the upper triangle
       D = data_m.M;
-      D.triangularView<Eigen::StrictlyLower>() = D.transpose();
+      D.template triangularView<Eigen::StrictlyLower>() = D.transpose();
     }
     VectorXd xq = xv, yq = yv, aq = a;
     Ystd = pin::computeJointTorqueRegressor(model, data, q, xq, aq);
@@ -792,11 +895,30 @@ struct Core {
   VectorXd cl_tau;
 };
 
+// The bound Core: the fixed-size path for n <= NMAX (unless CoreParams.dynamic_size), else the
+// dynamic-size one; with() calls f on the one it holds.
+struct Core {
+  std::unique_ptr<CoreT<NMAX>> fixed;
+  std::unique_ptr<CoreT<Eigen::Dynamic>> dyn;
+  explicit Core(const CoreParams& P) {
+    if (P.dynamic_size || (int)P.model.joint_types.size() > NMAX)
+      dyn = std::make_unique<CoreT<Eigen::Dynamic>>(P);
+    else
+      fixed = std::make_unique<CoreT<NMAX>>(P);
+  }
+  template <class F>
+  decltype(auto) with(F&& f) {
+    if (fixed) return f(*fixed);
+    return f(*dyn);
+  }
+};
+
 // nanobind's ndarray arguments, for the implicit step (its cost is the implicit update's, not these)
 typedef nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu> In;
 typedef nb::ndarray<double, nb::ndim<1>, nb::c_contig, nb::device::cpu> Out;
 
-static bool sizes_ok(const Core& c, const In& q, const In& qd, const In& th) {
+template <class C>
+static bool sizes_ok(const C& c, const In& q, const In& qd, const In& th) {
   return (int)q.shape(0) == c.n && (int)qd.shape(0) == c.n && (int)th.shape(0) == c.p;
 }
 
@@ -850,7 +972,8 @@ static nb::object np_vec(const V& v) {
 
 // step()'s input checks (Controller._check_measurement's, as sums): q, q̇ finite and not overflowing,
 // dt > 0 finite, t finite, θ̂ finite. A Code.
-static int step_inputs(const Core& c, double t, const double* qp, const double* qdp, const double* thp, double dt) {
+template <class C>
+static int step_inputs(const C& c, double t, const double* qp, const double* qdp, const double* thp, double dt) {
   double ss = 0;
   for (int i = 0; i < c.n; ++i) ss += qp[i] + qdp[i];
   if (!std::isfinite(ss)) {
@@ -867,7 +990,8 @@ static int step_inputs(const Core& c, double t, const double* qp, const double* 
 
 // After compute(): τ finite, the state and signals kept for last_output, then θ̂ + dt θ̂̇ into thn
 // (which holds θ̂̇ on entry; left as θ̂̇ and refused if the sum is not finite), the effort test.
-static int step_finish(Core& c, double t, const double* qp, const double* qdp, const double* thp, double dt,
+template <class C>
+static int step_finish(C& c, double t, const double* qp, const double* qdp, const double* thp, double dt,
                        const double* taup, double* thn) {
   double tt = 0;
   for (int i = 0; i < c.n; ++i) tt += taup[i] * taup[i];
@@ -938,130 +1062,212 @@ NB_MODULE(_core, mod) {
       .def_rw("K_r", &CoreParams::K_r)
       .def_rw("Gamma_inv", &CoreParams::Gamma_inv)
       .def_rw("embedding", &CoreParams::embedding)
-      .def_rw("effort", &CoreParams::effort);
+      .def_rw("effort", &CoreParams::effort)
+      .def_rw("dynamic_size", &CoreParams::dynamic_size);
+  nb::enum_<DisturbanceKind>(mod, "DisturbanceKind")
+      .value("constant", DIST_CONSTANT).value("sinusoid", DIST_SINUSOID).value("series", DIST_SERIES);
+  nb::class_<DisturbanceTerm>(mod, "DisturbanceTerm", "One term of a plant's disturbance torque (see _core.cpp)")
+      .def(nb::init<>())
+      .def_rw("kind", &DisturbanceTerm::kind)
+      .def_rw("a", &DisturbanceTerm::a)
+      .def_rw("b", &DisturbanceTerm::b)
+      .def_rw("c", &DisturbanceTerm::c)
+      .def_rw("d", &DisturbanceTerm::d)
+      .def_rw("times", &DisturbanceTerm::times)
+      .def_rw("values", &DisturbanceTerm::values);
+  nb::class_<NativePlant>(mod, "Plant", "rac.sim.PinocchioPlant's dynamics and RK4 sub-steps (see _core.cpp)")
+      .def(nb::init<const ModelArrays&, const VectorXd&>(), nb::arg("model"), nb::arg("friction"))
+      .def("set_disturbance", &NativePlant::set_disturbance, nb::arg("terms"))
+      .def("advance",  // (q, q̇) at t + dt into q_out, qd_out: `substeps` RK4 steps under τ, friction F_v
+           [](NativePlant& pl, double t, nb::handle q_, nb::handle qd_, nb::handle tau_, nb::handle fr_, double dt,
+              int substeps, nb::handle qo_, nb::handle qdo_) -> int {
+             VecArg q(q_, false), qd(qd_, false), tau(tau_, false), fr(fr_, false), qo(qo_, true), qdo(qdo_, true);
+             const int n = pl.n;
+             if (q.len != n || qd.len != n || tau.len != n || fr.len != n || qo.len != n || qdo.len != n) return SHAPE;
+             if (substeps < 1 || !(dt > 0) || !std::isfinite(dt)) return BAD_DT;
+             pl.advance(t, q.data, qd.data, tau.data, fr.data, dt, substeps, qo.data, qdo.data);
+             return OK;
+           })
+      .def("acceleration",  // q̈ at (t, q, q̇) under τ, friction F_v and the disturbance, into qdd
+           [](NativePlant& pl, double t, nb::handle q_, nb::handle qd_, nb::handle tau_, nb::handle fr_,
+              nb::handle qdd_) -> int {
+             VecArg q(q_, false), qd(qd_, false), tau(tau_, false), fr(fr_, false), qdd(qdd_, true);
+             const int n = pl.n;
+             if (q.len != n || qd.len != n || tau.len != n || fr.len != n || qdd.len != n) return SHAPE;
+             std::vector<double> z(2 * n), out(2 * n);
+             std::copy(q.data, q.data + n, z.begin());
+             std::copy(qd.data, qd.data + n, z.begin() + n);
+             pl.rhs(t, z.data(), tau.data, fr.data, out.data());
+             std::copy(out.begin() + n, out.end(), qdd.data);
+             return OK;
+           })
+      .def_ro("n", &NativePlant::n);
   nb::class_<Core>(mod, "Core")
       .def(nb::init<const CoreParams&>(), nb::arg("params"))
       .def("step",
-           [](Core& c, double t, nb::handle q_, nb::handle qd_, double dt, nb::handle th_, nb::handle tau_,
+           [](Core& core, double t, nb::handle q_, nb::handle qd_, double dt, nb::handle th_, nb::handle tau_,
               nb::handle thn_) -> int {
              VecArg q(q_, false), qd(qd_, false), th(th_, false), tau(tau_, true), thn_a(thn_, true);
-             if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thn_a.len != c.p) return SHAPE;
-             const double *qp = q.data, *qdp = qd.data, *thp = th.data;
-             double *taup = tau.data, *thn = thn_a.data;
-             int code = step_inputs(c, t, qp, qdp, thp, dt);
-             if (!code) code = c.compute(t, qp, qdp, thp, taup, thn);  // θ̂̇ into th_new
-             return code ? code : step_finish(c, t, qp, qdp, thp, dt, taup, thn);  // explicit Euler
+             return core.with([&](auto& c) -> int {
+               if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thn_a.len != c.p) return SHAPE;
+               const double *qp = q.data, *qdp = qd.data, *thp = th.data;
+               double *taup = tau.data, *thn = thn_a.data;
+               int code = step_inputs(c, t, qp, qdp, thp, dt);
+               if (!code) code = c.compute(t, qp, qdp, thp, taup, thn);  // θ̂̇ into th_new
+               return code ? code : step_finish(c, t, qp, qdp, thp, dt, taup, thn);  // explicit Euler
+             });
+           })
+      .def("step_advance",
+           // step() and then the plant's advance() under its τ, in one call (the sampled loop's fused
+           // sample, AdaptiveController.closed_loop_step): the plant is advanced when the step returns OK
+           // or EFFORT (τ computed, beyond an effort limit: the caller warns), as step + advance would.
+           [](Core& core, NativePlant& pl, double t, nb::handle q_, nb::handle qd_, double dt, nb::handle th_,
+              nb::handle tau_, nb::handle thn_, nb::handle fr_, int substeps, nb::handle qo_,
+              nb::handle qdo_) -> int {
+             VecArg q(q_, false), qd(qd_, false), th(th_, false), tau(tau_, true), thn_a(thn_, true);
+             VecArg fr(fr_, false), qo(qo_, true), qdo(qdo_, true);
+             return core.with([&](auto& c) -> int {
+               const int n = c.n;
+               if (q.len != n || qd.len != n || th.len != c.p || tau.len != n || thn_a.len != c.p || pl.n != n ||
+                   fr.len != n || qo.len != n || qdo.len != n || substeps < 1)
+                 return SHAPE;
+               const double *qp = q.data, *qdp = qd.data, *thp = th.data;
+               double *taup = tau.data, *thn = thn_a.data;
+               int code = step_inputs(c, t, qp, qdp, thp, dt);
+               if (!code) code = c.compute(t, qp, qdp, thp, taup, thn);
+               if (!code) code = step_finish(c, t, qp, qdp, thp, dt, taup, thn);
+               if (code == OK || code == EFFORT) pl.advance(t, qp, qdp, taup, fr.data, dt, substeps, qo.data, qdo.data);
+               return code;
+             });
            })
       .def("step_implicit",
-           [](Core& c, double t, In q, In qd, double dt, In th, nb::ndarray<const double, nb::ndim<2>, nb::c_contig,
+           [](Core& core, double t, In q, In qd, double dt, In th, nb::ndarray<const double, nb::ndim<2>, nb::c_contig,
               nb::device::cpu> D, double cs, Out tau, Out th_new) -> int {
-             // step()'s checks and bookkeeping, with the implicit update instead of the explicit one
-             // D: (n, n) D̂, or (0, 0) for M(q) of the controller's model (CoreParams.model)
-             bool own_D = D.shape(0) == 0 && D.shape(1) == 0 && c.has_inertias;
-             if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)th_new.shape(0) != c.p ||
-                 (!own_D && ((int)D.shape(0) != c.n || (int)D.shape(1) != c.n)))
-               return SHAPE;
-             const double *qp = q.data(), *qdp = qd.data(), *thp = th.data();
-             double* thn = th_new.data();
-             int code = step_inputs(c, t, qp, qdp, thp, dt);
-             if (!code) code = c.compute(t, qp, qdp, thp, tau.data(), thn);  // τ at θ̂_k; thn: scratch
-             if (code) return code;
-             if (c.adapt) {
-               c.implicit(qp, thp, own_D ? nullptr : D.data(), dt, cs, tau.data(), c.dth.data());
-               for (int j = 0; j < c.p; ++j) thn[j] = c.dth[j] / dt;  // the rate applied over the period
-             } else {
-               for (int j = 0; j < c.p; ++j) thn[j] = 0.0;
-             }
-             return step_finish(c, t, qp, qdp, thp, dt, tau.data(), thn);  // θ̂ + T (Δθ̂ / T), as Controller._accept
+             return core.with([&](auto& c) -> int {
+               // step()'s checks and bookkeeping, with the implicit update instead of the explicit one
+               // D: (n, n) D̂, or (0, 0) for M(q) of the controller's model (CoreParams.model)
+               bool own_D = D.shape(0) == 0 && D.shape(1) == 0 && c.has_inertias;
+               if (!sizes_ok(c, q, qd, th) || (int)tau.shape(0) != c.n || (int)th_new.shape(0) != c.p ||
+                   (!own_D && ((int)D.shape(0) != c.n || (int)D.shape(1) != c.n)))
+                 return SHAPE;
+               const double *qp = q.data(), *qdp = qd.data(), *thp = th.data();
+               double* thn = th_new.data();
+               int code = step_inputs(c, t, qp, qdp, thp, dt);
+               if (!code) code = c.compute(t, qp, qdp, thp, tau.data(), thn);  // τ at θ̂_k; thn: scratch
+               if (code) return code;
+               if (c.adapt) {
+                 c.implicit(qp, thp, own_D ? nullptr : D.data(), dt, cs, tau.data(), c.dth.data());
+                 for (int j = 0; j < c.p; ++j) thn[j] = c.dth[j] / dt;  // the rate applied over the period
+               } else {
+                 for (int j = 0; j < c.p; ++j) thn[j] = 0.0;
+               }
+               return step_finish(c, t, qp, qdp, thp, dt, tau.data(), thn);  // θ̂ + T (Δθ̂ / T), as Controller._accept
+             });
            })
       .def("rates",
-           [](Core& c, double t, nb::handle q_, nb::handle qd_, nb::handle th_, nb::handle tau_, nb::handle thd_) -> int {
+           [](Core& core, double t, nb::handle q_, nb::handle qd_, nb::handle th_, nb::handle tau_, nb::handle thd_) -> int {
              VecArg q(q_, false), qd(qd_, false), th(th_, false), tau(tau_, true), thd(thd_, true);
-             if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thd.len != c.p) return SHAPE;
-             const double *qp = q.data, *qdp = qd.data, *thp = th.data;
-             double *taup = tau.data, *thdp = thd.data;
-             // Controller's checks, as sums: finite inputs, finite outputs
-             double si = t;
-             for (int i = 0; i < c.n; ++i) si += qp[i] + qdp[i];
-             for (int j = 0; j < c.p; ++j) si += thp[j];
-             if (!std::isfinite(si)) return BAD_INPUT;
-             int code = c.compute(t, qp, qdp, thp, taup, thdp);
-             if (code) return code;
-             double so = 0;
-             for (int i = 0; i < c.n; ++i) so += taup[i];
-             for (int j = 0; j < c.p; ++j) so += thdp[j];
-             return std::isfinite(so) ? OK : BAD_TORQUE;
+             return core.with([&](auto& c) -> int {
+               if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thd.len != c.p) return SHAPE;
+               const double *qp = q.data, *qdp = qd.data, *thp = th.data;
+               double *taup = tau.data, *thdp = thd.data;
+               // Controller's checks, as sums: finite inputs, finite outputs
+               double si = t;
+               for (int i = 0; i < c.n; ++i) si += qp[i] + qdp[i];
+               for (int j = 0; j < c.p; ++j) si += thp[j];
+               if (!std::isfinite(si)) return BAD_INPUT;
+               int code = c.compute(t, qp, qdp, thp, taup, thdp);
+               if (code) return code;
+               double so = 0;
+               for (int i = 0; i < c.n; ++i) so += taup[i];
+               for (int j = 0; j < c.p; ++j) so += thdp[j];
+               return std::isfinite(so) ? OK : BAD_TORQUE;
+             });
            })
       .def("set_plant",  // the plant of closed_loop: q̈ = ABA(model, q, q̇, τ - friction ⊙ q̇)
-           [](Core& c, const ModelArrays& arm, const VectorXd& friction) {
-             if ((int)arm.joint_types.size() != c.n) throw std::invalid_argument("the plant has another number of joints");
-             c.plant = std::make_shared<NativePlant>(arm, friction);
-             c.cl_tau = VectorXd::Zero(c.n);
+           [](Core& core, const ModelArrays& arm, const VectorXd& friction) {
+             core.with([&](auto& c) {
+               if ((int)arm.joint_types.size() != c.n)
+                 throw std::invalid_argument("the plant has another number of joints");
+               c.plant = std::make_shared<NativePlant>(arm, friction);
+               c.cl_tau = VectorXd::Zero(c.n);
+             });
            },
            nb::arg("model"), nb::arg("friction"))
       .def("plant_acceleration",  // q̈ of the plant set by set_plant, as pin.aba (for the tests)
-           [](Core& c, nb::handle q_, nb::handle qd_, nb::handle tau_, nb::handle qdd_) -> int {
+           [](Core& core, nb::handle q_, nb::handle qd_, nb::handle tau_, nb::handle qdd_) -> int {
              VecArg q(q_, false), qd(qd_, false), tau(tau_, false), qdd(qdd_, true);
-             if (!c.plant || q.len != c.n || qd.len != c.n || tau.len != c.n || qdd.len != c.n) return SHAPE;
-             c.plant->acceleration(q.data, qd.data, tau.data, qdd.data);
-             return OK;
+             return core.with([&](auto& c) -> int {
+               if (!c.plant || q.len != c.n || qd.len != c.n || tau.len != c.n || qdd.len != c.n) return SHAPE;
+               c.plant->acceleration(q.data, qd.data, tau.data, qdd.data);
+               return OK;
+             });
            })
       .def("closed_loop",
            // ẏ of the closed loop y = (q, q̇, θ̂): rates()'s τ and θ̂̇ (the same checks) and the plant's
            // q̈, in one call. Any code but OK: the caller recomputes by the Python path, which raises.
-           [](Core& c, double t, nb::handle y_, nb::handle yd_) -> int {
+           [](Core& core, double t, nb::handle y_, nb::handle yd_) -> int {
              VecArg y(y_, false), yd(yd_, true);
-             const int n = c.n, p = c.p;
-             if (!c.plant || y.len != 2 * n + p || yd.len != 2 * n + p) return SHAPE;
-             const double *qp = y.data, *qdp = y.data + n, *thp = y.data + 2 * n;
-             double* ydp = yd.data;
-             double* taup = c.cl_tau.data();
-             double si = t;  // as rates
-             for (int i = 0; i < n; ++i) si += qp[i] + qdp[i];
-             for (int j = 0; j < p; ++j) si += thp[j];
-             if (!std::isfinite(si)) return BAD_INPUT;
-             int code = c.compute(t, qp, qdp, thp, taup, ydp + 2 * n);
-             if (code) return code;
-             double so = 0;
-             for (int i = 0; i < n; ++i) so += taup[i];
-             for (int j = 0; j < p; ++j) so += ydp[2 * n + j];
-             if (!std::isfinite(so)) return BAD_TORQUE;
-             for (int i = 0; i < n; ++i) ydp[i] = qdp[i];
-             c.plant->acceleration(qp, qdp, taup, ydp + n);
-             return OK;
+             return core.with([&](auto& c) -> int {
+               const int n = c.n, p = c.p;
+               if (!c.plant || y.len != 2 * n + p || yd.len != 2 * n + p) return SHAPE;
+               const double *qp = y.data, *qdp = y.data + n, *thp = y.data + 2 * n;
+               double* ydp = yd.data;
+               double* taup = c.cl_tau.data();
+               double si = t;  // as rates
+               for (int i = 0; i < n; ++i) si += qp[i] + qdp[i];
+               for (int j = 0; j < p; ++j) si += thp[j];
+               if (!std::isfinite(si)) return BAD_INPUT;
+               int code = c.compute(t, qp, qdp, thp, taup, ydp + 2 * n);
+               if (code) return code;
+               double so = 0;
+               for (int i = 0; i < n; ++i) so += taup[i];
+               for (int j = 0; j < p; ++j) so += ydp[2 * n + j];
+               if (!std::isfinite(so)) return BAD_TORQUE;
+               for (int i = 0; i < n; ++i) ydp[i] = qdp[i];
+               c.plant->acceleration(qp, qdp, taup, ydp + n);
+               return OK;
+             });
            })
-      .def("last_step", [](Core& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); })
+      .def("last_step",
+           [](Core& core) {
+             return core.with([](auto& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); });
+           })
       .def("signals",
-           [](Core& c, bool of_step) {
-             const Core::Signals* gp = &c.step_sig;
-             Core::Signals live;
-             if (!of_step) {
-               c.snapshot(live, c.tau_w.data(), c.g.data());
-               gp = &live;
-             }
-             const Core::Signals& g = *gp;
-             const VecN rho = g.w * g.s;
-             nb::dict d;
-             d["x"] = np_vec(g.xpos);
-             d["x_d"] = np_vec(g.xdes);
-             d["e"] = np_vec(g.e);
-             d["edot"] = np_vec(g.edot);
-             d["v"] = np_vec(g.v);
-             d["vdot"] = np_vec(g.vdot);
-             d["a"] = np_vec(g.a);
-             d["rho"] = np_vec(rho);
-             d["w"] = g.w;
-             d["w_ratio"] = g.wr;
-             d["sigma"] = g.sigma;
-             if (of_step) {
-               d["tau"] = np_vec(g.tau);
-               d["theta_hat_dot"] = np_vec(g.thd);
-             }
-             return d;
+           [](Core& core, bool of_step) {
+             return core.with([&](auto& c) {
+               typedef typename std::decay_t<decltype(c)>::Signals Signals;
+               const Signals* gp = &c.step_sig;
+               Signals live;
+               if (!of_step) {
+                 c.snapshot(live, c.tau_w.data(), c.g.data());
+                 gp = &live;
+               }
+               const Signals& g = *gp;
+               const VectorXd rho = g.w * g.s;
+               nb::dict d;
+               d["x"] = np_vec(g.xpos);
+               d["x_d"] = np_vec(g.xdes);
+               d["e"] = np_vec(g.e);
+               d["edot"] = np_vec(g.edot);
+               d["v"] = np_vec(g.v);
+               d["vdot"] = np_vec(g.vdot);
+               d["a"] = np_vec(g.a);
+               d["rho"] = np_vec(rho);
+               d["w"] = g.w;
+               d["w_ratio"] = g.wr;
+               d["sigma"] = g.sigma;
+               if (of_step) {
+                 d["tau"] = np_vec(g.tau);
+                 d["theta_hat_dot"] = np_vec(g.thd);
+               }
+               return d;
+             });
            },
            nb::arg("of_step") = false)
-      .def_ro("smin", &Core::smin)
-      .def_ro("n", &Core::n)
-      .def_ro("p", &Core::p)
-      .def_ro("selection", &Core::selection);
+      .def_prop_ro("smin", [](Core& core) { return core.with([](auto& c) { return c.smin; }); })
+      .def_prop_ro("n", [](Core& core) { return core.with([](auto& c) { return c.n; }); })
+      .def_prop_ro("p", [](Core& core) { return core.with([](auto& c) { return c.p; }); })
+      .def_prop_ro("selection", [](Core& core) { return core.with([](auto& c) { return c.selection; }); })
+      .def_prop_ro("dynamic_size", [](Core& core) { return core.dyn != nullptr; });
 }

@@ -12,6 +12,9 @@ def add_parser(sub) -> None:
     p.add_argument("--no-sim", action="store_true", help="skip the paper runs")
     p.add_argument("--integrators", action="store_true",
                    help="also run the paper's run with every integration method (about a minute more)")
+    p.add_argument("--joints", nargs="*", type=positive_int, metavar="N",
+                   help="also time the step against rnea on generated serial chains of N joints "
+                        "(default: every N from 4 to 30), on the Python and both native paths")
     p.set_defaults(func=run)
 
 
@@ -21,4 +24,9 @@ def run(a) -> int:
 
     with Progress("bench", enabled=False if getattr(a, "quiet", False) else None) as progress:
         run(a.repeat, sim=not a.no_sim, progress=progress, integrators=a.integrators)
+    joints = getattr(a, "joints", None)
+    if joints is not None:
+        from ..experiments import bench_joints
+
+        bench_joints.run(tuple(joints) or bench_joints.JOINTS, repeat=a.repeat)
     return 0

@@ -32,6 +32,9 @@ defaults are the documented fallbacks:
 
 * :meth:`Controller.closed_loop_rhs` (default None: the simulator calls ``rates`` and the
   plant's acceleration): a fused closed-loop right-hand side, for instance native code;
+* :meth:`Controller.closed_loop_step` (default None: the sampled loop calls ``step`` and the
+  plant's ``advance``): a fused sample of a sampled loop, controller step and plant sub-steps
+  in one call, for instance native code;
 * :meth:`Controller.desired_rotation` (default None: no ``R_d`` signal): the desired
   end-effector rotation of a pose task, recorded as the result's signal ``R_d``.
 
@@ -70,6 +73,8 @@ if TYPE_CHECKING:  # annotations only
 
 #: a fused closed-loop right-hand side ``f(t, y, ydot) -> code`` (:meth:`Controller.closed_loop_rhs`)
 ClosedLoopRHS = Callable[[float, np.ndarray, np.ndarray], int]
+#: a fused sample of a sampled loop ``f(t, q, qd, dt) -> (tau, q_next, qd_next)`` (:meth:`Controller.closed_loop_step`)
+ClosedLoopStep = Callable[[float, np.ndarray, np.ndarray, float], tuple]
 
 
 @dataclass
@@ -284,6 +289,21 @@ class Controller(abc.ABC):
         """
         return None
 
+    def closed_loop_step(self, plant: Any) -> ClosedLoopStep | None:
+        """A fused sample of a sampled loop with ``plant`` (a :class:`rac.sim.Plant`), or None (default).
+
+        Returns:
+            ``f(t, q, qd, dt) -> (tau, q_next, qd_next)``: what ``tau = self.step(t, q, qd, dt)``
+            followed by ``q_next, qd_next = plant.advance(t, q, qd, tau, dt)`` give, with the
+            same effects (θ̂ advanced, :attr:`last_output`, the plant's ``last_applied_torque``)
+            and the same errors, in one call. :func:`rac.simulate_sampled` asks for it once per
+            run, after ``plant.reset()``; f reads what the plant's ``advance`` reads live
+            (friction, substeps) at each call, and takes the fallback for a sample where the plant
+            changed what f was made from. None: the driver calls :meth:`step` and the plant's
+            ``advance`` (the fallback, always correct).
+        """
+        return None
+
     def desired_rotation(self, t: float, output: ControllerOutput) -> np.ndarray | None:
         """The desired end-effector rotation R_d(t) (3, 3) of a pose task at a recorded sample, or
         None (default: no such task).
@@ -474,8 +494,8 @@ class ControllerWrapper(Controller):
     Every member is the inner controller's: ``robot``, ``n``, ``p``, ``theta_hat`` (the
     inner one is used and advanced), ``theta_hat0``, ``regressor``, ``task``,
     :meth:`evaluate`, :meth:`rates`, :meth:`output`, :meth:`step` and its ``last_output``,
-    :meth:`reset`, :meth:`lyapunov`, :meth:`desired_rotation` and :meth:`closed_loop_rhs`;
-    any other attribute (a trajectory, gains) is read from ``inner`` too. A subclass
+    :meth:`reset`, :meth:`lyapunov`, :meth:`desired_rotation`, :meth:`closed_loop_rhs` and
+    :meth:`closed_loop_step`; any other attribute (a trajectory, gains) is read from ``inner`` too. A subclass
     overrides what it changes; one that overrides :meth:`evaluate` (it changes τ or θ̂̇)
     gets :meth:`rates`, :meth:`output` and :meth:`step` computed from its own ``evaluate``
     (as :class:`Controller` does) and no fused right-hand side (:meth:`closed_loop_rhs` is
@@ -563,6 +583,24 @@ class ControllerWrapper(Controller):
                 or cls.output is not ControllerWrapper.output):
             return None
         return self.inner.closed_loop_rhs(dynamics)
+
+    def closed_loop_step(self, plant: Any) -> ClosedLoopStep | None:
+        """The inner controller's fused sample, while the wrapper leaves τ, θ̂̇ and :meth:`step` alone
+        (else None); the wrapper's :attr:`last_output` follows the inner one's, as in :meth:`step`."""
+        cls = type(self)
+        if self._changes_outputs() or cls.step is not ControllerWrapper.step:
+            return None
+        f = self.inner.closed_loop_step(plant)
+        if f is None:
+            return None
+        inner = self.inner
+
+        def fused(t, q, qd, dt):
+            out = f(t, q, qd, dt)
+            self.last_output = inner.last_output
+            return out
+
+        return fused
 
     def __getattr__(self, name):  # a trajectory, gains... of the wrapped controller
         if name == "inner":

@@ -5,7 +5,8 @@
 * ``registry.py``: the one registry of known robots (frame, q0, locked joints).
 * ``regressor.py``: Pinocchio's joint-torque regressor and its base parameters; ``rpr.py``: the
   paper's RPR arm (closed-form regressor, Table 1, joint order).
-* ``dynamics.py``: a plant's forward dynamics as plain data; ``limits.py``: the torque limiter.
+* ``dynamics.py``: a plant's forward dynamics as plain data; ``limits.py``: the torque limiter;
+  ``chains.py``: generated n-joint serial chains.
 
 The lowest layer of rac: may import only the shared modules (:mod:`rac.errors`,
 :mod:`rac._checks`, :mod:`rac.io`, :mod:`rac.progress`).

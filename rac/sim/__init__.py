@@ -3,11 +3,13 @@
 The drivers (:mod:`rac.sim.drivers`) use only what :class:`Plant` and
 :class:`rac.controllers.Controller` declare. Layer: ``rac.sim`` may import ``rac.controllers``,
 ``rac.analysis``, ``rac.task``, ``rac.robot`` and the shared modules, never ``rac.viz``,
-``rac.experiments``, ``rac.cli`` nor the native core ``rac._native`` (its backends reach it
-through the Controller hooks).
+``rac.experiments``, ``rac.cli``; the native core ``rac._native`` only from the plant's native
+backend :mod:`rac.sim.native_plant` (the controllers' reach it through the Controller hooks).
+:mod:`rac.sim.disturbances` holds the disturbance torques given as data.
 """
 
 from ..robot.limits import TorqueLimiter
+from .disturbances import ConstantTorque, SinusoidalTorque, TorqueSeries, TorqueSum
 from .drivers import Sample, simulate, simulate_sampled
 from .integrate import DEFAULT_METHOD, METHODS
 from .pinocchio_plant import PinocchioPlant
@@ -23,5 +25,6 @@ def __getattr__(name):  # MuJoCoPlant needs the optional extra `mujoco`: import 
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["DEFAULT_METHOD", "METHODS", "MuJoCoPlant", "PinocchioPlant", "TorqueLimiter", "Plant", "PlantWrapper",
-           "Sample", "SimulationResult", "simulate", "simulate_sampled"]
+__all__ = ["DEFAULT_METHOD", "METHODS", "ConstantTorque", "MuJoCoPlant", "PinocchioPlant", "SinusoidalTorque",
+           "TorqueLimiter", "TorqueSeries", "TorqueSum", "Plant", "PlantWrapper", "Sample", "SimulationResult",
+           "simulate", "simulate_sampled"]

@@ -571,9 +571,12 @@ def _control_period(dt, period) -> float:
 
 
 def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float, check: _Checks,
-                  rec: _Recorder) -> None:
-    """``controller.step`` at each sample but the last (a pure evaluation), the plant advanced by dt."""
+                  rec: _Recorder, stats: dict) -> None:
+    """``controller.step`` at each sample but the last (a pure evaluation), the plant advanced by dt; both
+    in one call where the controller offers it (:meth:`~rac.controllers.Controller.closed_loop_step`)."""
     last = len(times) - 1
+    fused = controller.closed_loop_step(plant)  # None: step, then advance
+    stats["fused_step"] = fused is not None
     for k, t in enumerate(times):
         check(t, np.concatenate([q, qd, controller.theta_hat]))
         th = controller.theta_hat.copy()
@@ -581,13 +584,16 @@ def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float,
             rec.record(t, q, qd, th, _evaluate(controller.evaluate, t, q, qd, th))
             break
         try:
-            tau = controller.step(t, q, qd, dt)
+            if fused is None:
+                tau = controller.step(t, q, qd, dt)
+            else:
+                tau, q_next, qd_next = fused(t, q, qd, dt)
         except SingularJacobianError as exc:
             raise _singular(t, q, exc) from exc
         except NonFiniteError as exc:
             raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
         rec.record(t, q, qd, th, controller.last_output)
-        q, qd = plant.advance(t, q, qd, tau, dt)
+        q, qd = plant.advance(t, q, qd, tau, dt) if fused is None else (q_next, qd_next)
         rec.applied(k, plant.last_applied_torque)
 
 
@@ -622,7 +628,11 @@ def simulate_sampled(
         dt: the control period, s (default 1e-3: 1 kHz).
         period: deprecated name of ``dt`` (a DeprecationWarning; removed in the next release).
 
-    ``info["dt"]`` (and, for metrics that read it, ``info["period"]``) is the control period.
+    ``info["dt"]`` (and, for metrics that read it, ``info["period"]``) is the control period;
+    ``info["fused_step"]`` says whether each sample was the controller's fused step and plant
+    advance in one call (:meth:`~rac.controllers.Controller.closed_loop_step`: a natively running
+    AdaptiveController on a :class:`~rac.sim.PinocchioPlant` without torque limits), the same
+    records as the two calls.
 
     Raises:
         SimulationDivergedError: non-finite state, |q̇| or |θ̂| above the bounds, or a
@@ -639,8 +649,9 @@ def simulate_sampled(
     rec = _Recorder(controller, plant, times, theta_true, on_sample, sampled=True)
     controller.reset()
     plant.reset()  # a plant's torque-rate limiter starts afresh
+    stats = {"fused_step": False}
     info = _RunInfo({"method": f"sampled {dt:g} s", "period": dt, "dt": dt, "plant_substeps": plant.substeps},
-                    lambda: {"steps_accepted": len(times) - 1})
+                    lambda: {"steps_accepted": len(times) - 1, **stats})
     with warnings.catch_warnings():  # effort excursions are reported in the result, not warned per step
         warnings.simplefilter("ignore", EffortLimitWarning)
-        return _run(rec, times, info, lambda: _sampled_loop(controller, plant, q, qd, times, dt, check, rec))
+        return _run(rec, times, info, lambda: _sampled_loop(controller, plant, q, qd, times, dt, check, rec, stats))

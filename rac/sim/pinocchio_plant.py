@@ -9,6 +9,13 @@ friction and an external disturbance torque.
 with B = diag(armature) the rotor inertia and sat the optional torque limits
 (:mod:`rac.sim.limits`: effort saturation at the URDF's effort limits, and in a sampled
 loop a torque-rate limit).
+
+A sampled loop advances the plant by ``substeps`` classical RK4 steps per period under τ held
+(:meth:`PinocchioPlant.advance`). With the native core built, these sub-steps run in C++
+(:mod:`rac.sim.native_plant`; ``backend``), with the same numbers as the Python path here, which
+stays the reference and the fallback: for a disturbance that is a user's callable (one of
+:mod:`rac.sim.disturbances` is data, and runs natively), a subclass that changes the dynamics, a
+joint the core does not implement, or ``backend="python"``.
 """
 
 from __future__ import annotations
@@ -20,11 +27,14 @@ import pinocchio as pin
 
 from .. import _checks as chk
 from .._checks import as_vector
-from ..errors import PlantOptionError
+from ..errors import PlantOptionError, ShapeError
 from ..robot import Robot
 from ..robot.dynamics import RigidBodyDynamics
 from ..robot.limits import TorqueLimiter, effort_limiter
+from .disturbances import Disturbance
 from .plant import Plant, rate_limited
+
+BACKENDS = ("auto", "native", "python")
 
 
 def add_payload(model: pin.Model, robot: Robot, mass: float, frame: str | None) -> str:
@@ -56,7 +66,9 @@ class PinocchioPlant(Plant):
             remove mass, as long as the body stays physical).
         payload_frame: frame name of the extra mass (default: the last frame of the model).
         friction: joint viscous friction coefficients F_v (n,) or a scalar (N m s/rad).
-        disturbance: callable ``(t, q, qd) -> (n,)`` external torque.
+        disturbance: callable ``(t, q, qd) -> (n,)`` external torque (N m); one of
+            :mod:`rac.sim.disturbances` (constant, sinusoidal, a series, their sum) is plain
+            data, which the native sub-steps compute too.
         substeps: RK4 steps per period when a sampled loop advances the plant (>= 1).
         armature: rotor inertia added to M's diagonal (n,) or scalar, kg m² (Pinocchio's
             ``model.armature``; URDF has no such field).
@@ -65,10 +77,22 @@ class PinocchioPlant(Plant):
         torque_rate_limit: in a sampled loop, limit |τ̇_i| (N m/s; libfranka: 1000), applied by
             :meth:`advance`; the continuous :func:`rac.simulate` refuses a plant with one, and
             its :meth:`acceleration` raises LimitError (:mod:`rac.sim.plant`).
+        backend: ``"auto"`` (default: the native sub-steps when the core is built and
+            describes this plant, else Python), ``"native"`` (warns with the reason when it
+            falls back; NativeUnavailableError if the core is not built) or ``"python"``.
+            :attr:`backend` says which runs, :attr:`backend_reason` why not native.
 
     After each :meth:`advance`, ``last_applied_torque`` (n,) is the torque the plant
     applied over the period. :meth:`rigid_body_dynamics` describes the plain plant (no
-    limiter, no disturbance) for :func:`rac.simulate`'s fast path.
+    limiter, no disturbance) for :func:`rac.simulate`'s fast path; :meth:`native_spec` the
+    plant's sub-steps for the native ones.
+
+    The native sub-steps read ``friction`` and ``substeps`` at each :meth:`advance` and the
+    ``disturbance`` when it is assigned anew; the model's inertias and armature when they are
+    built: at construction and at each :meth:`reset` (:func:`rac.simulate_sampled` calls it
+    first). A change to ``model.inertias`` or ``model.armature`` in the middle of a run is
+    therefore seen from the next :meth:`reset` on (use ``backend="python"`` for a plant whose
+    inertias change as it runs).
     """
 
     def __init__(
@@ -82,6 +106,7 @@ class PinocchioPlant(Plant):
         armature=0.0,
         torque_limits=False,
         torque_rate_limit=None,
+        backend: str = "auto",
     ):
         if not isinstance(robot, Robot):
             raise chk.bad("robot", robot, "a rac.Robot (rac.load_robot)")
@@ -110,6 +135,75 @@ class PinocchioPlant(Plant):
         self.armature = arm
         self.limiter: TorqueLimiter | None = effort_limiter(n, torque_limits, self.effort_limits, torque_rate_limit)
         self.last_applied_torque: np.ndarray | None = None
+        if isinstance(disturbance, Disturbance) and disturbance.n != n:
+            raise chk.bad("disturbance", disturbance,
+                          f"a disturbance on the plant's {n} joints (it has {disturbance.n})", ShapeError)
+        if backend not in BACKENDS:
+            raise chk.bad("backend", backend, "'auto', 'native' or 'python'")
+        self._requested_backend = backend
+        self._build_native(warn_stacklevel=3)
+
+    # -- the native sub-steps (rac.sim.native_plant) ---------------------------------------
+    def native_spec(self) -> dict | None:
+        """The plant's sub-steps as plain data for a native backend, or None where they are not plain
+        ABA with friction and a described disturbance (a user's callable, a subclass that overrides
+        the dynamics or :meth:`advance`).
+
+        Returns ``{"kind": "pinocchio_rk4", "model": the plant's pin.Model (payload, armature),
+        "friction": (n,) (the plant's array itself), "substeps", "disturbance": its native_spec()
+        or None}``; the torque limiter is not part of it (the plant applies it before the sub-steps,
+        :attr:`limiter`)."""
+        return self._native_spec_and_reason()[0]
+
+    def _native_spec_and_reason(self) -> tuple[dict | None, str]:
+        cls = type(self)
+        if (cls.advance is not PinocchioPlant.advance or cls._acceleration is not PinocchioPlant._acceleration
+                or cls.acceleration is not PinocchioPlant.acceleration):
+            return None, f"{cls.__name__} overrides the plant's dynamics or advance(): they run in Python"
+        d = self.disturbance
+        dspec = None
+        if d is not None:
+            describe = getattr(d, "native_spec", None)
+            dspec = describe() if describe is not None else None
+            if dspec is None:
+                return None, (f"the disturbance is a {type(d).__name__} (not one of rac.sim.disturbances): "
+                              "the sub-steps run in Python")
+        return {"kind": "pinocchio_rk4", "model": self.robot.model, "friction": self.friction,
+                "substeps": self.substeps, "disturbance": dspec}, ""
+
+    def _build_native(self, warn_stacklevel: int = 2) -> None:
+        """(Re)build the native sub-steps from the plant as it is now (or say why not)."""
+        self._native, self._native_disturbance = None, self.disturbance
+        self.backend, self.backend_reason = "python", "the Python path was requested"
+        name = self._requested_backend
+        if name == "python":
+            return
+        from . import native_plant
+
+        if name == "native" and not native_plant.native_available():
+            from ..errors import NativeUnavailableError
+
+            raise NativeUnavailableError(f"backend='native': {native_plant.native_unavailable_reason()}")
+        spec, why = self._native_spec_and_reason()
+        nat, reason = native_plant.build(spec, why)
+        if nat is None:
+            self.backend_reason = reason
+            if name == "native":
+                import warnings
+
+                from ..errors import NativeFallbackWarning
+
+                warnings.warn(f"native plant sub-steps not used: {reason}", NativeFallbackWarning,
+                              stacklevel=warn_stacklevel)
+            return
+        self._native = nat
+        self.backend, self.backend_reason = "native", ""
+
+    def reset(self) -> None:
+        """:meth:`Plant.reset`, and the native sub-steps re-read the model (inertias, armature)."""
+        super().reset()
+        if self._requested_backend != "python":
+            self._build_native()
 
     @property
     def model(self) -> pin.Model:
@@ -135,7 +229,14 @@ class PinocchioPlant(Plant):
 
         if self.limiter is not None:
             tau = self.limiter.apply(tau, dt)
-        self.last_applied_torque = np.array(tau, dtype=float)
+        self.last_applied_torque = tau = np.array(tau, dtype=float)
+        nat = self._native
+        if nat is not None:
+            if self.disturbance is self._native_disturbance:
+                return nat.advance(t, q, qd, tau, self.friction, dt, self.substeps)
+            self._build_native()  # a new disturbance: described again (or the Python path)
+            if self._native is not None:
+                return self._native.advance(t, q, qd, tau, self.friction, dt, self.substeps)
         n = self.n
 
         def f(s, z):

@@ -377,6 +377,23 @@ class AdaptiveController(Controller):
             return None
         return nat.closed_loop(dynamics)
 
+    def closed_loop_step(self, plant) -> Callable | None:
+        """A sample of the sampled loop, this controller's native step and the plant's RK4 sub-steps, in
+        one native call, or None (:meth:`Controller.closed_loop_step`: the driver then calls
+        :meth:`step` and ``plant.advance``).
+
+        None unless the controller runs natively with the explicit update and AdaptiveController's own
+        ``step`` (not a subclass's or an instance's), and the plant describes its sub-steps as plain
+        data (:meth:`rac.sim.PinocchioPlant.native_spec`: no user-callable disturbance) and has no
+        torque limiter. ``tests/test_native_plant.py`` checks that a run with it records what the
+        run without it does.
+        """
+        nat = self._native
+        if (nat is None or self.update != "explicit" or type(self).step is not AdaptiveController.step
+                or "step" in vars(self)):
+            return None
+        return nat.closed_loop_step(self, plant)
+
     def desired_rotation(self, t: float, output=None) -> np.ndarray | None:
         """R_d(t) (3, 3), the desired rotation of a Pose task with a trajectory, else None.
 

@@ -99,8 +99,6 @@ def core_params(ctrl) -> dict:
     """The core's CoreParams fields for ``ctrl``, or ValueError with the reason it runs in Python."""
     robot, task, n = ctrl.robot, ctrl.task, ctrl.n
     model_arrays = _native.model_arrays(robot.model)  # ValueError: a joint the core does not implement
-    if n > _native.MAX_JOINTS:
-        raise ValueError(f"{robot.name} has {n} joints; the native step is compiled for at most {_native.MAX_JOINTS}")
     if getattr(ctrl, "damping", None) is not None:
         raise ValueError("the damped mode (damping=...) runs in Python")
     ts = _spec(task)
@@ -136,12 +134,18 @@ def core_params(ctrl) -> dict:
             "effort": np.asarray(ctrl._effort_limits(), dtype=float)}
 
 
-def build(ctrl) -> tuple[NativeBackend | None, str]:
-    """(the native backend of ``ctrl``, "") when the core implements it, else (None, the reason)."""
+def build(ctrl, dynamic_size: bool = False) -> tuple[NativeBackend | None, str]:
+    """(the native backend of ``ctrl``, "") when the core implements it, else (None, the reason).
+
+    The core takes its fixed-size path up to ``rac._native.FIXED_MAX_JOINTS`` joints and its
+    dynamic-size path above; ``dynamic_size=True`` takes the latter for any n (benchmarks, tests)."""
     if not _native.available():
         return None, _native.unavailable_reason()
     try:
-        return NativeBackend(_native.make_core(core_params(ctrl)), ctrl.n, ctrl.p), ""
+        params = core_params(ctrl)
+        if dynamic_size:
+            params["dynamic_size"] = True
+        return NativeBackend(_native.make_core(params), ctrl.n, ctrl.p), ""
     except ValueError as exc:
         return None, str(exc)
 
@@ -252,6 +256,53 @@ class NativeBackend:
                                  f"with dt = {dt:g}; theta_hat is left unchanged")
         name = Code(code).name if code in set(Code) else code  # pragma: no cover - the core's codes are above
         raise RuntimeError(f"native step failed with code {name} (inputs passed the Python checks)")  # pragma: no cover
+
+    def closed_loop_step(self, ctrl, plant):
+        """``f(t, q, qd, dt) -> (tau, q_next, qd_next)``: ``ctrl.step`` and ``plant.advance`` in one native
+        call (:meth:`rac.controllers.AdaptiveController.closed_loop_step`), or None when the plant does
+        not describe its sub-steps (``native_spec()``), has a torque limiter, or the core cannot take it.
+
+        The core steps as :meth:`step` does (the same checks and codes, raised or warned here by
+        :meth:`accept`), then advances the plant under τ (when the step returned τ); the plant's
+        ``friction`` and ``substeps`` are read at each call. A sample where the plant gained a limiter
+        or another disturbance, or inputs the core does not read in place, takes the two calls."""
+        describe = getattr(plant, "native_spec", None)
+        spec = describe() if describe is not None else None
+        if spec is None or spec.get("kind") != "pinocchio_rk4" or getattr(plant, "limiter", None) is not None:
+            return None
+        try:
+            cplant = _native.make_plant(spec["model"], spec["friction"], spec["disturbance"])
+        except ValueError:
+            return None
+        if cplant.n != self.n:
+            return None
+        core, n, p, disturbance = self.core, self.n, self.p, getattr(plant, "disturbance", None)
+        step, advance, accept = ctrl.step, plant.advance, self.accept
+
+        def two_calls(t, q, qd, dt):
+            tau = step(t, q, qd, dt)
+            q1, qd1 = advance(t, q, qd, tau, dt)
+            return tau, q1, qd1
+
+        def fused(t, q, qd, dt):
+            if plant.limiter is not None or getattr(plant, "disturbance", None) is not disturbance:
+                return two_calls(t, q, qd, dt)
+            tau, th_new, q1, qd1 = _empty(n), _empty(p), _empty(n), _empty(n)
+            th = ctrl.theta_hat
+            try:
+                code = core.step_advance(cplant, t, q, qd, dt, th, tau, th_new, plant.friction, plant.substeps,
+                                         q1, qd1)
+            except TypeError:  # not contiguous float64 vectors: step converts and checks them
+                return two_calls(t, q, qd, dt)
+            if code:
+                accept(ctrl, code, t, q, qd, dt, th, tau, th_new, stacklevel=5)  # raises, or warns (EFFORT)
+            else:
+                ctrl._last_out, ctrl._last_rec = None, self
+                ctrl.theta_hat = th_new
+            plant.last_applied_torque = tau.copy()
+            return tau, q1, qd1
+
+        return fused
 
     def closed_loop(self, dynamics):
         """``f(t, y, ydot) -> code``: ẏ = (q̇, q̈, θ̂̇) of the closed loop y = (q, q̇, θ̂) in one native call,
