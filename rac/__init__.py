@@ -2,18 +2,19 @@
 
 Implements Luo, Ahmad & Zribi, "Adaptive control of kinematically redundant
 robots" (Purdue TR-EE 92-22, 1992) on Pinocchio models.
+
+The names below are imported on first use (the lazy-loading pattern of Scientific Python's
+SPEC 1, PEP 562's module ``__getattr__``): ``import rac`` loads only :mod:`rac.errors`, so
+the ``rac`` command starts without Pinocchio, and ``rac.AdaptiveController`` imports the
+controllers when first read. ``dir(rac)`` and ``__all__`` list them all; type checkers see
+them through the ``TYPE_CHECKING`` imports.
 """
 
-from .controllers import (
-    AdaptiveController,
-    AdaptiveOutput,
-    Controller,
-    ControllerOutput,
-    ControllerWrapper,
-    NiemeyerSlotineController,
-)
-from .controllers.gains import Gains, shaped_gains
-from .controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING
+
 from .errors import (
     GainError,
     NotRedundantError,
@@ -28,16 +29,43 @@ from .errors import (
     UnknownRobotError,
     UnsupportedModelError,
 )
-from .robot import Robot, load_robot
-from .robot.regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
-from .robot.rpr import RPRRegressor
-from .sim import PinocchioPlant, Plant, PlantWrapper, Sample, SimulationResult, simulate, simulate_sampled
-from .task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
-from .task.redundancy import Damping
-from .task.tasks import PlanarPosition, Pose, Position, make_task
-from .task.trajectories import Circle, Fixed, FromCallable, Line, MinimumJerk, PosePath
 
 __version__ = "0.1.0"
+
+#: the lazily imported names: name -> the module that defines it
+_LAZY = {
+    **dict.fromkeys(("AdaptiveController", "AdaptiveOutput", "Controller", "ControllerOutput", "ControllerWrapper",
+                     "NiemeyerSlotineController"), "rac.controllers"),
+    **dict.fromkeys(("Gains", "shaped_gains"), "rac.controllers.gains"),
+    **dict.fromkeys(("Constant", "Exponential", "PaperWeighting", "Power", "Saturated", "safe_w_max"),
+                    "rac.controllers.weighting"),
+    **dict.fromkeys(("Robot", "load_robot"), "rac.robot"),
+    **dict.fromkeys(("BaseParameters", "PinocchioRegressor", "base_parameters", "standard_regressor"),
+                    "rac.robot.regressor"),
+    "RPRRegressor": "rac.robot.rpr",
+    **dict.fromkeys(("PinocchioPlant", "Plant", "PlantWrapper", "Sample", "SimulationResult", "simulate",
+                     "simulate_sampled"), "rac.sim"),
+    **dict.fromkeys(("FromFunctions", "JointLimits", "Manipulability", "Quadratic", "Zero", "paper_objective"),
+                    "rac.task.objectives"),
+    "Damping": "rac.task.redundancy",
+    **dict.fromkeys(("PlanarPosition", "Pose", "Position", "make_task"), "rac.task.tasks"),
+    **dict.fromkeys(("Circle", "Fixed", "FromCallable", "Line", "MinimumJerk", "PosePath"), "rac.task.trajectories"),
+}
+
+if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
+    from .controllers import (AdaptiveController, AdaptiveOutput, Controller, ControllerOutput,  # noqa: F401
+                              ControllerWrapper, NiemeyerSlotineController)
+    from .controllers.gains import Gains, shaped_gains  # noqa: F401
+    from .controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max  # noqa: F401
+    from .robot import Robot, load_robot  # noqa: F401
+    from .robot.regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor  # noqa: F401
+    from .robot.rpr import RPRRegressor  # noqa: F401
+    from .sim import (PinocchioPlant, Plant, PlantWrapper, Sample, SimulationResult, simulate,  # noqa: F401
+                      simulate_sampled)
+    from .task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective  # noqa: F401
+    from .task.redundancy import Damping  # noqa: F401
+    from .task.tasks import PlanarPosition, Pose, Position, make_task  # noqa: F401
+    from .task.trajectories import Circle, Fixed, FromCallable, Line, MinimumJerk, PosePath  # noqa: F401
 
 __all__ = [
     "AdaptiveController", "NiemeyerSlotineController", "AdaptiveOutput", "Controller", "ControllerOutput",
@@ -53,11 +81,20 @@ __all__ = [
 ]
 
 
-def __getattr__(name):
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is not None:
+        value = getattr(importlib.import_module(module), name)
+        globals()[name] = value  # the next read is a plain attribute
+        return value
     if name == "ControlOutput":  # deprecated alias, for one release
         import warnings
 
         warnings.warn("rac.ControlOutput is deprecated: use rac.AdaptiveOutput (the adaptive law's output; "
                       "ControllerOutput is every controller's)", DeprecationWarning, stacklevel=2)
-        return AdaptiveOutput
+        return __getattr__("AdaptiveOutput")
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
