@@ -141,6 +141,38 @@ class _Recorder:
         if self.on_sample is not None:
             self.on_sample(t, Sample(i, t, self.q[i], self.qd[i], self.theta_hat[i], out, V))
 
+    def record_output(self, i: int, t: float, q, qd, th, out: ControllerOutput) -> None:
+        """Output sample i of a sampled loop: what the controller returned (τ, x, x_d, e, signals, R_d) and V;
+        the state (q, q̇, θ̂) goes into ``self.q``/``qd``/``theta_hat`` separately (:class:`_StateBlock`)."""
+        if self.tau is None:
+            R = self._alloc(t, out)
+            self._rows = [(k, a) for k, a in self.signals.items() if k != "V" and a is not self.R_d]
+            self._task = [(name, a) for name, a in (("x", self.x), ("x_d", self.x_d), ("e", self.e))
+                          if a is not None]
+        else:
+            R = None
+        self.tau[i] = out.tau
+        for name, a in self._task:
+            a[i] = getattr(out, name)
+        sig = out.signals
+        for k, a in self._rows:
+            a[i] = sig[k]
+        if self.R_d is not None:
+            self.R_d[i] = R if R is not None else self.ctrl.desired_rotation(t, out)
+        V = None
+        if self.theta_true is not None:
+            V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
+            if V is not None:
+                self.signals["V"][i] = V
+        self.count = i + 1
+        if self.on_sample is not None:
+            self._pending = (out, V)
+
+    def announce(self, i: int, t: float) -> None:
+        """Hand output sample i (recorded, its state checked) to ``on_sample``."""
+        out, V = self._pending
+        self.on_sample(t, Sample(i, t, self.q[i], self.qd[i], self.theta_hat[i], out, V))
+
     def result(self, info: dict) -> SimulationResult:
         N = self.count
         cut = lambda a: a[:N].copy()  # noqa: E731
@@ -570,25 +602,120 @@ def _control_period(dt, period) -> float:
     return DEFAULT_DT if dt is None else dt
 
 
-def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float, check: _Checks,
-                  rec: _Recorder) -> None:
-    """``controller.step`` at each sample but the last (a pure evaluation), the plant advanced by dt."""
+#: control samples per divergence check of the sampled loop (without ``on_sample``): the states of a block
+#: are checked together, vectorised, at its end (see :func:`simulate_sampled`)
+CHECK_BLOCK = 64
+
+
+class _StateBlock:
+    """The states (q, q̇, θ̂) of the control samples of one block, written row by row as the loop runs and
+    checked together at the block's end (one vectorised test; the exact per-state check, with its
+    message, only where that test fails); the output samples among them then go into the recorder."""
+
+    def __init__(self, n: int, p: int, size: int, every: int, check: _Checks, times: np.ndarray, rec):
+        self.q, self.qd, self.th = np.empty((size, n)), np.empty((size, n)), np.empty((size, p))
+        self.size, self.every, self.check, self.times, self.rec = size, every, check, times, rec
+        self.qd_max, self.theta_max = check.qd_max, check.theta_max
+        self.k0 = 0  # the control sample of row 0
+
+    def flush(self, rows: int) -> None:
+        """Check rows [0, rows) (SimulationDivergedError at the first bad state, the outputs recorded up to
+        it kept), copy their output samples into the recorder, start the next block."""
+        if rows <= 0:
+            return
+        q, qd, th = self.q[:rows], self.qd[:rows], self.th[:rows]
+        ok = (np.isfinite(q).all() and (abs(qd) <= self.qd_max).all()
+              and (not th.size or (abs(th) <= self.theta_max).all()))  # False for a NaN
+        if not ok:
+            for j in range(rows):
+                try:
+                    self.check(float(self.times[self.k0 + j]), np.concatenate([q[j], qd[j], th[j]]))
+                except SimulationDivergedError:
+                    self._copy(j)  # the good states before it
+                    self.rec.count = min(self.rec.count, -(-(self.k0 + j) // self.every))
+                    raise
+        self._copy(rows)
+        self.k0 += rows
+
+    def _copy(self, rows: int) -> None:
+        """The output samples among rows [0, rows) into the recorder's state arrays."""
+        e, k0 = self.every, self.k0
+        first = -(-k0 // e)  # the first output sample at or after k0
+        j0 = first * e - k0
+        if j0 >= rows:
+            return
+        sel = slice(j0, rows, e)
+        i1 = first + len(range(j0, rows, e))
+        rec = self.rec
+        rec.q[first:i1], rec.qd[first:i1], rec.theta_hat[first:i1] = self.q[sel], self.qd[sel], self.th[sel]
+
+
+def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float, every: int, check: _Checks,
+                  rec: _Recorder, measurement=None) -> None:
+    """``controller.step`` at each control sample but the last (a pure evaluation), the plant advanced by dt;
+    every ``every``-th sample recorded (see :func:`simulate_sampled` for what runs per sample)."""
     last = len(times) - 1
-    for k, t in enumerate(times):
-        check(t, np.concatenate([q, qd, controller.theta_hat]))
-        th = controller.theta_hat.copy()
-        if k == last:
-            rec.record(t, q, qd, th, _evaluate(controller.evaluate, t, q, qd, th))
-            break
-        try:
-            tau = controller.step(t, q, qd, dt)
-        except SingularJacobianError as exc:
-            raise _singular(t, q, exc) from exc
-        except NonFiniteError as exc:
-            raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
-        rec.record(t, q, qd, th, controller.last_output)
-        q, qd = plant.advance(t, q, qd, tau, dt)
-        rec.applied(k, plant.last_applied_torque)
+    per_sample = rec.on_sample is not None  # a callback sees each sample checked, before the next
+    size = 1 if per_sample else every * max(1, CHECK_BLOCK // every)
+    block = _StateBlock(controller.n, controller.p, size, every, check, times, rec)
+    Bq, Bqd, Bth = block.q, block.qd, block.th
+    step, advance, record = controller.step, plant.advance, rec.record_output
+    applied = rec.applied
+    tl = times.tolist()
+    j = 0  # the row of sample k in the block
+    try:
+        for k in range(last + 1):
+            t = tl[k]
+            th = controller.theta_hat
+            Bq[j], Bqd[j], Bth[j] = q, qd, th  # the state of sample k (a copy: θ̂ may change in place)
+            out_k = k % every == 0
+            if k == last:
+                block.flush(j + 1)
+                if out_k:
+                    rec.record_output(k // every, t, Bq[j], Bqd[j], Bth[j],
+                                      _evaluate(controller.evaluate, t, Bq[j], Bqd[j], Bth[j]))
+                    if per_sample:
+                        rec.announce(k // every, t)
+                break
+            # -- the measurement guard: the one per-sample place between the plant and the controller.
+            # `measurement(k, t, q, qd)` returns the (q, qd) the controller is given (default: the plant's
+            # state itself); a guard for NaN, stale or late samples goes here.
+            qm, qdm = (q, qd) if measurement is None else measurement(k, t, q, qd)
+            try:
+                tau = step(t, qm, qdm, dt)
+            except (SingularJacobianError, NonFiniteError, ArgumentError) as exc:
+                block.flush(j + 1)  # a blown-up state trips the controller first: name the real fault
+                if isinstance(exc, SingularJacobianError):
+                    raise _singular(t, q, exc) from exc
+                if isinstance(exc, NonFiniteError):
+                    raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
+                raise
+            if out_k:
+                record(k // every, t, Bq[j], Bqd[j], Bth[j], controller.last_output)
+            q, qd = advance(t, q, qd, tau, dt)
+            if out_k:
+                applied(k // every, plant.last_applied_torque)
+            j += 1
+            if j == size:
+                block.flush(j)
+                j = 0
+                if per_sample and out_k:
+                    rec.announce(k // every, t)
+    except KeyboardInterrupt:
+        rec.count = min(rec.count, -(-block.k0 // every))  # the checked samples
+        raise
+
+
+def _decimation(dt: float, output_period) -> int:
+    """Control samples per recorded sample: ``output_period`` / dt, an integer >= 1 (None: 1)."""
+    if output_period is None:
+        return 1
+    output_period = chk.positive(output_period, "output_period", what=" (s)")
+    ratio = output_period / dt
+    every = int(round(ratio))
+    if every < 1 or abs(ratio - every) > 1e-9 * ratio:
+        raise chk.bad("output_period", output_period, f"a whole multiple of the control period dt = {dt:g} s")
+    return every
 
 
 def simulate_sampled(
@@ -599,6 +726,7 @@ def simulate_sampled(
     duration: float = 1.0,
     *,
     dt: float | None = None,
+    output_period: float | None = None,
     qd_max: float = 1e3,
     theta_max: float = 1e6,
     theta_true=None,
@@ -611,22 +739,48 @@ def simulate_sampled(
     This is how the controller runs on a real arm; compare with :func:`simulate`
     (the continuous closed loop) to see what sampling costs. ``plant.reset()`` and
     ``controller.reset()`` are called first (θ̂ back to θ̂(0)); ``controller.theta_hat``
-    holds the final estimate afterwards. The result has one sample per period: what
-    ``step`` returned (its ``last_output``); ``theta_hat[k]`` is the estimate used for
-    ``tau[k]``; the signal ``tau_applied`` is the plant's ``last_applied_torque`` after
-    each period, where the plant reports it. The last sample is a pure evaluation (no step).
+    holds the final estimate afterwards. The result has one sample per output period (by
+    default one per control period): what ``step`` returned there (its ``last_output``);
+    ``theta_hat[k]`` is the estimate used for ``tau[k]``; the signal ``tau_applied`` is the
+    plant's ``last_applied_torque`` over the period that starts there, where the plant reports
+    it. The last sample is a pure evaluation (no step).
 
     Args:
         controller, plant, q0, qd0, duration, qd_max, theta_max, theta_true, on_sample: as
             for :func:`simulate`.
         dt: the control period, s (default 1e-3: 1 kHz).
+        output_period: the period of the recorded samples, s, a whole multiple of dt (default:
+            dt, every control sample); the run then ends at the last whole output period.
+            Limits, excursions and V are those of the recorded samples.
         period: deprecated name of ``dt`` (a DeprecationWarning; removed in the next release).
 
-    ``info["dt"]`` (and, for metrics that read it, ``info["period"]``) is the control period.
+    ``info["dt"]`` (and, for metrics that read it, ``info["period"]``) is the control period,
+    ``info["output_period"]`` the recorded one.
+
+    What runs per control sample, and nothing else: ``controller.step``, ``plant.advance``
+    (the plant's own integration: its hook, whatever it does inside), the read of
+    ``plant.last_applied_torque``, and three row writes of the state (q, q̇, θ̂) into a
+    block buffer; at a recorded sample also the read of ``controller.last_output`` and its
+    values written into the preallocated result arrays, and V (the plant's ``mass_matrix``
+    and the controller's ``lyapunov``, where both exist). The divergence guard (non-finite
+    state, |q̇| > ``qd_max``, |θ̂| > ``theta_max``) runs once per block of
+    :data:`CHECK_BLOCK` samples on the whole block (vectorised, ~0.1 µs per sample), and
+    at once when the controller refuses a state (its own per-sample input checks: a
+    non-finite state, a singular Jacobian); a run that diverged therefore stops at most
+    one block later, with the same error (time, reason) and the same partial result (up
+    to the last good sample) as a check at every sample. With ``on_sample`` every sample
+    is checked before it is handed over. Limits and excursions are computed after the
+    run, vectorised (:func:`rac.sim.limits.limit_report`).
+
+    **The measurement guard.** Between the plant's state and the controller there is one
+    per-sample place, marked in ``_sampled_loop``: ``measurement(k, t, q, q̇) -> (q_m, q̇_m)``
+    gives the controller what it measures (default: the plant's state itself, at no cost);
+    handling of NaN, stale or late measurements belongs there.
 
     Raises:
         SimulationDivergedError: non-finite state, |q̇| or |θ̂| above the bounds, or a
             singular Jacobian, with the time and the partial result.
+        ArgumentError: ``output_period`` not a whole multiple of dt.
         LimitError: the plant declares a torque-rate limit that its ``advance`` cannot
             apply (:mod:`rac.sim.plant`), or advances by integrating a rate-limited
             plant's acceleration: the limit would be lost.
@@ -634,13 +788,19 @@ def simulate_sampled(
     dt = _control_period(dt, period)
     n = _joints(controller, plant)
     qd_max, theta_max = _bounds(qd_max, theta_max, on_sample)
-    q, qd, times = _start(controller, q0, qd0, duration, dt, "the control period", " (s, argument dt)")
+    dt = chk.positive(dt, "the control period", what=" (s, argument dt)")
+    every = _decimation(dt, output_period)
+    name = "the control period" if every == 1 else "output_period"
+    q, qd, out_times = _start(controller, q0, qd0, duration, dt * every, name, " (s, argument dt)")
+    times = np.arange((len(out_times) - 1) * every + 1) * dt  # the control samples
     check = _Checks(n, qd_max, theta_max)
-    rec = _Recorder(controller, plant, times, theta_true, on_sample, sampled=True)
+    rec = _Recorder(controller, plant, times[::every], theta_true, on_sample, sampled=True)
     controller.reset()
     plant.reset()  # a plant's torque-rate limiter starts afresh
-    info = _RunInfo({"method": f"sampled {dt:g} s", "period": dt, "dt": dt, "plant_substeps": plant.substeps},
+    info = _RunInfo({"method": f"sampled {dt:g} s", "period": dt, "dt": dt, "output_period": dt * every,
+                     "plant_substeps": plant.substeps},
                     lambda: {"steps_accepted": len(times) - 1})
     with warnings.catch_warnings():  # effort excursions are reported in the result, not warned per step
         warnings.simplefilter("ignore", EffortLimitWarning)
-        return _run(rec, times, info, lambda: _sampled_loop(controller, plant, q, qd, times, dt, check, rec))
+        return _run(rec, rec.times, info,
+                    lambda: _sampled_loop(controller, plant, q, qd, times, dt, every, check, rec))
