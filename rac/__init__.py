@@ -53,15 +53,20 @@ _LAZY = {
 }
 
 if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
-    from .controllers import (AdaptiveController, AdaptiveOutput, Controller, ControllerOutput,  # noqa: F401
-                              ControllerWrapper, NiemeyerSlotineController)
+    from .controllers import (  # noqa: F401
+        AdaptiveController,
+        AdaptiveOutput,
+        Controller,
+        ControllerOutput,
+        ControllerWrapper,
+        NiemeyerSlotineController,
+    )
     from .controllers.gains import Gains, shaped_gains  # noqa: F401
     from .controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max  # noqa: F401
     from .robot import Robot, load_robot  # noqa: F401
     from .robot.regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor  # noqa: F401
     from .robot.rpr import RPRRegressor  # noqa: F401
-    from .sim import (PinocchioPlant, Plant, PlantWrapper, Sample, SimulationResult, simulate,  # noqa: F401
-                      simulate_sampled)
+    from .sim import PinocchioPlant, Plant, PlantWrapper, Sample, SimulationResult, simulate, simulate_sampled  # noqa: F401
     from .task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective  # noqa: F401
     from .task.redundancy import Damping  # noqa: F401
     from .task.tasks import PlanarPosition, Pose, Position, make_task  # noqa: F401

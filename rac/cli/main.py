@@ -1,7 +1,8 @@
-"""The ``rac`` command line: ``rac info | reproduce | simulate | bench``.
+"""The ``rac`` command line: ``rac info | reproduce | simulate | view | bench``.
 
-Each command lives in its own module of :mod:`rac.cli.commands` with ``add_parser(sub)``
-(its options) and ``run(args) -> exit status``; this module builds the parser and
+Each command lives in its own module (listed in :mod:`rac.cli.commands`) with ``add_parser(sub)``
+(its options) and ``run(args) -> exit status``, imported only when it runs; this module builds
+the parser (the chosen command's in full, the others as one help line each) and
 turns every user error into one line ``rac: error: ...`` on stderr (no traceback
 unless ``--debug``) and an exit status:
 
@@ -22,7 +23,7 @@ import sys
 import traceback
 
 from ..errors import RacError, SimulationDivergedError
-from .commands import COMMANDS
+from .commands import COMMANDS, module
 
 EXIT_OK = 0
 EXIT_FAILURE = 1
@@ -42,15 +43,29 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(f"{message} (see '{self.prog} --help')")
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command(argv) -> str | None:
+    """The command ``argv`` names (its first word that is not an option), or None."""
+    names = {name for name, _ in COMMANDS}
+    for word in argv:
+        if not word.startswith("-"):
+            return word if word in names else None
+    return None
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The parser: ``command``'s options in full (its module imported), every other command as its
+    one-line help (None: all of them in full, as documentation tools want)."""
     ap = _Parser(prog="rac", description="Adaptive control of kinematically redundant robots "
                  "(Luo, Ahmad & Zribi 1992) on Pinocchio models.",
                  epilog="exit status: 0 success, 1 internal or system error, 2 usage error, "
                         "3 diverged or stalled run, 130 interrupted")
     _common(ap, argparse.SUPPRESS)
     sub = ap.add_subparsers(dest="cmd", required=True, parser_class=_Parser)
-    for cmd in COMMANDS:
-        cmd.add_parser(sub)
+    for name, help_ in COMMANDS:
+        if command is None or name == command:
+            module(name).add_parser(sub)
+        else:
+            sub.add_parser(name, help=help_)
     for p in sub.choices.values():
         _common(p, argparse.SUPPRESS)
     ap.set_defaults(debug=False, quiet=False)
@@ -81,7 +96,7 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     debug = "--debug" in argv
     try:
-        args = build_parser().parse_args(argv)
+        args = build_parser(_command(argv) or "").parse_args(argv)
     except UsageError as exc:
         print(f"rac: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE

@@ -69,12 +69,22 @@ from __future__ import annotations
 from typing import Callable
 
 import numpy as np
-from scipy.linalg.lapack import dposv as _posv
 
 from .. import _checks as chk
 from ..errors import GainError, ShapeError
 
 UPDATES = ("explicit", "implicit")
+
+_DPOSV = []  # LAPACK's dposv, imported on first use (scipy takes ~0.3 s to import: only the implicit update pays)
+
+
+def _posv():
+    """scipy's ``dposv`` (the Cholesky solve of the implicit update), imported once, when first needed."""
+    if not _DPOSV:
+        from scipy.linalg.lapack import dposv
+
+        _DPOSV.append(dposv)
+    return _DPOSV[0]
 
 
 #: floor of the automatic c where κ ≥ 1.95 (the velocity loop itself is then at its limit)
@@ -130,7 +140,7 @@ def implicit_increment(Y: np.ndarray, s: np.ndarray, w: float, Gamma_inv: np.nda
     Tw2 = dt * w * w
     S = cD + (dt * Tw2) * (Y @ PYt)  # c D̂ + T² w² Y Γ⁻¹ Yᵀ, SPD
     r = cD @ s
-    _, x, info = _posv(S, r)  # Cholesky solve, ~1 µs (numpy's solve: ~4 µs of Python around LAPACK)
+    _, x, info = _posv()(S, r)  # Cholesky solve, ~1 µs (numpy's solve: ~4 µs of Python around LAPACK)
     if info != 0:  # S not numerically SPD (a user inertia function that is not): LU as before
         x = np.linalg.solve(S, r)
     d = -Tw2 * (PYt @ x)

@@ -117,8 +117,8 @@ def end_to_end(plant: str, backend: str, duration: float = E2E_DURATION, rate: f
     the wall time is the simulator's (``info["wall_time_s"]``: the run, without building the arm).
     ``options``: further :class:`rac.experiments.arm.ArmConfig` fields (say ``substeps``).
     """
-    from .arm import ArmConfig, arm_metrics, build
     from ..sim import drivers
+    from .arm import ArmConfig, arm_metrics, build
 
     cfg = ArmConfig(robot="panda", rate=rate, duration=duration, plant=plant, **options).resolved()
     ctrl, plant_obj, q0, _ = build(cfg)
