@@ -6,8 +6,8 @@ from ._args import positive_int
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("bench", help="time step/evaluate against rnea (Python and native), the sampled loop end to end, "
-                       "the paper run")
+    p = sub.add_parser("bench", help="time step/evaluate against rnea (Python and native), the sampled loop end "
+                       "to end, the paper run")
     p.add_argument("--repeat", type=positive_int, default=2000,
                    help="calls per timing batch (best of 7 batches, best of 3 rounds)")
     p.add_argument("--no-sim", action="store_true", help="skip the paper runs")

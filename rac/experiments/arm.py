@@ -106,7 +106,8 @@ class ArmConfig:
     Loop:
         rate: sample rate (Hz) of a sampled loop (``controller.step``, zero-order hold), or
             None for the continuous closed loop (ODE).
-        substeps: plant steps per sample period.   output_period: ODE output period, s.
+        substeps: plant steps per sample period (None: the plant's default; MuJoCo's is 1 RK4 step,
+            see :data:`rac.sim.mujoco_plant.DEFAULT_SUBSTEPS`).   output_period: ODE output period, s.
     """
 
     robot: str = "panda"
@@ -143,7 +144,7 @@ class ArmConfig:
     torque_rate_limit: float | None = None
     anti_windup: bool = True
     rate: float | None = None
-    substeps: int = 10
+    substeps: int | None = None
     output_period: float = 1e-3
 
     def __post_init__(self):
@@ -337,16 +338,17 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
         sigma0=cfg.sigma0, theta_hat0=cfg.theta_scale * theta_urdf, adapt=cfg.adapt, **law_options,
     )
     limits = dict(torque_limits=cfg.torque_limits, torque_rate_limit=cfg.torque_rate_limit)
+    substeps = {} if cfg.substeps is None else {"substeps": cfg.substeps}  # None: the plant's default
     if cfg.plant == "mujoco":
         from ..sim.mujoco_plant import MuJoCoPlant
 
         plant = MuJoCoPlant(robot, armature=cfg.armature, damping=cfg.damping, friction=cfg.friction,
-                            payload_mass=cfg.payload, payload_frame=cfg.frame, substeps=cfg.substeps, **limits)
+                            payload_mass=cfg.payload, payload_frame=cfg.frame, **substeps, **limits)
         extras["plant"] = plant.describe()
     else:
         plant = PinocchioPlant(robot, payload_mass=cfg.payload, payload_frame=cfg.frame, friction=cfg.damping,
-                               armature=cfg.armature, substeps=cfg.substeps, **limits)
-        extras["plant"] = {"kind": "pinocchio", "substeps": cfg.substeps}
+                               armature=cfg.armature, **substeps, **limits)
+        extras["plant"] = {"kind": "pinocchio", "substeps": plant.substeps}
     if (cfg.torque_limits or cfg.torque_rate_limit is not None) and cfg.anti_windup:
         ctrl = Limited(ctrl, effort="urdf" if cfg.torque_limits else None, rate=cfg.torque_rate_limit)
     return ctrl, plant, q0, extras

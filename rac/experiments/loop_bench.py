@@ -128,3 +128,55 @@ def end_to_end(plant: str, backend: str, duration: float = E2E_DURATION, rate: f
     m = arm_metrics(res)
     return {"plant": plant, "backend": backend, "backend_used": ctrl.backend, "wall_s": wall,
             "real_time_factor": duration / wall, "e_rms": m["e_rms_last_5s"], "samples": len(res)}
+
+
+def import_times(repeat: int = 5) -> dict:
+    """Start-up figures, best of ``repeat`` fresh interpreters: ``import rac`` and the usual names
+    (``python -X importtime``, ms of the import alone), ``rac --help`` and a bare ``python -c pass``
+    (wall, ms, interpreter start included)."""
+    import subprocess
+    import sys
+
+    def importtime(code: str, top: str) -> float:
+        best = np.inf
+        for _ in range(repeat):
+            err = subprocess.run([sys.executable, "-X", "importtime", "-c", code], capture_output=True,
+                                 text=True, timeout=300).stderr
+            us = [int(ln.split("|")[1]) for ln in err.splitlines()
+                  if ln.startswith("import time:") and ln.split("|")[-1].strip() == top]
+            best = min(best, sum(us) / 1e3)
+        return best
+
+    def wall(args) -> float:
+        best = np.inf
+        for _ in range(repeat):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, *args], capture_output=True, timeout=300)
+            best = min(best, (time.perf_counter() - t0) * 1e3)
+        return best
+
+    common = "from rac import AdaptiveController, PinocchioPlant, simulate_sampled, load_robot"
+    return {"import_rac_ms": importtime("import rac", "rac"),
+            "import_common_ms": importtime(common, "rac.controllers") + importtime(common, "rac"),
+            "rac_help_ms": wall(["-m", "rac.cli", "--help"]), "python_ms": wall(["-c", "pass"])}
+
+
+def e2e_table(backends, plants=("pinocchio", "mujoco"), duration: float = E2E_DURATION) -> dict:
+    """The end-to-end figures of ``rac bench``: the RTF of each (plant, backend) run, the driver's
+    overhead per sample, the start-up times. Prints them as a table; returns them."""
+    import os
+
+    rows = [end_to_end(p, b, duration=duration) for p in plants for b in backends]
+    over = driver_overhead_us()
+    imp = import_times()
+    print(f"sampled loop end to end: Panda, `rac simulate panda --rate 1000 --duration {duration:g}` "
+          f"(load average {'%.2f' % os.getloadavg()[0]}):")
+    print(f"  {'plant':10s} {'backend':8s} {'wall (s)':>9s} {'real-time factor':>17s} {'e_rms (m)':>11s}")
+    for r in rows:
+        print(f"  {r['plant']:10s} {r['backend_used']:8s} {r['wall_s']:9.2f} {r['real_time_factor']:17.1f} "
+              f"{r['e_rms']:11.3e}")
+    print(f"  driver overhead (null controller, null plant): {over['per_sample_us']:.1f} us per sample")
+    print(f"  start-up: import rac {imp['import_rac_ms']:.0f} ms; `from rac import AdaptiveController, ...` "
+          f"{imp['import_common_ms']:.0f} ms; `rac --help` {imp['rac_help_ms']:.0f} ms wall "
+          f"(python -c pass: {imp['python_ms']:.0f} ms)")
+    return {"runs": rows, "driver_overhead": over, "startup": imp}

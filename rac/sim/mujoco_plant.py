@@ -53,6 +53,13 @@ from .plant import Plant, rate_limited
 #: MuJoCo integrators by name (MuJoCo's ``mjtIntegrator``)
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 
+#: the default integrator and MuJoCo steps per control period, chosen by measurement
+#: (scripts/tools/mujoco_substeps.py, docs/performance.md): on the Panda 1 kHz run, one RK4 step
+#: per 1 ms period stays within 1e-11 rad of a 10 µs RK4 reference (e_rms within 1e-9 relative)
+#: at a ninth of the cost of 10 sub-steps; Euler and implicitfast are 5-6x cheaper per period
+#: but 1e-5 rad and a 2.5 % e_rms change away. A user's ``substeps``/``integrator`` is kept.
+DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS = "RK4", 1
+
 
 def _import_mujoco():
     try:
@@ -131,8 +138,10 @@ class MuJoCoPlant(Plant):
         friction: Coulomb friction torque (n,) or scalar, N m (MuJoCo ``frictionloss``).
         payload_mass: extra point mass (kg, > 0) at the origin of ``payload_frame``.
         payload_frame: frame name (default: the model's last frame).
-        substeps: MuJoCo steps per period in a sampled loop (sub-period dt / substeps).
-        integrator: one of :data:`INTEGRATORS` (default ``"RK4"``).
+        substeps: MuJoCo steps per period in a sampled loop (sub-period dt / substeps); default
+            :data:`DEFAULT_SUBSTEPS` (1, measured: see that constant). Stiff options (large
+            damping, friction, a short control period of a stiff arm) may want more.
+        integrator: one of :data:`INTEGRATORS` (default :data:`DEFAULT_INTEGRATOR`, ``"RK4"``).
         torque_limits: saturate τ at the URDF's effort limits (True), at given limits
             (scalar or (n,), N m), or not (False).
         torque_rate_limit: in a sampled loop, limit |τ̇_i| (N m/s; libfranka: 1000), applied by
@@ -171,8 +180,8 @@ class MuJoCoPlant(Plant):
         friction=0.0,
         payload_mass: float = 0.0,
         payload_frame: str | None = None,
-        substeps: int = 10,
-        integrator: str = "RK4",
+        substeps: int = DEFAULT_SUBSTEPS,
+        integrator: str = DEFAULT_INTEGRATOR,
         torque_limits=False,
         torque_rate_limit=None,
         enforce_joint_limits: bool = False,
@@ -226,6 +235,9 @@ class MuJoCoPlant(Plant):
         ids = [names.index(j) for j in self.joint_names]
         self._qadr = np.array([m.jnt_qposadr[i] for i in ids])
         self._vadr = np.array([m.jnt_dofadr[i] for i in ids])
+        self._vv = np.ix_(self._vadr, self._vadr)  # M's rows and columns in model order (formed once)
+        self._identity_dofs = bool(m.nv == n and (self._vadr == np.arange(n)).all())
+        self._identity = self._identity_dofs and m.nq == n and bool((self._qadr == np.arange(n)).all())
         m.dof_armature[self._vadr] = self.armature
         m.dof_damping[self._vadr] = self.damping
         m.dof_frictionloss[self._vadr] = self.friction
@@ -298,6 +310,9 @@ class MuJoCoPlant(Plant):
     # -- Plant interface -----------------------------------------------------------------
     def _set(self, d, t, q, qd, tau):
         d.time = t
+        if self._identity:  # plain slices (fancy indexing costs ~1 µs per array)
+            d.qpos[:], d.qvel[:], d.qfrc_applied[:] = q, qd, tau
+            return
         d.qpos[self._qadr] = q
         d.qvel[self._vadr] = qd
         d.qfrc_applied[:] = 0.0
@@ -328,16 +343,20 @@ class MuJoCoPlant(Plant):
         m.opt.timestep = dt / self.substeps
         self._set(d, t, q, qd, tau)
         self._mj.mj_step(m, d, self.substeps)
-        return d.qpos[self._qadr].copy(), d.qvel[self._vadr].copy()
+        if self._identity:
+            return d.qpos.copy(), d.qvel.copy()
+        return d.qpos[self._qadr], d.qvel[self._vadr]  # (fancy indexing copies)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """MuJoCo's M(q) (n, n), armature included (position stage only, on the query data)."""
         mj, m, d = self._mj, self.mj_model, self._query
         d.qpos[self._qadr] = q
         mj.mj_fwdPosition(m, d)
-        M = np.zeros((m.nv, m.nv))
+        M = np.empty((m.nv, m.nv))
         mj.mj_fullM(m, d, M)
-        return M[np.ix_(self._vadr, self._vadr)]
+        if self._identity_dofs:  # MuJoCo's dofs are the model's joints, in order: M as it is
+            return M
+        return M[self._vv]
 
     def true_parameters(self, regressor) -> np.ndarray | None:
         """The checked rigid-body parameters (the reference plant's), None with armature."""
