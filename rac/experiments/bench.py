@@ -193,8 +193,12 @@ def _measure(ctrl_py, ctrls, backends, q, qd, th, repeat: int) -> dict:
     return fig
 
 
-def run(repeat: int = 2000, sim: bool = True, progress=None, integrators: bool = False) -> dict:
+def run(repeat: int = 2000, sim: bool = True, progress=None, integrators: bool = False, e2e: bool = True) -> dict:
     """Measure and print; returns the figures (µs, ratios to rnea, real-time factors).
+
+    ``e2e``: also the sampled loop end to end (key ``end_to_end``,
+    :func:`rac.experiments.loop_bench.e2e_table`: the real-time factor of the Panda 1 kHz 10 s run on
+    each plant with each backend, the driver's overhead per sample, the start-up times).
 
     ``progress``: a :class:`rac.progress.Progress` or None. ``integrators``: also time the paper's
     run with every method of :data:`rac.sim.integrate.METHODS` (key ``integrators``).
@@ -248,6 +252,12 @@ def run(repeat: int = 2000, sim: bool = True, progress=None, integrators: bool =
     for label, f in rows:
         print(f"  of which argument checks, {label.split(' (')[0]}: inputs {f['input_checks_us']:.2f} us, "
               f"outputs {f['output_checks_us']:.2f} us")
+    if e2e:
+        from .loop_bench import e2e_table
+
+        if progress is not None:
+            progress.note("timing the sampled loop end to end (Panda, 1 kHz, 10 s, each plant and backend) ...")
+        out["end_to_end"] = e2e_table(backends)
     if sim:
         print("paper run (section 6.6, 10 s simulated, rac.experiments.paper.run_adaptive):")
         out["paper_run"] = _paper_runs((None, "rk4"), backends, progress, real_time=True)

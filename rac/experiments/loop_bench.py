@@ -137,15 +137,15 @@ def import_times(repeat: int = 5) -> dict:
     import subprocess
     import sys
 
-    def importtime(code: str, top: str) -> float:
-        best = np.inf
-        for _ in range(repeat):
-            err = subprocess.run([sys.executable, "-X", "importtime", "-c", code], capture_output=True,
-                                 text=True, timeout=300).stderr
-            us = [int(ln.split("|")[1]) for ln in err.splitlines()
-                  if ln.startswith("import time:") and ln.split("|")[-1].strip() == top]
-            best = min(best, sum(us) / 1e3)
-        return best
+    def importtime(code: str) -> float:
+        """ms of the imports ``code`` makes beyond the interpreter's own (top-level entries of -X importtime)."""
+        def total(c: str) -> float:
+            err = subprocess.run([sys.executable, "-X", "importtime", "-c", c], capture_output=True, text=True,
+                                 timeout=300).stderr
+            return sum(int(ln.split("|")[1]) for ln in err.splitlines() if ln.startswith("import time:")
+                       and ln.split("|")[-1].startswith(" ") and not ln.split("|")[-1].startswith("  ")
+                       and ln.split("|")[1].strip().isdigit()) / 1e3
+        return min(total(code) for _ in range(repeat)) - min(total("pass") for _ in range(repeat))
 
     def wall(args) -> float:
         best = np.inf
@@ -156,8 +156,7 @@ def import_times(repeat: int = 5) -> dict:
         return best
 
     common = "from rac import AdaptiveController, PinocchioPlant, simulate_sampled, load_robot"
-    return {"import_rac_ms": importtime("import rac", "rac"),
-            "import_common_ms": importtime(common, "rac.controllers") + importtime(common, "rac"),
+    return {"import_rac_ms": importtime("import rac"), "import_common_ms": importtime(common),
             "rac_help_ms": wall(["-m", "rac.cli", "--help"]), "python_ms": wall(["-c", "pass"])}
 
 

@@ -46,26 +46,35 @@ def _mj_step_us(plant, substeps: int, repeat: int = 200) -> float:
     return best * 1e6
 
 
+CHOICES = [(i, s) for i in ("RK4", "Euler", "implicitfast") for s in (1, 2, 5, 10)]
+
+
+def measure(duration: float = 10.0) -> list[tuple]:
+    """(integrator, substeps, µs per sub-step, max |q - q_ref| rad, e_rms relative change) per choice."""
+    ref, mref, _ = _run("RK4", 100, duration)
+    rows = []
+    for integrator, substeps in CHOICES:
+        res, m, plant = _run(integrator, substeps, duration)
+        err = float(np.abs(res.q - ref.q).max()) if len(res.t) == len(ref.t) else float("nan")
+        rows.append((integrator, substeps, _mj_step_us(plant, substeps), err,
+                     abs(m["e_rms_last_5s"] / mref["e_rms_last_5s"] - 1.0)))
+    return rows
+
+
+def markdown(rows) -> str:
+    lines = ["| integrator | substeps | µs per `mj_step` sub-step | µs per 1 ms period | max \\|q − q_ref\\| "
+             "| e_rms, relative change |", "|---|---|---|---|---|---|"]
+    for integ, s, us, err, de in rows:
+        lines.append(f"| {integ} | {s} | {us:.1f} µs | {us * s:.0f} µs | {err:.1e} rad | {de:.1e} |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=10.0)
     a = ap.parse_args(argv)
     print(f"load average at the start: {'%.2f %.2f %.2f' % os.getloadavg()}")
-    ref, mref, _ = _run("RK4", 100, a.duration)
-    rows = []
-    for integrator in ("RK4", "Euler", "implicitfast"):
-        for substeps in (1, 2, 5, 10):
-            t0 = time.perf_counter()
-            res, m, plant = _run(integrator, substeps, a.duration)
-            wall = time.perf_counter() - t0
-            err = float(np.abs(res.q - ref.q).max()) if len(res.t) == len(ref.t) else float("nan")
-            rows.append((integrator, substeps, _mj_step_us(plant, substeps), err,
-                         abs(m["e_rms_last_5s"] / mref["e_rms_last_5s"] - 1.0), wall))
-    print("| integrator | substeps | µs per `mj_step` sub-step | µs per 1 ms period | max \\|q − q_ref\\| (rad) "
-          "| e_rms relative change |")
-    print("|---|---|---|---|---|---|")
-    for integ, s, us, err, de, _ in rows:
-        print(f"| {integ} | {s} | {us:.1f} | {us * s:.0f} | {err:.1e} | {de:.1e} |")
+    print(markdown(measure(a.duration)))
     print(f"load average at the end: {'%.2f %.2f %.2f' % os.getloadavg()}")
     return 0
 
