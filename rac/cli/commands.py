@@ -26,7 +26,7 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("simulate", "the adaptive law on any arm: a path from its start, on a Pinocchio or MuJoCo plant, continuous "
                  "or sampled"),
     ("view", "replay a saved run (.npz) or a self-motion in meshcat (live or as HTML)"),
-    ("bench", "time step/evaluate against rnea (Python and native), the sampled loop end to end, the paper run"),,
+    ("bench", "time step/evaluate against rnea (Python and native), the sampled loop end to end, the paper run"),
 )
 
 NAMES = tuple(name for name, _ in COMMANDS)
