@@ -46,7 +46,7 @@ def _disturbance(n=7):
 def _plants(panda, **kw):
     """The same plant on the Python and the native path."""
     opts = dict(payload_mass=0.5, payload_frame="panda_hand_tcp", friction=np.linspace(0.1, 0.7, 7),
-                armature=0.05, disturbance=_disturbance(), substeps=10)
+                armature=0.05, disturbance=_disturbance())
     opts.update(kw)
     py, nat = PinocchioPlant(panda, backend="python", **opts), PinocchioPlant(panda, backend="native", **opts)
     assert py.backend == "python" and nat.backend == "native", nat.backend_reason
@@ -213,7 +213,7 @@ def test_fused_step_is_refused_where_it_does_not_apply(panda):
     assert _controller(panda, Q0, "panda_hand_tcp", update="implicit").closed_loop_step(plant) is None
     assert ctrl.closed_loop_step(PinocchioPlant(panda, torque_limits=True)) is None  # its limiter runs in Python
     assert ctrl.closed_loop_step(PinocchioPlant(panda, disturbance=lambda t, q, qd: np.zeros(7))) is None
-    assert ctrl.closed_loop_step(PinocchioPlant(panda, backend="python")) is not None  # described: fused anyway
+    assert ctrl.closed_loop_step(PinocchioPlant(panda, backend="python")) is None  # asked in Python: kept so
 
 
 @needs_native
@@ -239,13 +239,7 @@ def test_native_plant_and_fused_loop_over_a_10_s_run(panda):
     native sub-steps (fused with the native step) follow the Python plant to 1e-12 rad; V, e agree."""
     py, nat = _plants(panda)
     ctrl = _controller(panda, Q0, "panda_hand_tcp")
-    ref = simulate_sampled(ctrl, py, Q0, duration=10.0, dt=1e-3)
-    assert ref.info["fused_step"] is True  # the Python plant describes itself: the fused sample runs...
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", NativeFallbackWarning)
-        ctrl_two = _controller(panda, Q0, "panda_hand_tcp")
-    ctrl_two.closed_loop_step = lambda plant: None  # ...so the reference is step + the Python advance
-    ref = simulate_sampled(ctrl_two, py, Q0, duration=10.0, dt=1e-3)
+    ref = simulate_sampled(ctrl, py, Q0, duration=10.0, dt=1e-3)  # the native step, the Python advance
     assert ref.info["fused_step"] is False
     run = simulate_sampled(ctrl, nat, Q0, duration=10.0, dt=1e-3)
     assert run.info["fused_step"] is True and run.info["complete"]

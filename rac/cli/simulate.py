@@ -66,7 +66,7 @@ def add_parser(sub) -> None:
                    help="with limits, keep adapting while the torque is clipped (default: freeze theta_hat)")
     p.add_argument("--rate", type=positive_float, help="sampled loop at this rate, Hz (default: the continuous ODE)")
     p.add_argument("--substeps", type=positive_int,
-                   help="plant steps per sample period (default: the plant's: 10 RK4 steps on Pinocchio, 1 on MuJoCo)")
+                   help="plant steps per sample period (default: the plant's: 2 RK4 steps on Pinocchio, 1 on MuJoCo)")
     p.add_argument("--out", help="output directory: run.npz and metrics.json")
     if add_view_argument is not None:
         add_view_argument(p)

@@ -36,6 +36,13 @@ from .plant import Plant, rate_limited
 
 BACKENDS = ("auto", "native", "python")
 
+#: RK4 steps per control period of :meth:`PinocchioPlant.advance` by default. Measured on the 10 s
+#: Panda run at 1 kHz (``rac simulate panda --rate 1000``) against 40 sub-steps: 1 step 9.1e-12 rad,
+#: 2 steps 5.7e-13 rad, 4 and more round-off (2.5e-14 rad), e_rms and V equal to 7 digits; 2 keeps
+#: RK4 stable for friction modes up to F_v / m ≈ 5600 /s at 1 ms. A ``substeps=`` you pass is kept
+#: (a stiff plant, large friction on a light link, wants more).
+DEFAULT_SUBSTEPS = 2
+
 
 def add_payload(model: pin.Model, robot: Robot, mass: float, frame: str | None) -> str:
     """Add a point mass (kg) at the origin of ``frame`` to ``model`` (a copy of ``robot.model``).
@@ -69,7 +76,8 @@ class PinocchioPlant(Plant):
         disturbance: callable ``(t, q, qd) -> (n,)`` external torque (N m); one of
             :mod:`rac.sim.disturbances` (constant, sinusoidal, a series, their sum) is plain
             data, which the native sub-steps compute too.
-        substeps: RK4 steps per period when a sampled loop advances the plant (>= 1).
+        substeps: RK4 steps per period when a sampled loop advances the plant (>= 1; default
+            :data:`DEFAULT_SUBSTEPS`, 2, chosen by measurement).
         armature: rotor inertia added to M's diagonal (n,) or scalar, kg m² (Pinocchio's
             ``model.armature``; URDF has no such field).
         torque_limits: saturate τ at the URDF's effort limits (True), at given limits
@@ -102,7 +110,7 @@ class PinocchioPlant(Plant):
         payload_frame: str | None = None,
         friction=0.0,
         disturbance: Callable | None = None,
-        substeps: int = 10,
+        substeps: int = DEFAULT_SUBSTEPS,
         armature=0.0,
         torque_limits=False,
         torque_rate_limit=None,

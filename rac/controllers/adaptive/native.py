@@ -260,12 +260,15 @@ class NativeBackend:
     def closed_loop_step(self, ctrl, plant):
         """``f(t, q, qd, dt) -> (tau, q_next, qd_next)``: ``ctrl.step`` and ``plant.advance`` in one native
         call (:meth:`rac.controllers.AdaptiveController.closed_loop_step`), or None when the plant does
-        not describe its sub-steps (``native_spec()``), has a torque limiter, or the core cannot take it.
+        not describe its sub-steps (``native_spec()``), runs them in Python (its ``backend``), has a
+        torque limiter, or the core cannot take it.
 
         The core steps as :meth:`step` does (the same checks and codes, raised or warned here by
         :meth:`accept`), then advances the plant under τ (when the step returned τ); the plant's
         ``friction`` and ``substeps`` are read at each call. A sample where the plant gained a limiter
         or another disturbance, or inputs the core does not read in place, takes the two calls."""
+        if getattr(plant, "backend", "native") != "native":  # the plant's sub-steps were asked in Python
+            return None
         describe = getattr(plant, "native_spec", None)
         spec = describe() if describe is not None else None
         if spec is None or spec.get("kind") != "pinocchio_rk4" or getattr(plant, "limiter", None) is not None:
