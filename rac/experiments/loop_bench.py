@@ -165,6 +165,7 @@ def e2e_table(backends, plants=("pinocchio", "mujoco"), duration: float = E2E_DU
     overhead per sample, the start-up times. Prints them as a table; returns them."""
     import os
 
+    yardstick = rnea_us()
     rows = [end_to_end(p, b, duration=duration) for p in plants for b in backends]
     over = driver_overhead_us()
     imp = import_times()
@@ -178,4 +179,21 @@ def e2e_table(backends, plants=("pinocchio", "mujoco"), duration: float = E2E_DU
     print(f"  start-up: import rac {imp['import_rac_ms']:.0f} ms; `from rac import AdaptiveController, ...` "
           f"{imp['import_common_ms']:.0f} ms; `rac --help` {imp['rac_help_ms']:.0f} ms wall "
           f"(python -c pass: {imp['python_ms']:.0f} ms)")
-    return {"runs": rows, "driver_overhead": over, "startup": imp}
+    print(f"  yardstick: one Panda rnea {yardstick:.2f} us now ({IDLE_RNEA_US} us on the idle machine)")
+    return {"runs": rows, "driver_overhead": over, "startup": imp, "rnea_us": yardstick}
+
+
+#: one Panda ``rnea`` on the idle CI machine (docs/performance.md's controller table), µs
+IDLE_RNEA_US = 1.11
+
+
+def rnea_us() -> float:
+    """µs of one Panda ``pin.rnea`` now (best of 5 batches): how loaded the machine is, against
+    :data:`IDLE_RNEA_US`."""
+    import pinocchio as pin
+
+    from ..robot import load_robot
+
+    robot = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
+    q, z = np.full(robot.nq, 0.1), np.zeros(robot.nq)
+    return _best_per_call(lambda: pin.rnea(robot.model, robot.data, q, q, z), 5000) * 1e6

@@ -29,13 +29,14 @@ def section() -> str:
     from rac.experiments.loop_bench import e2e_table
 
     load0 = os.getloadavg()[0]
-    backends = ["python"] + (["native"] if native_available() else [])
+    backends = ["native", "python"] if native_available() else ["python"]
     fig = e2e_table(backends)
     rows = mujoco_substeps.measure()
     load1 = os.getloadavg()[0]
     out = [f"Measured by `scripts/tools/performance_page.py` on {machine()} (load average {load0:.1f} at the "
            f"start, {load1:.1f} at the end: the machine was shared, so the figures are slower than an idle "
-           "machine's, and ratios within the table are the comparable part).", "",
+           "machine's, and ratios within the table are the comparable part; one Panda `rnea` took "
+           f"{fig['rnea_us']:.2f} µs during the run, 1.11 µs on the idle machine).", "",
            "| plant | step | wall of 10 s simulated | real-time factor |", "|---|---|---|---|"]
     for r in fig["runs"]:
         out.append(f"| {r['plant']} | {r['backend_used']} | {r['wall_s']:.2f} s | {r['real_time_factor']:.1f} |")
