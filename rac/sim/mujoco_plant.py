@@ -348,10 +348,14 @@ class MuJoCoPlant(Plant):
         return d.qpos[self._qadr], d.qvel[self._vadr]  # (fancy indexing copies)
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
-        """MuJoCo's M(q) (n, n), armature included (position stage only, on the query data)."""
+        """MuJoCo's M(q) (n, n), armature included (on the query data)."""
         mj, m, d = self._mj, self.mj_model, self._query
         d.qpos[self._qadr] = q
-        mj.mj_fwdPosition(m, d)
+        # the three stages M needs (of mj_fwdPosition's ten: ~40 % less): kinematics, com frames, CRB
+        # (which adds dof_armature to qM)
+        mj.mj_kinematics(m, d)
+        mj.mj_comPos(m, d)
+        mj.mj_crb(m, d)
         M = np.empty((m.nv, m.nv))
         mj.mj_fullM(m, d, M)
         if self._identity_dofs:  # MuJoCo's dofs are the model's joints, in order: M as it is
