@@ -52,3 +52,14 @@ def test_an_explicit_choice_is_kept(panda):
     assert (plant.substeps, plant.integrator) == (7, "Euler")
     cfg = ArmConfig(robot="panda", rate=1000.0, duration=0.1, plant="mujoco", substeps=4).resolved()
     assert build(cfg)[1].substeps == 4
+
+
+def test_mass_matrix_is_pinocchios_with_payload_and_armature(panda, rng):
+    """The lean mass_matrix (kinematics, com, CRB stages only) is Pinocchio's M(q) + armature."""
+    from rac.sim import PinocchioPlant
+
+    plant = MuJoCoPlant(panda, payload_mass=1.0, payload_frame="panda_hand_tcp", armature=0.1)
+    ref = PinocchioPlant(panda, payload_mass=1.0, payload_frame="panda_hand_tcp", armature=0.1)
+    for _ in range(3):
+        q = panda.random_configuration(rng)
+        np.testing.assert_allclose(plant.mass_matrix(q), ref.mass_matrix(q), atol=1e-12)
