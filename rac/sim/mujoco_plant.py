@@ -56,7 +56,7 @@ INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 #: the default integrator and MuJoCo steps per control period, chosen by measurement
 #: (scripts/tools/mujoco_substeps.py, docs/performance.md): on the Panda 1 kHz run, one RK4 step
 #: per 1 ms period stays within 1e-11 rad of a 10 µs RK4 reference (e_rms within 1e-9 relative)
-#: at a ninth of the cost of 10 sub-steps; Euler and implicitfast are 5-6x cheaper per period
+#: at about a tenth of the cost of 10 sub-steps; Euler and implicitfast are 5-6x cheaper per period
 #: but 1e-5 rad and a 2.5 % e_rms change away. A user's ``substeps``/``integrator`` is kept.
 DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS = "RK4", 1
 
