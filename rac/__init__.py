@@ -5,8 +5,9 @@ robots" (Purdue TR-EE 92-22, 1992) on Pinocchio models.
 
 The names below are imported on first use (the lazy-loading pattern of Scientific Python's
 SPEC 1, PEP 562's module ``__getattr__``): ``import rac`` loads only :mod:`rac.errors`, so
-the ``rac`` command starts without Pinocchio, and ``rac.AdaptiveController`` imports the
-controllers when first read. ``dir(rac)`` and ``__all__`` list them all; type checkers see
+the ``rac`` command starts without Pinocchio, and the first read of an exported name (or of a
+subpackage such as ``rac.robot``) imports what ``import rac`` used to: the controllers, robot,
+sim and task modules (never scipy, matplotlib, meshcat or mujoco). ``dir(rac)`` and ``__all__`` list them all; type checkers see
 them through the ``TYPE_CHECKING`` imports.
 """
 
@@ -86,12 +87,27 @@ __all__ = [
 ]
 
 
+#: subpackages readable as attributes after ``import rac`` (``rac.robot.rpr``, ``rac.sim.drivers``)
+_SUBPACKAGES = ("analysis", "controllers", "robot", "sim", "task")
+
+
+def _load() -> None:
+    """Import what ``import rac`` imported before it was lazy (every module of :data:`_LAZY`), and bind
+    the names: the first read of any of them pays for all, so ``rac.robot.rpr`` and the like keep
+    working once ``rac`` is in use."""
+    g = globals()
+    for module in dict.fromkeys(_LAZY.values()):
+        importlib.import_module(module)
+    for name, module in _LAZY.items():
+        g[name] = getattr(importlib.import_module(module), name)
+    for sub in _SUBPACKAGES:
+        g[sub] = importlib.import_module(f"{__name__}.{sub}")
+
+
 def __getattr__(name: str):
-    module = _LAZY.get(name)
-    if module is not None:
-        value = getattr(importlib.import_module(module), name)
-        globals()[name] = value  # the next read is a plain attribute
-        return value
+    if name in _LAZY or name in _SUBPACKAGES:
+        _load()
+        return globals()[name]
     if name == "ControlOutput":  # deprecated alias, for one release
         import warnings
 
@@ -102,4 +118,4 @@ def __getattr__(name: str):
 
 
 def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+    return sorted(set(globals()) | set(_LAZY) | set(_SUBPACKAGES))

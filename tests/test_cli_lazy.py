@@ -62,3 +62,12 @@ def test_each_command_registers_the_help_line_rac_help_lists():
     sub = next(a for a in parser._actions if a.__class__.__name__ == "_SubParsersAction")
     registered = {a.dest: a.help for a in sub._choices_actions}
     assert registered == dict(COMMANDS)
+
+
+def test_subpackages_read_as_attributes_still_work_without_scipy():
+    """``import rac`` then ``rac.robot.rpr`` (as the docs do): the first read loads what ``import rac``
+    loaded before it was lazy, still without scipy and the other heavy libraries."""
+    got = _loaded("import rac\nprint(rac.robot.rpr.from_paper([0.3, 0.7, -0.7]).tolist())\n"
+                  "print(rac.sim.drivers.CHECK_BLOCK)")
+    assert got["stdout"].split() == ["[0.7,", "0.3,", "-0.7]", "64"]
+    assert not got["modules"] & set(HEAVY)
