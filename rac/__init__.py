@@ -7,8 +7,8 @@ The names below are imported on first use (the lazy-loading pattern of Scientifi
 SPEC 1, PEP 562's module ``__getattr__``): ``import rac`` loads only :mod:`rac.errors`, so
 the ``rac`` command starts without Pinocchio, and the first read of an exported name (or of a
 subpackage such as ``rac.robot``) imports what ``import rac`` used to: the controllers, robot,
-sim and task modules (never scipy, matplotlib, meshcat or mujoco). ``dir(rac)`` and ``__all__`` list them all; type checkers see
-them through the ``TYPE_CHECKING`` imports.
+sim and task modules (never scipy, matplotlib, meshcat or mujoco). ``dir(rac)`` and
+``__all__`` list them all; type checkers see them through the ``TYPE_CHECKING`` imports.
 """
 
 from __future__ import annotations
