@@ -4,8 +4,9 @@
 // arrays, the parts' kinds and numbers); rac/controllers/adaptive/native.py fills it from the
 // parts' own descriptions (their native_spec()) and decides what the core can take.
 //
-// Pinocchio is used header-only (kinematics, Jacobians, bodyRegressor, log3/Jlog3); nothing
-// links to libpinocchio. The regressor Y is never formed: with x = (q̇ + v)/2, y = (q̇ - v)/2
+// Pinocchio's headers give the kinematics, Jacobians and log3/Jlog3; ABA and CRBA come from the pin
+// wheel's libpinocchio_default, the regressor from _regressor.cpp (CMakeLists.txt). The regressor Y is
+// never formed: with x = (q̇ + v)/2, y = (q̇ - v)/2
 // (the polarisation identity of rac/robot/regressor.py), one forward pass carries both velocity
 // sets (and ψ = 2 v_y, the motion produced by the joint rates s = q̇ - v); per body, with the
 // inertia I(θ_i) linear in the body's ten standard parameters,
@@ -16,7 +17,13 @@
 // side turns into rac's exceptions.
 //
 // Sizes: the task part (error, (J Jᵀ)⁻¹, references) is templated on the task dimension so that
-// Eigen unrolls it; the vectors of step, rates and closed_loop are read through NumPy's C API.
+// Eigen unrolls it; the joint-space part on the number of joints, bounded (n <= NMAX: fixed-size
+// matrices) or not (CoreT<Eigen::Dynamic>, any n); the vectors of step, rates and closed_loop are
+// read through NumPy's C API.
+// The plant (NativePlant, bound as Plant): rac.sim.PinocchioPlant's ABA with friction and a
+// disturbance given as data, and its RK4 sub-steps in the order of rac.sim.integrate.rk4_steps
+// (rac.sim.native_plant uses it); Core.step_advance is the step followed by the sub-steps, the
+// sampled loop's fused sample (AdaptiveController.closed_loop_step).
 // closed_loop (AdaptiveController.closed_loop_rhs) is the continuous simulator's right-hand side in
 // one call: rates' τ and θ̂̇ and a rigid-body plant's q̈ by ABA (NativePlant, set_plant), as the
 // Python path computes them (tests/test_native_rhs.py checks it bit for bit against pin.aba).
