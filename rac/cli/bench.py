@@ -6,12 +6,19 @@ from ._args import positive_int
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("bench", help="time step/evaluate against rnea (Python and native) and the paper run")
+    p = sub.add_parser("bench", help="time step/evaluate against rnea (Python and native), the sampled loop end "
+                       "to end, the paper run")
     p.add_argument("--repeat", type=positive_int, default=2000,
                    help="calls per timing batch (best of 7 batches, best of 3 rounds)")
     p.add_argument("--no-sim", action="store_true", help="skip the paper runs")
+    p.add_argument("--no-e2e", dest="no_e2e", action="store_true",
+                   help="skip the end-to-end table (Panda 1 kHz 10 s on each plant and backend, driver overhead, "
+                        "start-up)")
     p.add_argument("--integrators", action="store_true",
                    help="also run the paper's run with every integration method (about a minute more)")
+    p.add_argument("--joints", nargs="*", type=positive_int, metavar="N",
+                   help="also time the step against rnea on generated serial chains of N joints "
+                        "(default: every N from 4 to 30), on the Python and both native paths")
     p.set_defaults(func=run)
 
 
@@ -20,5 +27,10 @@ def run(a) -> int:
     from ..progress import Progress
 
     with Progress("bench", enabled=False if getattr(a, "quiet", False) else None) as progress:
-        run(a.repeat, sim=not a.no_sim, progress=progress, integrators=a.integrators)
+        run(a.repeat, sim=not a.no_sim, progress=progress, integrators=a.integrators, e2e=not a.no_e2e)
+    joints = getattr(a, "joints", None)
+    if joints is not None:
+        from ..experiments import bench_joints
+
+        bench_joints.run(tuple(joints) or bench_joints.JOINTS, repeat=a.repeat)
     return 0
