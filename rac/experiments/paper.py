@@ -107,8 +107,9 @@ class PaperConfig:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
 
 
-def build_adaptive(cfg: PaperConfig, adapt: bool = True, theta_hat0=None, weighting=None):
-    """(controller, plant, q0 in rac's order) for the paper's run."""
+def build_adaptive(cfg: PaperConfig, adapt: bool = True, theta_hat0=None, weighting=None, law="gradient"):
+    """(controller, plant, q0 in rac's order) for the paper's run (``law``: the update law,
+    :mod:`rac.controllers.update_laws`; the paper's is ``"gradient"``)."""
     robot = load_robot("rpr")
     task = PlanarPosition(robot, "ee")
     obj = paper_objective(cfg.h_r1_center, cfg.h_r1_weight, cfg.h_angle_weight)
@@ -118,6 +119,7 @@ def build_adaptive(cfg: PaperConfig, adapt: bool = True, theta_hat0=None, weight
         weighting=weighting if weighting is not None else PaperWeighting(cfg.b, cfg.c, cfg.k_exp, cfg.k_pow),
         theta_bar=cfg.theta_bar, sigma0=cfg.sigma0, sigma_width=cfg.sigma_width,
         theta_hat0=np.asarray(cfg.theta_hat0 if theta_hat0 is None else theta_hat0, dtype=float), adapt=adapt,
+        law=law,
     )
     plant = PinocchioPlant(robot, payload_mass=cfg.payload_change, payload_frame="ee", friction=cfg.friction)
     return ctrl, plant, from_paper(np.asarray(cfg.q0_paper, dtype=float))

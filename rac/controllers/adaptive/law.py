@@ -44,16 +44,17 @@ from typing import Callable
 import numpy as np
 
 from ..._checks import as_vector, gain_matrix
-from ...errors import GainError, NativeFallbackWarning, NativeUnavailableError
+from ...errors import GainError, NativeFallbackWarning, NativeUnavailableError, NonFiniteError
 from ...robot import Robot
 from ...robot.dynamics import RigidBodyDynamics
 from ...task.objectives import Zero, check_objective
 from ...task.redundancy import MIN_SINGULAR_VALUE, Damping
 from ...task.tasks import Pose, Task
-from ..adaptation import check_update, implicit_step
+from ..adaptation import check_update, implicit_step, inertia_at, inertia_scale_now
 from ..base import Controller, check_parts, check_regressor_fits, numbers
 from ..lyapunov import lyapunov
 from ..references import compute_references
+from ..update_laws import make_law
 from ..weighting import Constant, Weighting
 from . import native
 from .hot_path import HotPath
@@ -105,6 +106,12 @@ class AdaptiveController(Controller):
             ``"native"`` raises NativeUnavailableError if it is not built and warns
             (NativeFallbackWarning) when a user-defined part keeps the controller in Python.
             :attr:`backend` says which one runs and :attr:`backend_reason` why not native.
+        law: the update law of θ̂: ``"gradient"`` (default: the paper's eq. (22)), ``"composite"``,
+            ``"concurrent"``, or an :class:`rac.controllers.update_laws.UpdateLaw` (its settings).
+            A law with states (the composite filters) appends them to the adaptive state:
+            :attr:`theta_hat` is then (θ̂, z), ``p`` = ``n_params`` + ``law.n_states``, and
+            :attr:`estimate` is θ̂. Laws other than the gradient law run on the Python path
+            (:attr:`backend_reason` says so; a NativeFallbackWarning once when the native step is built).
 
     The settings are read at construction (the hot path prepares them once); after changing
     one, call :meth:`prepare`.
@@ -137,6 +144,7 @@ class AdaptiveController(Controller):
         inertia_scale: float | str = "auto",
         inertia=None,
         backend: str | None = None,
+        law="gradient",
     ):
         check_parts(task, trajectory, regressor, objective, weighting)
         gamma, lam, theta_bar, sigma0, sigma_width, min_singular_value = numbers(
@@ -146,9 +154,11 @@ class AdaptiveController(Controller):
         self.robot: Robot = task.robot
         n = self.robot.nq
         p = int(regressor.n_params)
-        self.n, self.p = n, p
+        self.n, self.p, self.n_params = n, p, p
         self.trajectory = trajectory
         self.regressor = regressor
+        self.law = make_law(law)
+        self.law.bind(self)
         self.K_r = gain_matrix(K_r, n, "K_r")
         self.Gamma_inv = gain_matrix(Gamma_inv, p, "Gamma_inv")
         self._neg_Gamma_inv = -self.Gamma_inv
@@ -181,6 +191,9 @@ class AdaptiveController(Controller):
         check_update(update, inertia_scale)
         self.update, self.inertia_scale, self.inertia = update, inertia_scale, inertia
         self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
+        if self.law.n_states:  # the law's states follow θ̂ in the adaptive state (rac.controllers.update_laws)
+            self.theta_hat0 = np.concatenate((self.theta_hat0, self.law.initial_state()))
+            self.p = self.p + self.law.n_states
         self.theta_hat = self.theta_hat0.copy()
         self.last_output = None
         # the trajectory must match the task, the regressor the robot
@@ -188,7 +201,7 @@ class AdaptiveController(Controller):
         check_regressor_fits(regressor, self.robot, p)
         self._last_rec = None
         self._effort_warned = False
-        self._shape, self._pshape = (n,), (p,)
+        self._shape, self._pshape = (n,), (self.p,)
         self._effort_limits()  # cached: the lean step's effort pre-test reads _effort_min
         self._requested_backend = backend
         self.prepare()
@@ -201,7 +214,7 @@ class AdaptiveController(Controller):
             self._kr = np.full(self.n, self._kr)
         self._neg_gi = _diagonal(self._neg_Gamma_inv)
         # the Python hot path implements the paper's (raising) mode; the damped mode runs through evaluate
-        self._hot = HotPath.of(self) if self.damping is None else None
+        self._hot = HotPath.of(self) if self.damping is None and self.law.name == "gradient" else None
         self.set_backend(self._requested_backend)
 
     def set_backend(self, backend: str | None = None) -> str:
@@ -217,6 +230,13 @@ class AdaptiveController(Controller):
         self._requested_backend = backend
         self._native, self.backend, self.backend_reason = None, "python", "the Python path was requested"
         self._path = self._hot if self._hot is not None else _REFERENCE
+        if self.law.name != "gradient":  # the native step and the lean path implement the paper's law only
+            self._path = _LAW_PATH
+            self.backend_reason = (f"law={self.law.name!r} runs on the Python path (the native step implements "
+                                   "the gradient law only)")
+            if name != "python":
+                _say_once(self.backend_reason)
+            return self.backend
         if name == "python":
             return self.backend
         if name == "native" and not native.native_available():
@@ -270,21 +290,49 @@ class AdaptiveController(Controller):
         )
         Y = self.regressor.compute(q, qd, refs.v, refs.a)
         s = qd - refs.v
-        tau = self._torque(Y @ theta_hat, s)
+        law = self.law
+        plain = law.name == "gradient"
+        th = theta_hat if plain else theta_hat[:self.n_params]  # θ̂, then the law's states z
+        tau = self._torque(Y @ th, s)
         rho = w * s  # eq. (20)
         sigma = 0.0
+        signals = {"v": refs.v, "a": refs.a, "rho": rho, "w": w, "sigma": sigma, "damping": refs.damping}
         if self.adapt:
-            sigma = self.sigma(theta_hat)
-            thd = self._rate(Y.T @ (w * rho), 1.0, sigma, theta_hat)
+            sigma = self.sigma(th)
+            thd = self._rate(Y.T @ (w * rho), 1.0, sigma, th)
+            signals["sigma"] = sigma
         else:
-            thd = np.zeros(self.p)
+            thd = np.zeros(self.n_params)
+        if not plain:  # the law's data term and states (rac.controllers.update_laws)
+            z = theta_hat[self.n_params:]
+            H, b, law_signals = law.data_term(t, q, qd, z, th)
+            signals.update(law_signals)
+            if self.adapt and H is not None:
+                thd = thd + self._neg_Gamma_inv @ (H @ th - b)
+            zd = law.state_rate(t, q, qd, tau, z) if self.adapt else np.zeros(law.n_states)
+            thd = np.concatenate((thd, zd))
         x_pos = state.x
         xd_pos = np.asarray(x_d.translation) if state.rotation is not None else x_d
         return AdaptiveOutput(
-            tau=tau, theta_hat_dot=thd, x=x_pos, x_d=xd_pos, e=e,
-            signals={"v": refs.v, "a": refs.a, "rho": rho, "w": w, "sigma": sigma, "damping": refs.damping},
+            tau=tau, theta_hat_dot=thd, x=x_pos, x_d=xd_pos, e=e, signals=signals,
             refs=refs, state=state, Y=Y, w=w, w_ratio=w_ratio, rho=rho, sigma=sigma, target=x_d,
         )
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """θ̂ (n_params,): the parameter estimate part of :attr:`theta_hat` (which is (θ̂, z) for a law with
+        states, :mod:`rac.controllers.update_laws`)."""
+        return self.theta_hat[:self.n_params]
+
+    def reset(self, theta_hat0=None) -> None:
+        """θ̂ back to θ̂(0) (or a new one: (n_params,), or the whole adaptive state (p,)); the law forgets
+        its history (its filters restart at the next sample)."""
+        if theta_hat0 is not None and self.p != self.n_params:
+            a = np.asarray(theta_hat0, dtype=float)
+            if a.shape == (self.n_params,):
+                theta_hat0 = np.concatenate((a, self.law.initial_state()))
+        super().reset(theta_hat0)
+        self.law.reset()
 
     # -- the law's last stage, shared by evaluate and the hot paths -------------------------------------
     def _torque(self, Y_theta: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -418,6 +466,75 @@ class ReferencePath:
 
 
 _REFERENCE = ReferencePath()
+
+
+class LawPath:
+    """The path of a law other than the paper's (``law=``, :mod:`rac.controllers.update_laws`):
+    evaluate's values for ``rates`` and ``output`` (where the law records its history stack: the
+    simulators call ``output`` once per accepted sample), and a sampled ``step`` with the law's
+    data term treated implicitly (the module docstring of :mod:`rac.controllers.update_laws`)."""
+
+    __slots__ = ()
+
+    def rates(self, ctrl, t, q, qd, theta_hat):
+        return Controller.rates(ctrl, t, q, qd, theta_hat)
+
+    def output(self, ctrl, t, q, qd, theta_hat):
+        out = ctrl.evaluate(t, q, qd, theta_hat)
+        th = np.asarray(theta_hat, dtype=float)
+        ctrl.law.observe(t, np.asarray(q, dtype=float), np.asarray(qd, dtype=float), th[ctrl.n_params:])
+        return out
+
+    def step(self, ctrl, t, q, qd, dt):
+        q, qd = ctrl._check_measurement(t, q, qd, dt)
+        restart = ctrl.last_output is None
+        law, n_p = ctrl.law, ctrl.n_params
+        th = ctrl.theta_hat[:n_p]
+        z = law.advance(t, q, qd, ctrl.theta_hat[n_p:], dt)  # the filters from the last sample to this one
+        if ctrl.adapt:
+            law.observe(t, q, qd, z)
+        out = ctrl.evaluate(t, q, qd, np.concatenate((th, z)))
+        new = th
+        if ctrl.adapt:
+            Y, w, sigma = out.Y, out.w, out.sigma
+            s = qd - out.refs.v
+            H, b, _ = law.data_term(t, q, qd, z, th)
+            G = ctrl._Gamma.copy()
+            r = (w * w) * (Y.T @ s) + sigma * th  # eq. (22) with eq. (23)
+            if H is not None:
+                G += dt * H
+                r += H @ th - b
+            if ctrl.update == "implicit":  # update (I) of rac.controllers.adaptation, as a p x p solve
+                D_hat = inertia_at(ctrl.inertia, ctrl.robot, q)
+                c = inertia_scale_now(ctrl, D_hat, dt, restart)
+                G += (dt * dt * w * w / c) * (Y.T @ np.linalg.solve(D_hat, Y))
+            d = -dt * np.linalg.solve(G, r)
+            if ctrl.update == "implicit":
+                out.tau = out.tau + Y @ d  # τ_k = Y θ̂_(k+1) - K_r s_k
+            out.theta_hat_dot = np.concatenate((d / dt, out.theta_hat_dot[n_p:]))
+            new = th + d
+        ctrl._check_torque(t, out.tau)
+        law.applied(out.tau)
+        full = np.concatenate((new, z))
+        if not np.isfinite(full).all():
+            raise NonFiniteError(f"theta_hat would become non-finite at t = {t:g} (law {law.name!r}); "
+                                 "theta_hat is left unchanged")
+        ctrl.theta_hat = full
+        ctrl.last_output = out
+        return out.tau
+
+
+_LAW_PATH = LawPath()
+
+_SAID: set = set()
+
+
+def _say_once(message: str) -> None:
+    """A NativeFallbackWarning once per message and process (the native step is built but not used)."""
+    if message in _SAID or not native.native_available():
+        return
+    _SAID.add(message)
+    warnings.warn(message, NativeFallbackWarning, stacklevel=4)
 
 
 def _diagonal(G: np.ndarray):

@@ -1,0 +1,361 @@
+"""Update laws of θ̂ for :class:`rac.controllers.AdaptiveController` (``law=``): one interface, four names.
+
+Every law here is the paper's time-weighted, σ-modified gradient law (eq. (20), eq. (22),
+eq. (23)) plus an optional **data term** built from the law's own states z:
+
+.. math::
+
+    \\dot{\\hat\\theta} = -\\Gamma^{-1}\\big(w_t^2 Y^T s + \\sigma\\hat\\theta
+                          + H(z)\\,\\hat\\theta - b(z)\\big),\\qquad \\dot z = f(t, q, \\dot q, \\tau, z)
+
+with s = q̇ - v and Y = Y(q, q̇, v, a). H (p, p) is symmetric positive semi-definite and
+H θ = b whenever the data are exact, so the term is the gradient of ½ θ̃ᵀ H θ̃ and adds
+-θ̃ᵀ H θ̃ ≤ 0 to Theorem 1's V̇ (V = ½ ρᵀDρ + ½ θ̃ᵀΓθ̃, :mod:`rac.controllers.lyapunov`).
+
+* ``"gradient"`` (:class:`GradientLaw`, the default): H = 0, no states. The paper's law;
+  the controller runs it by its existing paths (the lean Python step, the native step),
+  bit for bit as before.
+* ``"composite"`` (:class:`CompositeLaw`, Slotine & Li, Automatica 25(4), 1989): the
+  prediction error of the filtered torque equation, H = k_p Wᵀ W, b = k_p Wᵀ τ_f.
+* ``"concurrent"`` (:class:`ConcurrentLaw`, Chowdhary & Johnson, IEEE CDC 2010 / IJACSP
+  2011): the composite term plus a history stack of filtered pairs (W_j, τ_j) recorded to
+  maximise λ_min(Σ W_jᵀW_j): H += k_c Σ W_jᵀW_j.
+* ``"consistent"`` is reserved for the physically consistent law (not implemented yet:
+  :func:`make_law` says so).
+
+**The filtered torque equation without q̈** (the momentum form; Slotine & Li 1989 sec. 3).
+With the momentum p = D(q) q̇ (θ-linear: p = P(q, q̇) θ) and Ḋ = C + Cᵀ (eq. (14)), the
+arm's equation D q̈ + C q̇ + g = τ reads ṗ = τ - (g - Cᵀ q̇) = τ - Y_r(q, q̇) θ. Filter both
+sides with f = λ_f/(s + λ_f) (time constant 1/λ_f); since f[ṗ] = λ_f (p - f[p]),
+
+    τ_f := f[τ] = (λ_f P - f[λ_f P - Y_r]) θ = W θ.
+
+So the states are Z = f[λ_f P - Y_r] (n × p) and τ_f (n), Ż = λ_f (λ_f P - Y_r - Z),
+τ̇_f = λ_f (τ - τ_f), W = λ_f P - Z; no acceleration is measured. With z(0) = 0 the
+identity is exact from a start at rest (q̇(0) = 0, so P(0) = 0); from a moving start it
+holds up to a term decaying as exp(-λ_f t) (the sampled step starts Z at λ_f P(0), which
+makes it exact). P and Y_r come from the controller's regressor ``compute(q, q̇, v, a)``
+(:func:`momentum_parts`): P = Y(q, 0, 0, q̇) - Y(q, 0, 0, 0), Y_r = Y(q, q̇, q̇, 0) - Ḋq̇'s
+regressor, the latter a central difference of P along q̇ (displacement 1e-5 rad: relative
+error ~1e-10), so any regressor of the form D a + C v + g (+ friction columns at v) works.
+
+**Stability** (composite). With τ_f = W θ, Wθ̂ - τ_f = W θ̃, and along the closed loop
+V̇ = -ρᵀK_rρ - σ θ̃ᵀθ̂ - k_p ‖W θ̃‖² ≤ -ρᵀK_rρ (the σ-term is ≤ 0 where σ > 0, eq. (23)).
+So V is bounded, ρ → 0 as in Theorem 1, and W θ̃ ∈ L2 → 0; θ̃ → 0 where W is persistently
+exciting. (Concurrent:) the stack adds -k_c θ̃ᵀ(Σ W_jᵀW_j) θ̃ ≤ -k_c λ_min ‖θ̃‖²: once the
+stack has full rank θ̃ → 0 exponentially (up to the σ-term), without persistent excitation.
+``tests/test_update_laws.py`` checks V̇ = -ρᵀK_rρ - σθ̃ᵀθ̂ - θ̃ᵀHθ̃ at random states.
+
+**Sampled step** (:meth:`UpdateLaw.advance`, used by the controller's ``step``). The filters
+advance exactly over the period for τ (held) and with a first-order hold of the sampled
+input λ_f P - Y_r (known at both ends of the period: the step at t_k advances the states
+from t_(k-1) to t_k, then uses them). The data term is always treated implicitly (its gain
+k_c Σ W_jᵀW_j grows with the stack): Δθ̂ solves (Γ + T H + T² w² c⁻¹ YᵀD̂⁻¹Y) Δθ̂ =
+-T (w² Yᵀ s + σ θ̂ + H θ̂ - b), the D̂ term only with ``update="implicit"`` (then it is update
+(I) of :mod:`rac.controllers.adaptation` by the push-through identity). Backward Euler on a
+quadratic: stable for any H ≥ 0 and any T.
+
+**The ODE.** A law with states appends them to the controller's adaptive state: the
+controller's ``theta_hat`` is (θ̂, z) with p = ``n_params`` + ``law.n_states``, which the
+continuous simulator integrates with the arm. The history stack is not a state of the ODE
+(it changes by recording): the simulators record it at their samples
+(:meth:`UpdateLaw.observe`, called from the controller's ``output``), so between samples
+it is constant.
+"""
+
+from __future__ import annotations
+
+import abc
+from typing import ClassVar
+
+import numpy as np
+
+from ..errors import GainError
+
+#: the update laws' names (``AdaptiveController(law=...)``)
+LAWS = ("gradient", "composite", "concurrent", "consistent")
+
+#: displacement along q̇ of the central difference of P (rad or m)
+FD_STEP = 1e-5
+
+
+def momentum_parts(compute, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(P, Y_r), both (n, p): P θ = D(q) q̇ (the momentum) and Y_r θ = g(q) - Cᵀ(q, q̇) q̇.
+
+    ``compute(q, q̇, v, a)`` is a regressor with Y θ = D a + C(q, q̇) v + g (eq. (16)),
+    friction columns evaluated at v allowed. Ḋq̇'s regressor is the central difference of
+    P(·, q̇) along q̇ (step :data:`FD_STEP` in q), so Y_r = Y(q, q̇, q̇, 0) - Ḋq̇ (Ḋ = C + Cᵀ,
+    eq. (14)).
+    """
+    z = np.zeros_like(qd)
+    Y0 = compute(q, z, z, z)
+    P = compute(q, z, z, qd) - Y0
+    Yc = compute(q, qd, qd, z)  # C q̇ + g (+ friction at q̇)
+    speed = float(np.sqrt(qd @ qd))
+    if speed == 0.0:
+        return P, Yc
+    h = FD_STEP / speed
+    qp, qm = q + h * qd, q - h * qd
+    Pp = compute(qp, z, z, qd) - compute(qp, z, z, z)
+    Pm = compute(qm, z, z, qd) - compute(qm, z, z, z)
+    return P, Yc - (Pp - Pm) / (2.0 * h)
+
+
+class UpdateLaw(abc.ABC):
+    """The contract of an update law: the gradient law plus a data term from the law's states.
+
+    The controller calls :meth:`bind` once; then, in the continuous ODE, :meth:`state_rate`
+    and :meth:`data_term` at every right-hand side evaluation (pure functions of their
+    arguments and of what :meth:`observe` recorded), and in a sampled loop :meth:`advance`
+    then :meth:`data_term` at each step. The controller forms θ̂̇ (module docstring).
+
+    Attributes:
+        name: the law's name in :data:`LAWS`.
+        n_states: the size of z (0: no states), set by :meth:`bind`.
+        signal_names: the diagnostics :meth:`data_term` returns (recorded per sample).
+    """
+
+    name: ClassVar[str] = "?"
+    n_states: int = 0
+    signal_names: ClassVar[tuple] = ()
+
+    def bind(self, ctrl) -> None:
+        """Size the law for the controller (n joints, p = ``ctrl.n_params``); called once."""
+        self.n, self.p = ctrl.n, ctrl.n_params
+        self.compute = ctrl.regressor.compute
+
+    def initial_state(self) -> np.ndarray:
+        """z(0) (n_states,): zeros (exact for a start at rest, module docstring)."""
+        return np.zeros(self.n_states)
+
+    @abc.abstractmethod
+    def state_rate(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """ż (n_states,) at one state of the continuous loop, under the commanded torque τ (n,) N m."""
+
+    @abc.abstractmethod
+    def data_term(self, t: float, q: np.ndarray, qd: np.ndarray, z: np.ndarray,
+                  theta_hat: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None, dict]:
+        """(H (p, p) symmetric PSD, b (p,), signals): θ̂̇ gets -Γ⁻¹(H θ̂ - b); (None, None, signals) for none.
+
+        ``signals`` holds scalars named by :attr:`signal_names` (the diagnostics at this state).
+        """
+
+    def advance(self, t: float, q: np.ndarray, qd: np.ndarray, z: np.ndarray, dt: float) -> np.ndarray:
+        """z at this sample of a sampled loop, from z at the previous sample and what :meth:`applied`
+        recorded there (the first sample after :meth:`reset` initialises z). Default: z."""
+        return z
+
+    def applied(self, tau: np.ndarray) -> None:
+        """Note the torque commanded at this sample (held over the period). Default: nothing."""
+
+    def observe(self, t: float, q: np.ndarray, qd: np.ndarray, z: np.ndarray) -> None:
+        """Record what the law keeps outside z (a history stack) at an accepted sample. Default: nothing."""
+
+    def reset(self) -> None:
+        """Forget what :meth:`advance`, :meth:`applied` and :meth:`observe` kept (a new run)."""
+
+
+class GradientLaw(UpdateLaw):
+    """The paper's law (eq. (22), eq. (23)): no data term, no states.
+
+    The controller runs it by its existing paths; this class is the interface's trivial case.
+    """
+
+    name = "gradient"
+
+    def state_rate(self, t, q, qd, tau, z):
+        return z[:0]
+
+    def data_term(self, t, q, qd, z, theta_hat):
+        return None, None, {}
+
+
+class CompositeLaw(UpdateLaw):
+    """Composite adaptation (Slotine & Li 1989): the gradient law plus k_p Wᵀ(W θ̂ - τ_f).
+
+    Args:
+        filter_rate: λ_f of the first-order filter λ_f/(s + λ_f), 1/s (> 0).
+        k_p: weight of the prediction error (> 0), in units of Γ / (N m)².
+
+    States z = (vec Z (n p, row-major), τ_f (n)) (module docstring). Signals:
+    ``prediction_error`` ‖W θ̂ - τ_f‖ (N m) and ``regressor_norm`` ‖W‖_F.
+    """
+
+    name = "composite"
+    signal_names = ("prediction_error", "regressor_norm")
+
+    def __init__(self, filter_rate: float = 10.0, k_p: float = 1.0):
+        if not (np.isfinite(filter_rate) and filter_rate > 0):
+            raise GainError(f"filter_rate (λ_f of the composite law's filter) must be > 0 (1/s), got {filter_rate}")
+        if not (np.isfinite(k_p) and k_p > 0):
+            raise GainError(f"k_p (the prediction-error weight) must be > 0, got {k_p}")
+        self.filter_rate, self.k_p = float(filter_rate), float(k_p)
+        self._prev = None  # (u, τ) of the previous sample (sampled loop)
+
+    def bind(self, ctrl) -> None:
+        super().bind(ctrl)
+        self.n_states = self.n * self.p + self.n
+
+    def _split(self, z):
+        n, p = self.n, self.p
+        return z[:n * p].reshape(n, p), z[n * p:]
+
+    def _input(self, q, qd):
+        """(λ_f P, u = λ_f P - Y_r) at (q, q̇)."""
+        P, Yr = momentum_parts(self.compute, q, qd)
+        lP = self.filter_rate * P
+        return lP, lP - Yr
+
+    def filtered(self, q, qd, z) -> tuple[np.ndarray, np.ndarray]:
+        """(W (n, p), τ_f (n,)) of the filtered torque equation τ_f = W θ at this state."""
+        Z, tf = self._split(z)
+        lP = self.filter_rate * (self.compute(q, 0 * qd, 0 * qd, qd) - self.compute(q, 0 * qd, 0 * qd, 0 * qd))
+        return lP - Z, tf
+
+    def state_rate(self, t, q, qd, tau, z):
+        Z, tf = self._split(z)
+        _, u = self._input(q, qd)
+        lf = self.filter_rate
+        return np.concatenate(((lf * (u - Z)).ravel(), lf * (tau - tf)))
+
+    def advance(self, t, q, qd, z, dt):
+        lP, u = self._input(q, qd)
+        prev, self._u_now = self._prev, u
+        if prev is None:  # the first sample: W(0) = 0 and τ_f(0) = 0 make τ_f = W θ exact from here
+            return np.concatenate((lP.ravel(), np.zeros(self.n)))
+        u_old, tau_old = prev
+        Z, tf = self._split(z)
+        lT = self.filter_rate * dt
+        a = np.exp(-lT)
+        beta = -np.expm1(-lT)  # 1 - a
+        ramp = 1.0 - beta / lT  # the first-order hold's weight of the input's change over the period
+        Z = a * Z + beta * u_old + ramp * (u - u_old)
+        tf = a * tf + beta * tau_old  # τ held over the period: exact
+        return np.concatenate((Z.ravel(), tf))
+
+    def applied(self, tau):
+        self._prev = (self._u_now, np.array(tau, dtype=float))
+
+    def reset(self):
+        self._prev = None
+
+    def data_term(self, t, q, qd, z, theta_hat):
+        W, tf = self.filtered(q, qd, z)
+        err = W @ theta_hat - tf
+        k = self.k_p
+        return k * (W.T @ W), k * (W.T @ tf), {"prediction_error": float(np.sqrt(err @ err)),
+                                               "regressor_norm": float(np.sqrt(np.sum(W * W)))}
+
+
+class ConcurrentLaw(CompositeLaw):
+    """Concurrent learning (Chowdhary & Johnson 2010/2011) on the composite law's filtered data.
+
+    θ̂̇ = -Γ⁻¹(w² Yᵀs + σθ̂ + k_p Wᵀ(Wθ̂ - τ_f) + k_c Σ_j W_jᵀ(W_j θ̂ - τ_j)) with a history
+    stack of at most ``stack_size`` pairs (W_j, τ_j) of the filtered torque equation. A new
+    pair is a candidate every ``record_every`` s when ‖W - W_last‖_F ≥ ``novelty`` ‖W‖_F;
+    it is appended while the stack has room, and once full it replaces the pair whose
+    replacement maximises λ_min(Σ W_jᵀW_j), if that increases it (the singular-value
+    maximising rule of Chowdhary & Johnson 2011).
+
+    Args:
+        filter_rate, k_p: as :class:`CompositeLaw`.
+        k_c: weight of the stack (> 0).
+        stack_size: the most pairs kept (≥ 1).
+        record_every: the least time between candidates, s.
+        novelty: relative change of W a candidate needs (≥ 0).
+
+    Signals: the composite ones, ``stack_lambda_min`` λ_min(Σ W_jᵀW_j) and ``stack_size``.
+    """
+
+    name = "concurrent"
+    signal_names = CompositeLaw.signal_names + ("stack_lambda_min", "stack_size")
+
+    def __init__(self, filter_rate: float = 10.0, k_p: float = 1.0, k_c: float = 1.0, stack_size: int = 30,
+                 record_every: float = 0.05, novelty: float = 0.1):
+        super().__init__(filter_rate, k_p)
+        if not (np.isfinite(k_c) and k_c > 0):
+            raise GainError(f"k_c (the history stack's weight) must be > 0, got {k_c}")
+        if int(stack_size) < 1:
+            raise GainError(f"stack_size must be >= 1, got {stack_size}")
+        if not (record_every >= 0 and np.isfinite(record_every)):
+            raise GainError(f"record_every must be a finite time >= 0 (s), got {record_every}")
+        if not (novelty >= 0 and np.isfinite(novelty)):
+            raise GainError(f"novelty must be >= 0, got {novelty}")
+        self.k_c, self.stack_size = float(k_c), int(stack_size)
+        self.record_every, self.novelty = float(record_every), float(novelty)
+        self.reset()
+
+    def reset(self):
+        super().reset()
+        self.stack: list[tuple[np.ndarray, np.ndarray]] = []
+        self._t_last = -np.inf
+        self._info = self._rhs = None
+        self._lam = 0.0
+
+    def _sums(self):
+        p = self.p
+        Hs, bs = np.zeros((p, p)), np.zeros(p)
+        for W, tf in self.stack:
+            Hs += W.T @ W
+            bs += W.T @ tf
+        return Hs, bs
+
+    def observe(self, t, q, qd, z):
+        if t < self._t_last:  # a new run (the continuous simulator does not reset the controller)
+            self.reset()
+        if t - self._t_last < self.record_every:
+            return
+        W, tf = self.filtered(q, qd, z)
+        nW = float(np.sqrt(np.sum(W * W)))
+        if nW == 0.0:
+            return
+        if self.stack:
+            last = self.stack[-1][0]
+            if np.sqrt(np.sum((W - last) ** 2)) < self.novelty * nW:
+                return
+        self._t_last = t
+        pair = (W.copy(), tf.copy())
+        if len(self.stack) < self.stack_size:
+            self.stack.append(pair)
+        else:
+            Hs, _ = self._sums()
+            G = W.T @ W
+            best, best_lam = None, self._lam
+            for j, (Wj, _) in enumerate(self.stack):
+                lam = float(np.linalg.eigvalsh(Hs - Wj.T @ Wj + G)[0])
+                if lam > best_lam:
+                    best, best_lam = j, lam
+            if best is None:
+                return
+            self.stack.pop(best)
+            self.stack.append(pair)
+        self._info, self._rhs = self._sums()
+        self._lam = float(np.linalg.eigvalsh(self._info)[0])
+
+    def data_term(self, t, q, qd, z, theta_hat):
+        H, b, sig = super().data_term(t, q, qd, z, theta_hat)
+        if self._info is not None:
+            H = H + self.k_c * self._info
+            b = b + self.k_c * self._rhs
+        sig["stack_lambda_min"] = self._lam
+        sig["stack_size"] = float(len(self.stack))
+        return H, b, sig
+
+
+def make_law(law) -> UpdateLaw:
+    """An :class:`UpdateLaw` from a name in :data:`LAWS` (default settings) or an instance.
+
+    Raises:
+        GainError: an unknown name, or ``"consistent"`` (not implemented yet).
+    """
+    if isinstance(law, UpdateLaw):
+        return law
+    if law == "gradient":
+        return GradientLaw()
+    if law == "composite":
+        return CompositeLaw()
+    if law == "concurrent":
+        return ConcurrentLaw()
+    if law == "consistent":
+        raise GainError("law='consistent' (the physically consistent law) is not implemented yet")
+    raise GainError(f"law must be one of {', '.join(LAWS)} or a rac.controllers.update_laws.UpdateLaw, got {law!r}")
