@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from rac.controllers import AdaptiveController, Controller, ControllerOutput, NiemeyerSlotineController
+from rac.controllers.weighting import Constant
 from rac.experiments.paper import PaperConfig, build_adaptive
 from rac.robot.rpr import THETA_PAPER, RPRRegressor
 from rac.sim import PinocchioPlant, Plant, simulate, simulate_sampled
@@ -160,3 +161,28 @@ def test_V_is_monitored_where_the_controller_provides_it(rpr):
                                K_r=50.0, Gamma_inv=5.0, gamma=10.0, lam=-1.0, objective=Quadratic(q0, 1.0))
     res2 = simulate(ctrl2, plant, q0, duration=0.1, theta_true=np.zeros(4))  # wrong size: ignored
     assert "V" not in res2.signals
+
+
+@pytest.mark.parametrize("law", ["composite", "concurrent"])
+def test_every_update_law_runs_through_both_simulators(law):
+    """A law with filter states (rac.controllers.update_laws): its states are integrated with the arm in
+    simulate (θ̂ recorded with them, width p = n_params + n_states), each recorded sample is the
+    controller's evaluation there, the law's diagnostics are signals; in simulate_sampled the step's τ
+    is evaluate's at (θ̂_k, z_k) (z_k advanced over the period, recorded with the next sample)."""
+    ctrl, plant, q0 = build_adaptive(PaperConfig(duration=0.2), law=law)
+    assert ctrl.p == ctrl.n_params + ctrl.law.n_states and ctrl.law.n_states == 3 * 5 + 3
+    res = simulate(ctrl, plant, q0, duration=0.2)
+    assert res.theta_hat.shape == (len(res.t), ctrl.p)
+    for name in ctrl.law.signal_names:
+        assert np.isfinite(res.signals[name]).all()
+    assert "V" in res.info["not_recorded"]  # said, not silently left out
+    for i in (0, 100, 200):
+        out = ctrl.evaluate(res.t[i], res.q[i], res.qd[i], res.theta_hat[i])
+        np.testing.assert_allclose(res.tau[i], out.tau, atol=1e-9)
+    ctrl2, plant2, _ = build_adaptive(PaperConfig(duration=0.05), law=law, weighting=Constant())
+    seen = []
+    res = simulate_sampled(ctrl2, plant2, q0, duration=0.05, dt=1e-3, on_sample=lambda t, s: seen.append(s))
+    n_p = ctrl2.n_params
+    for s, nxt in zip(seen[:-2], seen[1:-1]):
+        th = np.concatenate((s.theta_hat[:n_p], nxt.theta_hat[n_p:]))
+        np.testing.assert_allclose(s.output.tau, ctrl2.evaluate(s.t, s.q, s.qd, th).tau, atol=1e-12)

@@ -52,6 +52,10 @@ def add_parser(sub) -> None:
     p.add_argument("--singular", choices=["raise", "damped"], default="raise",
                    help="near a singular J: stop (default) or use the damped pseudo-inverse")
     p.add_argument("--no-adapt", action="store_true", help="freeze theta_hat (section 6.4)")
+    p.add_argument("--law", choices=["gradient", "composite", "concurrent", "consistent"], default="gradient",
+                   help="update law of theta_hat (default gradient, the paper's; docs: update-laws)")
+    p.add_argument("--columns", nargs="*", choices=["armature", "viscous", "coulomb"], default=[],
+                   help="extra regressor columns (rotor inertia, viscous and Coulomb friction)")
     p.add_argument("--plant", choices=PLANTS, default="pinocchio")
     p.add_argument("--payload", type=nonnegative_float, default=0.0, help="extra mass at the frame in the plant, kg")
     p.add_argument("--armature", type=nonnegative_float, default=0.0, help="plant rotor inertia, kg m^2")
@@ -84,7 +88,7 @@ def _config(a):
         displacement=tuple(a.displacement), move_time=a.move_time, duration=a.duration, kr=a.kr,
         gamma_inv=a.gamma_inv, gamma=a.gamma, lam=a.lam, objective=a.objective, objective_weight=a.objective_weight,
         weighting=a.weighting, w_max=w_max, update=a.update, singular=a.singular,
-        theta_scale=a.theta_scale, adapt=not a.no_adapt, plant=a.plant,
+        theta_scale=a.theta_scale, adapt=not a.no_adapt, law=a.law, columns=tuple(a.columns), plant=a.plant,
         payload=a.payload, armature=a.armature, damping=a.damping, friction=a.friction,
         torque_limits=a.torque_limits, torque_rate_limit=a.torque_rate_limit, anti_windup=a.anti_windup,
         rate=a.rate, substeps=a.substeps,
@@ -131,6 +135,10 @@ def run(a) -> int:
         print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, "
               f"RMS over the last {m['e_rms_window_s']:.3g} s {m['e_rms_last_5s']:.3e}"
               f"{V}; {m['wall_time_s']:.1f} s wall")
+        if m.get("theta_rel_error_final") is not None:
+            print(f"law {cfg.law} ({ctrl.backend} step): |theta_hat - theta|/|theta| = "
+                  f"{m['theta_rel_error_final']:.4f}, largest component error "
+                  f"{m['theta_rel_error_max_component_final']:.3g}")
         lim, names = m["limits"], run_.result.joint_names
         print(f"limits: {summary(lim)}")
         print(f"outside position limits: {_names(names, lim['position']['fraction'], lim['position']['first_t'])}")

@@ -95,6 +95,9 @@ class ArmConfig:
         theta_scale: θ̂(0) = theta_scale × the URDF's base parameters (0: θ̂(0) = 0).
         adapt: False freezes θ̂ (non-adaptive).
         theta_bar, sigma0: eq. (23)'s σ-modification (default off).
+        law: the update law (:data:`rac.controllers.update_laws.LAWS`; ``"gradient"``, the paper's, by default).
+        columns: extra regressor columns, a subset of ``("armature", "viscous", "coulomb")``
+            (:class:`rac.robot.extra_columns.ExtendedRegressor`; default none: the rigid-body base set).
     Plant (the "true" arm, unknown to the controller):
         plant: ``"pinocchio"`` or ``"mujoco"``.   payload: extra kg at the frame.
         armature (kg m²), damping (N m s/rad; on Pinocchio: viscous friction), friction
@@ -134,6 +137,8 @@ class ArmConfig:
     adapt: bool = True
     theta_bar: float = float("inf")
     sigma0: float = 0.0
+    law: str = "gradient"
+    columns: tuple = ()
     plant: str = "pinocchio"
     payload: float = 0.0
     armature: float = 0.0
@@ -152,6 +157,14 @@ class ArmConfig:
                               ("singular", ("raise", "damped"))):
             if getattr(self, name) not in allowed:
                 raise ExperimentConfigError(f"{name} = {getattr(self, name)!r}; choose one of {', '.join(allowed)}")
+        from ..controllers.update_laws import LAWS
+        from ..robot.extra_columns import EXTRAS
+
+        if self.law not in LAWS:
+            raise ExperimentConfigError(f"law = {self.law!r}; choose one of {', '.join(LAWS)}")
+        bad = [c for c in self.columns if c not in EXTRAS]
+        if bad:
+            raise ExperimentConfigError(f"columns {bad}; choose among {', '.join(EXTRAS)}")
         if self.rate is not None and not (np.isfinite(self.rate) and self.rate > 0):
             raise ExperimentConfigError(f"rate must be a sample rate > 0 Hz (or None for the ODE), got {self.rate}")
         if not (np.isfinite(self.duration) and self.duration > 0):
@@ -292,6 +305,8 @@ def _law_options(cfg: ArmConfig) -> dict:
             raise ExperimentConfigError(f"update = {cfg.update!r} needs AdaptiveController(update=...), which this "
                                         "version of rac does not have")
         opts["update"] = cfg.update
+    if cfg.law != "gradient":
+        opts["law"] = cfg.law
     if cfg.singular == "damped":
         from ..task import redundancy
 
@@ -314,7 +329,12 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
     q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, names.get("q0", "q0"))
     task = make_task(cfg.task, robot, cfg.frame)  # raises NotRedundantError for m >= n
     traj = _path(cfg, task, q0)
-    reg = PinocchioRegressor(robot)
+    if cfg.columns:
+        from ..robot.extra_columns import ExtendedRegressor
+
+        reg = ExtendedRegressor(robot, extras=tuple(cfg.columns))
+    else:
+        reg = PinocchioRegressor(robot)
     theta_urdf = reg.parameters_of(robot)
     M0 = robot.mass_matrix(q0)
     K_r = cfg.kr * M0
@@ -352,7 +372,28 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
     return ctrl, plant, q0, extras
 
 
-def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
+def theta_metrics(theta_hat_final: np.ndarray, theta_true: np.ndarray | None) -> dict:
+    """The run block's parameter keys (docs/metrics.md): ``theta_true`` (the plant's θ in the controller's
+    parameterisation, or None), ``theta_hat_final``, ``theta_rel_error_final`` ‖θ̂ - θ‖/‖θ‖,
+    ``theta_rel_error_max_component_final`` max_i |θ̂_i - θ_i|/|θ_i| over the components with θ_i ≠ 0,
+    and ``physically_consistent``: None (the base parameters of these laws have no per-link meaning)."""
+    th = np.asarray(theta_hat_final, dtype=float)
+    block = {"theta_true": None, "theta_hat_final": th.tolist(), "theta_rel_error_final": None,
+             "theta_rel_error_max_component_final": None, "physically_consistent": None}
+    if theta_true is None or np.shape(theta_true) != th.shape:
+        return block
+    theta = np.asarray(theta_true, dtype=float)
+    block["theta_true"] = theta.tolist()
+    norm = float(np.linalg.norm(theta))
+    if norm > 0:
+        block["theta_rel_error_final"] = float(np.linalg.norm(th - theta) / norm)
+        nz = np.abs(theta) > 1e-12 * np.abs(theta).max()
+        block["theta_rel_error_max_component_final"] = float(np.max(np.abs(th - theta)[nz] / np.abs(theta[nz])))
+    return block
+
+
+def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW, n_params: int | None = None,
+                theta_true=None) -> dict:
     """The metrics block of an arm run: the keys of ``rac reproduce``'s ``adaptive`` block
     (without the RPR-specific ``r1_final``, ``q_final_paper``; with ``q_final``) plus
     ``limits`` (:func:`rac.sim.limits.limit_report`, the one limit report) and, for a pose task, the position (m)
@@ -361,11 +402,13 @@ def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
     ``e_rms_last_5s`` is over the last ``window`` s, or the whole run if it is shorter;
     ``e_rms_window_s`` is the span it covers (s).
     Lyapunov entries are None where the plant's θ is not in the controller's
-    parameterisation (armature).
+    parameterisation (armature), or V is not recorded (a law with filter states). ``n_params``: the
+    size of θ̂ in ``res.theta_hat`` (the law's states follow it); ``theta_true``: the plant's θ for
+    :func:`theta_metrics` (default ``res.theta_true``).
     """
     en = np.linalg.norm(res.e, axis=1)
     last, span = rms_window(res.t, window)
-    thn = np.linalg.norm(res.theta_hat, axis=1)
+    thn = np.linalg.norm(res.theta_hat[:, :n_params], axis=1)
     V = res.V
     known = not np.isnan(V).all()
     dV = np.diff(V)
@@ -375,8 +418,7 @@ def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
         "e_rms_last_5s": float(np.sqrt(np.mean(en[last] ** 2))),
         "e_rms_window_s": span,
         "q_final": res.q[-1].tolist(),
-        "theta_hat_final": res.theta_hat[-1].tolist(),
-        "theta_true": None if res.theta_true is None else res.theta_true.tolist(),
+        **theta_metrics(res.theta_hat[-1, :n_params], res.theta_true if theta_true is None else theta_true),
         "theta_hat_norm_max": float(thn.max()),
         "tau_max": float(np.nanmax(np.abs(res.tau))),
         "lyapunov_initial": float(V[0]) if known else None,
@@ -410,6 +452,16 @@ def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None, on_samp
     return execute(cfg, ctrl, plant, q0, extras, out=out, on_sample=on_sample)
 
 
+def _theta_of(ctrl, plant) -> dict:
+    """arm_metrics' ``n_params`` and ``theta_true`` for this controller and plant."""
+    n_params = getattr(ctrl, "n_params", ctrl.p)
+    try:
+        theta = plant.true_parameters(ctrl.regressor)
+    except (AttributeError, TypeError, ValueError):
+        theta = None
+    return {"n_params": n_params, "theta_true": theta}
+
+
 def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str | Path | None = None,
             on_sample=None) -> ArmRun:
     """Run what :func:`build` made (the second half of :func:`run_arm`, for callers that need the
@@ -429,11 +481,11 @@ def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str 
     except KeyboardInterrupt as exc:
         partial = getattr(exc, "partial", None)
         if out is not None and partial is not None and len(partial) > 1:
-            block = arm_metrics(partial)
+            block = arm_metrics(partial, **_theta_of(ctrl, plant))
             block["interrupted"] = {"t": float(partial.t[-1])}
             ArmRun(cfg, partial, block, None, extras).save(out)
         raise
-    block = arm_metrics(res) if res is not None and len(res) > 1 else {}
+    block = arm_metrics(res, **_theta_of(ctrl, plant)) if res is not None and len(res) > 1 else {}
     if block:
         from ..sim.limits import excursions_view
 

@@ -340,7 +340,11 @@ class MuJoCoPlant(Plant):
         return M[np.ix_(self._vadr, self._vadr)]
 
     def true_parameters(self, regressor) -> np.ndarray | None:
-        """The checked rigid-body parameters (the reference plant's), None with armature."""
+        """The checked rigid-body parameters (the reference plant's), None with armature; with a regressor
+        that has the extra columns (``parameters_of_plant``), those with armature, damping and friction."""
+        g = getattr(regressor, "parameters_of_plant", None)
+        if g is not None:
+            return np.asarray(g(self), dtype=float)
         return self.reference.true_parameters(regressor)
 
     def describe(self) -> dict:

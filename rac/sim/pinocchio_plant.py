@@ -169,8 +169,12 @@ class PinocchioPlant(Plant):
     def true_parameters(self, regressor) -> np.ndarray | None:
         """``regressor.parameters_of(self.robot)`` where the regressor has it (the true θ).
 
-        None with armature: rotor inertia is not among the rigid-body parameters.
+        None with armature: rotor inertia is not among the rigid-body parameters, unless the regressor
+        has those columns (``parameters_of_plant``, :class:`rac.robot.extra_columns.ExtendedRegressor`).
         """
+        g = getattr(regressor, "parameters_of_plant", None)
+        if g is not None:
+            return np.asarray(g(self), dtype=float)
         if self.armature.any():
             return None
         f = getattr(regressor, "parameters_of", None)
