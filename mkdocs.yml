@@ -80,6 +80,7 @@ nav:
       - Getting started: getting-started.md
       - Your own torque loop: torque-loop.md
       - Sampled loops and gains: sampled-loops.md
+      - "Update laws: learning the parameters": update-laws.md
       - Conventions: conventions.md
   - Reproduction:
       - "Section 6: choices and results": section6.md

@@ -17,6 +17,7 @@ from rac.controllers.update_laws import (
     LAWS,
     CompositeLaw,
     ConcurrentLaw,
+    ConsistentLaw,
     GradientLaw,
     UpdateLaw,
     make_law,
@@ -31,6 +32,7 @@ from rac.sim import simulate, simulate_sampled
 LAW_EXAMPLES = {
     GradientLaw: lambda: GradientLaw(),
     CompositeLaw: lambda: CompositeLaw(filter_rate=10.0, k_p=2.0),
+    ConsistentLaw: None,  # needs the per-link parameterisation: tests below
     ConcurrentLaw: lambda: ConcurrentLaw(filter_rate=10.0, k_p=1.0, k_c=3.0, stack_size=5, record_every=0.01),
 }
 
@@ -42,10 +44,9 @@ def test_every_law_has_an_example():
 
 def test_law_names():
     assert LAWS[0] == "gradient"
-    for name in ("gradient", "composite", "concurrent"):
+    for name in ("gradient", "composite", "concurrent", "consistent"):
         assert make_law(name).name == name
-    with pytest.raises(GainError, match="not implemented"):
-        make_law("consistent")
+    assert make_law("consistent").name == "consistent"
     with pytest.raises(GainError, match="law must be one of"):
         make_law("newton")
     with pytest.raises(GainError, match="filter_rate"):
@@ -113,7 +114,10 @@ def test_composite_lyapunov_rate(rng):
 
 
 # -- every law: continuous and sampled forms agree, H is PSD, the step contract ---------------------
-@pytest.mark.parametrize("cls", list(LAW_EXAMPLES), ids=lambda c: c.__name__)
+DATA_LAWS = [c for c, f in LAW_EXAMPLES.items() if f is not None]
+
+
+@pytest.mark.parametrize("cls", DATA_LAWS, ids=lambda c: c.__name__)
 def test_sampled_advance_is_the_continuous_filter(cls, rpr, rng):
     law = LAW_EXAMPLES[cls]()
     ctrl, _, q0 = build_adaptive(PaperConfig(), law=law)
@@ -140,7 +144,7 @@ def test_sampled_advance_is_the_continuous_filter(cls, rpr, rng):
         assert np.linalg.eigvalsh(H)[0] > -1e-9 * max(1.0, np.abs(H).max())
 
 
-@pytest.mark.parametrize("cls", list(LAW_EXAMPLES), ids=lambda c: c.__name__)
+@pytest.mark.parametrize("cls", DATA_LAWS, ids=lambda c: c.__name__)
 def test_step_contract(cls, rng):
     """step: τ of evaluate at (θ̂_k, z_k) (explicit update), θ̂ advanced by the implicit data-term step
     (Γ + T H) Δθ̂ = -T (w² Yᵀs + σθ̂ + Hθ̂ - b), z by the law; evaluate changes no state."""
@@ -212,3 +216,98 @@ def test_history_stack_lambda_min_never_decreases_once_full():
 def test_gradient_law_is_the_default_and_unchanged():
     ctrl, _, _ = build_adaptive(PaperConfig())
     assert ctrl.law.name == "gradient" and ctrl.p == ctrl.n_params == 5
+
+
+# -- the physically consistent law ----------------------------------------------------------------
+def _consistent_controller(rpr, theta0):
+    cfg = PaperConfig()
+    from rac.task.objectives import paper_objective
+    return rac.AdaptiveController(rac.PlanarPosition(rpr, "ee"), cfg.circle(), rac.PinocchioRegressor(rpr, base=False),
+                                  K_r=cfg.K_r, Gamma_inv=2.0, gamma=cfg.gamma, lam=cfg.lam,
+                                  objective=paper_objective(cfg.h_r1_center, cfg.h_r1_weight, cfg.h_angle_weight),
+                                  weighting=Constant(), theta_hat0=theta0, law="consistent")
+
+
+def _random_realisable(rng, n_bodies):
+    from rac.controllers.update_laws import _L_PINV
+    return np.concatenate([_L_PINV @ (A @ A.T).ravel() for A in 0.5 * rng.standard_normal((n_bodies, 4, 4))])
+
+
+def test_pseudo_inertia_is_pinocchios(rng):
+    import pinocchio as pin
+
+    from rac.controllers.update_laws import pseudo_inertias, realisability_margin
+    for _ in range(3):
+        pi = pin.Inertia.Random().toDynamicParameters()
+        np.testing.assert_allclose(pseudo_inertias(pi)[0], pin.PseudoInertia.FromDynamicParameters(pi).toMatrix(),
+                                   atol=1e-14)
+    bad = pin.Inertia.Random().toDynamicParameters()
+    bad[0] = -1.0  # negative mass
+    assert realisability_margin(bad)[0] < 0
+
+
+def test_consistent_law_needs_per_link_parameters(rpr):
+    cfg = PaperConfig()
+    with pytest.raises(GainError, match="per-link"):
+        rac.AdaptiveController(rac.PlanarPosition(rpr, "ee"), cfg.circle(), RPRRegressor(), K_r=50.0, Gamma_inv=5.0,
+                               gamma=10.0, lam=-1.0, law="consistent")
+
+
+def test_consistent_law_lyapunov_rate(rpr, rng):
+    """V = ½ρᵀDρ + γ⁻¹ Σ d(J_i‖Ĵ_i) (Bregman divergence of -log det): V̇ = -ρᵀK_rρ, checked against a central
+    difference of V along the closed loop (q̈ from the plant, θ̂̇ from the law)."""
+    from rac.controllers.update_laws import pseudo_inertias
+    plant = rac.PinocchioPlant(rpr)
+    theta = rpr.standard_parameters()
+    th0 = _random_realisable(rng, 3)
+    ctrl = _consistent_controller(rpr, th0)
+    J = pseudo_inertias(theta)
+
+    def V(t, q, qd, th):
+        out = ctrl.evaluate(t, q, qd, th)
+        Jh = pseudo_inertias(th)
+        d = 0.0
+        for Ji, Jhi in zip(J, Jh):
+            # J of a planar arm's link may be singular (flat links): the divergence's J-only terms are constant
+            d += np.linalg.slogdet(Jhi)[1] + np.trace(np.linalg.solve(Jhi, Ji))
+        return 0.5 * out.rho @ plant.mass_matrix(q) @ out.rho + d / 2.0
+
+    for _ in range(3):
+        q = from_paper_q(rng)
+        qd = rng.standard_normal(3)
+        t = 0.7
+        out = ctrl.evaluate(t, q, qd, th0)
+        qdd = plant.acceleration(t, q, qd, out.tau)
+        h = 1e-6
+        Vp = V(t + h, q + h * qd, qd + h * qdd, th0 + h * out.theta_hat_dot)
+        Vm = V(t - h, q - h * qd, qd - h * qdd, th0 - h * out.theta_hat_dot)
+        assert (Vp - Vm) / (2 * h) == pytest.approx(-out.rho @ ctrl.K_r @ out.rho, rel=1e-4, abs=1e-6)
+
+
+def from_paper_q(rng):
+    from rac.robot.rpr import Q0_PAPER, from_paper
+    return from_paper(Q0_PAPER + 0.05 * rng.standard_normal(3))
+
+
+def test_consistent_sampled_step_keeps_every_link_realisable(rpr, rng):
+    """The geodesic step Ĵ⁺ = Ĵ^½ exp(-Tγ Ĵ^½ G Ĵ^½) Ĵ^½: with Ĵ = 1 and G = diag(c) ≻ 0 it is exp(-Tγ c),
+    positive at any T, where the Euclidean step 1 - Tγ c turns negative for Tγ c > 1; and the step is
+    first-order consistent with the continuous rate."""
+    from rac.controllers.update_laws import _L, _L_PINV, pseudo_inertias, realisability_margin
+    th0 = _random_realisable(rng, 3)
+    ctrl = _consistent_controller(rpr, th0)
+    law = ctrl.law
+    c = np.array([1.0, 2.0, 3.0, 4.0])
+    one = np.tile(_L_PINV @ np.eye(4).ravel(), 3)
+    g = np.tile(_L.T @ np.diag(c).ravel(), 3)
+    for dt in (0.1, 1.0, 5.0):
+        J1 = pseudo_inertias(law.estimate_step(one, g, dt))
+        np.testing.assert_allclose(J1[0], np.diag(np.exp(-dt * law.gain * c)), atol=1e-12)
+        euclid = one + dt * law.estimate_rate(one, g)
+        np.testing.assert_allclose(pseudo_inertias(euclid)[0], np.diag(1 - dt * law.gain * c), atol=1e-12)
+    assert (realisability_margin(law.estimate_step(one, g, 5.0)) > 0).all()
+    q, qd = from_paper_q(rng), 3.0 * rng.standard_normal(3)
+    out = ctrl.evaluate(0.5, q, qd, th0)
+    ctrl.step(0.5, q, qd, 1e-7)
+    np.testing.assert_allclose((ctrl.theta_hat - th0) / 1e-7, out.theta_hat_dot, rtol=1e-4,
+                               atol=1e-6 * np.abs(out.theta_hat_dot).max())

@@ -20,8 +20,10 @@ H θ = b whenever the data are exact, so the term is the gradient of ½ θ̃ᵀ 
 * ``"concurrent"`` (:class:`ConcurrentLaw`, Chowdhary & Johnson, IEEE CDC 2010 / IJACSP
   2011): the composite term plus a history stack of filtered pairs (W_j, τ_j) recorded to
   maximise λ_min(Σ W_jᵀW_j): H += k_c Σ W_jᵀW_j.
-* ``"consistent"`` is reserved for the physically consistent law (not implemented yet:
-  :func:`make_law` says so).
+* ``"consistent"`` (:class:`ConsistentLaw`, Lee, Kwon & Park, "Natural adaptive control law for
+  robot manipulators", IROS 2018): the gradient replaced by the natural gradient of the
+  log-det barrier on each link's pseudo-inertia, which keeps every link's estimate
+  physically realisable (see its docstring); no data term.
 
 **The filtered torque equation without q̈** (the momentum form; Slotine & Li 1989 sec. 3).
 With the momentum p = D(q) q̇ (θ-linear: p = P(q, q̇) θ) and Ḋ = C + Cᵀ (eq. (14)), the
@@ -118,6 +120,16 @@ class UpdateLaw(abc.ABC):
     name: ClassVar[str] = "?"
     n_states: int = 0
     signal_names: ClassVar[tuple] = ()
+    #: True: the law replaces the gradient step itself (:meth:`estimate_rate`, :meth:`estimate_step`)
+    replaces_gradient: ClassVar[bool] = False
+
+    def estimate_rate(self, theta_hat: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """θ̂̇ (p,) for g = w² Yᵀ s (p,), for a law that :attr:`replaces_gradient` (else not called)."""
+        raise NotImplementedError
+
+    def estimate_step(self, theta_hat: np.ndarray, g: np.ndarray, dt: float) -> np.ndarray:
+        """θ̂ after a sampled step of dt s, for a law that :attr:`replaces_gradient` (else not called)."""
+        raise NotImplementedError
 
     def bind(self, ctrl) -> None:
         """Size the law for the controller (n joints, p = ``ctrl.n_params``); called once."""
@@ -342,20 +354,135 @@ class ConcurrentLaw(CompositeLaw):
         return H, b, sig
 
 
-def make_law(law) -> UpdateLaw:
-    """An :class:`UpdateLaw` from a name in :data:`LAWS` (default settings) or an instance.
+# -- the physically consistent law -------------------------------------------------------------------
+def _pseudo_inertia_map() -> np.ndarray:
+    """L (16, 10): vec J = L π for one body, π = (m, m c, Ixx, Ixy, Iyy, Ixz, Iyz, Izz) (Pinocchio's order,
+    inertia about the joint frame's origin) and J = [[Σ, m c], [m cᵀ, m]], Σ = ½ tr(I) 1 - I."""
+    L = np.zeros((16, 10))
+    for k in range(10):
+        pi = np.zeros(10)
+        pi[k] = 1.0
+        m, h = pi[0], pi[1:4]
+        Ixx, Ixy, Iyy, Ixz, Iyz, Izz = pi[4:]
+        I = np.array([[Ixx, Ixy, Ixz], [Ixy, Iyy, Iyz], [Ixz, Iyz, Izz]])
+        J = np.zeros((4, 4))
+        J[:3, :3] = 0.5 * np.trace(I) * np.eye(3) - I
+        J[:3, 3] = J[3, :3] = h
+        J[3, 3] = m
+        L[:, k] = J.ravel()
+    return L
+
+
+_L = _pseudo_inertia_map()
+_L_PINV = np.linalg.solve(_L.T @ _L, _L.T)  # (10, 16): π = L⁺ vec J for a symmetric J
+_L_ADJ = _L @ np.linalg.inv(_L.T @ _L)  # (16, 10): vec G with L^T vec G = g, G in the range of L (symmetric)
+
+
+def pseudo_inertias(theta: np.ndarray) -> np.ndarray:
+    """The pseudo-inertia J_i (n_bodies, 4, 4) of each body of standard parameters θ (10 n_bodies,)."""
+    return (np.asarray(theta, dtype=float).reshape(-1, 10) @ _L.T).reshape(-1, 4, 4)
+
+
+def realisability_margin(theta: np.ndarray) -> np.ndarray:
+    """λ_min(J_i) (n_bodies,) of each body's pseudo-inertia: > 0 iff that body's parameters are
+    physically realisable (a positive mass distribution; Wensing, Kim & Slotine, RA-L 2018); its
+    distance from the boundary of the realisable set in the spectral norm (kg m², kg m, kg mixed)."""
+    return np.linalg.eigvalsh(pseudo_inertias(theta))[:, 0]
+
+
+def _sym_fn(J: np.ndarray, f) -> np.ndarray:
+    w, V = np.linalg.eigh(J)
+    return (V * f(w)) @ V.T
+
+
+class ConsistentLaw(UpdateLaw):
+    """The natural-gradient law on pseudo-inertias (Lee, Kwon & Park, IROS 2018): estimates stay realisable.
+
+    The paper's gradient step -Γ⁻¹ w² Yᵀs (eq. (22)) is replaced, body by body, by the natural
+    gradient of the log-det barrier ψ(J) = -log det J on the body's pseudo-inertia J (4 × 4,
+    linear in its 10 standard parameters π: J = L(π)):
+
+        J̇̂_i = -γ Ĵ_i G_i Ĵ_i,    G_i the symmetric 4 × 4 with ⟨G_i, L(δπ)⟩ = (w² Y_iᵀ s)ᵀ δπ,
+
+    γ the scalar Γ⁻¹. **Stability**: with the Bregman divergence of ψ, d(J‖Ĵ) = log det Ĵ -
+    log det J + tr(Ĵ⁻¹ J) - 4, d/dt d(J_i‖Ĵ_i) = tr(Ĵ⁻¹J̇̂Ĵ⁻¹(Ĵ - J)) = -γ ⟨G_i, L(π̃_i)⟩ =
+    -γ w² (Y_iᵀs)ᵀ π̃_i, so V = ½ ρᵀDρ + γ⁻¹ Σ_i d(J_i‖Ĵ_i) has V̇ = -ρᵀK_rρ exactly as
+    Theorem 1's V (``tests/test_update_laws.py`` checks it). d grows without bound as Ĵ
+    approaches the boundary (a singular Ĵ), so along the continuous law every Ĵ_i stays
+    positive definite: every estimate is physically realisable. The σ-term of eq. (23) is not
+    applied (the barrier bounds θ̂ instead).
+
+    **Sampled step**: the geodesic step of the affine-invariant metric ⟨X, J⁻¹XJ⁻¹⟩, of which
+    the law is the gradient flow: Ĵ⁺ = Ĵ^½ exp(-T γ Ĵ^½ G Ĵ^½) Ĵ^½, positive definite for
+    any T in exact arithmetic (first-order consistent with the continuous law); in floating point
+    while the condition number of Ĵ⁺ stays below ~1e15 (a step that makes an estimate grow by
+    e^35 loses it: keep T γ ‖Ĵ^½ G Ĵ^½‖ moderate).
+
+    **Parameterisation**: the controller's regressor must be on the standard parameters, 10 per
+    body (``PinocchioRegressor(robot, base=False)``): realisability is a property of each
+    body's own parameters, which the base parameters (combinations across bodies) do not
+    have. The log-Cholesky parameterisation (Rucker & Wensing 2022; ``pin.LogCholeskyParameters``)
+    would keep the same set by a change of variables; the natural gradient was chosen here
+    because it keeps the standard parameters as the estimate (so Y, τ and metrics are those of
+    the other laws) and has the exact Lyapunov function above, where a gradient in
+    log-Cholesky coordinates has none of the paper's form.
+
+    Signals: ``realisability_margin`` λ_min(Ĵ_i) per body (n_bodies,), > 0 while realisable.
+    """
+
+    name = "consistent"
+    signal_names = ("realisability_margin",)
+    replaces_gradient = True
+
+    def bind(self, ctrl) -> None:
+        super().bind(ctrl)
+        if self.p % 10 or self.p != 10 * ctrl.n:
+            raise GainError(f"law='consistent' needs the per-link parameterisation, 10 standard parameters per "
+                            f"body ({10 * ctrl.n}), got {self.p}: use PinocchioRegressor(robot, base=False)")
+        gi = ctrl.Gamma_inv
+        if np.count_nonzero(gi - gi[0, 0] * np.eye(self.p)):
+            raise GainError("law='consistent' needs a scalar Gamma_inv (γ of the natural gradient)")
+        self.gain = float(gi[0, 0])
+
+    def _G(self, g: np.ndarray) -> np.ndarray:
+        return (g.reshape(-1, 10) @ _L_ADJ.T).reshape(-1, 4, 4)
+
+    def estimate_rate(self, theta_hat: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """θ̂̇ (p,) of the continuous law for g = w² Yᵀ s (p,)."""
+        J = pseudo_inertias(theta_hat)
+        Jd = -self.gain * (J @ self._G(g) @ J)
+        return (Jd.reshape(-1, 16) @ _L_PINV.T).ravel()
+
+    def estimate_step(self, theta_hat: np.ndarray, g: np.ndarray, dt: float) -> np.ndarray:
+        """θ̂ after one sampled step of length dt (the geodesic step of the class docstring)."""
+        out = []
+        for J, G in zip(pseudo_inertias(theta_hat), self._G(g)):
+            R = _sym_fn(J, np.sqrt)
+            J1 = R @ _sym_fn(R @ G @ R * (-dt * self.gain), np.exp) @ R
+            out.append(_L_PINV @ (0.5 * (J1 + J1.T)).ravel())
+        return np.concatenate(out)
+
+    def state_rate(self, t, q, qd, tau, z):
+        return z[:0]
+
+    def data_term(self, t, q, qd, z, theta_hat):
+        return None, None, {"realisability_margin": realisability_margin(theta_hat)}
+
+
+def make_law(law, **options) -> UpdateLaw:
+    """An :class:`UpdateLaw` from a name in :data:`LAWS` (with ``options``: its class's settings) or an instance.
 
     Raises:
-        GainError: an unknown name, or ``"consistent"`` (not implemented yet).
+        GainError: an unknown name, or settings the law does not take.
     """
     if isinstance(law, UpdateLaw):
         return law
-    if law == "gradient":
-        return GradientLaw()
-    if law == "composite":
-        return CompositeLaw()
-    if law == "concurrent":
-        return ConcurrentLaw()
-    if law == "consistent":
-        raise GainError("law='consistent' (the physically consistent law) is not implemented yet")
-    raise GainError(f"law must be one of {', '.join(LAWS)} or a rac.controllers.update_laws.UpdateLaw, got {law!r}")
+    classes = {"gradient": GradientLaw, "composite": CompositeLaw, "concurrent": ConcurrentLaw,
+               "consistent": ConsistentLaw}
+    if law not in classes:
+        raise GainError(f"law must be one of {', '.join(LAWS)} or a rac.controllers.update_laws.UpdateLaw, "
+                        f"got {law!r}")
+    try:
+        return classes[law](**options)
+    except TypeError as exc:
+        raise GainError(f"law {law!r}: {exc}") from None

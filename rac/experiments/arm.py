@@ -96,6 +96,7 @@ class ArmConfig:
         adapt: False freezes θ̂ (non-adaptive).
         theta_bar, sigma0: eq. (23)'s σ-modification (default off).
         law: the update law (:data:`rac.controllers.update_laws.LAWS`; ``"gradient"``, the paper's, by default).
+        law_options: the law's settings (e.g. ``{"k_c": 100.0}``; its class in :mod:`rac.controllers.update_laws`).
         columns: extra regressor columns, a subset of ``("armature", "viscous", "coulomb")``
             (:class:`rac.robot.extra_columns.ExtendedRegressor`; default none: the rigid-body base set).
     Plant (the "true" arm, unknown to the controller):
@@ -138,6 +139,7 @@ class ArmConfig:
     theta_bar: float = float("inf")
     sigma0: float = 0.0
     law: str = "gradient"
+    law_options: dict = field(default_factory=dict)
     columns: tuple = ()
     plant: str = "pinocchio"
     payload: float = 0.0
@@ -306,7 +308,9 @@ def _law_options(cfg: ArmConfig) -> dict:
                                         "version of rac does not have")
         opts["update"] = cfg.update
     if cfg.law != "gradient":
-        opts["law"] = cfg.law
+        from ..controllers.update_laws import make_law
+
+        opts["law"] = make_law(cfg.law, **cfg.law_options)
     if cfg.singular == "damped":
         from ..task import redundancy
 

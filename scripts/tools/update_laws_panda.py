@@ -22,11 +22,16 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0)
     ap.add_argument("--laws", default="gradient,composite,concurrent")
+    ap.add_argument("--kp", type=float, default=1.0)
+    ap.add_argument("--kc", type=float, default=1.0)
+    ap.add_argument("--stack", type=int, default=30)
     ap.add_argument("--noise", type=float, default=0.0, help="white noise on q̇, rad/s (not used yet)")
     args = ap.parse_args()
     for law in args.laws.split(","):
         cfg = ArmConfig("panda", plant="mujoco", rate=1000.0, armature=0.1, damping=0.5, friction=0.05, payload=1.0,
                         theta_scale=0.0, duration=args.duration, law=law, update="implicit",
+                        law_options={} if law == "gradient" else dict(
+                            k_p=args.kp, **({"k_c": args.kc, "stack_size": args.stack} if law == "concurrent" else {})),
                         columns=("armature", "viscous", "coulomb")).resolved()
         ctrl, plant, q0, extras = build(cfg)
         wall = time.perf_counter()

@@ -157,12 +157,12 @@ class AdaptiveController(Controller):
         self.n, self.p, self.n_params = n, p, p
         self.trajectory = trajectory
         self.regressor = regressor
-        self.law = make_law(law)
-        self.law.bind(self)
         self.K_r = gain_matrix(K_r, n, "K_r")
         self.Gamma_inv = gain_matrix(Gamma_inv, p, "Gamma_inv")
         self._neg_Gamma_inv = -self.Gamma_inv
         self._Gamma = np.linalg.inv(self.Gamma_inv)
+        self.law = make_law(law)
+        self.law.bind(self)
         if not (np.isfinite(gamma) and gamma > 0):
             raise GainError(f"gamma must be > 0 (eq. (9)), got {gamma}")
         if not (np.isfinite(lam) and lam != 0):
@@ -297,7 +297,9 @@ class AdaptiveController(Controller):
         rho = w * s  # eq. (20)
         sigma = 0.0
         signals = {"v": refs.v, "a": refs.a, "rho": rho, "w": w, "sigma": sigma, "damping": refs.damping}
-        if self.adapt:
+        if self.adapt and law.replaces_gradient:  # the natural gradient of the consistent law (no σ)
+            thd = law.estimate_rate(th, Y.T @ (w * rho))
+        elif self.adapt:
             sigma = self.sigma(th)
             thd = self._rate(Y.T @ (w * rho), 1.0, sigma, th)
             signals["sigma"] = sigma
@@ -495,7 +497,10 @@ class LawPath:
             law.observe(t, q, qd, z)
         out = ctrl.evaluate(t, q, qd, np.concatenate((th, z)))
         new = th
-        if ctrl.adapt:
+        if ctrl.adapt and law.replaces_gradient:  # the consistent law's own step (the update setting does not apply)
+            new = law.estimate_step(th, out.Y.T @ (out.w * out.rho), dt)
+            out.theta_hat_dot = (new - th) / dt
+        elif ctrl.adapt:
             Y, w, sigma = out.Y, out.w, out.sigma
             s = qd - out.refs.v
             H, b, _ = law.data_term(t, q, qd, z, th)
