@@ -444,6 +444,14 @@ class ConsistentLaw(UpdateLaw):
             raise GainError("law='consistent' needs a scalar Gamma_inv (γ of the natural gradient)")
         self.gain = float(gi[0, 0])
 
+    def check_estimate(self, theta_hat: np.ndarray) -> None:
+        """GainError unless every body of θ̂ (p,) is realisable (J_i ≻ 0): the law starts inside the set."""
+        m = realisability_margin(theta_hat)
+        if not (m > 0).all():
+            k = int(np.argmin(m))
+            raise GainError(f"law='consistent' needs a physically realisable theta_hat0: body {k} has "
+                            f"lambda_min(J) = {m[k]:.3g} <= 0 (for instance a zero or negative mass)")
+
     def _G(self, g: np.ndarray) -> np.ndarray:
         return (g.reshape(-1, 10) @ _L_ADJ.T).reshape(-1, 4, 4)
 

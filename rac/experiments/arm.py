@@ -333,7 +333,12 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
     q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, names.get("q0", "q0"))
     task = make_task(cfg.task, robot, cfg.frame)  # raises NotRedundantError for m >= n
     traj = _path(cfg, task, q0)
-    if cfg.columns:
+    if cfg.law == "consistent":  # per-link parameters (rac.controllers.update_laws.ConsistentLaw)
+        if cfg.columns:
+            raise ExperimentConfigError("law 'consistent' estimates the 10 parameters of each link: it takes no "
+                                        "extra columns (--columns)")
+        reg = PinocchioRegressor(robot, base=False)
+    elif cfg.columns:
         from ..robot.extra_columns import ExtendedRegressor
 
         reg = ExtendedRegressor(robot, extras=tuple(cfg.columns))
@@ -376,14 +381,15 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
     return ctrl, plant, q0, extras
 
 
-def theta_metrics(theta_hat_final: np.ndarray, theta_true: np.ndarray | None) -> dict:
+def theta_metrics(theta_hat_final: np.ndarray, theta_true: np.ndarray | None, consistent: bool | None = None) -> dict:
     """The run block's parameter keys (docs/metrics.md): ``theta_true`` (the plant's θ in the controller's
     parameterisation, or None), ``theta_hat_final``, ``theta_rel_error_final`` ‖θ̂ - θ‖/‖θ‖,
     ``theta_rel_error_max_component_final`` max_i |θ̂_i - θ_i|/|θ_i| over the components with θ_i ≠ 0,
-    and ``physically_consistent``: None (the base parameters of these laws have no per-link meaning)."""
+    and ``physically_consistent`` (``consistent``: whether every link stayed realisable at every sample, for
+    per-link parameters; None for base parameters, which have no per-link meaning)."""
     th = np.asarray(theta_hat_final, dtype=float)
     block = {"theta_true": None, "theta_hat_final": th.tolist(), "theta_rel_error_final": None,
-             "theta_rel_error_max_component_final": None, "physically_consistent": None}
+             "theta_rel_error_max_component_final": None, "physically_consistent": consistent}
     if theta_true is None or np.shape(theta_true) != th.shape:
         return block
     theta = np.asarray(theta_true, dtype=float)
@@ -397,7 +403,7 @@ def theta_metrics(theta_hat_final: np.ndarray, theta_true: np.ndarray | None) ->
 
 
 def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW, n_params: int | None = None,
-                theta_true=None) -> dict:
+                theta_true=None, per_link: bool = False) -> dict:
     """The metrics block of an arm run: the keys of ``rac reproduce``'s ``adaptive`` block
     (without the RPR-specific ``r1_final``, ``q_final_paper``; with ``q_final``) plus
     ``limits`` (:func:`rac.sim.limits.limit_report`, the one limit report) and, for a pose task, the position (m)
@@ -422,7 +428,8 @@ def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW, n_params: int
         "e_rms_last_5s": float(np.sqrt(np.mean(en[last] ** 2))),
         "e_rms_window_s": span,
         "q_final": res.q[-1].tolist(),
-        **theta_metrics(res.theta_hat[-1, :n_params], res.theta_true if theta_true is None else theta_true),
+        **theta_metrics(res.theta_hat[-1, :n_params], res.theta_true if theta_true is None else theta_true,
+                        _stayed_realisable(res.theta_hat[:, :n_params]) if per_link else None),
         "theta_hat_norm_max": float(thn.max()),
         "tau_max": float(np.nanmax(np.abs(res.tau))),
         "lyapunov_initial": float(V[0]) if known else None,
@@ -456,14 +463,23 @@ def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None, on_samp
     return execute(cfg, ctrl, plant, q0, extras, out=out, on_sample=on_sample)
 
 
+def _stayed_realisable(theta_hat: np.ndarray) -> bool:
+    """Every link realisable (pseudo-inertia ≻ 0) at every sample of θ̂ (N, 10 n) (standard parameters)."""
+    from ..controllers.update_laws import realisability_margin
+
+    return bool(all((realisability_margin(th) > 0).all() for th in theta_hat))
+
+
 def _theta_of(ctrl, plant) -> dict:
-    """arm_metrics' ``n_params`` and ``theta_true`` for this controller and plant."""
+    """arm_metrics' ``n_params``, ``theta_true`` and ``per_link`` for this controller and plant."""
     n_params = getattr(ctrl, "n_params", ctrl.p)
+    reg = getattr(ctrl, "regressor", None)
+    per_link = getattr(reg, "base", True) is False and getattr(reg, "transform", None) is None
     try:
         theta = plant.true_parameters(ctrl.regressor)
     except (AttributeError, TypeError, ValueError):
         theta = None
-    return {"n_params": n_params, "theta_true": theta}
+    return {"n_params": n_params, "theta_true": theta, "per_link": per_link}
 
 
 def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str | Path | None = None,

@@ -44,7 +44,8 @@ def run(name: str, law, duration: float) -> dict:
     last = res.t >= res.t[-1] - 5.0
     return {"law": name, "theta_hat_final": th[-1], "theta": theta, "rel_max_final": float(worst[-1]),
             "rel_norm_final": float(np.linalg.norm(th[-1] - theta) / np.linalg.norm(theta)), "t_within_5pct": t5,
-            "e_max": float(en.max()), "t_e_max": float(res.t[int(np.argmax(en))]), "e_rms_last_5s": float(np.sqrt(np.mean(en[last] ** 2))), "wall_s": wall}
+            "e_max": float(en.max()), "t_e_max": float(res.t[int(np.argmax(en))]),
+            "e_rms_last_5s": float(np.sqrt(np.mean(en[last] ** 2))), "wall_s": wall}
 
 
 def main() -> None:

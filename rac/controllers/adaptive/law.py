@@ -191,6 +191,8 @@ class AdaptiveController(Controller):
         check_update(update, inertia_scale)
         self.update, self.inertia_scale, self.inertia = update, inertia_scale, inertia
         self.theta_hat0 = np.zeros(p) if theta_hat0 is None else as_vector(theta_hat0, p, "theta_hat0").copy()
+        if hasattr(self.law, "check_estimate"):
+            self.law.check_estimate(self.theta_hat0)
         if self.law.n_states:  # the law's states follow θ̂ in the adaptive state (rac.controllers.update_laws)
             self.theta_hat0 = np.concatenate((self.theta_hat0, self.law.initial_state()))
             self.p = self.p + self.law.n_states
