@@ -311,3 +311,15 @@ def test_consistent_sampled_step_keeps_every_link_realisable(rpr, rng):
     ctrl.step(0.5, q, qd, 1e-7)
     np.testing.assert_allclose((ctrl.theta_hat - th0) / 1e-7, out.theta_hat_dot, rtol=1e-4,
                                atol=1e-6 * np.abs(out.theta_hat_dot).max())
+
+
+def test_theta_metrics_keys():
+    from rac.experiments.arm import theta_metrics
+    th, theta = np.array([1.1, 2.0, 0.0, -3.3]), np.array([1.0, 2.0, 0.0, -3.0])
+    m = theta_metrics(th, theta)
+    assert m["theta_true"] == theta.tolist() and m["theta_hat_final"] == th.tolist()
+    assert m["theta_rel_error_final"] == pytest.approx(np.sqrt(0.01 + 0.09) / np.sqrt(1 + 4 + 9))
+    assert m["theta_rel_error_max_component_final"] == pytest.approx(0.1)  # θ_3 = 0 is left out
+    assert m["physically_consistent"] is None
+    m = theta_metrics(th, None, consistent=False)
+    assert m["theta_true"] is None and m["theta_rel_error_final"] is None and m["physically_consistent"] is False

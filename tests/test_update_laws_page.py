@@ -58,3 +58,49 @@ def test_rpr_table(row, law):
         g = t.row("gradient")
         assert e_max <= si_value(g[t.header[t.column("max")]]) * 1.001
         assert rms <= si_value(g[t.header[t.column("RMS")]])
+
+
+@pytest.mark.slow
+def test_monte_carlo_first_runs():
+    """The first runs of scripts/tools/consistent_monte_carlo.py (seed 0) give the page's outcome: the
+    Euclidean law loses realisability in every run the page counts as lost, the consistent law in none."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "tools" / "consistent_monte_carlo.py"
+    spec = importlib.util.spec_from_file_location("consistent_monte_carlo", path)
+    mc = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mc)
+    t = table(PAGE, "law", "runs realisable")
+    counts = {law: [int(v) for v in re.search(r"(\d+)\s*/\s*(\d+)", t.row(law)[t.header[t.column(
+        "runs realisable")]]).groups()] for law in ("gradient", "consistent")}
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        theta0 = mc.random_theta(rng, 3)
+        for law in ("gradient", "consistent"):
+            ok, rms, margin = mc.one(law, theta0, 5.0, 1.0)
+            ran, total = counts[law][0], counts[law][1]
+            if ran == total:
+                assert ok, (law, margin)
+            if ran == 0:
+                assert not ok, (law, margin)
+
+
+@pytest.mark.slow
+def test_panda_row():
+    from rac.experiments.arm import ArmConfig, build, execute
+
+    t = table(PAGE, "law", "error at 5 s")
+    row = t.row("concurrent, k_p = 10, k_c = 1000")
+    cfg = ArmConfig("panda", plant="mujoco", rate=1000.0, armature=0.1, damping=0.5, friction=0.05, payload=1.0,
+                    theta_scale=0.0, duration=20.0, law="concurrent", update="implicit",
+                    law_options={"k_p": 10.0, "k_c": 1000.0, "stack_size": 30},
+                    columns=("armature", "viscous", "coulomb")).resolved()
+    ctrl, plant, q0, extras = build(cfg)
+    run = execute(cfg, ctrl, plant, q0, extras)
+    theta = np.asarray(run.metrics["theta_true"])
+    th = run.result.theta_hat[:, :ctrl.n_params]
+    rel = np.linalg.norm(th - theta, axis=1) / np.linalg.norm(theta)
+    for T, col in ((5.0, "error at 5 s"), (10.0, "at 10 s"), (20.0, "at 20 s")):
+        assert rel[int(round(T * 1000))] == pytest.approx(float(row[t.header[t.column(col)]]), abs=0.005)
+    assert run.metrics["e_rms_last_5s"] == pytest.approx(si_value(row[t.header[t.column("RMS")]]), rel=0.2)
