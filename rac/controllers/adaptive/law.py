@@ -443,7 +443,10 @@ class AdaptiveController(Controller):
 
     def lyapunov(self, output: AdaptiveOutput, D: np.ndarray, theta_hat: np.ndarray,
                  theta_true: np.ndarray) -> float:
-        """V of Theorem 1 at a sample (see :mod:`rac.controllers.lyapunov`)."""
+        """V of Theorem 1 at a sample (see :mod:`rac.controllers.lyapunov`); None for a law whose Lyapunov
+        function is another (the Bregman divergence of :class:`~rac.controllers.update_laws.ConsistentLaw`)."""
+        if self.law.replaces_gradient:
+            return None
         return lyapunov(self, D, output, theta_hat, theta_true, self._Gamma)
 
 
