@@ -544,7 +544,7 @@ def _say_once(message: str) -> None:
     if message in _SAID or not native.native_available():
         return
     _SAID.add(message)
-    warnings.warn(message, NativeFallbackWarning, stacklevel=4)
+    warnings.warn(message, NativeFallbackWarning, stacklevel=5)  # at the caller of AdaptiveController(...)
 
 
 def _diagonal(G: np.ndarray):
