@@ -82,11 +82,13 @@ nav:
       - Sampled loops and gains: sampled-loops.md
       - "Update laws: learning the parameters": update-laws.md
       - Conventions: conventions.md
+      - Experiment files and sweeps: experiment-files.md
   - Reproduction:
       - "Section 6: choices and results": section6.md
       - The report of a full run: reproduction.md
   - Equations: equations.md
   - Real arms: real-arms.md
+  - A Franka arm: franka.md
   - Viewer: viewer.md
   - Performance: performance.md
   - Errors & exit statuses: errors.md
@@ -100,6 +102,7 @@ nav:
       - rac.controllers: api/controllers.md
       - rac.analysis: api/analysis.md
       - rac.sim: api/sim.md
+      - rac.hw: api/hw.md
       - rac.experiments: api/experiments.md
       - rac.viz: api/viz.md
       - rac.errors: api/errors.md

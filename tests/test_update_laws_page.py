@@ -94,7 +94,7 @@ def test_panda_row():
     row = t.row("concurrent, k_p = 10, k_c = 1000")
     cfg = ArmConfig("panda", plant="mujoco", rate=1000.0, armature=0.1, damping=0.5, friction=0.05, payload=1.0,
                     theta_scale=0.0, duration=20.0, law="concurrent", update="implicit",
-                    law_options={"k_p": 10.0, "k_c": 1000.0, "stack_size": 30},
+                    law_k_p=10.0, law_k_c=1000.0, law_stack=30,
                     columns=("armature", "viscous", "coulomb")).resolved()
     ctrl, plant, q0, extras = build(cfg)
     run = execute(cfg, ctrl, plant, q0, extras)

@@ -30,8 +30,7 @@ def main() -> None:
     for law in args.laws.split(","):
         cfg = ArmConfig("panda", plant="mujoco", rate=1000.0, armature=0.1, damping=0.5, friction=0.05, payload=1.0,
                         theta_scale=0.0, duration=args.duration, law=law, update="implicit",
-                        law_options={} if law == "gradient" else dict(
-                            k_p=args.kp, **({"k_c": args.kc, "stack_size": args.stack} if law == "concurrent" else {})),
+                        law_k_p=args.kp, law_k_c=args.kc, law_stack=args.stack,
                         columns=("armature", "viscous", "coulomb")).resolved()
         ctrl, plant, q0, extras = build(cfg)
         wall = time.perf_counter()

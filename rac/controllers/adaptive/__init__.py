@@ -10,11 +10,12 @@ checks layers and its sibling modules in :mod:`rac.controllers`; only :mod:`.nat
 the native core ``rac._native``.
 """
 
+from ..update_laws import LAWS
 from .law import AdaptiveController
 from .native import native_available, native_unavailable_reason
 from .output import AdaptiveOutput
 
-__all__ = ["AdaptiveController", "AdaptiveOutput", "native_available", "native_unavailable_reason"]
+__all__ = ["LAWS", "AdaptiveController", "AdaptiveOutput", "native_available", "native_unavailable_reason"]
 
 
 def __getattr__(name):
