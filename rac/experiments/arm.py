@@ -120,7 +120,11 @@ class ArmConfig:
         adapt: False freezes θ̂ (non-adaptive).
         theta_bar, sigma0: eq. (23)'s σ-modification (default off).
         law: the update law of θ̂ (:func:`controller_laws`: ``"gradient"``, the paper's eq. (22),
-            and any law this rac's AdaptiveController adds).
+            and any law this rac's AdaptiveController adds: :data:`rac.controllers.update_laws.LAWS`).
+        law_k_p, law_k_c, law_stack: the composite and concurrent laws' prediction-error weight k_p, stack
+            weight k_c and stack size (:mod:`rac.controllers.update_laws`; λ_f = 10 1/s).
+        columns: extra regressor columns, a subset of ``("armature", "viscous", "coulomb")``
+            (:class:`rac.robot.extra_columns.ExtendedRegressor`; default none: the rigid-body base set).
     Plant (the "true" arm, unknown to the controller):
         plant: ``"pinocchio"`` or ``"mujoco"``.   payload: extra kg at the frame.
         armature (kg m²), damping (N m s/rad; on Pinocchio: viscous friction), friction
@@ -180,6 +184,10 @@ class ArmConfig:
     substeps: int | None = None
     output_period: float = 1e-3
     law: str = "gradient"
+    law_k_p: float = 1.0
+    law_k_c: float = 1.0
+    law_stack: int = 30
+    columns: tuple = ()
     method: str = _sim.DEFAULT_METHOD
     rtol: float = 1e-7
     atol: float = 1e-9
@@ -193,6 +201,11 @@ class ArmConfig:
                               ("singular", ("raise", "damped"))):
             if getattr(self, name) not in allowed:
                 raise ExperimentConfigError(f"{name} = {getattr(self, name)!r}; choose one of {', '.join(allowed)}")
+        from ..robot.extra_columns import EXTRAS
+
+        bad = [c for c in self.columns if c not in EXTRAS]
+        if bad:
+            raise ExperimentConfigError(f"columns {bad}; choose among {', '.join(EXTRAS)}")
         if self.rate is not None and not (np.isfinite(self.rate) and self.rate > 0):
             raise ExperimentConfigError(f"rate must be a sample rate > 0 Hz (or None for the ODE), got {self.rate}")
         if not (np.isfinite(self.duration) and self.duration > 0):
@@ -350,6 +363,13 @@ def _law_options(cfg: ArmConfig) -> dict:
             raise ExperimentConfigError(f"update = {cfg.update!r} needs AdaptiveController(update=...), which this "
                                         "version of rac does not have")
         opts["update"] = cfg.update
+    if cfg.law != "gradient":
+        from ..controllers.update_laws import make_law
+
+        options = {} if cfg.law not in ("composite", "concurrent") else {"k_p": cfg.law_k_p}
+        if cfg.law == "concurrent":
+            options.update(k_c=cfg.law_k_c, stack_size=cfg.law_stack)
+        opts["law"] = make_law(cfg.law, **options)
     if cfg.singular == "damped":
         from ..task import redundancy
 
@@ -381,6 +401,15 @@ def build(cfg: ArmConfig, names: dict | None = None, models=None) -> tuple:
     q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, names.get("q0", "q0"))
     task = make_task(cfg.task, robot, cfg.frame)  # raises NotRedundantError for m >= n
     traj = _path(cfg, task, q0)
+    if cfg.law == "consistent":  # per-link parameters (rac.controllers.update_laws.ConsistentLaw)
+        if cfg.columns:
+            raise ExperimentConfigError("law 'consistent' estimates the 10 parameters of each link: it takes no "
+                                        "extra columns (--columns)")
+        reg = PinocchioRegressor(robot, base=False)
+    elif cfg.columns:
+        from ..robot.extra_columns import ExtendedRegressor
+
+        reg = ExtendedRegressor(robot, extras=tuple(cfg.columns))
     theta_urdf = reg.parameters_of(robot)
     M0 = robot.mass_matrix(q0)
     K_r = cfg.kr * M0
@@ -423,7 +452,29 @@ def build(cfg: ArmConfig, names: dict | None = None, models=None) -> tuple:
     return ctrl, plant, q0, extras
 
 
-def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
+def theta_metrics(theta_hat_final: np.ndarray, theta_true: np.ndarray | None, consistent: bool | None = None) -> dict:
+    """The run block's parameter keys (docs/metrics.md): ``theta_true`` (the plant's θ in the controller's
+    parameterisation, or None), ``theta_hat_final``, ``theta_rel_error_final`` ‖θ̂ - θ‖/‖θ‖,
+    ``theta_rel_error_max_component_final`` max_i |θ̂_i - θ_i|/|θ_i| over the components with θ_i ≠ 0,
+    and ``physically_consistent`` (``consistent``: whether every link stayed realisable at every sample, for
+    per-link parameters; None for base parameters, which have no per-link meaning)."""
+    th = np.asarray(theta_hat_final, dtype=float)
+    block = {"theta_true": None, "theta_hat_final": th.tolist(), "theta_rel_error_final": None,
+             "theta_rel_error_max_component_final": None, "physically_consistent": consistent}
+    if theta_true is None or np.shape(theta_true) != th.shape:
+        return block
+    theta = np.asarray(theta_true, dtype=float)
+    block["theta_true"] = theta.tolist()
+    norm = float(np.linalg.norm(theta))
+    if norm > 0:
+        block["theta_rel_error_final"] = float(np.linalg.norm(th - theta) / norm)
+        nz = np.abs(theta) > 1e-12 * np.abs(theta).max()
+        block["theta_rel_error_max_component_final"] = float(np.max(np.abs(th - theta)[nz] / np.abs(theta[nz])))
+    return block
+
+
+def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW, n_params: int | None = None,
+                theta_true=None, per_link: bool = False) -> dict:
     """The metrics block of an arm run: the keys of ``rac reproduce``'s ``adaptive`` block
     (without the RPR-specific ``r1_final``, ``q_final_paper``; with ``q_final``) plus
     ``limits`` (:func:`rac.sim.limits.limit_report`, the one limit report) and, for a pose task, the position (m)
@@ -432,11 +483,13 @@ def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
     ``e_rms_last_5s`` is over the last ``window`` s, or the whole run if it is shorter;
     ``e_rms_window_s`` is the span it covers (s).
     Lyapunov entries are None where the plant's θ is not in the controller's
-    parameterisation (armature).
+    parameterisation (armature), or V is not recorded (a law with filter states). ``n_params``: the
+    size of θ̂ in ``res.theta_hat`` (the law's states follow it); ``theta_true``: the plant's θ for
+    :func:`theta_metrics` (default ``res.theta_true``).
     """
     en = np.linalg.norm(res.e, axis=1)
     last, span = rms_window(res.t, window)
-    thn = np.linalg.norm(res.theta_hat, axis=1)
+    thn = np.linalg.norm(res.theta_hat[:, :n_params], axis=1)
     V = res.V
     known = not np.isnan(V).all()
     dV = np.diff(V)
@@ -446,8 +499,8 @@ def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW) -> dict:
         "e_rms_last_5s": float(np.sqrt(np.mean(en[last] ** 2))),
         "e_rms_window_s": span,
         "q_final": res.q[-1].tolist(),
-        "theta_hat_final": res.theta_hat[-1].tolist(),
-        "theta_true": None if res.theta_true is None else res.theta_true.tolist(),
+        **theta_metrics(res.theta_hat[-1, :n_params], res.theta_true if theta_true is None else theta_true,
+                        _stayed_realisable(res.theta_hat[:, :n_params]) if per_link else None),
         "theta_hat_norm_max": float(thn.max()),
         "tau_max": float(np.nanmax(np.abs(res.tau))),
         "lyapunov_initial": float(V[0]) if known else None,
@@ -481,6 +534,25 @@ def run_arm(cfg: ArmConfig | None = None, out: str | Path | None = None, on_samp
     return execute(cfg, ctrl, plant, q0, extras, out=out, on_sample=on_sample)
 
 
+def _stayed_realisable(theta_hat: np.ndarray) -> bool:
+    """Every link realisable (pseudo-inertia ≻ 0) at every sample of θ̂ (N, 10 n) (standard parameters)."""
+    from ..controllers.update_laws import realisability_margin
+
+    return bool(all((realisability_margin(th) > 0).all() for th in theta_hat))
+
+
+def _theta_of(ctrl, plant) -> dict:
+    """arm_metrics' ``n_params``, ``theta_true`` and ``per_link`` for this controller and plant."""
+    n_params = getattr(ctrl, "n_params", ctrl.p)
+    reg = getattr(ctrl, "regressor", None)
+    per_link = getattr(reg, "base", True) is False and getattr(reg, "transform", None) is None
+    try:
+        theta = plant.true_parameters(ctrl.regressor)
+    except (AttributeError, TypeError, ValueError):
+        theta = None
+    return {"n_params": n_params, "theta_true": theta, "per_link": per_link}
+
+
 def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str | Path | None = None,
             on_sample=None) -> ArmRun:
     """Run what :func:`build` made (the second half of :func:`run_arm`, for callers that need the
@@ -500,11 +572,11 @@ def execute(cfg: ArmConfig, ctrl, plant, q0: np.ndarray, extras: dict, out: str 
     except KeyboardInterrupt as exc:
         partial = getattr(exc, "partial", None)
         if out is not None and partial is not None and len(partial) > 1:
-            block = arm_metrics(partial)
+            block = arm_metrics(partial, **_theta_of(ctrl, plant))
             block["interrupted"] = {"t": float(partial.t[-1])}
             ArmRun(cfg, partial, block, None, extras).save(out)
         raise
-    block = arm_metrics(res) if res is not None and len(res) > 1 else {}
+    block = arm_metrics(res, **_theta_of(ctrl, plant)) if res is not None and len(res) > 1 else {}
     if block:
         from ..sim.limits import excursions_view
 
