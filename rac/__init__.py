@@ -16,6 +16,7 @@ from .controllers.gains import Gains, shaped_gains
 from .controllers.weighting import Constant, Exponential, PaperWeighting, Power, Saturated, safe_w_max
 from .errors import (
     GainError,
+    MeasurementFaultError,
     NotRedundantError,
     RacError,
     RobotFileNotFoundError,
@@ -31,7 +32,17 @@ from .errors import (
 from .robot import Robot, load_robot
 from .robot.regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor
 from .robot.rpr import RPRRegressor
-from .sim import PinocchioPlant, Plant, PlantWrapper, Sample, SimulationResult, simulate, simulate_sampled
+from .sim import (
+    FaultPolicy,
+    MeasurementGuard,
+    PinocchioPlant,
+    Plant,
+    PlantWrapper,
+    Sample,
+    SimulationResult,
+    simulate,
+    simulate_sampled,
+)
 from .task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective
 from .task.redundancy import Damping
 from .task.tasks import PlanarPosition, Pose, Position, make_task
@@ -49,7 +60,7 @@ __all__ = [
     "RacError", "GainError", "NotRedundantError", "RobotFileNotFoundError", "RobotLoadError", "ShapeError",
     "SimulationDivergedError", "SingularJacobianError", "UnknownFrameError", "UnknownRobotError",
     "UnsupportedModelError", "TrajectoryError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",
-    "PosePath", "Damping", "Gains", "shaped_gains",
+    "PosePath", "Damping", "Gains", "shaped_gains", "FaultPolicy", "MeasurementGuard", "MeasurementFaultError",
 ]
 
 

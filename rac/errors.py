@@ -6,8 +6,44 @@ so ``except ValueError`` keeps working.
 """
 
 
+from typing import NamedTuple
+
+
+class Advice(NamedTuple):
+    """A fix an error message suggests, in the words of the library and of the command line.
+
+    ``rac``'s commands show only the advice whose option they have (``dest``): a hint about
+    ``method='Radau'`` is dropped by a command without ``--method``.
+    """
+
+    dest: str  # the keyword argument / the CLI option's dest ("sigma_width", "method", "duration")
+    api: str  # e.g. "set sigma_width > 0 (e.g. 0.01)"
+    cli: str  # e.g. "set --sigma-width > 0 (e.g. 0.01)"
+
+
 class RacError(Exception):
-    """Base class of all rac errors."""
+    """Base class of all rac errors.
+
+    Attributes:
+        advice: the :class:`Advice` its message ends with (empty by default).
+        plain: the message without the advice (None: no advice).
+    """
+
+    advice: tuple = ()
+    plain: str | None = None
+
+    def advise(self, *advice: Advice) -> "RacError":
+        """This error with ``advice`` appended to its message (as ``; api``); returns self."""
+        if advice:
+            self.plain = str(self) if self.plain is None else self.plain
+            self.advice = tuple(self.advice) + tuple(advice)
+            self.args = (self.plain + "".join(f"; {a.api}" for a in self.advice),) + self.args[1:]
+        return self
+
+
+def with_advice(message: str, advice, dests) -> str:
+    """``message`` followed by the command-line form of the advice whose option is in ``dests``."""
+    return message + "".join(f"; {a.cli}" for a in advice if a.dest in dests)
 
 
 class RobotLoadError(RacError, ValueError):
@@ -152,3 +188,23 @@ class RunFileError(ResultFileError):
 
 class RunFileNotFoundError(RunFileError, FileNotFoundError):
     """A saved run (.npz) does not exist."""
+
+
+class MeasurementFaultError(RacError, ValueError):
+    """A sampled loop's measurement is faulty and the :class:`rac.FaultPolicy` says to stop (:mod:`rac.sim.faults`)."""
+
+
+class NonFiniteMeasurementError(MeasurementFaultError):
+    """q or q̇ measured NaN or inf."""
+
+
+class MeasurementJumpError(MeasurementFaultError):
+    """q moved farther than the policy's ``max_jump`` from its prediction q_prev + T q̇_prev."""
+
+
+class StaleMeasurementError(MeasurementFaultError):
+    """A sample repeats the previous one (q and q̇ identical while q̇ ≠ 0, or its time stamp does not advance)."""
+
+
+class LateMeasurementError(MeasurementFaultError):
+    """A sample came more than (1 + late_tolerance) dt after the previous one."""

@@ -21,7 +21,7 @@ import os
 import sys
 import traceback
 
-from ..errors import RacError, SimulationDivergedError
+from ..errors import RacError, SimulationDivergedError, with_advice
 from .commands import COMMANDS
 
 EXIT_OK = 0
@@ -76,12 +76,29 @@ def _note(exc: BaseException) -> str:
     return f"; {' '.join(str(note).split())}" if note else ""
 
 
+def _options(parser: argparse.ArgumentParser, cmd: str) -> set:
+    """The dests of command ``cmd``'s options."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and cmd in action.choices:
+            return {a.dest for a in action.choices[cmd]._actions}
+    return set()
+
+
+def _advised(exc: RacError, parser, args) -> str:
+    """The error's one line, with its advice in this command's words (advice about options the
+    command lacks is dropped: ``rac simulate`` has no ``--method``)."""
+    if not exc.advice:
+        return _one_line(exc)
+    return _one_line(with_advice(exc.plain, exc.advice, _options(parser, getattr(args, "cmd", ""))))
+
+
 def main(argv=None) -> int:
     """Run ``rac`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     debug = "--debug" in argv
+    parser = build_parser()
     try:
-        args = build_parser().parse_args(argv)
+        args = parser.parse_args(argv)
     except UsageError as exc:
         print(f"rac: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
@@ -98,9 +115,9 @@ def main(argv=None) -> int:
         print("rac: interrupted" + _note(exc), file=sys.stderr)
         return EXIT_INTERRUPTED
     except SimulationDivergedError as exc:
-        error, status, message = exc, EXIT_DIVERGED, "rac: error: " + _one_line(exc)
+        error, status, message = exc, EXIT_DIVERGED, "rac: error: " + _advised(exc, parser, args)
     except RacError as exc:
-        error, status, message = exc, EXIT_USAGE, "rac: error: " + _one_line(exc)
+        error, status, message = exc, EXIT_USAGE, "rac: error: " + _advised(exc, parser, args)
     except OSError as exc:
         error, status, message = exc, EXIT_FAILURE, "rac: error: " + _one_line(exc)
     except Exception as exc:  # a bug: say so in one line, the traceback with --debug

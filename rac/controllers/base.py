@@ -391,8 +391,12 @@ class Controller(abc.ABC):
                             f"{np.abs(a).max():.3g}); q, qd and theta_hat must be finite and physical")
 
     def _check_output(self, t, q, qd, theta_hat, out: ControllerOutput) -> ControllerOutput:
-        """``out`` if τ and θ̂̇ are finite, else NonFiniteError naming the first non-finite signal."""
-        tau, thd = np.asarray(out.tau), np.asarray(out.theta_hat_dot)
+        """``out`` if τ and θ̂̇ are float arrays (n,), (p,) and finite, else ShapeError naming the field
+        (:func:`check_fields`) or NonFiniteError naming the first non-finite signal."""
+        tau, thd = getattr(out, "tau", None), getattr(out, "theta_hat_dot", None)
+        if not (type(tau) is np.ndarray and type(thd) is np.ndarray and tau.shape == (self.n,)
+                and thd.shape == (self.p,) and tau.dtype == np.float64 and thd.dtype == np.float64):
+            check_fields(self, out)  # names the field (raises)
         if math.isfinite(sum(tau.tolist()) + sum(thd.tolist())):
             return out
         what = "tau" if not np.isfinite(tau).all() else "theta_hat_dot"
@@ -466,6 +470,40 @@ class Controller(abc.ABC):
             self.last_output = out
         if self.p:
             self.theta_hat = self._advanced(t, out.theta_hat_dot, dt)
+
+
+def _describe(value) -> str:
+    if isinstance(value, np.ndarray):
+        return f"an array of shape {value.shape} and dtype {value.dtype}"
+    return f"a {type(value).__name__}" + (f" of length {len(value)}" if hasattr(value, "__len__") else "")
+
+
+def check_fields(controller, out, where: str = "evaluate") -> None:
+    """ShapeError unless ``out`` keeps the :class:`ControllerOutput` contract for ``controller``.
+
+    The one check of what a controller returns (the drivers call it on the first output of a run;
+    every wrapped ``evaluate`` calls it when its quick test of τ and θ̂̇ fails): τ a float array
+    (n,), θ̂̇ a float array (p,), x, x_d, e each None or a 1-D float array (all None or none), and
+    ``signals`` a mapping. The message names the controller, the field and the expected shape.
+    """
+    name = f"{type(controller).__name__}.{where}"
+    if not all(hasattr(out, f) for f in ("tau", "theta_hat_dot")):
+        raise ShapeError(f"{name} returned {_describe(out)}; expected a rac.ControllerOutput (tau, theta_hat_dot, ...)")
+    n, p = controller.n, controller.p
+    for field_name, shape in (("tau", (n,)), ("theta_hat_dot", (p,))):
+        v = getattr(out, field_name)
+        if not (isinstance(v, np.ndarray) and v.shape == shape and v.dtype.kind == "f"):
+            raise ShapeError(f"{name} returned {field_name} as {_describe(v)}; expected a float numpy array of "
+                             f"shape {shape} (np.asarray(..., dtype=float))")
+    task = [getattr(out, f, None) for f in ("x", "x_d", "e")]
+    if any(v is not None for v in task):
+        for field_name, v in zip(("x", "x_d", "e"), task):
+            if not (isinstance(v, np.ndarray) and v.ndim == 1 and v.dtype.kind == "f"):
+                raise ShapeError(f"{name} returned {field_name} as {_describe(v)}; expected a 1-D float numpy "
+                                 "array (x, x_d and e are all given or all None)")
+    signals = getattr(out, "signals", {})
+    if not isinstance(signals, Mapping):
+        raise ShapeError(f"{name} returned signals as {_describe(signals)}; expected a mapping name -> value")
 
 
 class ControllerWrapper(Controller):

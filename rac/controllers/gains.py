@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import _checks as chk
-from ..errors import GainError, ShapeError
+from ..errors import ArgumentError, GainError, ShapeError
 from .adaptation import velocity_loop_number
 
 #: default velocity-loop number κ = T λ_max(M⁻¹K_r)
@@ -111,6 +111,27 @@ def adaptation_gain(Y: np.ndarray, M: np.ndarray, k: float, w0: float = 1.0) -> 
     return (k / (2.0 * w0)) ** 2 / lam
 
 
+def _probe(Y, q0: np.ndarray):
+    """The regressor matrix of ``shaped_gains``'s ``Y`` argument (a matrix, a controller or a regressor)."""
+    from .base import Controller
+
+    if Y is None or isinstance(Y, np.ndarray):
+        return Y
+    z = np.zeros_like(q0)
+    if isinstance(Y, Controller):
+        out = Y.evaluate(0.0, q0, z, Y.theta_hat0)
+        if getattr(out, "Y", None) is None:
+            raise ArgumentError(f"Y = {type(Y).__name__}: this controller's output has no regressor Y; give the "
+                                "regressor matrix (n, p) or a regressor object")
+        return out.Y
+    if callable(getattr(Y, "compute", None)):
+        return np.asarray(Y.compute(q0, z, z, z), dtype=float)
+    if isinstance(Y, (list, tuple)):
+        return Y
+    raise ArgumentError(f"Y must be a regressor matrix (n, p), a controller or a regressor object with "
+                        f"compute(q, qd, v, a), got {type(Y).__name__}")
+
+
 @dataclass(frozen=True)
 class Gains:
     """Gains from :func:`shaped_gains`.
@@ -136,7 +157,7 @@ class Gains:
 
 
 @chk.renamed_argument("period", "dt")
-def shaped_gains(robot, q0, dt: float, *, kappa: float = KAPPA, Y: np.ndarray | None = None,
+def shaped_gains(robot, q0, dt: float, *, kappa: float = KAPPA, Y=None,
                  w0: float = 1.0) -> Gains:
     """K_r = (κ/T) M(q0) and, given a probe regressor ``Y``, the Γ⁻¹ of rule 3.
 
@@ -145,10 +166,16 @@ def shaped_gains(robot, q0, dt: float, *, kappa: float = KAPPA, Y: np.ndarray | 
         q0: the configuration the inertia is taken at (n,).
         dt: the control (sample) period T (s).
         kappa: κ in (0, 2).
-        Y: regressor (n, p) at a representative state, e.g. ``ctrl.evaluate(0, q0, 0, θ̂).Y``.
+        Y: the probe, one of: the regressor matrix (n, p) at a representative state, e.g.
+            ``ctrl.evaluate(0, q0, 0, θ̂).Y``; a controller with a regressor (an
+            :class:`~rac.controllers.AdaptiveController`): its Y at t = 0, q0, at rest (the same
+            matrix); or a regressor object (``compute``, e.g. :class:`rac.PinocchioRegressor`): its
+            Y(q0, 0, 0, 0) at rest (the gravity regressor; zero for a planar arm, which then needs
+            the controller's probe).
         w0: w_t at t = 0.
     """
     q0 = robot.check_q(q0, "q0")
+    Y = _probe(Y, q0)
     M = robot.mass_matrix(q0)
     K_r = velocity_gain(M, dt, kappa)
     k = kappa / dt

@@ -9,6 +9,7 @@ through the Controller hooks).
 
 from ..robot.limits import TorqueLimiter
 from .drivers import Sample, simulate, simulate_sampled
+from .faults import FaultPolicy, MeasurementGuard
 from .integrate import DEFAULT_METHOD, METHODS
 from .pinocchio_plant import PinocchioPlant
 from .plant import Plant, PlantWrapper
@@ -24,4 +25,4 @@ def __getattr__(name):  # MuJoCoPlant needs the optional extra `mujoco`: import 
 
 
 __all__ = ["DEFAULT_METHOD", "METHODS", "MuJoCoPlant", "PinocchioPlant", "TorqueLimiter", "Plant", "PlantWrapper",
-           "Sample", "SimulationResult", "simulate", "simulate_sampled"]
+           "Sample", "SimulationResult", "simulate", "simulate_sampled", "FaultPolicy", "MeasurementGuard"]

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import os
 
-from ..errors import IntegratorStalledError, ResourceError
+from ..errors import Advice, IntegratorStalledError, ResourceError
 
 #: the stall monitor compares the time covered by the last WINDOW steps...
 WINDOW = 2000
@@ -58,8 +58,17 @@ def check_memory(controller, duration: float, output_period: float, available: i
     if avail is not None and need > avail:
         raise ResourceError(
             f"duration = {duration:g} s at an output period of {output_period:g} s is {n_samples:.3g} samples; "
-            f"recording them needs about {_gib(need)}, more than the {_gib(avail)} of memory available: shorten the "
-            f"duration or lengthen the output period (rac simulate/reproduce --duration)")
+            f"recording them needs about {_gib(need)}, more than the {_gib(avail)} of memory available"
+        ).advise(Advice("duration", "shorten the duration or lengthen the output period", "shorten --duration"))
+
+
+#: what a stalled integrator's message suggests (a command shows the advice it has options for)
+STALL_ADVICE = (
+    Advice("sigma_width", "for eq. (23)'s jump in sigma set sigma_width > 0 (e.g. 0.01)",
+           "for eq. (23)'s jump in sigma set --sigma-width > 0 (e.g. 0.01)"),
+    Advice("method", "or try method='Radau'", "or try --method Radau"),
+    Advice("rate", "or run the sampled loop (simulate_sampled)", "or run the sampled loop (e.g. --rate 1000)"),
+)
 
 
 def stall_monitor(method: str, t_end: float, max_steps: int):
@@ -88,7 +97,7 @@ def stall_monitor(method: str, t_end: float, max_steps: int):
                 t, f"the {method} integrator's step has collapsed (now {h if h is not None else mean:.2g} s, mean "
                 f"{mean:.2g} s over the last {WINDOW} steps): the remaining {remaining:.3g} s would need about "
                 f"{needed:.2g} more steps, far beyond max_steps = {max_steps}. The closed loop is stiff or "
-                "discontinuous here; for eq. (23)'s jump in sigma set sigma_width > 0 (e.g. 0.01, "
-                "rac reproduce --sigma-width 0.01), or try method='Radau'")
+                "discontinuous here"
+            ).advise(*STALL_ADVICE)
 
     return monitor

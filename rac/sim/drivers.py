@@ -44,11 +44,14 @@ from ..errors import (
     ArgumentError,
     EffortLimitWarning,
     LimitError,
+    MeasurementFaultError,
     NonFiniteError,
     SimulationDivergedError,
     SingularJacobianError,
 )
 from ._guards import check_memory, stall_monitor
+from .contract import check_first
+from .faults import FaultPolicy, sampled_step
 from .integrate import DEFAULT_METHOD, canonical_method, rk4_steps, scipy_solver
 from .limits import limit_report
 from .plant import Plant
@@ -325,7 +328,7 @@ def _run(rec: _Recorder, times: np.ndarray, info: _RunInfo, loop: Callable[[], N
     to there (``partial``, with ``info["complete"]`` False and the reason)."""
     try:
         loop()
-    except SimulationDivergedError as err:
+    except (SimulationDivergedError, MeasurementFaultError) as err:
         err.partial = rec.result(info(False, str(err)))
         raise
     except KeyboardInterrupt as exc:  # keep what was computed; the caller decides what to write
@@ -398,6 +401,7 @@ class _Sampler:
     def __init__(self, controller: Controller, rec: _Recorder, accel, check: _Checks, watch: _PlantWatch,
                  times: np.ndarray):
         self.output, self.rec, self.accel, self.check, self.watch = controller.output, rec, accel, check, watch
+        self.ctrl, self.plant = controller, watch.plant
         self.times, self.last, self.n = times, len(times) - 1, controller.n
 
     def __call__(self, i: int, y: np.ndarray, with_ydot: bool = True):
@@ -406,9 +410,14 @@ class _Sampler:
             self.watch(t)
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
         out = _evaluate(self.output, t, q, qd, th, self.check, y)  # evaluate's values, fast
+        if i == 0:  # the contract boundary, once per run
+            check_first(self.ctrl, out, "output")
         self.rec.record(t, q, qd, th, out)
         if with_ydot:
-            return np.concatenate((qd, self.accel(t, q, qd, out.tau), out.theta_hat_dot))
+            qdd = self.accel(t, q, qd, out.tau)
+            if i == 0:
+                check_first(self.ctrl, plant=self.plant, method="acceleration", value=qdd)
+            return np.concatenate((qd, qdd, out.theta_hat_dot))
         return None
 
 
@@ -571,8 +580,10 @@ def _control_period(dt, period) -> float:
 
 
 def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float, check: _Checks,
-                  rec: _Recorder) -> None:
-    """``controller.step`` at each sample but the last (a pure evaluation), the plant advanced by dt."""
+                  rec: _Recorder, step=None) -> None:
+    """``controller.step`` (or ``step``: the fault guard, :mod:`rac.sim.faults`) at each sample but the last
+    (a pure evaluation), the plant advanced by dt."""
+    step = controller.step if step is None else step
     last = len(times) - 1
     for k, t in enumerate(times):
         check(t, np.concatenate([q, qd, controller.theta_hat]))
@@ -581,13 +592,18 @@ def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float,
             rec.record(t, q, qd, th, _evaluate(controller.evaluate, t, q, qd, th))
             break
         try:
-            tau = controller.step(t, q, qd, dt)
+            tau = step(t, q, qd, dt)
         except SingularJacobianError as exc:
             raise _singular(t, q, exc) from exc
         except NonFiniteError as exc:
             raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
+        if k == 0:  # the contract boundary, once per run
+            check_first(controller, controller.last_output, "step")
         rec.record(t, q, qd, th, controller.last_output)
-        q, qd = plant.advance(t, q, qd, tau, dt)
+        state = plant.advance(t, q, qd, tau, dt)
+        if k == 0:
+            check_first(controller, plant=plant, method="advance", value=state)
+        q, qd = state
         rec.applied(k, plant.last_applied_torque)
 
 
@@ -604,6 +620,8 @@ def simulate_sampled(
     theta_true=None,
     on_sample: Callable[[float, Sample], None] | None = None,
     period: float | None = None,
+    sensor: Callable | None = None,
+    faults: FaultPolicy | None = None,
 ) -> SimulationResult:
     """Simulate a sampled torque loop: ``controller.step`` every control period ``dt`` s, τ held
     (zero-order hold) while the plant advances itself (:meth:`rac.sim.Plant.advance`).
@@ -621,6 +639,11 @@ def simulate_sampled(
             for :func:`simulate`.
         dt: the control period, s (default 1e-3: 1 kHz).
         period: deprecated name of ``dt`` (a DeprecationWarning; removed in the next release).
+        sensor: the measurement model, ``sensor(t, q, qd) -> (t_meas, q_meas, qd_meas)`` (noise, drops,
+            delays); default: the plant's state, exactly.
+        faults: what to do with a faulty measurement (NaN, jump, stale, late):
+            :class:`rac.sim.faults.FaultPolicy` (default with a sensor: raise on every fault). With a
+            sensor or a policy, ``info["faults"]`` counts the faults and the samples held.
 
     ``info["dt"]`` (and, for metrics that read it, ``info["period"]``) is the control period.
 
@@ -630,6 +653,8 @@ def simulate_sampled(
         LimitError: the plant declares a torque-rate limit that its ``advance`` cannot
             apply (:mod:`rac.sim.plant`), or advances by integrating a rate-limited
             plant's acceleration: the limit would be lost.
+        MeasurementFaultError: a fault whose reaction is ``"raise"`` (its subclass names it), with
+            the result up to there as ``partial``.
     """
     dt = _control_period(dt, period)
     n = _joints(controller, plant)
@@ -639,8 +664,13 @@ def simulate_sampled(
     rec = _Recorder(controller, plant, times, theta_true, on_sample, sampled=True)
     controller.reset()
     plant.reset()  # a plant's torque-rate limiter starts afresh
+    step, faults_report = sampled_step(controller, faults, sensor)
     info = _RunInfo({"method": f"sampled {dt:g} s", "period": dt, "dt": dt, "plant_substeps": plant.substeps},
-                    lambda: {"steps_accepted": len(times) - 1})
+                    lambda: {"steps_accepted": len(times) - 1, **_faults_info(faults_report())})
     with warnings.catch_warnings():  # effort excursions are reported in the result, not warned per step
         warnings.simplefilter("ignore", EffortLimitWarning)
-        return _run(rec, times, info, lambda: _sampled_loop(controller, plant, q, qd, times, dt, check, rec))
+        return _run(rec, times, info, lambda: _sampled_loop(controller, plant, q, qd, times, dt, check, rec, step))
+
+
+def _faults_info(report: dict | None) -> dict:
+    return {} if report is None else {"faults": report}
