@@ -23,8 +23,11 @@ def test_known_arm_defaults():
     assert cfg.frame == "panda_hand_tcp" and cfg.locked_joints == ("panda_finger_joint1", "panda_finger_joint2")
     assert len(cfg.q0) == 7
     assert ArmConfig("panda", locked_joints=()).resolved().locked_joints == ()
+    rpr = ArmConfig("rpr").resolved()  # the paper's arm, task, circle and q(0) (section 6.2)
+    assert (rpr.frame, rpr.task, rpr.q0, rpr.radius, rpr.period, rpr.center, rpr.objective) == (
+        "ee", "planar", (0.7, 0.3, -0.7), 0.2, 5.0, (0.63, 0.19), "paper")
     with pytest.raises(ExperimentConfigError, match="give the controlled frame"):
-        ArmConfig("rpr").resolved()
+        ArmConfig("my_arm").resolved()
     with pytest.raises(ExperimentConfigError, match="circle, line, minjerk"):
         ArmConfig("panda", path="spiral")
     with pytest.raises(ExperimentConfigError, match="plant='mujoco'"):
@@ -222,6 +225,8 @@ def test_known_arm_start_configurations_are_well_conditioned():
 
     expected = {"panda": 0.28, "ur5": 0.28, "kinova": 0.19}
     for name, d in KNOWN_ARMS.items():
+        if name == "rpr":  # the paper's planar arm and start (its own tests: tests/test_section6*.py)
+            continue
         robot = load_robot(name, locked_joints=d.locked_joints)
         q0 = np.array(d.q0)
         assert ((q0 > robot.lower_limits) & (q0 < robot.upper_limits)).all()

@@ -154,7 +154,7 @@ def test_one_registry_holds_every_robot_default():
     from rac.robot.registry import KNOWN_ROBOTS, arm_defaults, known_robot
     from rac.viz.meshcat_viewer import default_frame
 
-    assert arm.KNOWN_ARMS == arm_defaults() and set(arm.KNOWN_ARMS) == {"panda", "ur5", "kinova"}
+    assert arm.KNOWN_ARMS == arm_defaults() and set(arm.KNOWN_ARMS) == {"rpr", "panda", "ur5", "kinova"}
     assert tuple(bench.UR5_Q0) == KNOWN_ROBOTS["ur5"].q0 and tuple(bench.PANDA_Q0) == KNOWN_ROBOTS["panda"].q0
     assert known_robot("no-such-robot") is None
     for name in ("rpr", "panda", "ur5"):

@@ -20,6 +20,7 @@ import argparse
 import os
 import sys
 import traceback
+import warnings
 
 from ..errors import RacError, SimulationDivergedError, with_advice
 from .commands import COMMANDS
@@ -103,6 +104,10 @@ def main(argv=None) -> int:
         print(f"rac: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     args.argv = argv
+    # numpy's floating-point warnings would print lines before rac's own one-line error: rac checks
+    # every quantity for NaN/inf itself and names it (NonFiniteError, SimulationDivergedError)
+    warnings.filterwarnings("ignore", message=r"(overflow|invalid value|divide by zero) encountered",
+                            category=RuntimeWarning)
     try:
         return args.func(args)
     except BrokenPipeError:  # `rac ... | head`: the reader left; stop quietly (as Python's docs advise)

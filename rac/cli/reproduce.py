@@ -20,7 +20,7 @@ def add_parser(sub) -> None:
                        "metrics.json, figures, report.md")
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--quick", action="store_true", help="shorten every run (2 s) for a smoke test")
-    p.add_argument("--only", nargs="+", metavar="NAME",
+    p.add_argument("--only", nargs="+", metavar="NAME", choices=EXPERIMENTS,
                    help="run only these experiments: " + ", ".join(EXPERIMENTS) + " (default: all)")
     p.add_argument("--no-figures", dest="no_figures", action="store_true", help="do not write the PNG figures")
     p.add_argument("--duration", type=positive_float, help="simulated time of each run, s (default 10)")

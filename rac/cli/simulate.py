@@ -9,8 +9,9 @@ try:  # the live viewer (--view), where this rac has it
 except ImportError:
     add_view_argument = start_view = None
 
-_TAIL = ("Defaults for the arms rac knows (panda, ur5, kinova): frame, q0, locked fingers; "
-         "`rac simulate panda` alone runs one lap of a 0.1 m circle with theta_hat(0) = 0.8 x the URDF's values.")
+_TAIL = ("Defaults for the arms rac knows (rpr, panda, ur5, kinova): frame, q0, locked fingers; "
+         "`rac simulate panda` alone runs one lap of a 0.1 m circle with theta_hat(0) = 0.8 x the URDF's values; "
+         "`rac simulate rpr` runs the paper's arm on its task, circle and q(0) (section 6.2).")
 
 
 def add_parser(sub) -> None:
@@ -21,25 +22,26 @@ def add_parser(sub) -> None:
     p.add_argument("robot", help="panda, ur5, kinova (defaults known), rpr, another example-robot-data name, "
                    "or a URDF path")
     p.add_argument("--frame", help="controlled frame (default for known arms, e.g. panda_hand_tcp)")
-    p.add_argument("--task", choices=TASKS, default="position")
+    p.add_argument("--task", choices=TASKS, help="default position (rpr: planar, the paper's)")
     p.add_argument("--path", choices=PATHS, default="circle",
                    help="circle (--radius, --period), line or minjerk (--displacement in --move-time)")
     p.add_argument("--lock", nargs="*", help="joints to lock at their neutral position (default for known arms)")
     p.add_argument("--q0", type=finite_float, nargs="*",
                    help="initial joint positions (default: the arm's, else neutral)")
-    p.add_argument("--radius", type=positive_float, default=0.1, help="circle radius, m (default 0.1)")
-    p.add_argument("--period", type=positive_float, default=4.0, help="circle period, s (default 4)")
+    p.add_argument("--radius", type=positive_float, help="circle radius, m (default 0.1; rpr: the paper's 0.2)")
+    p.add_argument("--period", type=positive_float, help="circle period, s (default 4; rpr: the paper's 5)")
     p.add_argument("--displacement", type=finite_float, nargs="+", default=[0.1, 0.0, 0.0],
                    help="line/minjerk: goal - start, m (default 0.1 0 0)")
     p.add_argument("--move-time", dest="move_time", type=positive_float, default=2.0,
                    help="line/minjerk time, s (default 2)")
-    p.add_argument("--duration", type=positive_float, default=4.0, help="simulated time, s (default 4)")
+    p.add_argument("--duration", type=positive_float, help="simulated time, s (default 4; rpr: the paper's 10)")
     p.add_argument("--kr", type=positive_float, default=100.0, help="K_r = kr * M(q0), 1/s (default 100)")
     p.add_argument("--gamma-inv", dest="gamma_inv", type=positive_float, default=0.02,
                    help="Gamma^-1 (scalar, default 0.02)")
     p.add_argument("--gamma", type=positive_float, default=10.0, help="gamma of eq. (9), 1/s (default 10)")
     p.add_argument("--lam", type=nonzero_float, default=-1.0, help="lambda of eq. (9) (default -1)")
-    p.add_argument("--objective", choices=OBJECTIVES, default="quadratic", help="null-space H (default quadratic)")
+    p.add_argument("--objective", choices=OBJECTIVES, help="null-space H (default quadratic; rpr: the paper's H, "
+                   "centred at r1 = 0.6)")
     p.add_argument("--objective-weight", dest="objective_weight", type=positive_float, default=1.0)
     p.add_argument("--theta-scale", dest="theta_scale", type=finite_float, default=0.8,
                    help="theta_hat(0) = scale * the URDF's base parameters (default 0.8; 0: from zero)")
@@ -126,7 +128,7 @@ def run(a) -> int:
     ex, m = run_.extras, run_.metrics
     print(f"{ex['robot']}: {cfg.task} task at {cfg.frame}, n = {ex['n']}, {ex['n_params']} base parameters; "
           f"{cfg.path} path; {cfg.plant} plant, {loop}")
-    if m:
+    if "e_max" in m:  # (a run that failed at its first sample has no metrics)
         V = "" if m["lyapunov_initial"] is None else f"; V {m['lyapunov_initial']:.4g} -> {m['lyapunov_final']:.4g}"
         print(f"|e| max {m['e_max']:.3e}, final {m['e_final']:.3e}, "
               f"RMS over the last {m['e_rms_window_s']:.3g} s {m['e_rms_last_5s']:.3e}"

@@ -452,7 +452,8 @@ class Controller(abc.ABC):
         """NonFiniteError for a non-finite τ; the effort-limit warning (:meth:`_check_effort`)."""
         tau = np.asarray(tau)
         if not math.isfinite(sum(tau.tolist())):  # evaluate() already refuses this; a guard for unwrapped subclasses
-            raise NonFiniteError(f"non-finite torque at t = {t} (theta_hat = {self.theta_hat})")
+            raise NonFiniteError(f"non-finite torque at t = {t:g} (max |theta_hat| = "
+                                 f"{np.abs(self.theta_hat).max() if self.p else 0.0:.3g})")
         self._check_effort(t, tau, stacklevel=stacklevel)
 
     def _advanced(self, t, theta_hat_dot, dt) -> np.ndarray:

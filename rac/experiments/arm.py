@@ -36,7 +36,7 @@ from .. import sim as _sim
 from ..controllers import AdaptiveController
 from ..controllers.saturation import Limited
 from ..controllers.weighting import Constant, PaperWeighting, Saturated, safe_w_max
-from ..errors import RacError, SimulationDivergedError
+from ..errors import Advice, RacError, SimulationDivergedError
 from ..robot import load_robot
 from ..robot.registry import arm_defaults
 from ..robot.regressor import PinocchioRegressor
@@ -55,7 +55,7 @@ KNOWN_ARMS = arm_defaults()
 
 TASKS = ("planar", "position", "pose")
 PATHS = ("circle", "line", "minjerk")
-OBJECTIVES = ("quadratic", "joint-limits", "manipulability", "none")
+OBJECTIVES = ("quadratic", "joint-limits", "manipulability", "paper", "none")
 PLANTS = ("pinocchio", "mujoco")
 UPDATES = ("explicit", "implicit")
 
@@ -71,12 +71,14 @@ class ArmConfig:
         locked_joints: joints locked at their neutral value (default: the arm's, e.g.
             Panda's fingers; ``()`` for none).
         q0: start configuration (default: the arm's, else the neutral one).
-        task: ``"planar"`` (x, y), ``"position"`` (x, y, z) or ``"pose"`` (6-D; needs n > 6).
+        task: ``"planar"`` (x, y), ``"position"`` (x, y, z) or ``"pose"`` (6-D; needs n > 6); default
+            the arm's (``"position"``; the RPR's ``"planar"``).
     Path (starting at the frame's position at q0; a pose path holds its orientation):
-        path: ``"circle"`` (radius, period, in the world x-y plane, centre at -radius along x),
+        path: ``"circle"`` (radius, period, in the world x-y plane, centre at -radius along x or
+            ``center``; defaults 0.1 m, 4 s, and for ``"rpr"`` the paper's circle of section 6.2),
             ``"line"`` (constant speed) or ``"minjerk"`` (rest to rest) to x(q0) +
             ``displacement`` in ``move_time`` s.
-        duration: simulated time, s.
+        duration: simulated time, s (default 4; ``"rpr"``: the paper's 10).
     Gains (eq. (9), eq. (18), eq. (22)):
         kr: K_r = kr M(q0) (the controller's model), 1/s.   gamma_inv: Γ⁻¹ = gamma_inv I.
         gamma, lam: γ and λ of eq. (9).
@@ -113,18 +115,19 @@ class ArmConfig:
     frame: str | None = None
     locked_joints: tuple | None = None
     q0: tuple | None = None
-    task: str = "position"
+    task: str | None = None
     path: str = "circle"
-    radius: float = 0.1
-    period: float = 4.0
+    radius: float | None = None
+    period: float | None = None
+    center: tuple | None = None
     displacement: tuple = (0.1, 0.0, 0.0)
     move_time: float = 2.0
-    duration: float = 4.0
+    duration: float | None = None
     kr: float = 100.0
     gamma_inv: float = 0.02
     gamma: float = 10.0
     lam: float = -1.0
-    objective: str = "quadratic"
+    objective: str | None = None
     objective_weight: float = 1.0
     weighting: str = "paper"
     w_max: float | str | None = "safe"
@@ -147,22 +150,24 @@ class ArmConfig:
     output_period: float = 1e-3
 
     def __post_init__(self):
-        for name, allowed in (("task", TASKS), ("path", PATHS), ("objective", OBJECTIVES), ("plant", PLANTS),
+        for name, allowed in (("task", TASKS + (None,)), ("path", PATHS), ("objective", OBJECTIVES + (None,)), ("plant", PLANTS),
                               ("weighting", ("paper", "constant")), ("update", UPDATES),
                               ("singular", ("raise", "damped"))):
             if getattr(self, name) not in allowed:
                 raise ExperimentConfigError(f"{name} = {getattr(self, name)!r}; choose one of {', '.join(allowed)}")
         if self.rate is not None and not (np.isfinite(self.rate) and self.rate > 0):
             raise ExperimentConfigError(f"rate must be a sample rate > 0 Hz (or None for the ODE), got {self.rate}")
-        if not (np.isfinite(self.duration) and self.duration > 0):
+        if self.duration is not None and not (np.isfinite(self.duration) and self.duration > 0):
             raise ExperimentConfigError(f"duration must be > 0 s, got {self.duration}")
         if isinstance(self.w_max, str) and self.w_max != "safe":
             raise ExperimentConfigError(f"w_max must be 'safe', a number or None, got {self.w_max!r}")
         if self.plant == "pinocchio" and self.friction:
-            raise ExperimentConfigError("friction (Coulomb) needs plant='mujoco'; the Pinocchio plant has viscous "
-                                        "damping only (damping=...)")
+            raise ExperimentConfigError("friction (Coulomb, --friction) needs the MuJoCo plant; the Pinocchio plant "
+                                        "has viscous damping only").advise(
+                Advice("plant", "set plant='mujoco' (or damping=...)", "add --plant mujoco (or use --damping)"))
         if self.torque_rate_limit is not None and self.rate is None:
-            raise ExperimentConfigError("torque_rate_limit needs a sampled loop (set rate, e.g. 1000 Hz)")
+            raise ExperimentConfigError("torque_rate_limit (--torque-rate-limit) needs a sampled loop").advise(
+                Advice("rate", "set rate, e.g. 1000 Hz", "add --rate, e.g. --rate 1000"))
 
     def resolved(self) -> "ArmConfig":
         """This config with the known arm's defaults filled in (frame, q0, locked joints)."""
@@ -173,15 +178,36 @@ class ArmConfig:
             locked = d.locked_joints if locked is None else locked
             q0 = d.q0 if q0 is None else q0
         if frame is None:
-            raise ExperimentConfigError(f"robot {self.robot!r} is not one rac knows ({', '.join(KNOWN_ARMS)}): "
-                                        "give the controlled frame (frame=..., --frame)")
+            _missing_file(self.robot)
+            raise ExperimentConfigError(f"robot {self.robot!r} is not one rac knows ({', '.join(KNOWN_ARMS)})").advise(
+                Advice("frame", "give the controlled frame (frame=...)", "give the controlled frame (--frame NAME)"))
+        own = d is not None and (self.locked_joints is None or tuple(self.locked_joints) == tuple(d.locked_joints))
+        if d is not None and self.q0 is None and not own:
+            q0 = None  # the default q0 is for the arm's own locked joints: build() asks for one
+
+        def default(name, fallback):
+            value = getattr(self, name)
+            return value if value is not None else (getattr(d, name, None) if d is not None and getattr(
+                d, name, None) is not None else fallback)
+
         return replace(self, frame=frame, q0=None if q0 is None else tuple(float(v) for v in q0),
-                       locked_joints=tuple(locked or ()))
+                       locked_joints=tuple(locked or ()), task=default("task", "position"),
+                       radius=default("radius", 0.1), period=default("period", 4.0),
+                       duration=default("duration", 4.0), center=default("center", None),
+                       objective=default("objective", "quadratic"))
 
     def to_dict(self) -> dict:
         d = asdict(self)
         return {k: (list(v) if isinstance(v, tuple) else (None if isinstance(v, float) and not np.isfinite(v) else v))
                 for k, v in d.items()}
+
+
+def _missing_file(robot: str) -> None:
+    """RobotFileNotFoundError for a robot given as a path (it ends in .urdf or has a /) that does not exist."""
+    from ..errors import RobotFileNotFoundError
+
+    if (robot.endswith(".urdf") or "/" in robot) and not Path(robot).exists():
+        raise RobotFileNotFoundError(f"URDF file {robot!r} not found")
 
 
 @dataclass
@@ -246,10 +272,22 @@ def _path(cfg: ArmConfig, task, q0: np.ndarray):
         off = np.zeros(k)
         off[0] = cfg.radius
         plane = None if k == 2 else ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0))
-        pos = Circle(center=tuple(p0 - off), radius=cfg.radius, period=cfg.period, plane=plane)
+        center = p0 - off
+        if cfg.center is not None:  # a given centre (the paper's circle), in the task's k coordinates
+            center = np.zeros(k)
+            c = np.asarray(cfg.center, dtype=float)[:k]
+            center[:c.size] = c
+            if k == 3 and c.size == 2:
+                center[2] = p0[2]
+        pos = Circle(center=tuple(center), radius=cfg.radius, period=cfg.period, plane=plane)
     else:
         disp = np.zeros(k)
-        given = np.asarray(cfg.displacement, dtype=float)[:k]
+        given = np.asarray(cfg.displacement, dtype=float)
+        if given.size > k and np.any(given[k:]):
+            raise ExperimentConfigError(f"displacement (--displacement) {tuple(given.tolist())} has {given.size} "
+                                        f"values but the {cfg.task} task moves in {k} (x, y{', z' if k == 3 else ''})"
+                                        f": give {k}")
+        given = given[:k]
         disp[:given.size] = given
         cls = _need(trajectories, "Line" if cfg.path == "line" else "MinimumJerk", f"path {cfg.path!r}")
         pos = cls(tuple(p0), tuple(p0 + disp), cfg.move_time)
@@ -276,6 +314,10 @@ def _objective(cfg: ArmConfig, task, robot, q0):
         return None
     if cfg.objective == "quadratic":
         return objectives.Quadratic(q0, cfg.objective_weight)
+    if cfg.objective == "paper":  # H of section 6.1 centred at r1 = 0.6 (section 6.3; ERRATA item 6), RPR only
+        if robot.name != "rpr":
+            raise ExperimentConfigError(f"objective 'paper' is the RPR arm's H (section 6.1), not {robot.name}'s")
+        return objectives.paper_objective(0.6, 100.0 * cfg.objective_weight, cfg.objective_weight)
     if cfg.objective == "joint-limits":
         return _need(objectives, "JointLimits", "objective 'joint-limits'").of(robot, cfg.objective_weight)
     return _need(objectives, "Manipulability", "objective 'manipulability'")(task, cfg.objective_weight)
@@ -310,8 +352,22 @@ def build(cfg: ArmConfig, names: dict | None = None) -> tuple:
     """
     cfg = cfg.resolved()
     names = names or {}
-    robot = load_robot(cfg.robot, locked_joints=cfg.locked_joints)
+    robot = load_robot(cfg.robot, locked_joints=cfg.locked_joints)  # unknown joints to lock fail here
+    d = KNOWN_ARMS.get(cfg.robot)
+    if d is not None and cfg.q0 is None:
+        raise ExperimentConfigError(f"the default q0 of {cfg.robot} is for the model with "
+                                    f"{', '.join(d.locked_joints) or 'no joint'} locked (--lock)").advise(
+            Advice("q0", "with other locked joints give the start configuration (q0=...)",
+                   "with other locked joints give the start configuration (--q0 ...)"))
     q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, names.get("q0", "q0"))
+    outside = np.flatnonzero((q0 < robot.lower_limits) | (q0 > robot.upper_limits))
+    if outside.size:  # a start outside the URDF's range is a typo, not an experiment (the run would report it)
+        from ..errors import JointRangeError
+
+        j = int(outside[0])
+        raise JointRangeError(f"{names.get('q0', 'q0')}[{j}] = {q0[j]:g} is outside the range "
+                              f"[{robot.lower_limits[j]:g}, {robot.upper_limits[j]:g}] of joint "
+                              f"{robot.joint_names[j]!r}")
     task = make_task(cfg.task, robot, cfg.frame)  # raises NotRedundantError for m >= n
     traj = _path(cfg, task, q0)
     reg = PinocchioRegressor(robot)

@@ -24,16 +24,29 @@ class KnownRobot:
         q0: a start configuration (model order, rad or m, after locking ``locked_joints``),
             or None where rac has no default start (the robot is not an arm-experiment default).
         locked_joints: joints locked at their neutral value (e.g. Panda's fingers).
+        task: the arm experiment's default task (``"position"``; the RPR's ``"planar"``).
+        objective: the default null-space H (None: ``"quadratic"``; the RPR's: the paper's H).
+        radius, period, duration, center: the default circle (m, s), run length (s) and circle centre
+            (None: the experiments' defaults 0.1 m, 4 s, 4 s, and the centre at x(q0) - radius along x).
     """
 
     frame: str
     q0: tuple | None = None
     locked_joints: tuple = ()
+    task: str = "position"
+    radius: float | None = None
+    period: float | None = None
+    duration: float | None = None
+    center: tuple | None = None
+    objective: str | None = None
 
 
 #: every robot rac knows, by the name ``load_robot`` takes
 KNOWN_ROBOTS: dict[str, KnownRobot] = {
-    "rpr": KnownRobot("ee"),
+    # the paper's arm, task and run (section 6.2): q(0) = (r1, φ1, φ2) = (0.3, 0.7, -0.7) in rac's order
+    # (φ1, r1, φ2) (ERRATA item 1), the circle of radius 0.2 m through (0.83, 0.19), period 5 s, 10 s
+    "rpr": KnownRobot("ee", (0.7, 0.3, -0.7), task="planar", radius=0.2, period=5.0, duration=10.0,
+                      center=(0.63, 0.19), objective="paper"),
     "panda": KnownRobot("panda_hand_tcp", (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8),
                         ("panda_finger_joint1", "panda_finger_joint2")),
     "ur5": KnownRobot("tool0", (0.0, -1.2, 1.5, -1.9, -1.57, 0.0)),
