@@ -150,7 +150,8 @@ class ArmConfig:
     output_period: float = 1e-3
 
     def __post_init__(self):
-        for name, allowed in (("task", TASKS + (None,)), ("path", PATHS), ("objective", OBJECTIVES + (None,)), ("plant", PLANTS),
+        for name, allowed in (("task", TASKS + (None,)), ("path", PATHS), ("objective", OBJECTIVES + (None,)),
+                              ("plant", PLANTS),
                               ("weighting", ("paper", "constant")), ("update", UPDATES),
                               ("singular", ("raise", "damped"))):
             if getattr(self, name) not in allowed:
