@@ -183,11 +183,16 @@ def _run_claims(c: _Claims, m: dict) -> None:
               + ", ".join(f"{v:.2f}" for v in blk["theta_hat_final"]),
               AGREES if th is not None and th > 0.3 * THETA_NORM else DISAGREES,
               "â stays far from the true values (criterion: error above 30 % of ‖a‖)")
-        ours = ad["tau_max"] if ad else None
-        ok = ours is not None and blk["tau_max"] <= 3 * ours
+        ours = _peak(ad) if ad else None
+        pk = blk.get("tau_peak") or {}
+        ok = ours is not None and _peak(blk) <= 3 * ours
+        where = (f" at t = {pk['t'] * 1e3:.3g} ms (τ(0) = |K_D q̇_r(0)| = {pk['tau0']:.3g}, the same for every P; "
+                 f"the {cfg_grid(pk)} output grid shows only {pk['output_grid_max']:.3g})"
+                 if pk and pk["t"] > 0 else " at t = 0 (|K_D q̇_r(0)|)")
         c.add("6.5 case 1, Fig. 8", f"P = 5I ({tag}): the torques are acceptable",
-              f"max |τ| {blk['tau_max']:.3g} (our law: {_g(ours)}) N m", AGREES if ok else DISAGREES,
-              "criterion: within 3 times our law's peak; the peak is at t = 0, |K_D q̇_r(0)|, and grows with λ_s")
+              f"max |τ| {_peak(blk):.3g} N m{where} (our law: {_g(ours)} N m)", AGREES if ok else DISAGREES,
+              "criterion: within 3 times our law's peak; peaks resolved by "
+              + (pk.get("how", "the output grid") if pk else "the output grid") + "; the peak grows with λ_s")
         if blk.get("r1_min") is not None:
             c.add("6.5", f"(implicit) the comparison runs stay in the arm's joint range 0 ≤ r1 ≤ l1 ({tag})",
                   f"r1 from {blk['r1_min']:.3f} to {blk['r1_max']:.3f} m; {blk['joint_limit_violations']} excursions",
@@ -369,12 +374,33 @@ def _lambda_s_note(metrics: dict) -> str:
         return "* Niemeyer–Slotine: only the printed gains were run."
     a2, b2 = ex.get("ns_p200", {}), ex.get("ns_p200_printed", {})
     return (f"* Why λ_s = {a['gains']['lambda_s']:g} besides the printed {b['gains']['lambda_s']:g}: with the printed "
-            f"value the error and parameter claims hold (rows below) but the first torque is "
-            f"{b['tau_max']:.3g} N m with P = 5I and {b2.get('tau_max', float('nan')):.3g} N m with P = 200I "
-            f"(|K_D q̇_r(0)|, q̇(0) = 0), not the \"acceptable\" torques of Fig. 8; with λ_s = "
-            f"{a['gains']['lambda_s']:g} they are {a['tau_max']:.3g} and {a2.get('tau_max', float('nan')):.3g} N m and "
+            f"value the error and parameter claims hold (rows below) but the torque peaks at "
+            f"{_peak(b):.3g} N m{_at(b)} with P = 5I and {_peak(b2):.3g} N m{_at(b2)} with P = 200I "
+            f"(τ(0) = |K_D q̇_r(0)| = {(b.get('tau_peak') or {}).get('tau0', float('nan')):.3g} N m, q̇(0) = 0, does not "
+            f"depend on P; peaks resolved by {(b.get('tau_peak') or {}).get('how', 'the output grid')}), not the "
+            f"\"acceptable\" torques of Fig. 8; with λ_s = "
+            f"{a['gains']['lambda_s']:g} they are {_peak(a):.3g} and {_peak(a2):.3g} N m and "
             f"every other claim still holds. Figs. 6–10 show the λ_s = {a['gains']['lambda_s']:g} runs; both are in "
             f"metrics.json (`ns_p5`, `ns_p200`, `ns_p5_printed`, `ns_p200_printed`).")
+
+
+def _peak(blk: dict) -> float:
+    """The run's torque peak, resolved (``tau_peak``) where the block has it, else the output grid's."""
+    if not blk:
+        return float("nan")
+    pk = blk.get("tau_peak")
+    return pk["value"] if pk else blk.get("tau_max", float("nan"))
+
+
+def _at(blk: dict) -> str:
+    pk = (blk or {}).get("tau_peak")
+    return f" at t = {pk['t'] * 1e3:.2g} ms" if pk else ""
+
+
+def cfg_grid(pk: dict) -> str:
+    """'1 ms' from the peak's ``how``."""
+    how = pk.get("how", "")
+    return how.split("and the ")[-1].split(" output grid")[0] if "and the " in how else "output"
 
 
 def write_report(metrics: dict, path: str | Path, figure_prefix: str = "") -> Path:

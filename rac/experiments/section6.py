@@ -17,8 +17,11 @@ closed-loop run, ``zero_dynamics.npz``, the figures (if matplotlib is installed)
   state error would disappear if the actual parameters are used".
 * ``ns_p5``, ``ns_p200`` (section 6.5): Niemeyer and Slotine's scheme with the printed
   K_D = 50 I and P = 5 I or 200 I, and λ_s = ``ns_lambda_s`` (5). ``ns_p5_printed``,
-  ``ns_p200_printed``: the same with the printed λ_s = 50. With λ_s = 50 the first torque
-  is |K_D q̇_r(0)| ≈ 4.9 kN m (P = 5) and 21 kN m (P = 200), not the "acceptable" torques
+  ``ns_p200_printed``: the same with the printed λ_s = 50. With λ_s = 50, τ(0) = K_D q̇_r(0)
+  ≈ 2.1 kN m (largest component; it does not depend on P) and |τ| peaks within the first
+  millisecond, at ≈ 1.75e4 N m at 0.36 ms (P = 5) and ≈ 1.8e5 N m at 0.13 ms (P = 200),
+  between two samples of the 1 ms output grid (which shows 4.9 and 21 kN m): the blocks'
+  ``tau_peak`` resolves them (:mod:`rac.experiments.peaks`). These are not the "acceptable" torques
   of Fig. 8; λ_s = 5 keeps the error and parameter behaviour the text describes with
   torques of the order of our law's. Both are run and reported; nothing is tuned
   silently. Λ, never given, is γ I (``ns_Lambda``); ẋ_r uses the usual error sign
@@ -41,6 +44,7 @@ from typing import Callable
 import numpy as np
 
 from ..analysis import zero_dynamics as zd
+from .peaks import torque_peak
 from ..controllers import NiemeyerSlotineController
 from ..controllers.weighting import Constant
 from ..errors import RacError, SimulationDivergedError
@@ -201,6 +205,9 @@ def run_experiment(spec: RunSpec, cfg: PaperConfig, *, on_sample=None,
     except (SimulationDivergedError, KeyboardInterrupt) as exc:
         failure, res = exc, getattr(exc, "partial", None)
     block = run_metrics(res, cfg) if res is not None and len(res) > 1 else {}
+    if block and failure is None:  # the torque peak resolved, not read off the output grid
+        block["tau_peak"] = torque_peak(spec.build, res, spec.method or cfg.method, cfg.rtol, cfg.atol,
+                                        cfg.output_period)
     if res is not None:
         # the one limit report, per joint, as rac simulate's blocks (the recorder computes it for every result,
         # partial ones too); limit_excursions: its coarse figures in the old layout (deprecated duplicate)
