@@ -44,7 +44,6 @@ from typing import Callable
 import numpy as np
 
 from ..analysis import zero_dynamics as zd
-from .peaks import torque_peak
 from ..controllers import NiemeyerSlotineController
 from ..controllers.weighting import Constant
 from ..errors import RacError, SimulationDivergedError
@@ -59,6 +58,7 @@ from ..task.tasks import PlanarPosition
 from . import paper as paper_mod
 from .metrics import METRICS_FORMAT
 from .paper import PaperConfig, adaptive_metrics, build_adaptive
+from .peaks import torque_peak
 
 #: closed-loop experiments in the order they run
 RUNS = ("nonadaptive", "nonadaptive_true_theta", "ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed",
