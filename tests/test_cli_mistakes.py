@@ -137,3 +137,21 @@ def test_a_users_controller_returning_a_bad_tau_is_named(driver, length, what):
             getattr(rac, driver)(ctrl, plant, q0, duration=0.01)
     msg = str(err.value)
     assert "_ListTorque" in msg and "tau" in msg and what in msg and "shape (3,)" in msg
+
+
+@pytest.mark.slow
+def test_erratum_10s_sigma_width_0_claim_is_what_the_command_does(tmp_path, capsys):
+    """Erratum 10 says what `rac reproduce --only adaptive --sigma-width 0` does: it stops at t ≈ 0.015 s with
+    the stall guard's message (it once said "more than 500000 integration steps (a few minutes)")."""
+    import re
+    from pathlib import Path
+
+    doc = (Path(__file__).resolve().parents[1] / "docs" / "reproduction.md").read_text()
+    claim = re.search(r"--sigma-width 0` stops at t ≈ ([0-9.]+) s within seconds: \"([^\"]+)\"", doc)
+    assert claim, "erratum 10's claim not found"
+    status = main(["reproduce", "--out", str(tmp_path / "o"), "--only", "adaptive", "--sigma-width", "0",
+                   "--no-figures", "--quiet"])
+    err = capsys.readouterr().err
+    assert status == 3 and claim.group(2) in err
+    t_stop = float(re.search(r"stopped at t = ([0-9.e-]+) s", err).group(1))
+    assert t_stop == pytest.approx(float(claim.group(1)), abs=0.0006)

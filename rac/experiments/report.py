@@ -358,8 +358,8 @@ ERRATA = [
      "With eq. (23)'s jump as printed ‖θ̂‖ reaches 7 within the first 0.03 s and slides on the sphere ‖θ̂‖ = θ̄ "
      "(the integrator's step collapses); rac's default lets σ rise from 0.99 θ̄, which keeps ‖θ̂‖ below 7 and "
      "Theorem 1's bound (0.99 θ̄ = 6.93 > ‖θ‖ = 6.84).", "`tests/test_controller.py::test_sigma_ramp`; "
-     "claims table, ‖θ̂‖ row; `rac reproduce --only adaptive --sigma-width 0` stops at t ≈ 0.015 s with "
-     "\"more than 500000 integration steps\" (a few minutes)"),
+     "claims table, ‖θ̂‖ row; `rac reproduce --only adaptive --sigma-width 0` stops at t ≈ 0.015 s within "
+     "seconds: \"the LSODA integrator's step has collapsed\" (rac's stall guard)"),
     ("Section 6.3's labels", "\"The motion of the joints will approach and stay at the point A1 (as A2 is "
      "the first attractive equilibrium point)\" names two different points for one.",
      "The flow from q(0) ends at the first attractive point in the direction of v_s(q0); this report labels "
