@@ -11,7 +11,13 @@ unless ``--debug``) and an exit status:
 2     a usage error: a bad option, a bad input file or value, an unwritable output
 3     the run diverged or its integrator stalled (partial results are kept)
 130   interrupted (Ctrl-C); partial results are kept, marked incomplete
+143   terminated by SIGTERM (129: SIGHUP); partial results kept as for Ctrl-C
 ====  =====================================================================
+
+SIGTERM and SIGHUP (``kill``, ``timeout``, a closed terminal, a test runner stopping) end rac the
+way Ctrl-C does: :class:`Terminated` is a ``KeyboardInterrupt``, so every command's
+partial-results path runs (files marked ``"complete": false``) and the children it started are
+stopped by their context managers.
 """
 
 from __future__ import annotations
@@ -19,6 +25,8 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import signal
+import threading
 import traceback
 import warnings
 
@@ -30,6 +38,40 @@ EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
+
+
+class Terminated(KeyboardInterrupt):
+    """rac received SIGTERM or SIGHUP (``signum``); handled as Ctrl-C, exit status 128 + signum."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _terminated(signum, frame):
+    raise Terminated(signum)
+
+
+def _catch_termination() -> dict:
+    """Install the SIGTERM/SIGHUP handlers (main thread only); returns the previous ones."""
+    previous = {}
+    if threading.current_thread() is not threading.main_thread():
+        return previous
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            previous[sig] = signal.signal(sig, _terminated)
+    return previous
+
+
+def _run_command(args) -> int:
+    """``args.func(args)`` with SIGTERM/SIGHUP raising :class:`Terminated`; the previous handlers after."""
+    previous = _catch_termination()
+    try:
+        return args.func(args)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 class UsageError(Exception):
@@ -109,7 +151,7 @@ def main(argv=None) -> int:
     warnings.filterwarnings("ignore", message=r"(overflow|invalid value|divide by zero) encountered",
                             category=RuntimeWarning)
     try:
-        return args.func(args)
+        return _run_command(args)
     except BrokenPipeError:  # `rac ... | head`: the reader left; stop quietly (as Python's docs advise)
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
@@ -117,6 +159,9 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as exc:
         if debug:
             traceback.print_exc()
+        if isinstance(exc, Terminated):
+            print(f"rac: terminated ({exc}){_note(exc)}", file=sys.stderr)
+            return 128 + exc.signum
         print("rac: interrupted" + _note(exc), file=sys.stderr)
         return EXIT_INTERRUPTED
     except SimulationDivergedError as exc:
