@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import signal
+import sys
 import threading
 import traceback
 import warnings
