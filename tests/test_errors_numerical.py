@@ -64,7 +64,7 @@ def test_collapsing_step_stops_early_with_the_remedy():
         simulate(ctrl, plant, q0, duration=cfg.duration)
     err = info.value
     assert err.t < 0.05
-    assert "step has collapsed" in err.reason and "sigma_width > 0" in err.reason
+    assert "step has collapsed" in err.reason and "sigma_width > 0" in str(err)  # the remedy: in the message (Advice)
     assert err.partial is not None and 2000 <= err.partial.info["steps_accepted"] <= 2600
     assert isinstance(err, SimulationDivergedError)
     published = _guard("integrator stall")  # after 2 250 steps (t = 0.0147 s, about a second) instead of ...
