@@ -25,6 +25,10 @@ COMMANDS: tuple[tuple[str, str], ...] = (
     ("reproduce", "run the paper's section 6 (zero dynamics, baselines, our law): metrics.json, figures, report.md"),
     ("simulate", "the adaptive law on any arm: a path from its start, on a Pinocchio or MuJoCo plant, continuous "
                  "or sampled"),
+    ("run", "run an experiment file (TOML): what rac simulate writes, plus the resolved experiment.toml that reruns "
+            "it exactly"),
+    ("sweep", "run an experiment file over grids and random draws on Dask (a local cluster by default, or "
+              "--scheduler)"),
     ("view", "replay a saved run (.npz) or a self-motion in meshcat (live or as HTML)"),
     ("bench", "time step/evaluate against rnea (Python and native), the sampled loop end to end, the paper run"),
 )
