@@ -242,13 +242,18 @@ class ArmConfig:
         if d is not None and self.q0 is None and not own:
             q0 = None  # the default q0 is for the arm's own locked joints: build() asks for one
 
-        def default(name, fallback):
+        # the arm's run (circle, duration, H) goes with its own start: with a q0 of the user's, the generic defaults
+        own_run = d is not None and self.q0 is None
+
+        def default(name, fallback, run=True):
             value = getattr(self, name)
-            return value if value is not None else (getattr(d, name, None) if d is not None and getattr(
-                d, name, None) is not None else fallback)
+            if value is not None:
+                return value
+            known = getattr(d, name, None) if d is not None and (own_run or not run) else None
+            return fallback if known is None else known
 
         return replace(self, frame=frame, q0=None if q0 is None else tuple(float(v) for v in q0),
-                       locked_joints=tuple(locked or ()), task=default("task", "position"),
+                       locked_joints=tuple(locked or ()), task=default("task", "position", run=False),
                        radius=default("radius", 0.1), period=default("period", 4.0),
                        duration=default("duration", 4.0), center=default("center", None),
                        objective=default("objective", "quadratic"))
@@ -428,8 +433,9 @@ def build(cfg: ArmConfig, names: dict | None = None, models=None) -> tuple:
             Advice("q0", "with other locked joints give the start configuration (q0=...)",
                    "with other locked joints give the start configuration (--q0 ...)"))
     q0 = robot.neutral() if cfg.q0 is None else robot.check_q(cfg.q0, names.get("q0", "q0"))
-    outside = np.flatnonzero((q0 < robot.lower_limits) | (q0 > robot.upper_limits))
-    if outside.size:  # a start outside the URDF's range is a typo, not an experiment (the run would report it)
+    outside = (np.flatnonzero((q0 < robot.lower_limits) | (q0 > robot.upper_limits))
+               if names.get("q0") == "--q0" else ())  # rac simulate's --q0 only
+    if len(outside):  # on the command line, a start outside the URDF's range is a typo (a script may study one)
         from ..errors import JointRangeError
 
         j = int(outside[0])
