@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 from .errors import (
     GainError,
+    MeasurementFaultError,
     NotRedundantError,
     RacError,
     RobotFileNotFoundError,
@@ -45,7 +46,7 @@ _LAZY = {
                     "rac.robot.regressor"),
     "RPRRegressor": "rac.robot.rpr",
     **dict.fromkeys(("PinocchioPlant", "Plant", "PlantWrapper", "Sample", "SimulationResult", "simulate",
-                     "simulate_sampled"), "rac.sim"),
+                     "simulate_sampled", "FaultPolicy", "MeasurementGuard"), "rac.sim"),
     **dict.fromkeys(("FromFunctions", "JointLimits", "Manipulability", "Quadratic", "Zero", "paper_objective"),
                     "rac.task.objectives"),
     "Damping": "rac.task.redundancy",
@@ -68,6 +69,7 @@ if TYPE_CHECKING:  # what the lazy names are, for type checkers and IDEs
     from .robot.regressor import BaseParameters, PinocchioRegressor, base_parameters, standard_regressor  # noqa: F401
     from .robot.rpr import RPRRegressor  # noqa: F401
     from .sim import PinocchioPlant, Plant, PlantWrapper, Sample, SimulationResult, simulate, simulate_sampled  # noqa: F401
+    from .sim.faults import FaultPolicy, MeasurementGuard  # noqa: F401
     from .task.objectives import FromFunctions, JointLimits, Manipulability, Quadratic, Zero, paper_objective  # noqa: F401
     from .task.redundancy import Damping  # noqa: F401
     from .task.tasks import PlanarPosition, Pose, Position, make_task  # noqa: F401
@@ -83,7 +85,7 @@ __all__ = [
     "RacError", "GainError", "NotRedundantError", "RobotFileNotFoundError", "RobotLoadError", "ShapeError",
     "SimulationDivergedError", "SingularJacobianError", "UnknownFrameError", "UnknownRobotError",
     "UnsupportedModelError", "TrajectoryError", "JointLimits", "Manipulability", "FromFunctions", "Zero", "Line",
-    "PosePath", "Damping", "Gains", "shaped_gains",
+    "PosePath", "Damping", "Gains", "shaped_gains", "FaultPolicy", "MeasurementGuard", "MeasurementFaultError",
 ]
 
 

@@ -12,17 +12,26 @@ unless ``--debug``) and an exit status:
 2     a usage error: a bad option, a bad input file or value, an unwritable output
 3     the run diverged or its integrator stalled (partial results are kept)
 130   interrupted (Ctrl-C); partial results are kept, marked incomplete
+143   terminated by SIGTERM (129: SIGHUP); partial results kept as for Ctrl-C
 ====  =====================================================================
+
+SIGTERM and SIGHUP (``kill``, ``timeout``, a closed terminal, a test runner stopping) end rac the
+way Ctrl-C does: :class:`Terminated` is a ``KeyboardInterrupt``, so every command's
+partial-results path runs (files marked ``"complete": false``) and the children it started are
+stopped by their context managers.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
+import threading
 import traceback
+import warnings
 
-from ..errors import RacError, SimulationDivergedError
+from ..errors import RacError, SimulationDivergedError, with_advice
 from .commands import COMMANDS, module
 
 EXIT_OK = 0
@@ -30,6 +39,40 @@ EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
 EXIT_INTERRUPTED = 130
+
+
+class Terminated(KeyboardInterrupt):
+    """rac received SIGTERM or SIGHUP (``signum``); handled as Ctrl-C, exit status 128 + signum."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+
+
+def _terminated(signum, frame):
+    raise Terminated(signum)
+
+
+def _catch_termination() -> dict:
+    """Install the SIGTERM/SIGHUP handlers (main thread only); returns the previous ones."""
+    previous = {}
+    if threading.current_thread() is not threading.main_thread():
+        return previous
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            previous[sig] = signal.signal(sig, _terminated)
+    return previous
+
+
+def _run_command(args) -> int:
+    """``args.func(args)`` with SIGTERM/SIGHUP raising :class:`Terminated`; the previous handlers after."""
+    previous = _catch_termination()
+    try:
+        return args.func(args)
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 class UsageError(Exception):
@@ -91,18 +134,39 @@ def _note(exc: BaseException) -> str:
     return f"; {' '.join(str(note).split())}" if note else ""
 
 
+def _options(parser: argparse.ArgumentParser, cmd: str) -> set:
+    """The dests of command ``cmd``'s options."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and cmd in action.choices:
+            return {a.dest for a in action.choices[cmd]._actions}
+    return set()
+
+
+def _advised(exc: RacError, parser, args) -> str:
+    """The error's one line, with its advice in this command's words (advice about options the
+    command lacks is dropped: ``rac simulate`` has no ``--method``)."""
+    if not exc.advice:
+        return _one_line(exc)
+    return _one_line(with_advice(exc.plain, exc.advice, _options(parser, getattr(args, "cmd", ""))))
+
+
 def main(argv=None) -> int:
     """Run ``rac`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
     argv = sys.argv[1:] if argv is None else [str(a) for a in argv]
     debug = "--debug" in argv
+    parser = build_parser(_command(argv) or "")
     try:
-        args = build_parser(_command(argv) or "").parse_args(argv)
+        args = parser.parse_args(argv)
     except UsageError as exc:
         print(f"rac: error: {_one_line(exc)}", file=sys.stderr)
         return EXIT_USAGE
     args.argv = argv
+    # numpy's floating-point warnings would print lines before rac's own one-line error: rac checks
+    # every quantity for NaN/inf itself and names it (NonFiniteError, SimulationDivergedError)
+    warnings.filterwarnings("ignore", message=r"(overflow|invalid value|divide by zero) encountered",
+                            category=RuntimeWarning)
     try:
-        return args.func(args)
+        return _run_command(args)
     except BrokenPipeError:  # `rac ... | head`: the reader left; stop quietly (as Python's docs advise)
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
@@ -110,12 +174,15 @@ def main(argv=None) -> int:
     except KeyboardInterrupt as exc:
         if debug:
             traceback.print_exc()
+        if isinstance(exc, Terminated):
+            print(f"rac: terminated ({exc}){_note(exc)}", file=sys.stderr)
+            return 128 + exc.signum
         print("rac: interrupted" + _note(exc), file=sys.stderr)
         return EXIT_INTERRUPTED
     except SimulationDivergedError as exc:
-        error, status, message = exc, EXIT_DIVERGED, "rac: error: " + _one_line(exc)
+        error, status, message = exc, EXIT_DIVERGED, "rac: error: " + _advised(exc, parser, args)
     except RacError as exc:
-        error, status, message = exc, EXIT_USAGE, "rac: error: " + _one_line(exc)
+        error, status, message = exc, EXIT_USAGE, "rac: error: " + _advised(exc, parser, args)
     except OSError as exc:
         error, status, message = exc, EXIT_FAILURE, "rac: error: " + _one_line(exc)
     except Exception as exc:  # a bug: say so in one line, the traceback with --debug

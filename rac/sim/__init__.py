@@ -11,6 +11,7 @@ backend :mod:`rac.sim.native_plant` (the controllers' reach it through the Contr
 from ..robot.limits import TorqueLimiter
 from .disturbances import ConstantTorque, SinusoidalTorque, TorqueSeries, TorqueSum
 from .drivers import Sample, simulate, simulate_sampled
+from .faults import FaultPolicy, MeasurementGuard
 from .integrate import DEFAULT_METHOD, METHODS
 from .pinocchio_plant import PinocchioPlant
 from .plant import Plant, PlantWrapper
@@ -25,6 +26,6 @@ def __getattr__(name):  # MuJoCoPlant needs the optional extra `mujoco`: import 
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["DEFAULT_METHOD", "METHODS", "ConstantTorque", "MuJoCoPlant", "PinocchioPlant", "SinusoidalTorque",
-           "TorqueLimiter", "TorqueSeries", "TorqueSum", "Plant", "PlantWrapper", "Sample", "SimulationResult",
-           "simulate", "simulate_sampled"]
+__all__ = ["DEFAULT_METHOD", "METHODS", "ConstantTorque", "FaultPolicy", "MeasurementGuard", "MuJoCoPlant",
+           "PinocchioPlant", "SinusoidalTorque", "TorqueLimiter", "TorqueSeries", "TorqueSum", "Plant", "PlantWrapper",
+           "Sample", "SimulationResult", "simulate", "simulate_sampled"]

@@ -44,11 +44,14 @@ from ..errors import (
     ArgumentError,
     EffortLimitWarning,
     LimitError,
+    MeasurementFaultError,
     NonFiniteError,
     SimulationDivergedError,
     SingularJacobianError,
 )
 from ._guards import check_memory, stall_monitor
+from .contract import check_first
+from .faults import FaultPolicy, sampled_step
 from .integrate import DEFAULT_METHOD, canonical_method, rk4_steps, scipy_solver
 from .limits import limit_report
 from .plant import Plant
@@ -371,7 +374,7 @@ def _run(rec: _Recorder, times: np.ndarray, info: _RunInfo, loop: Callable[[], N
     to there (``partial``, with ``info["complete"]`` False and the reason)."""
     try:
         loop()
-    except SimulationDivergedError as err:
+    except (SimulationDivergedError, MeasurementFaultError) as err:
         err.partial = rec.result(info(False, str(err)))
         raise
     except KeyboardInterrupt as exc:  # keep what was computed; the caller decides what to write
@@ -444,6 +447,7 @@ class _Sampler:
     def __init__(self, controller: Controller, rec: _Recorder, accel, check: _Checks, watch: _PlantWatch,
                  times: np.ndarray):
         self.output, self.rec, self.accel, self.check, self.watch = controller.output, rec, accel, check, watch
+        self.ctrl, self.plant = controller, watch.plant
         self.times, self.last, self.n = times, len(times) - 1, controller.n
 
     def __call__(self, i: int, y: np.ndarray, with_ydot: bool = True):
@@ -452,9 +456,14 @@ class _Sampler:
             self.watch(t)
         q, qd, th = y[:n], y[n:2 * n], y[2 * n:]
         out = _evaluate(self.output, t, q, qd, th, self.check, y)  # evaluate's values, fast
+        if i == 0:  # the contract boundary, once per run
+            check_first(self.ctrl, out, "output")
         self.rec.record(t, q, qd, th, out)
         if with_ydot:
-            return np.concatenate((qd, self.accel(t, q, qd, out.tau), out.theta_hat_dot))
+            qdd = self.accel(t, q, qd, out.tau)
+            if i == 0:
+                check_first(self.ctrl, plant=self.plant, method="acceleration", value=qdd)
+            return np.concatenate((qd, qdd, out.theta_hat_dot))
         return None
 
 
@@ -665,19 +674,22 @@ class _StateBlock:
 
 
 def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float, every: int, check: _Checks,
-                  rec: _Recorder, stats: dict, measurement=None) -> None:
-    """``controller.step`` at each control sample but the last (a pure evaluation), the plant advanced by dt,
-    both in one call where the controller offers it (:meth:`~rac.controllers.Controller.closed_loop_step`);
-    every ``every``-th sample recorded (see :func:`simulate_sampled` for what runs per sample)."""
+                  rec: _Recorder, stats: dict, measurement=None, step=None) -> None:
+    """``controller.step`` (or ``step``: the measurement guard of :mod:`rac.sim.faults`) at each control sample
+    but the last (a pure evaluation), the plant advanced by dt, both in one call where the controller offers it
+    (:meth:`~rac.controllers.Controller.closed_loop_step`) and no guard stands between them; every ``every``-th
+    sample recorded (see :func:`simulate_sampled` for what runs per sample)."""
     last = len(times) - 1
     per_sample = rec.on_sample is not None  # a callback sees each sample checked, before the next
     size = 1 if per_sample else every * max(1, CHECK_BLOCK // every)
     block = _StateBlock(controller.n, controller.p, size, every, check, times, rec)
     Bq, Bqd, Bth = block.q, block.qd, block.th
-    step, advance, record = controller.step, plant.advance, rec.record_output
+    guarded = measurement is not None or (step is not None and step != controller.step)
+    step = controller.step if step is None else step
+    advance, record = plant.advance, rec.record_output
     applied = rec.applied
     # the fused sample (step + advance in one call), unless a measurement guard stands between them
-    fused = controller.closed_loop_step(plant) if measurement is None else None
+    fused = None if guarded else controller.closed_loop_step(plant)
     stats["fused_step"] = fused is not None
     tl = times.tolist()
     j = 0  # the row of sample k in the block
@@ -704,16 +716,21 @@ def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float,
                     tau = step(t, qm, qdm, dt)
                 else:
                     tau, q_next, qd_next = fused(t, q, qd, dt)
-            except (SingularJacobianError, NonFiniteError, ArgumentError) as exc:
+            except (SingularJacobianError, NonFiniteError, ArgumentError, MeasurementFaultError) as exc:
                 block.flush(j + 1)  # a blown-up state trips the controller first: name the real fault
                 if isinstance(exc, SingularJacobianError):
                     raise _singular(t, q, exc) from exc
                 if isinstance(exc, NonFiniteError):
                     raise SimulationDivergedError(t, f"the controller failed: {exc}") from exc
                 raise
+            if k == 0:  # the contract boundary, once per run (rac.sim.contract)
+                check_first(controller, controller.last_output, "step")
             if out_k:
                 record(k // every, t, Bq[j], Bqd[j], Bth[j], controller.last_output)
-            q, qd = advance(t, q, qd, tau, dt) if fused is None else (q_next, qd_next)
+            state = advance(t, q, qd, tau, dt) if fused is None else (q_next, qd_next)
+            if k == 0:
+                check_first(controller, plant=plant, method="advance", value=state)
+            q, qd = state
             if out_k:
                 applied(k // every, plant.last_applied_torque)
             j += 1
@@ -753,6 +770,8 @@ def simulate_sampled(
     theta_true=None,
     on_sample: Callable[[float, Sample], None] | None = None,
     period: float | None = None,
+    sensor: Callable | None = None,
+    faults: FaultPolicy | None = None,
 ) -> SimulationResult:
     """Simulate a sampled torque loop: ``controller.step`` every control period ``dt`` s, τ held
     (zero-order hold) while the plant advances itself (:meth:`rac.sim.Plant.advance`).
@@ -774,6 +793,11 @@ def simulate_sampled(
             dt, every control sample); the run then ends at the last whole output period.
             Limits, excursions and V are those of the recorded samples.
         period: deprecated name of ``dt`` (a DeprecationWarning; removed in the next release).
+        sensor: the measurement model, ``sensor(t, q, qd) -> (t_meas, q_meas, qd_meas)`` (noise, drops,
+            delays); default: the plant's state, exactly.
+        faults: what to do with a faulty measurement (NaN, jump, stale, late):
+            :class:`rac.sim.faults.FaultPolicy` (default with a sensor: raise on every fault). With a
+            sensor or a policy, ``info["faults"]`` counts the faults and the samples held.
 
     ``info["dt"]`` (and, for metrics that read it, ``info["period"]``) is the control period,
     ``info["output_period"]`` the recorded one; ``info["fused_step"]`` says whether each sample was the
@@ -798,9 +822,9 @@ def simulate_sampled(
     run, vectorised (:func:`rac.sim.limits.limit_report`).
 
     **The measurement guard.** Between the plant's state and the controller there is one
-    per-sample place, marked in ``_sampled_loop``: ``measurement(k, t, q, q̇) -> (q_m, q̇_m)``
-    gives the controller what it measures (default: the plant's state itself, at no cost);
-    handling of NaN, stale or late measurements belongs there.
+    per-sample place, marked in ``_sampled_loop``: with ``sensor`` or ``faults``, the step is
+    :mod:`rac.sim.faults`'s guarded step (the sensor's (t, q, q̇), then the NaN, jump, stale and
+    late tests and the policy's reaction); without them, ``controller.step`` itself, at no cost.
 
     Raises:
         SimulationDivergedError: non-finite state, |q̇| or |θ̂| above the bounds, or a
@@ -809,6 +833,8 @@ def simulate_sampled(
         LimitError: the plant declares a torque-rate limit that its ``advance`` cannot
             apply (:mod:`rac.sim.plant`), or advances by integrating a rate-limited
             plant's acceleration: the limit would be lost.
+        MeasurementFaultError: a fault whose reaction is ``"raise"`` (its subclass names it), with
+            the result up to there as ``partial``.
     """
     dt = _control_period(dt, period)
     n = _joints(controller, plant)
@@ -823,10 +849,16 @@ def simulate_sampled(
     controller.reset()
     plant.reset()  # a plant's torque-rate limiter starts afresh
     stats = {"fused_step": False}
+    step, faults_report = sampled_step(controller, faults, sensor)
     info = _RunInfo({"method": f"sampled {dt:g} s", "period": dt, "dt": dt, "output_period": dt * every,
                      "plant_substeps": plant.substeps},
-                    lambda: {"steps_accepted": len(times) - 1, **stats}, controller)
+                    lambda: {"steps_accepted": len(times) - 1, **stats, **_faults_info(faults_report())},
+                    controller)
     with warnings.catch_warnings():  # effort excursions are reported in the result, not warned per step
         warnings.simplefilter("ignore", EffortLimitWarning)
         return _run(rec, rec.times, info,
-                    lambda: _sampled_loop(controller, plant, q, qd, times, dt, every, check, rec, stats))
+                    lambda: _sampled_loop(controller, plant, q, qd, times, dt, every, check, rec, stats, step=step))
+
+
+def _faults_info(report: dict | None) -> dict:
+    return {} if report is None else {"faults": report}
