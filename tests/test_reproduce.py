@@ -229,10 +229,14 @@ def test_the_numbers_the_docs_publish(tmp_path):
                       figures=False, report=False, save_results=False)
     ex = m["experiments"]
     # the Niemeyer–Slotine runs: first torques, the printed sign's divergence, r1 leaving its range
-    assert ex["ns_p5_printed"]["tau_max"] == pytest.approx(si_value(_ns("ns_p5_printed", "max |τ|")), rel=0.02)
-    assert ex["ns_p200_printed"]["tau_max"] == pytest.approx(si_value(_ns("ns_p200_printed", "max |τ|")), rel=0.03)
-    assert ex["ns_p5"]["tau_max"] == pytest.approx(si_value(_ns("ns_p5", "max |τ|")), rel=0.02)
-    assert ex["ns_p200"]["tau_max"] == pytest.approx(si_value(_ns("ns_p200", "max |τ|")), rel=0.02)
+    # the peaks the page gives are the resolved ones (tau_peak: dense output between the 1 ms samples),
+    # "<peak> at t = <time>": both numbers read from the cell
+    for run, rel in (("ns_p5_printed", 0.02), ("ns_p200_printed", 0.03), ("ns_p5", 0.02), ("ns_p200", 0.02)):
+        cell = _ns(run, "max |τ|")
+        peak, t_peak = si_values(cell)
+        assert ex[run]["tau_peak"]["value"] == pytest.approx(peak, rel=rel), run
+        assert ex[run]["tau_peak"]["t"] == pytest.approx(t_peak, abs=0.02e-3), run
+        assert ex[run]["tau_max"] <= ex[run]["tau_peak"]["value"] * (1 + 1e-9), run  # the grid cannot exceed it
     assert ex["ns_printed_sign"]["diverged"]["t"] == pytest.approx(
         value_after(_ns("ns_printed_sign", "max |τ|"), "diverges at t ="), abs=0.05)
     for run in ("ns_p5", "ns_p200", "ns_p5_printed", "ns_p200_printed"):

@@ -96,8 +96,9 @@ def test_a_caught_signal_stops_the_server(run_file, sig):
     try:
         proc.send_signal(sig)
         code = proc.wait(timeout=STOP)
-        # SIGTERM/SIGHUP: rac closed the server, then died of the signal as before; SIGINT: a clean stop
-        assert code == (0 if sig == signal.SIGINT else -sig), proc.stderr.read()
+        # SIGTERM/SIGHUP: rac closed the server and exits 128 + signum (rac.cli.main.Terminated, the
+        # status a shell shows for a process the signal ended); SIGINT: a clean stop of the viewer
+        assert code == (0 if sig == signal.SIGINT else 128 + sig), proc.stderr.read()
         assert not _alive(server), f"the meshcat server {server} outlived rac"
         assert not _listening(port)
     finally:

@@ -73,8 +73,11 @@ class LiveView:
             if self.hold and self.publisher.failed is None:
                 try:
                     input(f"viewer: {self.viewer.url} stays open; press Enter to close it ")
-                except (EOFError, KeyboardInterrupt):
+                except EOFError:
                     pass
+                except KeyboardInterrupt as exc:  # Ctrl-C closes it; SIGTERM/SIGHUP (main.Terminated) end rac
+                    if getattr(exc, "signum", None) is not None:
+                        raise
         finally:
             self.close()
 

@@ -166,5 +166,8 @@ def _hold(seconds: float | None) -> None:
             print("viewer running; Ctrl-C to stop", flush=True)
             while True:
                 time.sleep(3600)
-    except (KeyboardInterrupt, EOFError):
+    except EOFError:
         pass
+    except KeyboardInterrupt as exc:  # Ctrl-C ends the hold; SIGTERM/SIGHUP (main.Terminated) end rac
+        if getattr(exc, "signum", None) is not None:
+            raise
