@@ -1,6 +1,7 @@
 """`rac reproduce`: all of section 6 on a short run (--quick), the figures, the report, metrics.json's blocks."""
 
 import json
+import re
 import sys
 
 import numpy as np
@@ -256,14 +257,22 @@ def test_the_numbers_the_docs_publish(tmp_path):
     assert ex["ns_p200"]["theta_error_final"] == pytest.approx(value_after(cell, "‖â − a‖ ="), abs=0.1)
     cell = _finds("attractive equilibria")
     centred, printed = cell.split("with the printed 0.8")
-    attractive = si_values(centred.split("attractive at")[1].split("repelling")[0])  # 0.572 and 0.671
+    said = centred.split("attractive at")[1].split("repelling")[0]
+    # "(r1, φ1, φ2) = (0.5723, 1.009, −1.516) (A3 ...), (0.5727, −0.551, 1.516) (A2), and at r1 = 0.671"
+    triples = [tuple(float(x.replace("−", "-")) for x in t)
+               for t in re.findall(r"\(([−\-]?[\d.]+), ([−\-]?[\d.]+), ([−\-]?[\d.]+)\)", said)]
+    assert len(triples) >= 2, said
+    attractive = sorted([t[0] for t in triples] + [value_after(said, "at r1 =")])  # 0.5723 ... 0.671
     repelling = si_values(centred.split("repelling at")[1])  # 0.252 and 1.451
     z = m["zero_dynamics"]
-    att = sorted(round(e["q"]["r1"], 3) for e in z["equilibria"] if e["stable"])
+    stable = [e["q"] for e in z["equilibria"] if e["stable"]]
+    for t in triples:  # each equilibrium the page names in full is one the analysis found attractive
+        assert any(all(abs(q[j] - v) <= 2e-3 for j, v in zip(("r1", "phi1", "phi2"), t)) for q in stable), t
+    att = sorted(round(q["r1"], 3) for q in stable)
     rep = sorted(round(e["q"]["r1"], 3) for e in z["equilibria"] if not e["stable"])
-    assert att[0] == pytest.approx(attractive[0], abs=2e-3) and att[-1] == pytest.approx(attractive[1], abs=2e-3)
+    assert att[0] == pytest.approx(attractive[0], abs=2e-3) and att[-1] == pytest.approx(attractive[-1], abs=2e-3)
     assert rep[0] == pytest.approx(repelling[0], abs=2e-3) and rep[-1] == pytest.approx(repelling[1], abs=2e-3)
-    assert z["flow_from_q0"]["q_final"]["r1"] == pytest.approx(attractive[0], abs=2e-3)
+    assert z["flow_from_q0"]["q_final"]["r1"] == pytest.approx(triples[0][0], abs=2e-3)  # "where the flow settles"
     assert z["by_h_center"]["0.8"]["flow_from_q0"]["q_final"]["r1"] == pytest.approx(
         value_after(printed, "settles at r1 ="), abs=2e-3)
 
