@@ -238,7 +238,7 @@ def _run_claims(c: _Claims, m: dict) -> None:
         ramp = cfg.get("sigma_width", 0.0) > 0
         sig = ""
         if ad.get("sigma_active_s") is not None:
-            sig = f"; σ > 0 for {ad['sigma_active_s']:.3g} s in all, first at t = {_g(ad.get('sigma_first_t'))} s"
+            sig = f"; σ > 0 for {ad['sigma_active_s']:.3g} s in all, first at t = {_g(ad.get('sigma_first_t'))} s on the output grid"
         c.add("6.6, Fig. 13", f"‖θ̂‖ never reaches its maximum value θ̄ = {tb:g}",
               f"max ‖θ̂‖ = {ad['theta_hat_norm_max']:.3f}{sig}",
               PARTLY if below and ramp else AGREES if below else DISAGREES,
@@ -252,7 +252,7 @@ def _run_claims(c: _Claims, m: dict) -> None:
         t_near = ad.get("t_r1_near_center")
         ok = t_near is not None and t_near < 2.0 and abs(ad["r1_final"] - 0.6) < 0.05
         c.add("6.6, Fig. 11", "r1 (initially 0.3 m) converges to 0.6 almost immediately",
-              f"|r1 − {cfg.get('h_r1_center', 0.6):g}| < 0.05 from t = {_g(t_near)} s; r1 at the end "
+              f"|r1 − {cfg.get('h_r1_center', 0.6):g}| < 0.05 from t = {_g(t_near)} s (output grid); r1 at the end "
               f"{ad['r1_final']:.3f} m", AGREES if ok else DISAGREES,
               f"with H centred at {cfg.get('h_r1_center', 0.6):g} (criterion: within 0.05 of 0.6 before t = 2 s)")
         ok = ad["joint_limit_violations"] == 0 and ad["tau_max"] < 1e3
