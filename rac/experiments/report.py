@@ -238,7 +238,8 @@ def _run_claims(c: _Claims, m: dict) -> None:
         ramp = cfg.get("sigma_width", 0.0) > 0
         sig = ""
         if ad.get("sigma_active_s") is not None:
-            sig = f"; σ > 0 for {ad['sigma_active_s']:.3g} s in all, first at t = {_g(ad.get('sigma_first_t'))} s on the output grid"
+            sig = (f"; σ > 0 for {ad['sigma_active_s']:.3g} s in all, first at t = {_g(ad.get('sigma_first_t'))} s "
+                   "on the output grid")
         c.add("6.6, Fig. 13", f"‖θ̂‖ never reaches its maximum value θ̄ = {tb:g}",
               f"max ‖θ̂‖ = {ad['theta_hat_norm_max']:.3f}{sig}",
               PARTLY if below and ramp else AGREES if below else DISAGREES,
