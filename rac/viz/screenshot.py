@@ -75,21 +75,33 @@ def screenshot(url: str, out: str | Path, *, size: tuple[int, int] = (640, 480),
     out.parent.mkdir(parents=True, exist_ok=True)
     if out.exists():
         out.unlink()
+    _, err, code = _run_headless(exe, f"--screenshot={out}", url, size, budget_ms, timeout)
+    if not out.is_file():
+        raise ViewerError(f"{exe} wrote no screenshot of {url} (exit {code}): " + _tail(err))
+    return out
+
+
+def _run_headless(exe: str, action: str, url: str, size: tuple[int, int], budget_ms: int,
+                  timeout: float) -> tuple[bytes, bytes, int]:
+    """Headless Chromium with ``action`` (``--screenshot=...``, ``--dump-dom``) on ``url`` after ``budget_ms``
+    of page time, in a fresh profile: ``(stdout, stderr, exit status)``; ViewerError after ``timeout`` s."""
     with tempfile.TemporaryDirectory(prefix="rac-chromium-") as profile:
         cmd = [exe, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-               f"--virtual-time-budget={int(budget_ms)}", f"--screenshot={out}", url]
+               f"--virtual-time-budget={int(budget_ms)}", action, url]
         # its own process group, so that a hung browser goes away with all its helpers
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **_child_options())
         try:
-            _, err = proc.communicate(timeout=timeout)
+            out, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired as exc:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
             raise ViewerError(f"{exe} took more than {timeout:g} s on {url}") from exc
-    if not out.is_file():
-        tail = err.decode("utf-8", "replace").strip().splitlines()[-5:]
-        raise ViewerError(f"{exe} wrote no screenshot of {url} (exit {proc.returncode}): " + " | ".join(tail))
-    return out
+    return out, err, proc.returncode
+
+
+def _tail(err: bytes) -> str:
+    """The last lines of a browser's stderr, on one line."""
+    return " | ".join(err.decode("utf-8", "replace").strip().splitlines()[-5:])
 
 
 def dump_dom(url: str, *, size: tuple[int, int] = (640, 480), budget_ms: int = 4000, timeout: float = 120.0,
@@ -103,19 +115,9 @@ def dump_dom(url: str, *, size: tuple[int, int] = (640, 480), budget_ms: int = 4
     exe = browser or find_chromium()
     if exe is None:
         raise ViewerError("no Chromium found (install it, e.g. apt-get install chromium, or set RAC_CHROMIUM)")
-    with tempfile.TemporaryDirectory(prefix="rac-chromium-") as profile:
-        cmd = [exe, *FLAGS, f"--user-data-dir={profile}", f"--window-size={size[0]},{size[1]}",
-               f"--virtual-time-budget={int(budget_ms)}", "--dump-dom", url]
-        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, **_child_options())
-        try:
-            out, err = proc.communicate(timeout=timeout)
-        except subprocess.TimeoutExpired as exc:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
-            raise ViewerError(f"{exe} took more than {timeout:g} s on {url}") from exc
-    if proc.returncode != 0 or not out:
-        tail = err.decode("utf-8", "replace").strip().splitlines()[-5:]
-        raise ViewerError(f"{exe} gave no DOM of {url} (exit {proc.returncode}): " + " | ".join(tail))
+    out, err, code = _run_headless(exe, "--dump-dom", url, size, budget_ms, timeout)
+    if code != 0 or not out:
+        raise ViewerError(f"{exe} gave no DOM of {url} (exit {code}): " + _tail(err))
     return out.decode("utf-8", "replace")
 
 
