@@ -16,6 +16,7 @@ import numpy as np
 
 from ..controllers.base import Controller, ControllerOutput
 from ..sim.plant import Plant
+from .bench import _time_us
 
 
 class NullController(Controller):
@@ -61,14 +62,8 @@ class NullPlant(Plant):
 
 
 def _best_per_call(f, calls: int, batches: int = 5) -> float:
-    """Best of ``batches`` batches of ``calls`` calls of f(), s per call."""
-    best = np.inf
-    for _ in range(batches):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            f()
-        best = min(best, (time.perf_counter() - t0) / calls)
-    return best
+    """Best of ``batches`` batches of ``calls`` calls of f(), s per call (:func:`rac.experiments.bench._time_us`)."""
+    return _time_us(f, calls, batches) * 1e-6
 
 
 def driver_overhead_us(robot=None, duration: float = 2.0, dt: float = 1e-3, rounds: int = 5) -> dict:
