@@ -135,14 +135,19 @@ class _Recorder:
             self.signals[k][i] = v
         if self.R_d is not None:
             self.R_d[i] = R if first else self.ctrl.desired_rotation(t, out)
-        V = None
-        if self.theta_true is not None:
-            V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
-            if V is not None:
-                self.signals["V"][i] = V
+        V = self._lyapunov(i, out, q, th)
         self.count = i + 1
         if self.on_sample is not None:
             self.on_sample(t, Sample(i, t, self.q[i], self.qd[i], self.theta_hat[i], out, V))
+
+    def _lyapunov(self, i: int, out: ControllerOutput, q, th) -> float | None:
+        """Theorem 1's V at output sample i (recorded in ``signals["V"]``), or None without the plant's θ."""
+        if self.theta_true is None:
+            return None
+        V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
+        if V is not None:
+            self.signals["V"][i] = V
+        return V
 
     def record_output(self, i: int, t: float, q, qd, th, out: ControllerOutput) -> None:
         """Output sample i of a sampled loop: what the controller returned (τ, x, x_d, e, signals, R_d) and V;
@@ -162,11 +167,7 @@ class _Recorder:
             a[i] = sig[k]
         if self.R_d is not None:
             self.R_d[i] = R if R is not None else self.ctrl.desired_rotation(t, out)
-        V = None
-        if self.theta_true is not None:
-            V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
-            if V is not None:
-                self.signals["V"][i] = V
+        V = self._lyapunov(i, out, q, th)
         self.count = i + 1
         if self.on_sample is not None:
             self._pending = (out, V)
