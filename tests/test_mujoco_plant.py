@@ -164,3 +164,58 @@ def test_enforced_joint_limits_stop_the_joint(panda):
     upper = panda.upper_limits[3]
     assert ends[0] > upper + 0.1
     assert ends[1] < upper + 0.01
+
+
+def test_smooth_friction_is_exactly_the_regressors_law(panda, rng):
+    """friction_model="smooth": the plant's q̈ solves (M + B) q̈ + C q̇ + g = τ - D q̇ - F_c tanh(q̇/ε)
+    (Pinocchio's M, C, g with the payload), so the extended regressor at the plant's own state and
+    acceleration reproduces τ: the identification equation is exact (to round-off, 1e-9 N m)."""
+    from rac.robot.extra_columns import ExtendedRegressor
+
+    f = rng.uniform(0.02, 0.1, 7)
+    plant = MuJoCoPlant(panda, armature=0.1, damping=0.5, friction=f, friction_model="smooth",
+                        payload_mass=1.0, payload_frame="panda_hand_tcp")
+    assert plant.mj_model.dof_frictionloss.max() == 0.0 and plant.describe()["friction_model"] == "smooth"
+    reg = ExtendedRegressor(panda)
+    theta = plant.true_parameters(reg)
+    for speed in (1.0, 0.01):  # well above ε and about ε, where tanh is far from a sign
+        q, qd = panda.random_configuration(rng), speed * rng.standard_normal(7)
+        tau = rng.normal(size=7) * 5.0
+        qdd = plant.acceleration(0.0, q, qd, tau)
+        np.testing.assert_allclose(reg.compute(q, qd, qd, qdd) @ theta, tau, atol=1e-9)
+
+
+def test_frictionloss_is_not_the_smooth_law(panda, rng):
+    """MuJoCo's frictionloss (the default) is a constraint: near q̇ = 0 its force differs from
+    f tanh(q̇/ε) by a large part of f, and it depends on the applied torque, not on q̇ alone."""
+    q, qd = Q0, np.full(7, 0.005)  # ε/2: tanh gives 0.46 f
+    forces = []
+    for tau_shift in (0.0, 0.3):
+        plant = MuJoCoPlant(panda, friction=0.05)
+        plant.acceleration(0.0, q, qd, panda.gravity(q) + tau_shift)
+        forces.append(plant._query.qfrc_constraint.copy())
+    smooth = -0.05 * np.tanh(qd / 0.01)
+    assert np.abs(forces[0] - smooth).max() > 0.1 * 0.05
+    assert np.abs(forces[0] - forces[1]).max() > 0.1 * 0.05
+
+
+def test_smooth_friction_plants_do_not_leak_into_others(panda):
+    """MuJoCo's passive callback is process-wide: the smooth plant sets it around its own calls only,
+    so a plant without friction (built and stepped after it) has none, and the callback is restored."""
+    import mujoco
+
+    q, qd = Q0, np.full(7, 0.3)
+    smooth = MuJoCoPlant(panda, friction=0.05, friction_model="smooth")
+    bare = MuJoCoPlant(panda)
+    tau = panda.gravity(q)
+    M = bare.mass_matrix(q)
+    bias = bare.rigid_body_terms(q, qd)[1]
+    np.testing.assert_allclose(M @ smooth.acceleration(0.0, q, qd, tau),
+                               tau - bias - 0.05 * np.tanh(qd / 0.01), atol=1e-9)
+    smooth.advance(0.0, q, qd, tau, 1e-3)
+    assert mujoco.get_mjcb_passive() is None
+    np.testing.assert_allclose(M @ bare.acceleration(0.0, q, qd, tau), tau - bias, atol=1e-9)
+    with pytest.raises(PlantOptionError, match="friction_model"):
+        MuJoCoPlant(panda, friction_model="stribeck")
+    with pytest.raises(PlantOptionError, match="coulomb_eps"):
+        MuJoCoPlant(panda, friction_model="smooth", coulomb_eps=0.0)

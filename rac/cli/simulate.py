@@ -64,6 +64,9 @@ def add_parser(sub) -> None:
     p.add_argument("--damping", type=nonnegative_float, default=0.0, help="plant joint damping, N m s/rad")
     p.add_argument("--friction", type=nonnegative_float, default=0.0,
                    help="plant Coulomb friction, N m (--plant mujoco)")
+    p.add_argument("--friction-model", choices=["frictionloss", "smooth"], default="frictionloss",
+                   help="how the MuJoCo plant applies it: its frictionloss constraint (default) or "
+                        "f tanh(qdot/0.01), what the coulomb column models")
     p.add_argument("--torque-limits", dest="torque_limits", action="store_true",
                    help="the plant saturates tau at the URDF effort limits")
     p.add_argument("--torque-rate-limit", dest="torque_rate_limit", type=positive_float,
@@ -93,6 +96,7 @@ def _config(a):
         weighting=a.weighting, w_max=w_max, update=a.update, singular=a.singular,
         theta_scale=a.theta_scale, adapt=not a.no_adapt, law=a.law, columns=tuple(a.columns), plant=a.plant,
         payload=a.payload, armature=a.armature, damping=a.damping, friction=a.friction,
+        friction_model=a.friction_model,
         torque_limits=a.torque_limits, torque_rate_limit=a.torque_rate_limit, anti_windup=a.anti_windup,
         rate=a.rate, substeps=a.substeps,
     )

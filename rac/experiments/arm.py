@@ -41,6 +41,7 @@ from ..robot import load_robot
 from ..robot.registry import arm_defaults
 from ..robot.regressor import PinocchioRegressor
 from ..sim import PinocchioPlant, SimulationResult
+from ..sim.mujoco_plant import FRICTION_MODELS
 from ..task.tasks import make_task
 from ..task.trajectories import Circle, FromCallable
 from .metrics import METRICS_FORMAT, RMS_WINDOW, rms_window
@@ -131,6 +132,9 @@ class ArmConfig:
         plant: ``"pinocchio"`` or ``"mujoco"``.   payload: extra kg at the frame.
         armature (kg m²), damping (N m s/rad; on Pinocchio: viscous friction), friction
             (Coulomb, N m; MuJoCo only).
+        friction_model: how the MuJoCo plant applies the Coulomb friction: ``"frictionloss"``
+            (MuJoCo's soft constraint) or ``"smooth"`` (f tanh(q̇/ε), what the Coulomb column models;
+            :data:`rac.sim.mujoco_plant.FRICTION_MODELS`).
         torque_limits: the plant saturates τ at the URDF effort limits.
         torque_rate_limit: N m/s (sampled loops), e.g. 1000 for libfranka.
         anti_windup: with limits, the controller limits its own command the same way and
@@ -180,6 +184,7 @@ class ArmConfig:
     armature: float = 0.0
     damping: float = 0.0
     friction: float = 0.0
+    friction_model: str = "frictionloss"
     torque_limits: bool = False
     torque_rate_limit: float | None = None
     anti_windup: bool = True
@@ -220,6 +225,9 @@ class ArmConfig:
             raise ExperimentConfigError("friction (Coulomb, --friction) needs the MuJoCo plant; the Pinocchio plant "
                                         "has viscous damping only").advise(
                 Advice("plant", "set plant='mujoco' (or damping=...)", "add --plant mujoco (or use --damping)"))
+        if self.friction_model not in FRICTION_MODELS:
+            raise ExperimentConfigError(f"friction_model = {self.friction_model!r}; choose one of "
+                                        f"{', '.join(FRICTION_MODELS)}")
         if self.torque_rate_limit is not None and self.rate is None:
             raise ExperimentConfigError("torque_rate_limit (--torque-rate-limit) needs a sampled loop").advise(
                 Advice("rate", "set rate, e.g. 1000 Hz", "add --rate, e.g. --rate 1000"))
@@ -500,6 +508,7 @@ def build(cfg: ArmConfig, names: dict | None = None, models=None) -> tuple:
         from ..sim.mujoco_plant import MuJoCoPlant
 
         plant = MuJoCoPlant(robot, armature=cfg.armature, damping=cfg.damping, friction=cfg.friction,
+                            friction_model=cfg.friction_model,
                             payload_mass=cfg.payload, payload_frame=cfg.frame, **substeps, **limits)
         extras["plant"] = plant.describe()
     else:

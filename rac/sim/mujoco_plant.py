@@ -27,11 +27,31 @@ states must agree to ``check_rtol`` (relative to the largest entry), else
 The plant steps MuJoCo at its own sub-period dt / ``substeps`` under the held τ
 (written to ``qfrc_applied``). Its dynamics:
 
-    (M(q) + B) q̈ + C(q, q̇) q̇ + g(q) = sat(τ) - D q̇ - τ_f,   |τ_f,i| ≤ f_i (Coulomb)
+    (M(q) + B) q̈ + C(q, q̇) q̇ + g(q) = sat(τ) - D q̇ - τ_f
 
-MuJoCo's Coulomb friction is a soft constraint (its default solver impedance): under a
-net torque below f a joint at rest creeps rather than sticks (Panda, f = 0.5 N m, net
-0.2 N m: about 0.02 rad in 0.5 s, against 3.6 rad without friction).
+with the Coulomb torque τ_f by ``friction_model``:
+
+* ``"frictionloss"`` (default): MuJoCo's ``frictionloss``, a soft constraint with
+  |τ_f,i| ≤ f_i solved at each step (MuJoCo computation docs, "Constraint model",
+  friction loss; its default solver impedance). Under a net torque below f a joint at rest
+  creeps rather than sticks (Panda, f = 0.5 N m, net 0.2 N m: about 0.02 rad in 0.5 s,
+  against 3.6 rad without friction). τ_f is not a function of q̇ alone (it depends on the
+  other forces through the solver), so no regressor column reproduces it exactly: near
+  q̇_i = 0 it differs from f_i tanh(q̇_i/ε) (measured on the Panda identification run of
+  docs/update-laws.md: RMS 0.0055 N m, 11 % of f = 0.05 N m, on the moving joints).
+* ``"smooth"``: τ_f,i = f_i tanh(q̇_i/ε) (ε = ``coulomb_eps``, default
+  :data:`rac.robot.extra_columns.COULOMB_EPS` = 0.01 rad/s), the law the Coulomb column of
+  :class:`rac.robot.extra_columns.ExtendedRegressor` models, applied as a generalised
+  force inside every stage of MuJoCo's integrator (a ``mjcb_passive`` callback adding to
+  ``qfrc_passive``), so that the regressor is exact for this plant. A smooth function of
+  the state: no stiction (a joint under a net torque below f slides at ~ε). MuJoCo's
+  passive callback is process-wide: the plant sets it around its own ``mj_step`` and
+  ``mj_forward`` calls and restores the previous one after (so other models, compiled or
+  stepped between, do not see it; do not step two such plants from two threads at once).
+
+The armature enters MuJoCo's M as B = diag(b) (``dof_armature``, added by ``mj_crb``) and the
+viscous damping as -D q̇ in ``qfrc_passive``, both exactly as the regressor's columns
+(``tests/test_mujoco_plant.py`` checks q̈ against Pinocchio's ABA with the same terms).
 
 Requires the optional extra ``mujoco`` (``pip install rac[mujoco]``).
 """
@@ -52,6 +72,24 @@ from .plant import Plant, rate_limited
 
 #: MuJoCo integrators by name (MuJoCo's ``mjtIntegrator``)
 INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
+
+#: the plant's Coulomb friction models (``friction_model``, module docstring)
+FRICTION_MODELS = ("frictionloss", "smooth")
+
+
+
+def _smooth_coulomb(vadr: np.ndarray, f: np.ndarray, eps: float, identity: bool):
+    """MuJoCo's mjcb_passive for a plant with smooth friction: qfrc_passive -= f tanh(q̇/ε) on its dofs.
+
+    MuJoCo calls it at the end of ``mj_passive``, so in every stage of every integrator."""
+    if identity:
+        def passive(m, d):
+            d.qfrc_passive[:] -= f * np.tanh(d.qvel / eps)
+    else:
+        def passive(m, d):
+            d.qfrc_passive[vadr] -= f * np.tanh(d.qvel[vadr] / eps)
+    return passive
+
 
 #: the default integrator and MuJoCo steps per control period, chosen by measurement
 #: (scripts/tools/mujoco_substeps.py, docs/performance.md): on the Panda 1 kHz run, one RK4 step
@@ -135,7 +173,11 @@ class MuJoCoPlant(Plant):
         robot: the robot whose URDF is compiled (its locked joints stay locked).
         armature: rotor inertia per joint (n,) or scalar, kg m².
         damping: joint viscous damping (n,) or scalar, N m s/rad.
-        friction: Coulomb friction torque (n,) or scalar, N m (MuJoCo ``frictionloss``).
+        friction: Coulomb friction torque f (n,) or scalar, N m.
+        friction_model: how the plant applies it, one of :data:`FRICTION_MODELS` (module docstring):
+            ``"frictionloss"`` (default; MuJoCo's soft constraint) or ``"smooth"`` (f tanh(q̇/ε), the
+            regressor's Coulomb column exactly).
+        coulomb_eps: ε of the smooth model, rad/s (> 0; default 0.01, the regressor's).
         payload_mass: extra point mass (kg, > 0) at the origin of ``payload_frame``.
         payload_frame: frame name (default: the model's last frame).
         substeps: MuJoCo steps per period in a sampled loop (sub-period dt / substeps); default
@@ -178,6 +220,8 @@ class MuJoCoPlant(Plant):
         armature=0.0,
         damping=0.0,
         friction=0.0,
+        friction_model: str = "frictionloss",
+        coulomb_eps: float | None = None,
         payload_mass: float = 0.0,
         payload_frame: str | None = None,
         substeps: int = DEFAULT_SUBSTEPS,
@@ -204,6 +248,17 @@ class MuJoCoPlant(Plant):
         self.armature = _vector(armature, n, "armature")
         self.damping = _vector(damping, n, "damping")
         self.friction = _vector(friction, n, "friction")
+        if friction_model not in FRICTION_MODELS:
+            raise PlantOptionError(f"friction_model must be one of {', '.join(FRICTION_MODELS)}, "
+                                   f"got {friction_model!r}")
+        self.friction_model = friction_model
+        if coulomb_eps is None:
+            from ..robot.extra_columns import COULOMB_EPS
+
+            coulomb_eps = COULOMB_EPS
+        if not (np.isfinite(coulomb_eps) and coulomb_eps > 0):
+            raise PlantOptionError(f"coulomb_eps (ε of f tanh(qd/ε)) must be > 0 rad/s, got {coulomb_eps}")
+        self.coulomb_eps = float(coulomb_eps)
         if payload_mass < 0 or not np.isfinite(payload_mass):
             raise PlantOptionError(f"payload_mass must be >= 0 on the MuJoCo plant (it adds a body), "
                                    f"got {payload_mass}")
@@ -240,7 +295,14 @@ class MuJoCoPlant(Plant):
         self._identity = self._identity_dofs and m.nq == n and bool((self._qadr == np.arange(n)).all())
         m.dof_armature[self._vadr] = self.armature
         m.dof_damping[self._vadr] = self.damping
-        m.dof_frictionloss[self._vadr] = self.friction
+        self._passive = None  # the mjcb_passive of the smooth friction model, set around this plant's calls
+        if friction_model == "frictionloss":
+            m.dof_frictionloss[self._vadr] = self.friction
+        else:
+            m.dof_frictionloss[:] = 0.0
+            if self.friction.any():
+                self._passive = _smooth_coulomb(self._vadr, self.friction.copy(), self.coulomb_eps,
+                                                self._identity_dofs)
         m.opt.integrator = getattr(mujoco.mjtIntegrator, {"RK4": "mjINT_RK4", "Euler": "mjINT_EULER",
                                                           "implicit": "mjINT_IMPLICIT",
                                                           "implicitfast": "mjINT_IMPLICITFAST"}[integrator])
@@ -330,8 +392,21 @@ class MuJoCoPlant(Plant):
                 raise rate_limited(self)
             tau = self.limiter.saturate(tau)
         self._set(self._query, t, q, qd, tau)
-        self._mj.mj_forward(self.mj_model, self._query)
+        self._call(self._mj.mj_forward, self.mj_model, self._query)
         return self._query.qacc[self._vadr].copy()
+
+    def _call(self, fn, *args) -> None:
+        """``fn(*args)`` (a MuJoCo step or forward) with this plant's passive callback, if it has one."""
+        if self._passive is None:
+            fn(*args)
+            return
+        mj = self._mj
+        previous = mj.get_mjcb_passive()
+        mj.set_mjcb_passive(self._passive)
+        try:
+            fn(*args)
+        finally:
+            mj.set_mjcb_passive(previous)
 
     def advance(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
                 dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -342,7 +417,7 @@ class MuJoCoPlant(Plant):
         m, d = self.mj_model, self.mj_data
         m.opt.timestep = dt / self.substeps
         self._set(d, t, q, qd, tau)
-        self._mj.mj_step(m, d, self.substeps)
+        self._call(self._mj.mj_step, m, d, self.substeps)
         if self._identity:
             return d.qpos.copy(), d.qvel.copy()
         return d.qpos[self._qadr], d.qvel[self._vadr]  # (fancy indexing copies)
@@ -375,6 +450,7 @@ class MuJoCoPlant(Plant):
         lst = lambda a: [float(v) for v in a]  # noqa: E731
         return {"kind": "mujoco", "integrator": self.integrator, "substeps": self.substeps,
                 "armature": lst(self.armature), "damping": lst(self.damping), "friction": lst(self.friction),
+                "friction_model": self.friction_model, "coulomb_eps": self.coulomb_eps,
                 "payload_mass": self.payload_mass, "enforce_joint_limits": self.enforce_joint_limits,
                 "torque_limits": None if self.limiter is None else self.limiter.to_dict(),
                 "check_errors": self.check_errors}
