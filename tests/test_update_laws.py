@@ -78,12 +78,14 @@ def _rpr_run(law, duration=0.6):
     return ctrl, plant, res
 
 
-def test_continuous_filters_satisfy_the_filtered_torque_equation():
-    """τ_f = W θ along a run from rest (module docstring of update_laws), with the plant's θ."""
-    law = CompositeLaw(filter_rate=10.0, k_p=1.0)
+@pytest.mark.parametrize("order", [1, 2])
+def test_continuous_filters_satisfy_the_filtered_torque_equation(order):
+    """τ_f = W θ along a run from rest (module docstring of update_laws), with the plant's θ; with
+    filter_order 2, τ_f₂ = W₂ θ (the pair filtered once more)."""
+    law = CompositeLaw(filter_rate=10.0, k_p=1.0, filter_order=order)
     ctrl, plant, res = _rpr_run(law)
     theta = plant.true_parameters(ctrl.regressor)
-    assert res.theta_hat.shape[1] == ctrl.p == 5 + 3 * 5 + 3
+    assert res.theta_hat.shape[1] == ctrl.p == 5 + order * (3 * 5 + 3)
     worst = 0.0
     for k in range(5, len(res.t), 5):
         W, tf = law.filtered(res.q[k], res.qd[k], res.theta_hat[k, 5:])
@@ -115,11 +117,17 @@ def test_composite_lyapunov_rate(rng):
 
 # -- every law: continuous and sampled forms agree, H is PSD, the step contract ---------------------
 DATA_LAWS = [c for c, f in LAW_EXAMPLES.items() if f is not None]
+#: (class, factory): every example, and the composite and concurrent laws with the second filter
+DATA_LAW_CASES = [(c, LAW_EXAMPLES[c]) for c in DATA_LAWS] + [
+    (CompositeLaw, lambda: CompositeLaw(filter_rate=10.0, k_p=2.0, filter_order=2)),
+    (ConcurrentLaw, lambda: ConcurrentLaw(filter_rate=10.0, k_p=1.0, k_c=3.0, stack_size=5, record_every=0.01,
+                                          filter_order=2))]
+_CASE_IDS = [c.__name__ + ("" if i < len(DATA_LAWS) else "-order2") for i, (c, _) in enumerate(DATA_LAW_CASES)]
 
 
-@pytest.mark.parametrize("cls", DATA_LAWS, ids=lambda c: c.__name__)
-def test_sampled_advance_is_the_continuous_filter(cls, rpr, rng):
-    law = LAW_EXAMPLES[cls]()
+@pytest.mark.parametrize("cls,factory", DATA_LAW_CASES, ids=_CASE_IDS)
+def test_sampled_advance_is_the_continuous_filter(cls, factory, rpr, rng):
+    law = factory()
     ctrl, _, q0 = build_adaptive(PaperConfig(), law=law)
     z0 = rng.standard_normal(law.n_states)
     q, qd = q0, rng.standard_normal(3)
@@ -144,11 +152,11 @@ def test_sampled_advance_is_the_continuous_filter(cls, rpr, rng):
         assert np.linalg.eigvalsh(H)[0] > -1e-9 * max(1.0, np.abs(H).max())
 
 
-@pytest.mark.parametrize("cls", DATA_LAWS, ids=lambda c: c.__name__)
-def test_step_contract(cls, rng):
+@pytest.mark.parametrize("cls,factory", DATA_LAW_CASES, ids=_CASE_IDS)
+def test_step_contract(cls, factory, rng):
     """step: τ of evaluate at (θ̂_k, z_k) (explicit update), θ̂ advanced by the implicit data-term step
     (Γ + T H) Δθ̂ = -T (w² Yᵀs + σθ̂ + Hθ̂ - b), z by the law; evaluate changes no state."""
-    law = LAW_EXAMPLES[cls]()
+    law = factory()
     ctrl, _, q0 = build_adaptive(PaperConfig(), law=law)
     if cls is not GradientLaw:
         assert ctrl.backend == "python" and "law=" in ctrl.backend_reason
@@ -178,9 +186,10 @@ def test_step_contract(cls, rng):
     assert ctrl.estimate.shape == (n_p,)
 
 
-def test_sampled_filters_satisfy_the_filtered_torque_equation():
+@pytest.mark.parametrize("order", [1, 2])
+def test_sampled_filters_satisfy_the_filtered_torque_equation(order):
     """The sampled filters (first-order hold of the input, τ held) keep τ_f = W θ to O(T²)."""
-    law = CompositeLaw(filter_rate=10.0, k_p=1.0)
+    law = CompositeLaw(filter_rate=10.0, k_p=1.0, filter_order=order)
     ctrl, plant, q0 = build_adaptive(PaperConfig(), law=law, weighting=Constant())  # the explicit step needs w bounded
     res = simulate_sampled(ctrl, plant, q0, duration=0.5, dt=1e-3)
     theta = plant.true_parameters(ctrl.regressor)

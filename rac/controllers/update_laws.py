@@ -186,31 +186,46 @@ class CompositeLaw(UpdateLaw):
     """Composite adaptation (Slotine & Li 1989): the gradient law plus k_p Wᵀ(W θ̂ - τ_f).
 
     Args:
-        filter_rate: λ_f of the first-order filter λ_f/(s + λ_f), 1/s (> 0).
+        filter_rate: λ_f of the first-order filter f = λ_f/(s + λ_f), 1/s (> 0).
         k_p: weight of the prediction error (> 0), in units of Γ / (N m)².
+        filter_order: 1 (default) or 2. With 1, W = λ_f P - Z carries the measured q̇ unfiltered
+            (through λ_f P = λ_f D q̇), so noise on q̇ enters W and the stack at full bandwidth. With 2
+            the pair is filtered once more, W₂ = f[W], τ_f₂ = f[τ_f]: τ_f₂ = W₂ θ holds exactly as
+            τ_f = W θ does (f is linear and time-invariant; both start at 0 from rest), and white noise
+            on q̇ reaches W₂ only through f (at 1 kHz and λ_f = 10 1/s its standard deviation shrinks by
+            √(λ_f T / 2) ≈ 0.07). The standard remedy of filtered-regressor identification (Slotine &
+            Li, *Applied Nonlinear Control*, 1991, sec. 8.9: "filtering both sides").
 
-    States z = (vec Z (n p, row-major), τ_f (n)) (module docstring). Signals:
-    ``prediction_error`` ‖W θ̂ - τ_f‖ (N m) and ``regressor_norm`` ‖W‖_F.
+    States z = (vec Z (n p, row-major), τ_f (n)), with order 2 followed by (vec W₂, τ_f₂) (module
+    docstring). Signals: ``prediction_error`` ‖W θ̂ - τ_f‖ (N m) and ``regressor_norm`` ‖W‖_F (of the pair
+    the law uses: W₂, τ_f₂ with order 2).
     """
 
     name = "composite"
     signal_names = ("prediction_error", "regressor_norm")
 
-    def __init__(self, filter_rate: float = 10.0, k_p: float = 1.0):
+    def __init__(self, filter_rate: float = 10.0, k_p: float = 1.0, filter_order: int = 1):
         if not (np.isfinite(filter_rate) and filter_rate > 0):
             raise GainError(f"filter_rate (λ_f of the composite law's filter) must be > 0 (1/s), got {filter_rate}")
         if not (np.isfinite(k_p) and k_p > 0):
             raise GainError(f"k_p (the prediction-error weight) must be > 0, got {k_p}")
-        self.filter_rate, self.k_p = float(filter_rate), float(k_p)
-        self._prev = None  # (u, τ) of the previous sample (sampled loop)
+        if filter_order not in (1, 2) or isinstance(filter_order, bool):
+            raise GainError(f"filter_order must be 1 or 2, got {filter_order!r}")
+        self.filter_rate, self.k_p, self.filter_order = float(filter_rate), float(k_p), int(filter_order)
+        self._prev = None  # (u, τ, λ_f P) of the previous sample (sampled loop)
 
     def bind(self, ctrl) -> None:
         super().bind(ctrl)
-        self.n_states = self.n * self.p + self.n
+        self.n_states = (self.n * self.p + self.n) * self.filter_order
 
     def _split(self, z):
+        """(Z, τ_f) of the first filter, and with order 2 also (W₂, τ_f₂) (else None, None)."""
         n, p = self.n, self.p
-        return z[:n * p].reshape(n, p), z[n * p:]
+        k = n * p + n
+        Z, tf = z[:n * p].reshape(n, p), z[n * p:k]
+        if self.filter_order == 1:
+            return Z, tf, None, None
+        return Z, tf, z[k:k + n * p].reshape(n, p), z[k + n * p:]
 
     def _input(self, q, qd):
         """(λ_f P, u = λ_f P - Y_r) at (q, q̇)."""
@@ -218,35 +233,54 @@ class CompositeLaw(UpdateLaw):
         lP = self.filter_rate * P
         return lP, lP - Yr
 
+    def _lP(self, q, qd):
+        z = 0 * qd
+        return self.filter_rate * (self.compute(q, z, z, qd) - self.compute(q, z, z, z))
+
     def filtered(self, q, qd, z) -> tuple[np.ndarray, np.ndarray]:
-        """(W (n, p), τ_f (n,)) of the filtered torque equation τ_f = W θ at this state."""
-        Z, tf = self._split(z)
-        lP = self.filter_rate * (self.compute(q, 0 * qd, 0 * qd, qd) - self.compute(q, 0 * qd, 0 * qd, 0 * qd))
-        return lP - Z, tf
+        """(W (n, p), τ_f (n,)) of the filtered torque equation τ_f = W θ at this state (with order 2:
+        (W₂, τ_f₂), τ_f₂ = W₂ θ)."""
+        Z, tf, W2, tf2 = self._split(z)
+        if W2 is not None:
+            return W2, tf2
+        return self._lP(q, qd) - Z, tf
 
     def state_rate(self, t, q, qd, tau, z):
-        Z, tf = self._split(z)
-        _, u = self._input(q, qd)
+        Z, tf, W2, tf2 = self._split(z)
+        lP, u = self._input(q, qd)
         lf = self.filter_rate
-        return np.concatenate(((lf * (u - Z)).ravel(), lf * (tau - tf)))
+        rate = [(lf * (u - Z)).ravel(), lf * (tau - tf)]
+        if W2 is not None:
+            rate += [(lf * (lP - Z - W2)).ravel(), lf * (tf - tf2)]
+        return np.concatenate(rate)
 
     def advance(self, t, q, qd, z, dt):
         lP, u = self._input(q, qd)
-        prev, self._u_now = self._prev, u
+        prev, self._u_now, self._lP_now = self._prev, u, lP
         if prev is None:  # the first sample: W(0) = 0 and τ_f(0) = 0 make τ_f = W θ exact from here
-            return np.concatenate((lP.ravel(), np.zeros(self.n)))
-        u_old, tau_old = prev
-        Z, tf = self._split(z)
+            first = [lP.ravel(), np.zeros(self.n)]
+            if self.filter_order == 2:
+                first += [np.zeros(self.n * self.p), np.zeros(self.n)]
+            return np.concatenate(first)
+        u_old, tau_old, lP_old = prev
+        Z, tf, W2, tf2 = self._split(z)
         lT = self.filter_rate * dt
         a = np.exp(-lT)
         beta = -np.expm1(-lT)  # 1 - a
         ramp = 1.0 - beta / lT  # the first-order hold's weight of the input's change over the period
-        Z = a * Z + beta * u_old + ramp * (u - u_old)
-        tf = a * tf + beta * tau_old  # τ held over the period: exact
-        return np.concatenate((Z.ravel(), tf))
+        Z_new = a * Z + beta * u_old + ramp * (u - u_old)
+        tf_new = a * tf + beta * tau_old  # τ held over the period: exact
+        out = [Z_new.ravel(), tf_new]
+        if W2 is not None:
+            W_old, W_new = lP_old - Z, lP - Z_new  # the first filter's W at both ends: a first-order hold
+            W2 = a * W2 + beta * W_old + ramp * (W_new - W_old)
+            # f[τ_f] with τ_f(s) = τ + (τ_f(0) - τ) e^(-λ_f s) over the period (τ held): exact
+            tf2 = a * tf2 + beta * tau_old + (tf - tau_old) * lT * a
+            out += [W2.ravel(), tf2]
+        return np.concatenate(out)
 
     def applied(self, tau):
-        self._prev = (self._u_now, np.array(tau, dtype=float))
+        self._prev = (self._u_now, np.array(tau, dtype=float), self._lP_now)
 
     def reset(self):
         self._prev = None
@@ -270,7 +304,7 @@ class ConcurrentLaw(CompositeLaw):
     maximising rule of Chowdhary & Johnson 2011).
 
     Args:
-        filter_rate, k_p: as :class:`CompositeLaw`.
+        filter_rate, k_p, filter_order: as :class:`CompositeLaw` (the stack records the pair the law uses).
         k_c: weight of the stack (> 0).
         stack_size: the most pairs kept (≥ 1).
         record_every: the least time between candidates, s.
@@ -283,8 +317,8 @@ class ConcurrentLaw(CompositeLaw):
     signal_names = CompositeLaw.signal_names + ("stack_lambda_min", "stack_size")
 
     def __init__(self, filter_rate: float = 10.0, k_p: float = 1.0, k_c: float = 1.0, stack_size: int = 30,
-                 record_every: float = 0.05, novelty: float = 0.1):
-        super().__init__(filter_rate, k_p)
+                 record_every: float = 0.05, novelty: float = 0.1, filter_order: int = 1):
+        super().__init__(filter_rate, k_p, filter_order)
         if not (np.isfinite(k_c) and k_c > 0):
             raise GainError(f"k_c (the history stack's weight) must be > 0, got {k_c}")
         if int(stack_size) < 1:

@@ -126,6 +126,8 @@ class ArmConfig:
             and any law this rac's AdaptiveController adds: :data:`rac.controllers.update_laws.LAWS`).
         law_k_p, law_k_c, law_stack: the composite and concurrent laws' prediction-error weight k_p, stack
             weight k_c and stack size (:mod:`rac.controllers.update_laws`; λ_f = 10 1/s).
+        law_filter_order: 1 or 2, the composite and concurrent laws' ``filter_order`` (2 filters the
+            regressor pair once more: less noise from q̇).
         columns: extra regressor columns, a subset of ``("armature", "viscous", "coulomb")``
             (:class:`rac.robot.extra_columns.ExtendedRegressor`; default none: the rigid-body base set).
     Plant (the "true" arm, unknown to the controller):
@@ -195,6 +197,7 @@ class ArmConfig:
     law_k_p: float = 1.0
     law_k_c: float = 1.0
     law_stack: int = 30
+    law_filter_order: int = 1
     columns: tuple = ()
     method: str = _sim.DEFAULT_METHOD
     rtol: float = 1e-7
@@ -422,7 +425,8 @@ def _law_options(cfg: ArmConfig) -> dict:
     if cfg.law != "gradient":
         from ..controllers.update_laws import make_law
 
-        options = {} if cfg.law not in ("composite", "concurrent") else {"k_p": cfg.law_k_p}
+        options = ({} if cfg.law not in ("composite", "concurrent")
+                   else {"k_p": cfg.law_k_p, "filter_order": cfg.law_filter_order})
         if cfg.law == "concurrent":
             options.update(k_c=cfg.law_k_c, stack_size=cfg.law_stack)
         opts["law"] = make_law(cfg.law, **options)

@@ -95,6 +95,8 @@ def _schema() -> tuple[Key, ...]:
             check="positive"),
         Key("controller.law_k_c", "law_k_c", "float", "concurrent: history-stack weight k_c", check="positive"),
         Key("controller.law_stack", "law_stack", "int", "concurrent: history-stack size", check="positive"),
+        Key("controller.law_filter_order", "law_filter_order", "int", "composite/concurrent: 1 or 2 filters on "
+            "the regressor pair (2: less noise from qdot)", check="positive"),
         Key("controller.columns", "columns", "strs", "extra regressor columns: armature, viscous, coulomb"),
         Key("controller.K_r_scale", "kr", "float", "K_r = K_r_scale M(q0), 1/s (eq. (18))", check="positive"),
         Key("controller.Gamma_inv", "gamma_inv", "float", "Gamma^-1 = Gamma_inv I (eq. (22))", check="positive"),

@@ -6,8 +6,8 @@ base=False)``), a sampled loop at 1 kHz for ``--duration`` s. θ̂(0) is drawn p
 random realisable pseudo-inertia J = A Aᵀ (A with standard normal entries, scaled by 0.5), so every run
 starts realisable. For the Euclidean gradient law (``"gradient"``) and the natural-gradient law
 (``"consistent"``) from the same θ̂(0): the number of runs whose every body keeps λ_min(Ĵ_i) > 0 at every
-sample, and the median RMS tracking error over the last second.
-Usage: ``python scripts/tools/consistent_monte_carlo.py [--runs 100] [--duration 2] [--gain 5]``.
+sample, and the median RMS tracking error over the last ``--window`` s (default 5).
+Usage: ``python scripts/tools/consistent_monte_carlo.py [--runs 100] [--duration 10] [--gain 5]``.
 """
 
 from __future__ import annotations
@@ -33,7 +33,9 @@ def random_theta(rng, n_bodies: int) -> np.ndarray:
     return np.concatenate(parts)
 
 
-def one(law: str, theta0: np.ndarray, gain: float, duration: float) -> tuple[bool, float, float]:
+def one(law: str, theta0: np.ndarray, gain: float, duration: float, window: float = 1.0) -> tuple[bool, float, float]:
+    """(realisable at every sample, RMS |e| over the last ``window`` s (inf if the run diverged), the smallest
+    λ_min(Ĵ_i) over the run)."""
     cfg = PaperConfig()
     robot = rac.load_robot("rpr")
     task = rac.PlanarPosition(robot, "ee")
@@ -49,7 +51,7 @@ def one(law: str, theta0: np.ndarray, gain: float, duration: float) -> tuple[boo
         res = exc.partial
     margins = np.array([realisability_margin(th) for th in res.theta_hat])
     en = np.linalg.norm(res.e, axis=1)
-    last = res.t >= res.t[-1] - 1.0
+    last = res.t >= res.t[-1] - window
     done = bool(res.info["complete"])
     return bool(done and (margins > 0).all()), float(np.sqrt(np.mean(en[last] ** 2))) if done else np.inf, float(
         margins.min())
@@ -58,7 +60,8 @@ def one(law: str, theta0: np.ndarray, gain: float, duration: float) -> tuple[boo
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=100)
-    ap.add_argument("--duration", type=float, default=2.0)
+    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--window", type=float, default=5.0, help="RMS window at the end of each run, s")
     ap.add_argument("--gain", type=float, default=5.0)
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
@@ -67,14 +70,14 @@ def main() -> None:
     for k in range(args.runs):
         theta0 = random_theta(rng, 3)
         for law in stats:
-            stats[law].append(one(law, theta0, args.gain, args.duration))
+            stats[law].append(one(law, theta0, args.gain, args.duration, args.window))
         if (k + 1) % 10 == 0:
             print(f"{k + 1} runs: " + ", ".join(f"{law} {sum(r[0] for r in v)} realisable" for law, v in stats.items()),
                   flush=True)
     for law, v in stats.items():
         ok = sum(r[0] for r in v)
         rms = np.array([r[1] for r in v])
-        print(f"{law:10s} runs realisable at every sample: {ok}/{len(v)}; median RMS |e| last 1 s = "
+        print(f"{law:10s} runs realisable at every sample: {ok}/{len(v)}; median RMS |e| last {args.window:g} s = "
               f"{np.median(rms):.3e} m; diverged: {int(np.isinf(rms).sum())}; "
               f"smallest margin min over runs = {min(r[2] for r in v):.3g}", flush=True)
 
