@@ -175,7 +175,8 @@ def test_every_update_law_runs_through_both_simulators(law):
     assert res.theta_hat.shape == (len(res.t), ctrl.p)
     for name in ctrl.law.signal_names:
         assert np.isfinite(res.signals[name]).all()
-    assert "V" in res.info["not_recorded"]  # said, not silently left out
+    assert "V" in res.signals and "not_recorded" not in res.info  # Theorem 1's V on θ̂ (the states are not in it)
+    assert res.theta_true.shape == (ctrl.n_params,)
     for i in (0, 100, 200):
         out = ctrl.evaluate(res.t[i], res.q[i], res.qd[i], res.theta_hat[i])
         np.testing.assert_allclose(res.tau[i], out.tau, atol=1e-9)

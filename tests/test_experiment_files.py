@@ -194,3 +194,19 @@ def test_the_shipped_example_runs_and_tracks(tmp_path):
     doc = json.loads((tmp_path / "metrics.json").read_text())
     assert doc["complete"] and doc["setup"]["plant"]["kind"] == "mujoco"
     assert doc["experiments"]["arm"]["e_max"] < 0.01  # a 0.1 m circle tracked within 1 cm
+
+
+def test_keys_added_later_leave_the_hash_at_their_default():
+    """plant.friction_model and controller.law_filter_order at their defaults hash as before they
+    existed (the committed study's point keys stay valid); set otherwise, they change it."""
+    from dataclasses import replace
+
+    from rac.experiments.arm import ArmConfig
+
+    cfg = ArmConfig("panda", plant="mujoco", friction=0.05)
+    base = files.experiment_hash(cfg)
+    assert files.experiment_hash(replace(cfg, friction_model="smooth")) != base
+    assert files.experiment_hash(replace(cfg, law_filter_order=2)) != base
+    assert set(files.HASH_NEUTRAL_DEFAULTS) <= {k.key for k in files.SCHEMA}
+    for key, default in files.HASH_NEUTRAL_DEFAULTS.items():
+        assert getattr(ArmConfig(), files._BY_KEY[key].field) == default

@@ -332,3 +332,27 @@ def test_theta_metrics_keys():
     assert m["physically_consistent"] is None
     m = theta_metrics(th, None, consistent=False)
     assert m["theta_true"] is None and m["theta_rel_error_final"] is None and m["physically_consistent"] is False
+
+
+@pytest.mark.parametrize("sampled", [False, True])
+def test_laws_with_filter_states_record_theorem_1s_V(sampled):
+    """V = ½ρᵀDρ + ½θ̃ᵀΓθ̃ on θ̂ (the filter states are measurements) is recorded for the concurrent law;
+    along the continuous loop it does not increase (V̇ = -ρᵀK_rρ - σθ̃ᵀθ̂ - θ̃ᵀHθ̃ ≤ 0, σ = 0 here), and
+    the stack term makes it fall further than the gradient law's."""
+    runs = {}
+    for name, law in (("gradient", "gradient"),
+                      ("concurrent", ConcurrentLaw(filter_rate=10.0, k_p=1.0, k_c=1.0, stack_size=20))):
+        ctrl, plant, q0 = build_adaptive(PaperConfig(duration=1.0, sigma0=0.0), law=law, weighting=Constant())
+        res = (simulate_sampled(ctrl, plant, q0, duration=1.0, dt=1e-3) if sampled
+               else simulate(ctrl, plant, q0, duration=1.0, output_period=1e-2))
+        assert "V" in res.signals and "not_recorded" not in res.info, res.info.get("not_recorded")
+        theta = plant.true_parameters(ctrl.regressor)
+        th = res.theta_hat[-1, :ctrl.n_params]
+        G = np.linalg.inv(ctrl.Gamma_inv)
+        rho = res.signals["rho"][-1]
+        V_end = 0.5 * rho @ plant.mass_matrix(res.q[-1]) @ rho + 0.5 * (th - theta) @ G @ (th - theta)
+        assert res.V[-1] == pytest.approx(V_end, rel=1e-9)
+        runs[name] = res
+    V = runs["concurrent"].V
+    assert np.diff(V).max() <= 1e-6 * V[0]
+    assert V[-1] < 0.5 * runs["gradient"].V[-1]

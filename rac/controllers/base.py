@@ -570,6 +570,11 @@ class ControllerWrapper(Controller):
         return self.inner.theta_hat0
 
     @property
+    def n_params(self) -> int:
+        """The size of the wrapped controller's parameter estimate (``p`` without an update law's states)."""
+        return getattr(self.inner, "n_params", self.inner.p)
+
+    @property
     def regressor(self):
         """The wrapped controller's regressor (the simulators ask the plant for θ in it)."""
         return self.inner.regressor

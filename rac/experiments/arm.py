@@ -559,7 +559,7 @@ def arm_metrics(res: SimulationResult, window: float = RMS_WINDOW, n_params: int
     ``e_rms_last_5s`` is over the last ``window`` s, or the whole run if it is shorter;
     ``e_rms_window_s`` is the span it covers (s).
     Lyapunov entries are None where the plant's θ is not in the controller's
-    parameterisation (armature), or V is not recorded (a law with filter states). ``n_params``: the
+    parameterisation (armature), or V is not recorded (the consistent law). ``n_params``: the
     size of θ̂ in ``res.theta_hat`` (the law's states follow it); ``theta_true``: the plant's θ for
     :func:`theta_metrics` (default ``res.theta_true``).
     """

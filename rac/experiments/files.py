@@ -407,11 +407,21 @@ def resolved_text(cfg: ArmConfig, header: str | None = None) -> str:
     return dumps(cfg.resolved(), header)
 
 
+#: keys added after experiments were first hashed, with their defaults: a key at its default is left out
+#: of the hash, so the experiments (and the sweep points) of before keep their keys and resume
+HASH_NEUTRAL_DEFAULTS = {"plant.friction_model": "frictionloss", "controller.law_filter_order": 1}
+
+
 def experiment_hash(cfg: ArmConfig) -> str:
-    """A 16-hex-digit key of the resolved experiment (sha256 of its canonical JSON)."""
+    """A 16-hex-digit key of the resolved experiment (sha256 of its canonical JSON, without the keys of
+    :data:`HASH_NEUTRAL_DEFAULTS` at their defaults)."""
     import hashlib
 
     doc = to_document(cfg.resolved())
+    for key, default in HASH_NEUTRAL_DEFAULTS.items():
+        table, _, name = key.rpartition(".")
+        if doc.get(table, {}).get(name, default) == default:
+            doc.get(table, {}).pop(name, None)
     blob = json.dumps(doc, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 

@@ -180,7 +180,7 @@ def run_metrics(res: SimulationResult, cfg: PaperConfig) -> dict:
         "t_r1_near_center": float(res.t[np.argmax(near)]) if near.any() else None,
         "e_rms_per_s": per_s,
         "theta_error_final": None if res.theta_true is None
-        else float(np.linalg.norm(res.theta_hat[-1] - res.theta_true)),
+        else float(np.linalg.norm(res.theta_hat[-1, :np.size(res.theta_true)] - res.theta_true)),
     })
     return block
 

@@ -310,7 +310,7 @@ def point_metrics(run) -> dict:
         rate = np.abs(np.diff(tau, axis=0)) / np.diff(res.t)[:, None]
         out["tau_rate_max"] = float(np.nanmax(rate))
     if res.theta_true is not None:
-        th = np.asarray(res.theta_hat)
+        th = np.asarray(res.theta_hat)[:, :np.size(res.theta_true)]  # θ̂ without an update law's filter states
         out["theta_error_initial"] = float(np.linalg.norm(th[0] - res.theta_true))
         out["theta_error_final"] = float(np.linalg.norm(th[-1] - res.theta_true))
     lim = m["limits"]

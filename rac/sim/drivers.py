@@ -326,8 +326,9 @@ def _true_parameters(controller: Controller, plant: Plant, theta_true):
         if theta_true is None:
             return None, "the plant does not know its parameters in the controller's regressor (true_parameters)"
     theta_true = np.asarray(theta_true, dtype=float)
-    if theta_true.shape != (controller.p,):  # the plant's parameterisation is not the controller's
-        return None, f"the plant's parameters have shape {theta_true.shape}, not the controller's ({controller.p},)"
+    n_est = getattr(controller, "n_params", controller.p)  # θ̂'s size: an update law's filter states follow it
+    if theta_true.shape not in ((controller.p,), (n_est,)):  # the plant's parameterisation is not the controller's
+        return None, f"the plant's parameters have shape {theta_true.shape}, not the controller's ({n_est},)"
     return theta_true, None
 
 

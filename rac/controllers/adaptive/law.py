@@ -461,10 +461,16 @@ class AdaptiveController(Controller):
     def lyapunov(self, output: AdaptiveOutput, D: np.ndarray, theta_hat: np.ndarray,
                  theta_true: np.ndarray) -> float:
         """V of Theorem 1 at a sample (see :mod:`rac.controllers.lyapunov`); None for a law whose Lyapunov
-        function is another (the Bregman divergence of :class:`~rac.controllers.update_laws.ConsistentLaw`)."""
+        function is another (the Bregman divergence of :class:`~rac.controllers.update_laws.ConsistentLaw`).
+
+        For a law with filter states (composite, concurrent) V is Theorem 1's on θ̂ alone (the first
+        ``n_params`` entries; ``theta_true`` (n_params,) or (p,)): the filters are measurements, not
+        estimates, and the law's data term only adds -θ̃ᵀHθ̃ to V̇ (module docstring of
+        :mod:`rac.controllers.update_laws`)."""
         if self.law.replaces_gradient:
             return None
-        return lyapunov(self, D, output, theta_hat, theta_true, self._Gamma)
+        n_p = self.n_params
+        return lyapunov(self, D, output, np.asarray(theta_hat)[:n_p], np.asarray(theta_true)[:n_p], self._Gamma)
 
 
 class ReferencePath:
