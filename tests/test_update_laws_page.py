@@ -7,7 +7,7 @@ import re
 
 import numpy as np
 import pytest
-from pages import si_value, table
+from pages import si_value, table, text
 
 from rac.controllers.update_laws import ConcurrentLaw
 from rac.experiments.paper import PaperConfig, build_adaptive
@@ -60,10 +60,7 @@ def test_rpr_table(row, law):
         assert rms <= si_value(g[t.header[t.column("RMS")]])
 
 
-@pytest.mark.slow
-def test_monte_carlo_first_runs():
-    """The first runs of scripts/tools/consistent_monte_carlo.py (seed 0) give the page's outcome: the
-    Euclidean law loses realisability in every run the page counts as lost, the consistent law in none."""
+def _monte_carlo_module():
     import importlib.util
     from pathlib import Path
 
@@ -71,36 +68,164 @@ def test_monte_carlo_first_runs():
     spec = importlib.util.spec_from_file_location("consistent_monte_carlo", path)
     mc = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mc)
-    t = table(PAGE, "law", "runs realisable")
-    counts = {law: [int(v) for v in re.search(r"(\d+)\s*/\s*(\d+)", t.row(law)[t.header[t.column(
-        "runs realisable")]]).groups()] for law in ("gradient", "consistent")}
-    rng = np.random.default_rng(0)
-    for _ in range(3):
-        theta0 = mc.random_theta(rng, 3)
-        for law in ("gradient", "consistent"):
-            ok, rms, margin = mc.one(law, theta0, 5.0, 1.0)
-            ran, total = counts[law][0], counts[law][1]
-            if ran == total:
-                assert ok, (law, margin)
-            if ran == 0:
-                assert not ok, (law, margin)
+    return mc
 
 
 @pytest.mark.slow
-def test_panda_row():
-    from rac.experiments.arm import ArmConfig, build, execute
+def test_monte_carlo_table():
+    """The whole Monte Carlo of the page (100 runs of 10 s per law, seed 0; about 4 min of CPU): the counts
+    exactly, the median RMS errors to 1 % and the smallest margins to 2 % (the runs are deterministic; the
+    tolerances cover BLAS round-off)."""
+    mc = _monte_carlo_module()
+    t = table(PAGE, "law", "runs realisable")
+    rng = np.random.default_rng(0)
+    stats = {"gradient": [], "consistent": []}
+    for _ in range(100):
+        theta0 = mc.random_theta(rng, 3)
+        for law in stats:
+            stats[law].append(mc.one(law, theta0, 5.0, 10.0, 5.0))
+    for law, rows in stats.items():
+        cells = t.row(law)
+        ran, total = (int(v) for v in re.search(r"(\d+)\s*/\s*(\d+)", cells[t.header[t.column(
+            "runs realisable")]]).groups())
+        assert (sum(r[0] for r in rows), len(rows)) == (ran, total)
+        assert np.median([r[1] for r in rows]) == pytest.approx(si_value(cells[t.header[t.column("median")]]),
+                                                                rel=0.01)
+        margin = float(cells[t.header[t.column("smallest")]].replace("−", "-"))
+        assert min(r[2] for r in rows) == pytest.approx(margin, rel=0.02)
 
-    t = table(PAGE, "law", "error at 5 s")
-    row = t.row("concurrent, k_p = 10, k_c = 1000")
-    cfg = ArmConfig("panda", plant="mujoco", rate=1000.0, armature=0.1, damping=0.5, friction=0.05, payload=1.0,
-                    theta_scale=0.0, duration=20.0, law="concurrent", update="implicit",
-                    law_k_p=10.0, law_k_c=1000.0, law_stack=30,
-                    columns=("armature", "viscous", "coulomb")).resolved()
-    ctrl, plant, q0, extras = build(cfg)
-    run = execute(cfg, ctrl, plant, q0, extras)
-    theta = np.asarray(run.metrics["theta_true"])
-    th = run.result.theta_hat[:, :ctrl.n_params]
-    rel = np.linalg.norm(th - theta, axis=1) / np.linalg.norm(theta)
-    for T, col in ((5.0, "error at 5 s"), (10.0, "at 10 s"), (20.0, "at 20 s")):
-        assert rel[int(round(T * 1000))] == pytest.approx(float(row[t.header[t.column(col)]]), abs=0.005)
-    assert run.metrics["e_rms_last_5s"] == pytest.approx(si_value(row[t.header[t.column("RMS")]]), rel=0.2)
+
+# -- Panda on the MuJoCo plant (scripts/tools/update_laws_panda.py; each run 20 s of simulated time, 15 to 80 s wall)
+_PANDA_RUNS: dict = {}
+
+
+def _panda_tool():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "tools" / "update_laws_panda.py"
+    spec = importlib.util.spec_from_file_location("update_laws_panda", path)
+    tool = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(tool)
+    return tool
+
+
+def _panda(label: str, noise: float = 0.0) -> dict:
+    """The figures of the run a row of the page names ("smooth, concurrent, k_p = 100, k_c = 1e5, order 2"),
+    run once per session."""
+    friction = label.split(",")[0].strip()
+    law = "gradient" if "gradient" in label else "concurrent"
+    kp = re.search(r"k_p = ([\d.e]+)", label)
+    kc = re.search(r"k_c = ([\d.e]+)", label)
+    order = re.search(r"order (\d)", label)
+    key = (friction, law, float(kp.group(1)) if kp else 100.0, float(kc.group(1)) if kc else 1e5,
+           int(order.group(1)) if order else 1, noise)
+    if key not in _PANDA_RUNS:
+        _PANDA_RUNS[key] = _panda_tool().run(key[1], 20.0, key[2], key[3], 30, key[0], key[5], key[4])
+    return _PANDA_RUNS[key]
+
+
+def _pct(cell: str) -> float:
+    return float(cell.split("%")[0]) / 100.0
+
+
+PANDA_ROWS = ["smooth, gradient", "smooth, concurrent, k_p = 10, k_c = 1e4",
+              "smooth, concurrent, k_p = 100, k_c = 1e5, order 1", "smooth, concurrent, k_p = 100, k_c = 1e5, order 2",
+              "frictionloss, concurrent, k_p = 10, k_c = 1e4",
+              "frictionloss, concurrent, k_p = 100, k_c = 1e5, order 1",
+              "frictionloss, concurrent, k_p = 100, k_c = 1e5, order 2"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("label", PANDA_ROWS)
+def test_panda_table(label):
+    """Each row of the Panda table: the errors to 0.1 percentage point, the time to 10 % to 0.05 s, the RMS
+    tracking error to 20 % (the runs are deterministic; round-off in 20 000 steps of a fast adaptive loop)."""
+    t = table(PAGE, "plant friction, law", "‖θ̂ − θ‖/‖θ‖ at 5 s")
+    row = t.row(label)
+    r = _panda(row[t.header[0]])
+    for T, col in (("5", "‖θ̂ − θ‖/‖θ‖ at 5 s"), ("10", "at 10 s"), ("20", "at 20 s")):
+        assert r["rel_error"][T] == pytest.approx(_pct(row[t.header[t.column(col)]]), abs=1e-3), col
+    assert r["rel_error_excited"]["20"] == pytest.approx(_pct(row[t.header[t.column("without")]]), abs=1e-3)
+    when = row[t.header[t.column("≤ 10 %")]]
+    if when == "never":
+        assert r["below_10pct_from"] is None
+    else:
+        assert r["below_10pct_from"] == pytest.approx(si_value(when), abs=0.05)
+    assert r["e_rms_last_5s"] == pytest.approx(si_value(row[t.header[t.column("RMS")]]), rel=0.2)
+    assert r["e_rms_last_5s"] <= 1e-4  # the tracking aim, every row
+    if label == "smooth, concurrent, k_p = 100, k_c = 1e5, order 1":  # the aim, with the structure right
+        assert r["rel_error"]["20"] <= 0.10 and r["below_10pct_from"] <= 20.0
+
+
+@pytest.mark.slow
+def test_panda_diagnostics():
+    """The measured causes: joint 7 barely moves in every run; F_v,7 is 9.7 % of ‖θ‖; MuJoCo's damping is
+    -D q̇ exactly; its frictionloss differs from f tanh(q̇/ε) by the page's RMS on joints 1 to 6, the smooth
+    model not at all."""
+    page = " ".join(text(PAGE).split())
+    lo7, hi7, lo, hi = (float(v) for v in re.search(r"RMS q̇₇ = ([\d.e-]+) to ([\d.e-]+) rad/s against ([\d.]+) to "
+                                                    r"([\d.]+) rad/s", page).groups())
+    for label in PANDA_ROWS:
+        r = _panda(label)
+        assert lo7 * 0.95 <= r["qd_rms"][6] <= hi7 * 1.05, label
+        assert lo * 0.95 <= min(r["qd_rms"][:6]) and max(r["qd_rms"][:6]) <= hi * 1.05, label
+    tool = _panda_tool()
+    r = _panda("frictionloss, concurrent, k_p = 10, k_c = 1e4")
+    names = [n for n in r["extras"]]
+    assert tool.UNEXCITED in names
+    share = float(re.search(r"F_v,7 = 0.5, ([\d.]+) % of ‖θ‖", page).group(1)) / 100
+    norm = float(re.search(r"‖θ‖ = ([\d.]+)", page).group(1))
+    assert 0.5 / norm == pytest.approx(share, abs=5e-4)
+    assert r["damping_mismatch_max"] <= 1e-14
+    a, b = (float(v) for v in re.search(r"RMS ([\d.]+) to ([\d.]+) N m, ", page).groups())
+    assert a * 0.995 <= min(r["coulomb_mismatch_rms"][:6]) and max(r["coulomb_mismatch_rms"][:6]) <= b * 1.005
+    smooth = _panda("smooth, concurrent, k_p = 10, k_c = 1e4")
+    assert max(smooth["coulomb_mismatch_rms"]) < 1e-12 and smooth["damping_mismatch_max"] < 1e-12
+
+
+_PARAM_COLUMNS = {"smooth, order 1": ("smooth, concurrent, k_p = 100, k_c = 1e5, order 1", 0.0),
+                  "smooth, order 2": ("smooth, concurrent, k_p = 100, k_c = 1e5, order 2", 0.0),
+                  "smooth, order 2, noise": ("smooth, concurrent, k_p = 100, k_c = 1e5, order 2", 1e-3),
+                  "frictionloss, order 1": ("frictionloss, concurrent, k_p = 100, k_c = 1e5, order 1", 0.0)}
+
+
+@pytest.mark.slow
+def test_panda_per_parameter_table():
+    """Every armature and friction estimate of the page to 0.5 % of its true value (and its relative error
+    to 0.5 percentage point); the aim with the structure right: joints 1 to 6 within 10 %."""
+    t = table(PAGE, "parameter", "true", "smooth, order 1")
+    for column, (label, noise) in _PARAM_COLUMNS.items():
+        r = _panda(label, noise)
+        for row in t.rows:
+            kind, joint = row[0].split()
+            got = r["extras"][f"panda_joint{joint}:{kind}"]
+            assert got["true"] == pytest.approx(float(row[1]))
+            cell = row[t.header.index(column)]
+            est, err = (float(v) for v in re.match(r"([\d.]+) \(([\d.]+) %\)", cell).groups())
+            assert got["estimate"] == pytest.approx(est, abs=0.005 * got["true"]), (column, row[0])
+            assert 100 * got["rel_error"] == pytest.approx(err, abs=0.5), (column, row[0])
+            if column == "smooth, order 1" and joint != "7":
+                assert got["rel_error"] <= 0.10
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("label", ["smooth, order 1", "smooth, order 2", "frictionloss, order 2"])
+def test_panda_noise_table(label):
+    """The noise rows (0.001 rad/s on q̇, seed 0): the errors to 0.1 percentage point, the ratios to 2 %;
+    the aim for filter_order 2: within 2× of the noise-free error."""
+    t = table(PAGE, "plant friction, law", "‖θ̂ − θ‖/‖θ‖ at 20 s, noise-free")
+    row = t.row(label)
+    full = f"{label.split(',')[0]}, concurrent, k_p = 100, k_c = 1e5, {label.split(', ')[1]}"
+    clean, noisy = _panda(full), _panda(full, 1e-3)
+    cells = [row[h] for h in t.header]
+    figures = (clean["rel_error"]["20"], noisy["rel_error"]["20"], None,
+               clean["rel_error_excited"]["20"], noisy["rel_error_excited"]["20"], None)
+    for k, v in enumerate(figures):
+        if v is not None:
+            assert v == pytest.approx(_pct(cells[1 + k]), abs=1e-3), t.header[1 + k]
+    assert figures[1] / figures[0] == pytest.approx(float(cells[3]), rel=0.02)
+    assert figures[4] / figures[3] == pytest.approx(float(cells[6]), rel=0.02)
+    assert noisy["e_rms_last_5s"] == pytest.approx(si_value(cells[7]), rel=0.2)
+    if "order 2" in label and label.startswith("smooth"):
+        assert figures[1] <= 2 * figures[0] and figures[4] <= 2 * figures[3]

@@ -51,6 +51,19 @@ def run(law: str, duration: float, kp: float, kc: float, stack: int, friction_mo
     at = lambda r: {f"{T:g}": float(r[min(int(round(T * 1000)), len(r) - 1)]) for T in times}  # noqa: E731
     above = np.flatnonzero(rel > 0.10)
     t10 = 0.0 if not above.size else (float(res.t[above[-1] + 1]) if above[-1] + 1 < len(rel) else None)
+    # the plant's friction force against the column's f tanh(q̇/ε), and its damping against -D q̇, at every
+    # sample: MuJoCo evaluated at the recorded (q, q̇, τ) (frictionloss: qfrc_constraint; smooth: in qfrc_passive)
+    import mujoco
+
+    mm, dd = plant.mj_model, mujoco.MjData(plant.mj_model)
+    fric = np.empty_like(res.qd)
+    passive = np.empty_like(res.qd)
+    for k in range(len(res.t)):
+        plant._set(dd, float(res.t[k]), res.q[k], res.qd[k], res.tau[k])
+        plant._call(mujoco.mj_forward, mm, dd)
+        passive[k] = dd.qfrc_passive + plant.damping * res.qd[k]
+        fric[k] = dd.qfrc_constraint + passive[k]
+    column = -plant.friction * np.tanh(res.qd / plant.coulomb_eps)
     extra = {nm: {"true": float(theta[i]), "estimate": float(th[-1, i]),
                   "rel_error": float(abs(th[-1, i] - theta[i]) / abs(theta[i]))}
              for i, nm in enumerate(names) if nm.split(":")[1] in ("armature", "viscous", "coulomb")}
@@ -58,7 +71,11 @@ def run(law: str, duration: float, kp: float, kc: float, stack: int, friction_mo
             "filter_order": order,
             "duration": duration, "n_params": len(names), "rel_error": at(rel), "rel_error_excited": at(rel_x),
             "below_10pct_from": t10, "e_rms_last_5s": m["e_rms_last_5s"],
-            "qd7_rms": float(np.sqrt(np.mean(res.qd[:, 6] ** 2))), "extras": extra, "wall_s": wall}
+            "qd_rms": np.sqrt(np.mean(res.qd ** 2, axis=0)).tolist(),
+            "qd7_rms": float(np.sqrt(np.mean(res.qd[:, 6] ** 2))),
+            "coulomb_mismatch_rms": np.sqrt(np.mean((fric - column) ** 2, axis=0)).tolist(),
+            "damping_mismatch_max": float(np.abs(passive - (column if friction_model == "smooth" else 0.0)).max()),
+            "extras": extra, "wall_s": wall}
 
 
 def main() -> None:
@@ -81,6 +98,10 @@ def main() -> None:
               + UNEXCITED + ": " + "/".join(f"{v:.4f}" for v in r["rel_error_excited"].values())
               + f"  below 10% from t = {r['below_10pct_from']}  RMS|e| last 5 s = {r['e_rms_last_5s']:.3e} m"
               f"  RMS qd7 = {r['qd7_rms']:.2e} rad/s  ({r['wall_s']:.0f} s wall)", flush=True)
+        fmt = lambda key: " ".join(f"{v:.2e}" for v in r[key])  # noqa: E731
+        print(f"    RMS qd per joint {fmt('qd_rms')} rad/s; friction force - f tanh(qd/eps) RMS per joint "
+              f"{fmt('coulomb_mismatch_rms')} N m; passive + D qd (- smooth friction) max "
+              f"{r['damping_mismatch_max']:.1e} N m")
         for nm, v in r["extras"].items():
             print(f"    {nm:24s} true {v['true']:.4f}  estimate {v['estimate']:.4f}  ({100 * v['rel_error']:.1f} %)")
         if args.json:
