@@ -215,10 +215,10 @@ def test_panda_noise_table(label):
     """The noise rows (0.001 rad/s on q̇, seed 0): the errors to 0.1 percentage point, the ratios to 2 %;
     the aim for filter_order 2: within 2× of the noise-free error."""
     t = table(PAGE, "plant friction, law", "‖θ̂ − θ‖/‖θ‖ at 20 s, noise-free")
-    row = t.row(label)
+    t.row(label)  # exactly one row
+    cells = next(r for r in t.rows if r[0].startswith(label))  # by position: two headers read "with noise"
     full = f"{label.split(',')[0]}, concurrent, k_p = 100, k_c = 1e5, {label.split(', ')[1]}"
     clean, noisy = _panda(full), _panda(full, 1e-3)
-    cells = [row[h] for h in t.header]
     figures = (clean["rel_error"]["20"], noisy["rel_error"]["20"], None,
                clean["rel_error_excited"]["20"], noisy["rel_error_excited"]["20"], None)
     for k, v in enumerate(figures):
