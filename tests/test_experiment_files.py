@@ -194,3 +194,35 @@ def test_the_shipped_example_runs_and_tracks(tmp_path):
     doc = json.loads((tmp_path / "metrics.json").read_text())
     assert doc["complete"] and doc["setup"]["plant"]["kind"] == "mujoco"
     assert doc["experiments"]["arm"]["e_max"] < 0.01  # a 0.1 m circle tracked within 1 cm
+
+
+@pytest.mark.parametrize("value, what", [
+    ("[0.0, 0.1]", "must be a list of 3 numbers"),
+    ("0.05", "must be a list of numbers"),
+    ("[0.0, \"a\", 0.0]", "must be a list of numbers"),
+    ("[0.0, inf, 0.0]", "must be finite numbers"),
+])
+def test_payload_com_is_three_numbers(tmp_path, value, what):
+    text = RPR + f"\n[plant]\npayload = 1.0\npayload_com = {value}\n"
+    msg = _error(text, tmp_path)
+    assert msg.startswith(f"{tmp_path / 'exp.toml'}:{_line(text, 'payload_com')}: plant.payload_com: "), msg
+    assert what in msg
+
+
+def test_payload_com_reaches_the_plant(tmp_path):
+    from rac.experiments.arm import build
+
+    p = tmp_path / "exp.toml"
+    p.write_text(RPR + "\n[plant]\npayload = 1.0\npayload_com = [0.0, 0.02, 0.0]\n")
+    cfg = files.load(p)
+    assert cfg.payload_com == (0.0, 0.02, 0.0)
+    plant = build(cfg.resolved())[1]
+    inertia = plant.model.inertias[plant.model.frames[plant.robot.frame_id(cfg.resolved().frame)].parentJoint]
+    base = build(dataclasses.replace(cfg, payload_com=(0.0, 0.0, 0.0)).resolved())[1]
+    base_inertia = base.model.inertias[base.model.frames[base.robot.frame_id(cfg.resolved().frame)].parentJoint]
+    # the same mass, its centre moved: m_total Δc = m_payload R (0, 0.02, 0)
+    R = plant.model.frames[plant.robot.frame_id(cfg.resolved().frame)].placement.rotation
+    assert inertia.mass == pytest.approx(base_inertia.mass)
+    np.testing.assert_allclose(inertia.mass * (inertia.lever - base_inertia.lever), R @ [0.0, 0.02, 0.0], atol=1e-12)
+    with pytest.raises(ExperimentConfigError, match="payload_com must be three finite numbers"):
+        dataclasses.replace(cfg, payload_com=(0.0, 0.1))

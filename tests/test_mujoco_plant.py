@@ -164,3 +164,22 @@ def test_enforced_joint_limits_stop_the_joint(panda):
     upper = panda.upper_limits[3]
     assert ends[0] > upper + 0.1
     assert ends[1] < upper + 0.01
+
+
+def test_payload_com_offset_agrees_with_pinocchio(panda, rng):
+    """A payload off the frame's origin (in the TCP frame's own, rotated axes) is placed where the
+    Pinocchio plant puts it: MuJoCo's M, C q̇ + g and g agree with it, and differ from the same
+    mass at the origin."""
+    c = np.array([0.04, 0.0, -0.03])
+    kw = dict(payload_mass=2.0, payload_frame="panda_hand_tcp")
+    plant = MuJoCoPlant(panda, payload_com=c, **kw)
+    ref = PinocchioPlant(panda, payload_com=c, **kw).robot
+    origin = PinocchioPlant(panda, **kw).robot
+    assert max(plant.check_errors.values()) < 1e-12
+    assert plant.describe()["payload_com"] == c.tolist()
+    for _ in range(3):
+        q, qd = panda.random_configuration(rng), rng.normal(size=7)
+        M, bias, g = plant.rigid_body_terms(q, qd)
+        np.testing.assert_allclose(M, ref.mass_matrix(q), atol=1e-12)
+        np.testing.assert_allclose(bias, ref.coriolis_matrix(q, qd) @ qd + ref.gravity(q), atol=1e-10)
+        assert np.abs(g - origin.gravity(q)).max() > 1e-2

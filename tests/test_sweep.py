@@ -64,6 +64,12 @@ def _one_line_error(fn, *args, **kw) -> str:
     ([], ["payload=U(-1,1)x2"], "plant.payload: must be >= 0"),
     ([], ["payload=U(0,1)x2", "theta_scale=U(0,1)x3"], "one number of draws"),
     (["theta_scale=0,1"], ["theta_scale=U(0,1)x3"], "both as a grid and at random"),
+    ([], ["payload_com=U(0,1)x2"], "Ball(r) draws its three numbers"),
+    ([], ["payload=Ball(0.05)x2"], "plant.payload is not a key of three numbers"),
+    ([], ["payload_com=Ball(0)x2"], "radius r > 0"),
+    ([], ["payload_com=Ball(inf)x2"], "radius r > 0"),
+    ([], ["payload_com=Ball(a)x2"], "the radius must be a number"),
+    ([], ["payload_com=Ball(0.05)x0"], "draws must be >= 1"),
 ])
 def test_bad_specs_are_one_line_errors(grids, randoms, needle):
     assert needle in _one_line_error(S.make_sweep, grids, randoms)
@@ -97,6 +103,56 @@ def test_points_are_grids_times_draws_seeded(base):
                                         ["theta_scale=U(0,1.2)x4"], seed=7))
     assert [p.key for p in again] == [p.key for p in pts]
     assert S.points(base, S.make_sweep([], ["theta_scale=U(0,1.2)x4"], seed=8))[0].values != pts[0].values
+
+
+def test_ball_draws_are_uniform_in_the_ball_and_seeded(base):
+    """payload_com=Ball(r): every draw within r of the origin, spread over the ball (the fraction
+    inside r/2 near its volume share 1/8, directions centred), the same draws for the same seed,
+    drawn jointly with the other random keys."""
+    sw = S.make_sweep([], ["payload_com=Ball(0.05)x400", "payload=U(0,2)x400"], seed=3)
+    pts = S.points(base, sw)
+    c = np.array([p.values["plant.payload_com"] for p in pts])
+    assert c.shape == (400, 3)
+    r = np.linalg.norm(c, axis=1)
+    assert r.max() <= 0.05 and r.max() > 0.048
+    assert abs(np.mean(r < 0.025) - 1 / 8) < 0.05
+    assert np.abs(c.mean(axis=0)).max() < 0.006  # ~ 3 std of the mean (0.05/sqrt(5*400))
+    assert all(list(p.doc["plant"]["payload_com"]) == p.values["plant.payload_com"] for p in pts)
+    again = S.points(base, S.make_sweep([], ["payload_com=Ball(0.05)x400", "payload=U(0,2)x400"], seed=3))
+    assert [p.key for p in again] == [p.key for p in pts]
+    assert len({p.key for p in pts}) == 400
+
+
+@pytest.mark.parametrize("table, needle", [
+    ({"cases": {}}, "must be a table of named cases"),
+    ({"cases": {"a": 1}}, "cases.a: must be a table of file values"),
+    ({"cases": {"a": {"controller.adaptt": False}}}, "unknown key 'controller.adaptt'"),
+    ({"cases": {"a": {"payload": -1.0}}}, "plant.payload: must be >= 0"),
+    ({"cases": {"a": {"payload": 1.0}}, "grid": {"payload": [0, 1]}}, "cases.a: plant.payload is also swept"),
+])
+def test_bad_cases_are_one_line_errors(table, needle):
+    assert needle in _one_line_error(S.make_sweep, table=table)
+
+
+def test_cases_are_a_grid_of_named_value_sets(base, tmp_path):
+    """Each case sets its values on every draw (the same draws for every case), and its name is
+    the table's ``case`` column; a case value is the same point as that value set in the file."""
+    sw = S.make_sweep(table={"seed": 4, "random": {"theta_scale": "U(0,1)x2"},
+                             "cases": {"paper": {}, "frozen": {"controller": {"adapt": False}},
+                                       "loaded": {"plant.payload": 0.5, "plant.payload_com": [0.0, 0.1, 0.0]}}})
+    assert sw.grids[0] == ("case", ("paper", "frozen", "loaded")) and sw.size() == 6
+    pts = S.points(base, sw)
+    assert [p.values["case"] for p in pts] == ["paper"] * 2 + ["frozen"] * 2 + ["loaded"] * 2
+    assert [p.values["controller.theta_scale"] for p in pts[:2]] == [p.values["controller.theta_scale"]
+                                                                     for p in pts[2:4]]
+    assert [p.doc["controller"]["adapt"] for p in pts] == [True, True, False, False, True, True]
+    same = files.with_values(base, payload=0.5, payload_com=(0.0, 0.1, 0.0),
+                             theta_scale=pts[4].values["controller.theta_scale"])
+    assert pts[4].key == files.experiment_hash(same)
+    run = S.run_sweep(base, sw, tmp_path, workers=0, quiet=True)
+    assert [r["case"] for r in run.rows] == ["paper"] * 2 + ["frozen"] * 2 + ["loaded"] * 2
+    assert [r["case"] for r in S.read_table(tmp_path)] == [r["case"] for r in run.rows]
+    assert all(r["status"] == "ok" for r in run.rows)
 
 
 def test_a_point_with_the_cached_model_is_the_plain_run(base):

@@ -60,6 +60,8 @@ def add_parser(sub) -> None:
                    help="extra regressor columns (rotor inertia, viscous and Coulomb friction)")
     p.add_argument("--plant", choices=PLANTS, default="pinocchio")
     p.add_argument("--payload", type=nonnegative_float, default=0.0, help="extra mass at the frame in the plant, kg")
+    p.add_argument("--payload-com", dest="payload_com", type=finite_float, nargs=3, metavar=("X", "Y", "Z"),
+                   default=[0.0, 0.0, 0.0], help="where that mass is, m, in the frame's coordinates (default 0 0 0)")
     p.add_argument("--armature", type=nonnegative_float, default=0.0, help="plant rotor inertia, kg m^2")
     p.add_argument("--damping", type=nonnegative_float, default=0.0, help="plant joint damping, N m s/rad")
     p.add_argument("--friction", type=nonnegative_float, default=0.0,
@@ -92,7 +94,7 @@ def _config(a):
         gamma_inv=a.gamma_inv, gamma=a.gamma, lam=a.lam, objective=a.objective, objective_weight=a.objective_weight,
         weighting=a.weighting, w_max=w_max, update=a.update, singular=a.singular,
         theta_scale=a.theta_scale, adapt=not a.no_adapt, law=a.law, columns=tuple(a.columns), plant=a.plant,
-        payload=a.payload, armature=a.armature, damping=a.damping, friction=a.friction,
+        payload=a.payload, payload_com=tuple(a.payload_com), armature=a.armature, damping=a.damping, friction=a.friction,
         torque_limits=a.torque_limits, torque_rate_limit=a.torque_rate_limit, anti_windup=a.anti_windup,
         rate=a.rate, substeps=a.substeps,
     )

@@ -129,6 +129,8 @@ class ArmConfig:
             (:class:`rac.robot.extra_columns.ExtendedRegressor`; default none: the rigid-body base set).
     Plant (the "true" arm, unknown to the controller):
         plant: ``"pinocchio"`` or ``"mujoco"``.   payload: extra kg at the frame.
+        payload_com: where that point mass sits, (x, y, z) in m in the frame's coordinates
+            (default its origin).
         armature (kg m²), damping (N m s/rad; on Pinocchio: viscous friction), friction
             (Coulomb, N m; MuJoCo only).
         torque_limits: the plant saturates τ at the URDF effort limits.
@@ -177,6 +179,7 @@ class ArmConfig:
     sigma0: float = 0.0
     plant: str = "pinocchio"
     payload: float = 0.0
+    payload_com: tuple = (0.0, 0.0, 0.0)
     armature: float = 0.0
     damping: float = 0.0
     friction: float = 0.0
@@ -216,6 +219,11 @@ class ArmConfig:
             raise ExperimentConfigError(f"duration must be > 0 s, got {self.duration}")
         if isinstance(self.w_max, str) and self.w_max != "safe":
             raise ExperimentConfigError(f"w_max must be 'safe', a number or None, got {self.w_max!r}")
+        com = self.payload_com
+        if (not isinstance(com, (tuple, list)) or len(com) != 3
+                or not all(isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) for v in com)):
+            raise ExperimentConfigError(f"payload_com must be three finite numbers (x, y, z) in m, got {com!r}")
+        object.__setattr__(self, "payload_com", tuple(float(v) for v in com))
         if self.plant == "pinocchio" and self.friction:
             raise ExperimentConfigError("friction (Coulomb, --friction) needs the MuJoCo plant; the Pinocchio plant "
                                         "has viscous damping only").advise(
@@ -500,10 +508,12 @@ def build(cfg: ArmConfig, names: dict | None = None, models=None) -> tuple:
         from ..sim.mujoco_plant import MuJoCoPlant
 
         plant = MuJoCoPlant(robot, armature=cfg.armature, damping=cfg.damping, friction=cfg.friction,
-                            payload_mass=cfg.payload, payload_frame=cfg.frame, **substeps, **limits)
+                            payload_mass=cfg.payload, payload_frame=cfg.frame, payload_com=cfg.payload_com,
+                            **substeps, **limits)
         extras["plant"] = plant.describe()
     else:
-        plant = PinocchioPlant(robot, payload_mass=cfg.payload, payload_frame=cfg.frame, friction=cfg.damping,
+        plant = PinocchioPlant(robot, payload_mass=cfg.payload, payload_frame=cfg.frame,
+                               payload_com=cfg.payload_com, friction=cfg.damping,
                                armature=cfg.armature, **substeps, **limits)
         extras["plant"] = {"kind": "pinocchio", "substeps": plant.substeps}
     if (cfg.torque_limits or cfg.torque_rate_limit is not None) and cfg.anti_windup:

@@ -50,6 +50,7 @@ class Key:
         choices: the allowed strings (a str key), or None for any.
         extra: another string a numeric key takes (``w_max = "safe"``).
         doc: one line for the schema page (units).
+        length: the number of values a ``"floats"`` key takes (None: any).
     """
 
     key: str
@@ -60,6 +61,7 @@ class Key:
     check: str | None = None
     choices: tuple | None = None
     extra: str | None = None
+    length: int | None = None
 
 
 def _schema() -> tuple[Key, ...]:
@@ -118,6 +120,8 @@ def _schema() -> tuple[Key, ...]:
         Key("objective.weight", "objective_weight", "float", "its weight w", check="positive"),
         Key("plant.kind", "plant", "str", "the simulated (true) arm", choices=arm.PLANTS),
         Key("plant.payload", "payload", "float", "extra point mass at the frame, kg", check="nonnegative"),
+        Key("plant.payload_com", "payload_com", "floats", "where that mass is: [x, y, z] in the frame's "
+            "coordinates, m", length=3),
         Key("plant.armature", "armature", "float", "rotor inertia, kg m^2", check="nonnegative"),
         Key("plant.damping", "damping", "float", "joint viscous damping, N m s/rad", check="nonnegative"),
         Key("plant.friction", "friction", "float", "Coulomb friction, N m (mujoco only)", check="nonnegative"),
@@ -229,12 +233,15 @@ def convert(key: Key, value, where: str = "") -> object:
         _check_range(key, value, bad)
         return value
     if key.kind in ("floats", "strs"):
+        value = list(value) if isinstance(value, tuple) else value  # a Python caller's tuple is a list
         ok = _is_number if key.kind == "floats" else (lambda v: isinstance(v, str))
         if not isinstance(value, list) or not all(ok(v) for v in value):
             raise bad("must be a list of " + ("numbers" if key.kind == "floats" else "strings"))
         if key.kind == "floats":
             if not all(math.isfinite(v) for v in value):
                 raise bad("must be finite numbers")
+            if key.length is not None and len(value) != key.length:
+                raise bad(f"must be a list of {key.length} numbers")
             return tuple(float(v) for v in value)
         return tuple(value)
     raise AssertionError(key.kind)  # pragma: no cover

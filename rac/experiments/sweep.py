@@ -1,6 +1,7 @@
 """Sweeps: one experiment file, many points (grids × random draws), run on Dask distributed.
 
-A :class:`Sweep` is the cartesian product of its grids (``controller.K_r_scale=50,100,200``)
+A :class:`Sweep` is the cartesian product of its named cases (each a set of file values: a
+controller and its gains, say), its grids (``controller.K_r_scale=50,100,200``)
 times ``n_random`` joint draws of its random keys (``theta_scale=U(0,1.2)x100``, drawn from
 ``numpy.random.default_rng(seed)``). :func:`points` turns a base :class:`ArmConfig` and a sweep
 into :class:`Point` s, each a resolved experiment (a plain dict: what crosses the wire) keyed
@@ -38,10 +39,11 @@ STATUSES = ("ok", "diverged", "refused", "error")
 FINISHED = ("ok", "diverged", "refused")
 #: the metric columns of a row (NaN where a run has none)
 METRICS = ("e_rms", "e_max", "e_final", "tau_max", "tau_rate_max", "theta_error_initial", "theta_error_final",
-           "position_excursion", "velocity_excursion", "effort_excursion", "joint_limit_violations",
+           "theta_rel_error_final", "position_excursion", "velocity_excursion", "effort_excursion", "joint_limit_violations",
            "diverged_t", "wall_time_s", "point_time_s")
 _BY_KEY = {k.key: k for k in SCHEMA}
 _RANDOM = re.compile(r"^(U|N)\(\s*([^,()]+)\s*,\s*([^,()]+)\s*\)\s*x\s*(\d+)$")
+_BALL = re.compile(r"^Ball\(\s*([^,()]+)\s*\)\s*x\s*(\d+)$")
 
 
 class SweepSpecError(ExperimentFileError):
@@ -50,7 +52,8 @@ class SweepSpecError(ExperimentFileError):
 
 @dataclass(frozen=True)
 class Random:
-    """A random key: ``dist`` ``"U"`` (uniform on [a, b)) or ``"N"`` (normal, mean a, std b)."""
+    """A random key: ``dist`` ``"U"`` (uniform on [a, b)), ``"N"`` (normal, mean a, std b) or, for a
+    key of three numbers (``payload_com``), ``"Ball"`` (uniform in the ball of radius a about 0)."""
 
     key: str
     dist: str
@@ -58,17 +61,32 @@ class Random:
     b: float
 
     def spec(self) -> str:
-        return f"{self.dist}({self.a:g},{self.b:g})"
+        return f"Ball({self.a:g})" if self.dist == "Ball" else f"{self.dist}({self.a:g},{self.b:g})"
+
+    def draw(self, rng: np.random.Generator):
+        """One value: a float, or for ``Ball`` a list [x, y, z] (a normal direction, radius a·u^(1/3))."""
+        if self.dist == "U":
+            return float(rng.uniform(self.a, self.b))
+        if self.dist == "N":
+            return float(rng.normal(self.a, self.b))
+        d = rng.normal(size=3)
+        r = self.a * rng.uniform() ** (1.0 / 3.0)
+        return [float(v) for v in r * d / np.linalg.norm(d)]
 
 
 @dataclass(frozen=True)
 class Sweep:
-    """Grids (file key, values) × ``n_random`` draws of ``randoms``, drawn with ``seed``."""
+    """Grids (file key, values) × ``n_random`` draws of ``randoms``, drawn with ``seed``.
+
+    ``cases`` ((name, {file key: value}), ...): named sets of values; when there are any, the
+    first grid is the pseudo-key ``"case"`` over their names (a ``case`` column in the table).
+    """
 
     grids: tuple = ()
     randoms: tuple = ()
     n_random: int = 0
     seed: int = 0
+    cases: tuple = ()
 
     @property
     def keys(self) -> list[str]:
@@ -125,15 +143,22 @@ def _grid_values(key: str, values: list, what: str) -> tuple[str, tuple]:
 
 
 def parse_random(spec: str, what: str = "--random") -> tuple[Random, int]:
-    """``"key=U(a,b)xN"`` (uniform on [a, b)) or ``"key=N(mean,std)xN"`` -> (Random, N)."""
+    """``"key=U(a,b)xN"`` (uniform on [a, b)), ``"key=N(mean,std)xN"`` or, for a key of three
+    numbers, ``"key=Ball(r)xN"`` (uniform in the ball of radius r) -> (Random, N)."""
     name, eq, rest = spec.partition("=")
     what = f"{what} {spec}"
+    ball = _BALL.match(rest.strip()) if eq else None
+    if ball is not None:
+        return _parse_ball(_key(name, what), ball, what)
     m = _RANDOM.match(rest.strip()) if eq else None
     if m is None:
-        raise SweepSpecError(f"{what}: expected KEY=U(a,b)xN or KEY=N(mean,std)xN (e.g. theta_scale=U(0,1.2)x100)")
+        raise SweepSpecError(f"{what}: expected KEY=U(a,b)xN, KEY=N(mean,std)xN or KEY=Ball(r)xN "
+                             "(e.g. theta_scale=U(0,1.2)x100)")
     key = _key(name, what)
     if _BY_KEY[key].kind != "float":
-        raise SweepSpecError(f"{what}: {key} is not a number, it cannot be drawn at random")
+        three = _BY_KEY[key].kind == "floats" and _BY_KEY[key].length == 3
+        raise SweepSpecError(f"{what}: {key} is not a number, it cannot be drawn at random"
+                             + (" with U or N (Ball(r) draws its three numbers)" if three else ""))
     try:
         a, b = float(m.group(2)), float(m.group(3))
     except ValueError:
@@ -154,14 +179,52 @@ def parse_random(spec: str, what: str = "--random") -> tuple[Random, int]:
     return r, n
 
 
+def _parse_ball(key: str, m: re.Match, what: str) -> tuple[Random, int]:
+    if not (_BY_KEY[key].kind == "floats" and _BY_KEY[key].length == 3):
+        raise SweepSpecError(f"{what}: Ball(r) draws three numbers; {key} is not a key of three numbers")
+    try:
+        r = float(m.group(1))
+    except ValueError:
+        raise SweepSpecError(f"{what}: the radius must be a number") from None
+    if not (math.isfinite(r) and r > 0):
+        raise SweepSpecError(f"{what}: Ball(r) needs a finite radius r > 0")
+    n = int(m.group(2))
+    if n < 1:
+        raise SweepSpecError(f"{what}: the number of draws must be >= 1")
+    return Random(key, "Ball", r, 0.0), n
+
+
+def _cases(table, source: str) -> tuple:
+    """``[sweep.cases]``: ``name = {"file.key" = value, ...}`` (an empty table: the base file) ->
+    ((name, {file key: value}), ...), each value checked as a file value."""
+    if not isinstance(table, dict) or not table:
+        raise SweepSpecError(f"{source} cases: must be a table of named cases, e.g. "
+                             "cases.frozen = {\"controller.adapt\" = false}")
+    out = []
+    for name, values in table.items():
+        what = f"{source} cases.{name}"
+        if not name.strip():
+            raise SweepSpecError(f"{what}: a case needs a name")
+        if not isinstance(values, dict):
+            raise SweepSpecError(f"{what}: must be a table of file values, e.g. {{\"controller.adapt\" = false}}")
+        vals = {}
+        for k, v in _flat(values).items():
+            key = _key(k, what)
+            vals[key] = _convert(key, v, what)
+        out.append((name, vals))
+    return tuple(out)
+
+
 def make_sweep(grids=(), randoms=(), seed: int | None = None, table: dict | None = None,
                source: str = "[sweep]") -> Sweep:
     """A Sweep from ``--grid`` / ``--random`` strings on top of a ``[sweep]`` table (the strings win
-    for a key both give); ``seed`` (else the table's, else 0) seeds the random draws."""
+    for a key both give); ``seed`` (else the table's, else 0) seeds the random draws. The table's
+    ``cases`` (named sets of file values) are swept as the first grid, ``case``."""
     table = dict(table or {})
     g: dict[str, tuple] = {}
     r: dict[str, tuple] = {}
     tseed = table.pop("seed", 0)
+    cases = _cases(table.pop("cases"), source) if "cases" in table else ()
     for name, v in _flat(table.pop("grid", {}) or {}).items():
         what = f"{source} grid.{name}"
         if not isinstance(v, list):
@@ -175,7 +238,8 @@ def make_sweep(grids=(), randoms=(), seed: int | None = None, table: dict | None
         rr, n = parse_random(f"{name}={v}", what=f"{source} random")
         r[rr.key] = (rr, n)
     if table:
-        raise SweepSpecError(f"{source}: unknown key {sorted(table)[0]!r} (a [sweep] table has seed, grid, random)")
+        raise SweepSpecError(f"{source}: unknown key {sorted(table)[0]!r} (a [sweep] table has seed, cases, grid, "
+                             "random)")
     for s in grids:
         key, vals = parse_grid(s)
         g[key] = vals
@@ -185,13 +249,19 @@ def make_sweep(grids=(), randoms=(), seed: int | None = None, table: dict | None
     both = set(g) & set(r)
     if both:
         raise SweepSpecError(f"{sorted(both)[0]}: swept both as a grid and at random")
+    for name, vals in cases:
+        clash = sorted(set(vals) & (set(g) | set(r)))
+        if clash:
+            raise SweepSpecError(f"{source} cases.{name}: {clash[0]} is also swept (a grid or a random key)")
+    if cases:
+        g = {"case": tuple(name for name, _ in cases)} | g
     ns = {n for _, n in r.values()}
     if len(ns) > 1:
         raise SweepSpecError(f"the random keys are drawn jointly: give them one number of draws (got {sorted(ns)})")
     seed = tseed if seed is None else seed
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SweepSpecError(f"--seed must be an integer >= 0, got {seed!r}")
-    return Sweep(tuple(g.items()), tuple(rr for rr, _ in r.values()), ns.pop() if ns else 0, seed)
+    return Sweep(tuple(g.items()), tuple(rr for rr, _ in r.values()), ns.pop() if ns else 0, seed, cases)
 
 
 def _flat(d: dict, prefix: str = "") -> dict:
@@ -224,15 +294,20 @@ def points(base: ArmConfig, sweep: Sweep) -> list[Point]:
         for _ in range(sweep.n_random):
             d = {}
             for r in sweep.randoms:
-                d[r.key] = float(rng.uniform(r.a, r.b) if r.dist == "U" else rng.normal(r.a, r.b))
+                d[r.key] = r.draw(rng)
             draws.append(d)
     base_doc = to_document(base)
     out = []
     combos = itertools.product(*[[(k, v) for v in vals] for k, vals in sweep.grids])
+    cases = dict(sweep.cases)
     for combo, draw in itertools.product(list(combos), draws):
         values = dict(combo) | draw
+        overrides = {k: v for k, v in values.items() if k != "case"}
+        if "case" in values:
+            overrides |= cases[values["case"]]
+        overrides = {k: list(v) if isinstance(v, tuple) else v for k, v in overrides.items()}  # file values
         try:
-            cfg = from_dict(base_doc, source="sweep point", overrides=values).resolved()
+            cfg = from_dict(base_doc, source="sweep point", overrides=overrides).resolved()
         except RacError as exc:
             shown = ", ".join(f"{k}={v}" for k, v in values.items())
             raise SweepSpecError(f"the point {shown}: {exc}") from None
@@ -309,10 +384,13 @@ def point_metrics(run) -> dict:
     if len(res.t) > 1:
         rate = np.abs(np.diff(tau, axis=0)) / np.diff(res.t)[:, None]
         out["tau_rate_max"] = float(np.nanmax(rate))
-    if res.theta_true is not None:
-        th = np.asarray(res.theta_hat)
-        out["theta_error_initial"] = float(np.linalg.norm(th[0] - res.theta_true))
-        out["theta_error_final"] = float(np.linalg.norm(th[-1] - res.theta_true))
+    if res.theta_true is not None:  # θ̂ is the first len(θ) columns (a law's filter states follow it)
+        theta = np.asarray(res.theta_true, dtype=float)
+        th = np.asarray(res.theta_hat)[:, :theta.size]
+        out["theta_error_initial"] = float(np.linalg.norm(th[0] - theta))
+        out["theta_error_final"] = float(np.linalg.norm(th[-1] - theta))
+    if m.get("theta_rel_error_final") is not None:
+        out["theta_rel_error_final"] = m["theta_rel_error_final"]
     lim = m["limits"]
     for name in ("position", "velocity", "effort"):
         block = lim[name].get("requested", lim[name]) if name == "effort" else lim[name]
@@ -332,7 +410,7 @@ def row_of(point: Point, result: dict, sweep_keys: list[str]) -> dict:
     row = {"point": point.key, "index": point.index}
     for k in sweep_keys:
         v = point.values[k]
-        row[k] = v if not isinstance(v, tuple) else ",".join(map(str, v))
+        row[k] = v if not isinstance(v, (tuple, list)) else ",".join(map(str, v))
     row["seed"] = point.doc["seed"]
     row["status"] = result.get("status", "error")
     row["error"] = result.get("error", "")

@@ -47,7 +47,7 @@ from .._checks import as_vector
 from ..errors import PlantMismatchError, PlantOptionError, RobotLoadError
 from ..robot import Robot
 from ..robot.limits import TorqueLimiter, effort_limiter
-from .pinocchio_plant import PinocchioPlant
+from .pinocchio_plant import PinocchioPlant, payload_offset
 from .plant import Plant, rate_limited
 
 #: MuJoCo integrators by name (MuJoCo's ``mjtIntegrator``)
@@ -138,6 +138,8 @@ class MuJoCoPlant(Plant):
         friction: Coulomb friction torque (n,) or scalar, N m (MuJoCo ``frictionloss``).
         payload_mass: extra point mass (kg, > 0) at the origin of ``payload_frame``.
         payload_frame: frame name (default: the model's last frame).
+        payload_com: the point mass's position (3,), m, in ``payload_frame``'s coordinates
+            (default: the frame's origin).
         substeps: MuJoCo steps per period in a sampled loop (sub-period dt / substeps); default
             :data:`DEFAULT_SUBSTEPS` (1, measured: see that constant). Stiff options (large
             damping, friction, a short control period of a stiff arm) may want more.
@@ -180,6 +182,7 @@ class MuJoCoPlant(Plant):
         friction=0.0,
         payload_mass: float = 0.0,
         payload_frame: str | None = None,
+        payload_com=None,
         substeps: int = DEFAULT_SUBSTEPS,
         integrator: str = DEFAULT_INTEGRATOR,
         torque_limits=False,
@@ -208,7 +211,9 @@ class MuJoCoPlant(Plant):
             raise PlantOptionError(f"payload_mass must be >= 0 on the MuJoCo plant (it adds a body), "
                                    f"got {payload_mass}")
         self.payload_mass = float(payload_mass)
+        self.payload_com = payload_offset(payload_com)
         self.reference = PinocchioPlant(robot, payload_mass=payload_mass, payload_frame=payload_frame,
+                                        payload_com=self.payload_com,
                                         armature=self.armature)
 
         spec = mujoco.MjSpec.from_string(urdf_for_mujoco(robot))
@@ -217,9 +222,11 @@ class MuJoCoPlant(Plant):
             frm = robot.model.frames[robot.frame_id(fname)]
             jname = robot.model.names[frm.parentJoint]
             body = self._joint_body(spec, jname)
-            # a rigidly attached child body: the point mass at the frame's origin
-            # (ipos/iquat set explicitly: the spec's default "unset" ipos is not the body origin)
-            body.add_body(name="rac_payload", pos=np.array(frm.placement.translation), mass=self.payload_mass,
+            # a rigidly attached child body: the point mass at payload_com in the frame (at the frame's
+            # origin by default), placed in the joint's body (ipos/iquat set explicitly: the spec's
+            # default "unset" ipos is not the body origin)
+            pos = frm.placement.translation + frm.placement.rotation @ self.payload_com
+            body.add_body(name="rac_payload", pos=np.array(pos), mass=self.payload_mass,
                           ipos=np.zeros(3), iquat=np.array([1.0, 0.0, 0.0, 0.0]), inertia=np.zeros(3),
                           explicitinertial=True)
         try:
@@ -375,6 +382,7 @@ class MuJoCoPlant(Plant):
         lst = lambda a: [float(v) for v in a]  # noqa: E731
         return {"kind": "mujoco", "integrator": self.integrator, "substeps": self.substeps,
                 "armature": lst(self.armature), "damping": lst(self.damping), "friction": lst(self.friction),
-                "payload_mass": self.payload_mass, "enforce_joint_limits": self.enforce_joint_limits,
+                "payload_mass": self.payload_mass, "payload_com": self.payload_com.tolist(),
+                "enforce_joint_limits": self.enforce_joint_limits,
                 "torque_limits": None if self.limiter is None else self.limiter.to_dict(),
                 "check_errors": self.check_errors}

@@ -44,19 +44,38 @@ BACKENDS = ("auto", "native", "python")
 DEFAULT_SUBSTEPS = 2
 
 
-def add_payload(model: pin.Model, robot: Robot, mass: float, frame: str | None) -> str:
-    """Add a point mass (kg) at the origin of ``frame`` to ``model`` (a copy of ``robot.model``).
+def payload_offset(com) -> np.ndarray:
+    """The payload's centre-of-mass offset ``com`` (3,) in metres, checked (None: at the frame's origin).
+
+    Raises:
+        ShapeError: not three numbers.   ArgumentError: not finite.
+    """
+    if com is None:
+        return np.zeros(3)
+    c = chk.as_array(com, "payload_com")
+    if c.shape != (3,):
+        raise chk.bad("payload_com", com, "three numbers (x, y, z), m, in the payload frame", ShapeError)
+    if not np.isfinite(c).all():
+        raise chk.bad("payload_com", com, "finite (x, y, z), m")
+    return c.astype(float)
+
+
+def add_payload(model: pin.Model, robot: Robot, mass: float, frame: str | None, com=None) -> str:
+    """Add a point mass (kg) to ``model`` (a copy of ``robot.model``) at ``com`` (3,), m, in the
+    coordinates of ``frame`` (default: at the frame's origin).
 
     Returns the frame name used (default: the model's last frame).
 
     Raises:
-        ArgumentError: the body would be left with non-positive mass.
+        ArgumentError: the body would be left with non-positive mass, or ``com`` is not 3 numbers.
     """
+    c = payload_offset(com)
     fname = frame or robot.model.frames[len(robot.model.frames) - 1].name
     fid = robot.frame_id(fname)
     frm = model.frames[fid]
     joint = frm.parentJoint
-    added = frm.placement.act(pin.Inertia.FromSphere(float(mass), 0.0))
+    # a point mass m at c (frame coordinates): Inertia(m, c, 0) about the frame, moved to the joint's frame
+    added = frm.placement.act(pin.Inertia(float(mass), c, np.zeros((3, 3))))
     model.inertias[joint] = model.inertias[joint] + added
     if model.inertias[joint].mass <= 0:
         raise chk.bad("payload_mass", mass, f"> -{model.inertias[joint].mass - mass:.4g} kg: "
@@ -72,6 +91,8 @@ class PinocchioPlant(Plant):
         payload_mass: extra point mass (kg) at ``payload_frame`` (may be negative to
             remove mass, as long as the body stays physical).
         payload_frame: frame name of the extra mass (default: the last frame of the model).
+        payload_com: the extra mass's position (3,), m, in ``payload_frame``'s coordinates
+            (default: the frame's origin).
         friction: joint viscous friction coefficients F_v (n,) or a scalar (N m s/rad).
         disturbance: callable ``(t, q, qd) -> (n,)`` external torque (N m); one of
             :mod:`rac.sim.disturbances` (constant, sinusoidal, a series, their sum) is plain
@@ -108,6 +129,7 @@ class PinocchioPlant(Plant):
         robot: Robot,
         payload_mass: float = 0.0,
         payload_frame: str | None = None,
+        payload_com=None,
         friction=0.0,
         disturbance: Callable | None = None,
         substeps: int = DEFAULT_SUBSTEPS,
@@ -121,9 +143,10 @@ class PinocchioPlant(Plant):
         payload_mass = chk.finite(payload_mass, "payload_mass")
         if disturbance is not None:
             chk.callable_arg(disturbance, "disturbance", "(t, q, qd) -> (n,) torque")
+        payload_com = payload_offset(payload_com)
         model = robot.model.copy()
         if payload_mass:
-            add_payload(model, robot, payload_mass, payload_frame)
+            add_payload(model, robot, payload_mass, payload_frame, payload_com)
         arm = np.asarray(armature, dtype=float)
         arm = np.full(robot.nq, float(arm)) if arm.ndim == 0 else as_vector(arm, robot.nq, "armature")
         if (arm < 0).any() or not np.isfinite(arm).all():
