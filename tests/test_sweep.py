@@ -337,34 +337,46 @@ def _study_rows() -> list[dict]:
         return list(csv.DictReader(f))
 
 
+CASES = {"gradient": "gradient law", "non-adaptive": "non-adaptive", "concurrent": "concurrent learning"}
+
+
 def test_the_study_table_is_the_studys_results():
-    """The quantiles on the page are those of the committed results.csv (3 significant digits)."""
-    from pages import si_values, table
+    """The quantiles on the page are those of the committed results.csv (3 significant digits),
+    and its prose (paired draws, payloads within their ranges, the ratios) is read from it."""
+    from pages import prose_value, si_values, table
 
     rows = _study_rows()
-    assert len(rows) == 200 and all(r["status"] == "ok" for r in rows)
-    t = table("experiment-files", "controller", "e_rms p10")
-    for label, adapt in (("gradient", "True"), ("non-adaptive", "False")):
-        sel = [r for r in rows if r["controller.adapt"] == adapt]
+    assert len(rows) == 300 and all(r["status"] == "ok" for r in rows)
+    t = table("experiment-files", "case", "e_rms p10")
+    by = {c: [r for r in rows if r["case"] == c] for c in CASES}
+    assert [len(v) for v in by.values()] == [100, 100, 100]
+    for case, label in CASES.items():
         row = t.row(label)
-        e = np.percentile([float(r["e_rms"]) for r in sel], [10, 50, 90])
-        th = np.percentile([float(r["theta_error_final"]) for r in sel], [10, 50, 90])
+        e = np.percentile([float(r["e_rms"]) for r in by[case]], [10, 50, 90])
+        th = np.percentile([float(r["theta_rel_error_final"]) for r in by[case]], [10, 50, 90])
         got = [si_values(row[h])[0] for h in ("e_rms p10", "e_rms p50", "e_rms p90")]
         np.testing.assert_allclose(got, e, rtol=5e-3)
-        got = [si_values(row[h])[0] for h in ("theta err p10", "theta err p50", "theta err p90")]
-        np.testing.assert_allclose(got, th, rtol=5e-3)
-    # the prose: paired draws (index i and 100 + i share the payload and s), the median ratio
-    a = [float(r["e_rms"]) for r in rows if r["controller.adapt"] == "True"]
-    b = [float(r["e_rms"]) for r in rows if r["controller.adapt"] == "False"]
-    pa = [(float(r["plant.payload"]), float(r["controller.theta_scale"])) for r in rows[:100]]
-    assert pa == [(float(r["plant.payload"]), float(r["controller.theta_scale"])) for r in rows[100:]]
-    assert all(x < y for x, y in zip(a, b))
-    assert np.median(b) / np.median(a) == pytest.approx(2.7, abs=0.05)
+        got = [float(row[h].rstrip(" %")) / 100 for h in ("θ rel err p10", "θ rel err p50", "θ rel err p90")]
+        np.testing.assert_allclose(got, th, rtol=5e-3, atol=5e-6)
+    # the draws: the same payload, centre of mass and s for each case (paired), within their ranges
+    draws = [[(r["plant.payload"], r["plant.payload_com"], r["controller.theta_scale"]) for r in v]
+             for v in by.values()]
+    assert draws[0] == draws[1] == draws[2]
+    com = np.array([[float(x) for x in r["plant.payload_com"].split(",")] for r in by["gradient"]])
+    assert np.linalg.norm(com, axis=1).max() <= 0.05
+    assert all(0 <= float(r["plant.payload"]) < 2 for r in by["gradient"])
+    e = {c: np.array([float(r["e_rms"]) for r in v]) for c, v in by.items()}
+    th = {c: np.array([float(r["theta_rel_error_final"]) for r in v]) for c, v in by.items()}
+    said = lambda label: prose_value("experiment-files", label)  # noqa: E731
+    assert np.median(e["non-adaptive"] / e["gradient"]) == pytest.approx(said("the median ratio is"), abs=0.05)
+    assert np.sum(e["gradient"] < e["non-adaptive"]) == said("lowers the RMS error in")
+    assert np.sum(th["concurrent"] < 0.01) == said("within 1 % of θ in")
 
 
 @pytest.mark.slow
 def test_the_study_reruns(tmp_path):
-    """Two points of the committed study, rerun from examples/study_payloads.toml, give its rows."""
+    """Two points of the committed study (a gradient and a concurrent-learning one), rerun from
+    examples/study_payloads.toml, give its rows."""
     root = Path(__file__).resolve().parents[1]
     exp = root / "examples" / "study_payloads.toml"
     base = files.load(exp)
@@ -372,8 +384,8 @@ def test_the_study_reruns(tmp_path):
     pts = S.points(base, S.make_sweep(table=table))
     rows = {r["point"]: r for r in _study_rows()}
     assert {p.key for p in pts} == set(rows)
-    for p in (pts[3], pts[150]):
+    for p in (pts[3], pts[250]):
         got, want = S.run_point(p.doc), rows[p.key]
         assert got["status"] == want["status"] == "ok"
-        for m in ("e_rms", "e_max", "tau_max", "theta_error_final"):
+        for m in ("e_rms", "e_max", "tau_max", "theta_error_final", "theta_rel_error_final"):
             assert got[m] == pytest.approx(float(want[m]), rel=1e-6), m

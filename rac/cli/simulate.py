@@ -94,7 +94,8 @@ def _config(a):
         gamma_inv=a.gamma_inv, gamma=a.gamma, lam=a.lam, objective=a.objective, objective_weight=a.objective_weight,
         weighting=a.weighting, w_max=w_max, update=a.update, singular=a.singular,
         theta_scale=a.theta_scale, adapt=not a.no_adapt, law=a.law, columns=tuple(a.columns), plant=a.plant,
-        payload=a.payload, payload_com=tuple(a.payload_com), armature=a.armature, damping=a.damping, friction=a.friction,
+        payload=a.payload, payload_com=tuple(a.payload_com), armature=a.armature, damping=a.damping,
+        friction=a.friction,
         torque_limits=a.torque_limits, torque_rate_limit=a.torque_rate_limit, anti_windup=a.anti_windup,
         rate=a.rate, substeps=a.substeps,
     )

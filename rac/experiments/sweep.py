@@ -39,8 +39,8 @@ STATUSES = ("ok", "diverged", "refused", "error")
 FINISHED = ("ok", "diverged", "refused")
 #: the metric columns of a row (NaN where a run has none)
 METRICS = ("e_rms", "e_max", "e_final", "tau_max", "tau_rate_max", "theta_error_initial", "theta_error_final",
-           "theta_rel_error_final", "position_excursion", "velocity_excursion", "effort_excursion", "joint_limit_violations",
-           "diverged_t", "wall_time_s", "point_time_s")
+           "theta_rel_error_final", "position_excursion", "velocity_excursion", "effort_excursion",
+           "joint_limit_violations", "diverged_t", "wall_time_s", "point_time_s")
 _BY_KEY = {k.key: k for k in SCHEMA}
 _RANDOM = re.compile(r"^(U|N)\(\s*([^,()]+)\s*,\s*([^,()]+)\s*\)\s*x\s*(\d+)$")
 _BALL = re.compile(r"^Ball\(\s*([^,()]+)\s*\)\s*x\s*(\d+)$")
@@ -384,8 +384,9 @@ def point_metrics(run) -> dict:
     if len(res.t) > 1:
         rate = np.abs(np.diff(tau, axis=0)) / np.diff(res.t)[:, None]
         out["tau_rate_max"] = float(np.nanmax(rate))
-    if res.theta_true is not None:  # θ̂ is the first len(θ) columns (a law's filter states follow it)
-        theta = np.asarray(res.theta_true, dtype=float)
+    truth = m.get("theta_true")  # the plant's θ in the controller's parameterisation (None: not in it)
+    if truth is not None:  # θ̂ is the first len(θ) columns (a law's filter states follow it)
+        theta = np.asarray(truth, dtype=float)
         th = np.asarray(res.theta_hat)[:, :theta.size]
         out["theta_error_initial"] = float(np.linalg.norm(th[0] - theta))
         out["theta_error_final"] = float(np.linalg.norm(th[-1] - theta))

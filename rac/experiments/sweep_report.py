@@ -3,8 +3,8 @@
 Plots (PNG, matplotlib): for each grid key, the median RMS error against its values with a
 10-90 % band over the other dimensions (``vs_<key>.png``); for two grids, a heat map of the
 median (``heatmap.png``); for random keys, each draw's RMS error against the drawn value
-(``vs_<key>.png``) and the empirical CDFs of the RMS error and the final parameter error,
-one curve per grid combination (``ecdf.png``).
+(``vs_<key>.png``; a ``Ball`` key against the norm of its draw) and the empirical CDFs of the
+RMS error and the final relative parameter error, one curve per grid combination (``ecdf.png``).
 """
 
 from __future__ import annotations
@@ -18,6 +18,7 @@ import numpy as np
 from ..io import atomic_write_text, atomic_writer
 
 METRIC = "e_rms"
+THETA = "theta_rel_error_final"
 
 
 def _fname(key: str) -> str:
@@ -64,15 +65,16 @@ def write_report(rows: list[dict], sweep, out: Path, run=None, base_text: str | 
                      + (f"; mean set-up overhead per point {np.mean(over):.3f} s (point time - run time)"
                         if over else "") + ".")
         lines.append("")
-    lines += [f"## {METRIC} (RMS tracking error, m) and theta_error_final (|theta_hat - theta|) of the ok points", "",
-              f"| {' | '.join(grid_keys) or 'all'} | n ok | {METRIC} p10 | p50 | p90 | theta err p10 | p50 | p90 |",
+    lines += [f"## {METRIC} (RMS tracking error, m) and {THETA} (|theta_hat - theta| / |theta| at the end) "
+              "of the ok points", "",
+              f"| {' | '.join(grid_keys) or 'all'} | n ok | {METRIC} p10 | p50 | p90 | theta rel err p10 | p50 | p90 |",
               "|" + "---|" * (max(len(grid_keys), 1) + 7)]
     combos = list(itertools.product(*[vals for _, vals in sweep.grids])) if grid_keys else [()]
     for combo in combos:
         sel = [r for r in rows if all(r[k] == v for k, v in zip(grid_keys, combo))]
         lab = " | ".join(_fmt(v) for v in combo) or "all"
         lines.append(f"| {lab} | {len(_finite(sel))} | {_quantiles(_finite(sel))} | "
-                     f"{_quantiles(_finite(sel, 'theta_error_final'))} |")
+                     f"{_quantiles(_finite(sel, THETA))} |")
     errs = [r for r in rows if r["status"] != "ok"]
     if errs:
         lines += ["", "## Points that did not finish", "", "| index | status | error |", "|---|---|---|"]
@@ -151,8 +153,13 @@ def _plots(rows, sweep, out: Path) -> list[str]:
     if sweep.randoms:
         for r in sweep.randoms:
             fig, ax = plt.subplots(figsize=(5, 3.4))
-            ax.plot([row[r.key] for row in ok], [row[METRIC] for row in ok], ".", alpha=0.7)
-            ax.set_xlabel(r.key)
+            if r.dist == "Ball":  # three numbers "x,y,z": against their norm
+                xs = [float(np.linalg.norm([float(v) for v in str(row[r.key]).split(",")])) for row in ok]
+                ax.set_xlabel(f"|{r.key}|")
+            else:
+                xs = [row[r.key] for row in ok]
+                ax.set_xlabel(r.key)
+            ax.plot(xs, [row[METRIC] for row in ok], ".", alpha=0.7)
             ax.set_ylabel(f"{METRIC} (m)")
             ax.set_yscale("log")
             fig.tight_layout()
@@ -166,12 +173,12 @@ def _plots(rows, sweep, out: Path) -> list[str]:
         for combo in combos[:8]:
             sel = [row for row in ok if all(row[k] == v for k, v in zip(grid_keys, combo))]
             lab = ", ".join(f"{k}={_fmt(v)}" for k, v in zip(grid_keys, combo)) or "all"
-            for ax, col in zip(axes, (METRIC, "theta_error_final")):
+            for ax, col in zip(axes, (METRIC, THETA)):
                 x = np.sort(_finite(sel, col))
                 if x.size:
                     ax.step(x, np.arange(1, x.size + 1) / x.size, where="post", label=lab)
         axes[0].set_xlabel(f"{METRIC} (m)")
-        axes[1].set_xlabel("|theta_hat(T) - theta|")
+        axes[1].set_xlabel("|theta_hat(T) - theta| / |theta|")
         for ax in axes:
             ax.set_xscale("log")
             ax.set_ylabel("fraction of draws")
