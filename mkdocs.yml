@@ -9,6 +9,9 @@ strict: true
 use_directory_urls: false
 exclude_docs: |
   _griffe_rest.py
+# the example study's own summary (rac sweep's summary.md), linked from experiment-files.md
+not_in_nav: |
+  study/summary.md
 
 theme:
   name: material

@@ -106,6 +106,20 @@ def test_atomic_text_interrupted(tmp_path, monkeypatch):
     assert p.read_text() == "old\n" and _no_temp_files(tmp_path)
 
 
+def test_atomic_files_get_open_permissions(tmp_path):
+    """A result is as readable as a file open() would create (umask), not mkstemp's 0o600, and
+    rewriting a file keeps its mode."""
+    old = os.umask(0o022)
+    try:
+        p = atomic_write_text(tmp_path / "summary.md", "x\n")
+        assert p.stat().st_mode & 0o777 == 0o644
+        os.chmod(p, 0o640)
+        atomic_write_text(p, "y\n")
+        assert p.stat().st_mode & 0o777 == 0o640
+    finally:
+        os.umask(old)
+
+
 def test_output_path_checks(tmp_path):
     f = tmp_path / "file"
     f.write_text("x")

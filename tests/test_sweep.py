@@ -371,6 +371,19 @@ def test_the_study_table_is_the_studys_results():
     assert np.median(e["non-adaptive"] / e["gradient"]) == pytest.approx(said("the median ratio is"), abs=0.05)
     assert np.sum(e["gradient"] < e["non-adaptive"]) == said("lowers the RMS error in")
     assert np.sum(th["concurrent"] < 0.01) == said("within 1 % of θ in")
+    assert 100 * th["concurrent"].max() == pytest.approx(said("of the 100 draws ("), abs=0.005)
+    assert np.all(e["concurrent"] < e["gradient"])  # "tracks better than the gradient law in each draw"
+    # the timing paragraph: the median wall time of a point's simulation, per law
+    wall = {c: np.median([float(r["wall_time_s"]) for r in v]) for c, v in by.items()}
+    assert wall["gradient"] == pytest.approx(said("A point's simulation took"), rel=0.02)
+    assert wall["concurrent"] == pytest.approx(said("(gradient law, native step) and"), rel=0.02)
+    over = np.mean([float(r["point_time_s"]) - float(r["wall_time_s"]) for r in rows])
+    assert over == pytest.approx(said("points, with"), abs=0.0005)
+    # the sweep's own count and the reduction of the parameter error by the gradient law
+    summary = (STUDY / "summary.md").read_text()
+    assert f"workers in {said('count was')} s; mean set-up overhead per point {said('points, with')} s" in summary
+    red = 1 - np.median(th["gradient"]) / np.median(th["non-adaptive"])
+    assert 0.2 < red < 0.3  # "only a quarter of the parameter error"
 
 
 @pytest.mark.slow

@@ -136,7 +136,7 @@ class MuJoCoPlant(Plant):
         armature: rotor inertia per joint (n,) or scalar, kg m².
         damping: joint viscous damping (n,) or scalar, N m s/rad.
         friction: Coulomb friction torque (n,) or scalar, N m (MuJoCo ``frictionloss``).
-        payload_mass: extra point mass (kg, > 0) at the origin of ``payload_frame``.
+        payload_mass: extra point mass (kg, > 0) at ``payload_com`` in ``payload_frame``.
         payload_frame: frame name (default: the model's last frame).
         payload_com: the point mass's position (3,), m, in ``payload_frame``'s coordinates
             (default: the frame's origin).
