@@ -70,6 +70,8 @@ def _one_line_error(fn, *args, **kw) -> str:
     ([], ["payload_com=Ball(inf)x2"], "radius r > 0"),
     ([], ["payload_com=Ball(a)x2"], "the radius must be a number"),
     ([], ["payload_com=Ball(0.05)x0"], "draws must be >= 1"),
+    (["payload_com=0,0,0.05"], [], "each grid value is one in brackets (e.g. plant.payload_com=[0,0,0],"),
+    (["payload_com=[0,0],[0,0,0.05]"], [], "plant.payload_com: must be a list of 3 numbers, got [0, 0]"),
 ])
 def test_bad_specs_are_one_line_errors(grids, randoms, needle):
     assert needle in _one_line_error(S.make_sweep, grids, randoms)
@@ -103,6 +105,14 @@ def test_points_are_grids_times_draws_seeded(base):
                                         ["theta_scale=U(0,1.2)x4"], seed=7))
     assert [p.key for p in again] == [p.key for p in pts]
     assert S.points(base, S.make_sweep([], ["theta_scale=U(0,1.2)x4"], seed=8))[0].values != pts[0].values
+
+
+def test_a_grid_of_lists_on_the_command_line(base):
+    """A list key's grid values are TOML lists, split on the commas outside brackets."""
+    sw = S.make_sweep(["payload_com=[0,0,0],[0,0,0.05]", "payload=0.5,1"], [])
+    pts = S.points(base, sw)
+    assert len(pts) == 4
+    assert sorted({tuple(p.doc["plant"]["payload_com"]) for p in pts}) == [(0, 0, 0), (0, 0, 0.05)]
 
 
 def test_ball_draws_are_uniform_in_the_ball_and_seeded(base):

@@ -130,7 +130,25 @@ def parse_grid(spec: str, what: str = "--grid") -> tuple[str, tuple]:
     what = f"{what} {spec}"
     if not eq or not name.strip() or not rest.strip():
         raise SweepSpecError(f"{what}: expected KEY=V1,V2,... (e.g. controller.K_r_scale=50,100,200)")
-    return _grid_values(_key(name, what), [_value(t) for t in rest.split(",")], what)
+    key = _key(name, what)
+    values = [_value(t) for t in _top_level_split(rest)]
+    if _BY_KEY[key].kind in ("floats", "strs") and not any(isinstance(v, list) for v in values):
+        raise SweepSpecError(f"{what}: {key} takes a list, so each grid value is one in brackets "
+                             f"(e.g. {key}=[0,0,0],[0,0,0.05])")
+    return _grid_values(key, values, what)
+
+
+def _top_level_split(text: str) -> list[str]:
+    """``"1,[2,3],4"`` -> ``["1", "[2,3]", "4"]``: split on the commas outside brackets."""
+    out, depth, tok = [], 0, ""
+    for ch in text:
+        depth += {"[": 1, "]": -1}.get(ch, 0)
+        if ch == "," and depth == 0:
+            out.append(tok)
+            tok = ""
+        else:
+            tok += ch
+    return out + [tok]
 
 
 def _grid_values(key: str, values: list, what: str) -> tuple[str, tuple]:
