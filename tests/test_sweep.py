@@ -179,6 +179,25 @@ def test_a_point_with_the_cached_model_is_the_plain_run(base):
             assert first[k] == second[k] == v, k
 
 
+def test_a_row_says_which_backend_ran_without_a_warning(base, recwarn, monkeypatch):
+    """A law the native step does not implement runs on the Python path: the row's
+    controller_backend says so, and no NativeFallbackWarning reaches the worker's stderr."""
+    import rac.controllers.adaptive.law as law_mod
+    from rac._native import available
+    from rac.errors import NativeFallbackWarning
+
+    monkeypatch.setattr(law_mod, "_SAID", set())  # as in a fresh worker: the warning not said yet
+
+    rows = {law: S.run_point(files.to_document(files.with_values(base, law=law, duration=0.05).resolved()))
+            for law in ("gradient", "concurrent")}
+    assert all(r["status"] == "ok" for r in rows.values())
+    assert rows["concurrent"]["controller_backend"] == "python"
+    assert rows["gradient"]["controller_backend"] == ("native" if available() else "python")
+    assert not [w for w in recwarn if issubclass(w.category, NativeFallbackWarning)]
+    table_row = S.row_of(S.points(base, S.make_sweep(["payload=0,1"]))[0], rows["concurrent"], ["plant.payload"])
+    assert table_row["controller_backend"] == "python" and table_row["plant_backend"] in ("native", "python")
+
+
 def test_failing_points_are_rows(base, tmp_path):
     sw = S.make_sweep(["task.kind=planar,pose"])  # RPR (n = 3) is not redundant for a 6-D pose task
     run = S.run_sweep(base, sw, tmp_path, workers=0)

@@ -23,12 +23,13 @@ import os
 import re
 import sys
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..errors import RacError
+from ..errors import NativeFallbackWarning, RacError
 from .arm import ArmConfig, build, execute, load_model
 from .files import SCHEMA, ExperimentFileError, canonical_key, convert, experiment_hash, from_dict, to_document
 
@@ -41,6 +42,8 @@ FINISHED = ("ok", "diverged", "refused")
 METRICS = ("e_rms", "e_max", "e_final", "tau_max", "tau_rate_max", "theta_error_initial", "theta_error_final",
            "theta_rel_error_final", "position_excursion", "velocity_excursion", "effort_excursion",
            "joint_limit_violations", "diverged_t", "wall_time_s", "point_time_s")
+#: which implementation ran a point's controller step and plant ("native", "python"; "" if none)
+BACKENDS = ("controller_backend", "plant_backend")
 _BY_KEY = {k.key: k for k in SCHEMA}
 _RANDOM = re.compile(r"^(U|N)\(\s*([^,()]+)\s*,\s*([^,()]+)\s*\)\s*x\s*(\d+)$")
 _BALL = re.compile(r"^Ball\(\s*([^,()]+)\s*\)\s*x\s*(\d+)$")
@@ -372,10 +375,14 @@ def run_point(doc: dict) -> dict:
     try:
         cfg = from_dict(doc, source="point")
         try:
-            ctrl, plant, q0, extras = build(cfg, models=cached_model)
+            with warnings.catch_warnings():  # the row's backend columns say what a fallback warning would
+                warnings.simplefilter("ignore", NativeFallbackWarning)
+                ctrl, plant, q0, extras = build(cfg, models=cached_model)
         except RacError as exc:
             row.update(status="refused", error=_one_line(exc))
         else:
+            row["controller_backend"] = str(getattr(ctrl, "backend", ""))
+            row["plant_backend"] = str(getattr(plant, "backend", ""))
             run = execute(cfg, ctrl, plant, q0, extras)
             row.update(point_metrics(run))
             row["status"] = "diverged" if run.failure is not None else "ok"
@@ -437,6 +444,8 @@ def row_of(point: Point, result: dict, sweep_keys: list[str]) -> dict:
         v = result.get(m, math.nan)
         row[m] = math.nan if v is None else float(v)
     row["worker"] = result.get("worker", "")
+    for k in BACKENDS:
+        row[k] = result.get(k, "")
     return row
 
 
