@@ -93,10 +93,21 @@ def _run_headless(exe: str, action: str, url: str, size: tuple[int, int], budget
         try:
             out, err = proc.communicate(timeout=timeout)
         except subprocess.TimeoutExpired as exc:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
+            _kill_group(proc)
             raise ViewerError(f"{exe} took more than {timeout:g} s on {url}") from exc
+        except BaseException:  # Ctrl-C, SIGTERM (rac's Terminated), ...: no browser left behind
+            _kill_group(proc)
+            raise
     return out, err, proc.returncode
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    """SIGKILL to the browser's process group (it and its helper processes), then reap it."""
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+    proc.communicate()
 
 
 def _tail(err: bytes) -> str:
