@@ -64,6 +64,14 @@ def _one_line_error(fn, *args, **kw) -> str:
     ([], ["payload=U(-1,1)x2"], "plant.payload: must be >= 0"),
     ([], ["payload=U(0,1)x2", "theta_scale=U(0,1)x3"], "one number of draws"),
     (["theta_scale=0,1"], ["theta_scale=U(0,1)x3"], "both as a grid and at random"),
+    ([], ["payload_com=U(0,1)x2"], "Ball(r) draws its three numbers"),
+    ([], ["payload=Ball(0.05)x2"], "plant.payload is not a key of three numbers"),
+    ([], ["payload_com=Ball(0)x2"], "radius r > 0"),
+    ([], ["payload_com=Ball(inf)x2"], "radius r > 0"),
+    ([], ["payload_com=Ball(a)x2"], "the radius must be a number"),
+    ([], ["payload_com=Ball(0.05)x0"], "draws must be >= 1"),
+    (["payload_com=0,0,0.05"], [], "each grid value is one in brackets (e.g. plant.payload_com=[0,0,0],"),
+    (["payload_com=[0,0],[0,0,0.05]"], [], "plant.payload_com: must be a list of 3 numbers, got [0, 0]"),
 ])
 def test_bad_specs_are_one_line_errors(grids, randoms, needle):
     assert needle in _one_line_error(S.make_sweep, grids, randoms)
@@ -99,6 +107,64 @@ def test_points_are_grids_times_draws_seeded(base):
     assert S.points(base, S.make_sweep([], ["theta_scale=U(0,1.2)x4"], seed=8))[0].values != pts[0].values
 
 
+def test_a_grid_of_lists_on_the_command_line(base):
+    """A list key's grid values are TOML lists, split on the commas outside brackets."""
+    sw = S.make_sweep(["payload_com=[0,0,0],[0,0,0.05]", "payload=0.5,1"], [])
+    pts = S.points(base, sw)
+    assert len(pts) == 4
+    assert sorted({tuple(p.doc["plant"]["payload_com"]) for p in pts}) == [(0, 0, 0), (0, 0, 0.05)]
+
+
+def test_ball_draws_are_uniform_in_the_ball_and_seeded(base):
+    """payload_com=Ball(r): every draw within r of the origin, spread over the ball (the fraction
+    inside r/2 near its volume share 1/8, directions centred), the same draws for the same seed,
+    drawn jointly with the other random keys."""
+    sw = S.make_sweep([], ["payload_com=Ball(0.05)x400", "payload=U(0,2)x400"], seed=3)
+    pts = S.points(base, sw)
+    c = np.array([p.values["plant.payload_com"] for p in pts])
+    assert c.shape == (400, 3)
+    r = np.linalg.norm(c, axis=1)
+    assert r.max() <= 0.05 and r.max() > 0.048
+    assert abs(np.mean(r < 0.025) - 1 / 8) < 0.05
+    assert np.abs(c.mean(axis=0)).max() < 0.006  # ~ 3 std of the mean (0.05/sqrt(5*400))
+    assert all(list(p.doc["plant"]["payload_com"]) == p.values["plant.payload_com"] for p in pts)
+    again = S.points(base, S.make_sweep([], ["payload_com=Ball(0.05)x400", "payload=U(0,2)x400"], seed=3))
+    assert [p.key for p in again] == [p.key for p in pts]
+    assert len({p.key for p in pts}) == 400
+
+
+@pytest.mark.parametrize("table, needle", [
+    ({"cases": {}}, "must be a table of named cases"),
+    ({"cases": {"a": 1}}, "cases.a: must be a table of file values"),
+    ({"cases": {"a": {"controller.adaptt": False}}}, "unknown key 'controller.adaptt'"),
+    ({"cases": {"a": {"payload": -1.0}}}, "plant.payload: must be >= 0"),
+    ({"cases": {"a": {"payload": 1.0}}, "grid": {"payload": [0, 1]}}, "cases.a: plant.payload is also swept"),
+])
+def test_bad_cases_are_one_line_errors(table, needle):
+    assert needle in _one_line_error(S.make_sweep, table=table)
+
+
+def test_cases_are_a_grid_of_named_value_sets(base, tmp_path):
+    """Each case sets its values on every draw (the same draws for every case), and its name is
+    the table's ``case`` column; a case value is the same point as that value set in the file."""
+    sw = S.make_sweep(table={"seed": 4, "random": {"theta_scale": "U(0,1)x2"},
+                             "cases": {"paper": {}, "frozen": {"controller": {"adapt": False}},
+                                       "loaded": {"plant.payload": 0.5, "plant.payload_com": [0.0, 0.1, 0.0]}}})
+    assert sw.grids[0] == ("case", ("paper", "frozen", "loaded")) and sw.size() == 6
+    pts = S.points(base, sw)
+    assert [p.values["case"] for p in pts] == ["paper"] * 2 + ["frozen"] * 2 + ["loaded"] * 2
+    assert [p.values["controller.theta_scale"] for p in pts[:2]] == [p.values["controller.theta_scale"]
+                                                                     for p in pts[2:4]]
+    assert [p.doc["controller"]["adapt"] for p in pts] == [True, True, False, False, True, True]
+    same = files.with_values(base, payload=0.5, payload_com=(0.0, 0.1, 0.0),
+                             theta_scale=pts[4].values["controller.theta_scale"])
+    assert pts[4].key == files.experiment_hash(same)
+    run = S.run_sweep(base, sw, tmp_path, workers=0, quiet=True)
+    assert [r["case"] for r in run.rows] == ["paper"] * 2 + ["frozen"] * 2 + ["loaded"] * 2
+    assert [r["case"] for r in S.read_table(tmp_path)] == [r["case"] for r in run.rows]
+    assert all(r["status"] == "ok" for r in run.rows)
+
+
 def test_a_point_with_the_cached_model_is_the_plain_run(base):
     """run_point (worker cache, dict in) gives the metrics run_arm gives the same config."""
     from rac.experiments.arm import run_arm
@@ -111,6 +177,25 @@ def test_a_point_with_the_cached_model_is_the_plain_run(base):
     for k, v in direct.items():
         if k != "wall_time_s":
             assert first[k] == second[k] == v, k
+
+
+def test_a_row_says_which_backend_ran_without_a_warning(base, recwarn, monkeypatch):
+    """A law the native step does not implement runs on the Python path: the row's
+    controller_backend says so, and no NativeFallbackWarning reaches the worker's stderr."""
+    import rac.controllers.adaptive.law as law_mod
+    from rac._native import available
+    from rac.errors import NativeFallbackWarning
+
+    monkeypatch.setattr(law_mod, "_SAID", set())  # as in a fresh worker: the warning not said yet
+
+    rows = {law: S.run_point(files.to_document(files.with_values(base, law=law, duration=0.05).resolved()))
+            for law in ("gradient", "concurrent")}
+    assert all(r["status"] == "ok" for r in rows.values())
+    assert rows["concurrent"]["controller_backend"] == "python"
+    assert rows["gradient"]["controller_backend"] == ("native" if available() else "python")
+    assert not [w for w in recwarn if issubclass(w.category, NativeFallbackWarning)]
+    table_row = S.row_of(S.points(base, S.make_sweep(["payload=0,1"]))[0], rows["concurrent"], ["plant.payload"])
+    assert table_row["controller_backend"] == "python" and table_row["plant_backend"] in ("native", "python")
 
 
 def test_failing_points_are_rows(base, tmp_path):
@@ -281,34 +366,59 @@ def _study_rows() -> list[dict]:
         return list(csv.DictReader(f))
 
 
+CASES = {"gradient": "gradient law", "non-adaptive": "non-adaptive", "concurrent": "concurrent learning"}
+
+
 def test_the_study_table_is_the_studys_results():
-    """The quantiles on the page are those of the committed results.csv (3 significant digits)."""
-    from pages import si_values, table
+    """The quantiles on the page are those of the committed results.csv (3 significant digits),
+    and its prose (paired draws, payloads within their ranges, the ratios) is read from it."""
+    from pages import prose_value, si_values, table
 
     rows = _study_rows()
-    assert len(rows) == 200 and all(r["status"] == "ok" for r in rows)
-    t = table("experiment-files", "controller", "e_rms p10")
-    for label, adapt in (("gradient", "True"), ("non-adaptive", "False")):
-        sel = [r for r in rows if r["controller.adapt"] == adapt]
+    assert len(rows) == 300 and all(r["status"] == "ok" for r in rows)
+    t = table("experiment-files", "case", "e_rms p10")
+    by = {c: [r for r in rows if r["case"] == c] for c in CASES}
+    assert [len(v) for v in by.values()] == [100, 100, 100]
+    for case, label in CASES.items():
         row = t.row(label)
-        e = np.percentile([float(r["e_rms"]) for r in sel], [10, 50, 90])
-        th = np.percentile([float(r["theta_error_final"]) for r in sel], [10, 50, 90])
+        e = np.percentile([float(r["e_rms"]) for r in by[case]], [10, 50, 90])
+        th = np.percentile([float(r["theta_rel_error_final"]) for r in by[case]], [10, 50, 90])
         got = [si_values(row[h])[0] for h in ("e_rms p10", "e_rms p50", "e_rms p90")]
         np.testing.assert_allclose(got, e, rtol=5e-3)
-        got = [si_values(row[h])[0] for h in ("theta err p10", "theta err p50", "theta err p90")]
-        np.testing.assert_allclose(got, th, rtol=5e-3)
-    # the prose: paired draws (index i and 100 + i share the payload and s), the median ratio
-    a = [float(r["e_rms"]) for r in rows if r["controller.adapt"] == "True"]
-    b = [float(r["e_rms"]) for r in rows if r["controller.adapt"] == "False"]
-    pa = [(float(r["plant.payload"]), float(r["controller.theta_scale"])) for r in rows[:100]]
-    assert pa == [(float(r["plant.payload"]), float(r["controller.theta_scale"])) for r in rows[100:]]
-    assert all(x < y for x, y in zip(a, b))
-    assert np.median(b) / np.median(a) == pytest.approx(2.7, abs=0.05)
+        got = [float(row[h].rstrip(" %")) / 100 for h in ("θ rel err p10", "θ rel err p50", "θ rel err p90")]
+        np.testing.assert_allclose(got, th, rtol=5e-3, atol=5e-6)
+    # the draws: the same payload, centre of mass and s for each case (paired), within their ranges
+    draws = [[(r["plant.payload"], r["plant.payload_com"], r["controller.theta_scale"]) for r in v]
+             for v in by.values()]
+    assert draws[0] == draws[1] == draws[2]
+    com = np.array([[float(x) for x in r["plant.payload_com"].split(",")] for r in by["gradient"]])
+    assert np.linalg.norm(com, axis=1).max() <= 0.05
+    assert all(0 <= float(r["plant.payload"]) < 2 for r in by["gradient"])
+    e = {c: np.array([float(r["e_rms"]) for r in v]) for c, v in by.items()}
+    th = {c: np.array([float(r["theta_rel_error_final"]) for r in v]) for c, v in by.items()}
+    said = lambda label: prose_value("experiment-files", label)  # noqa: E731
+    assert np.median(e["non-adaptive"] / e["gradient"]) == pytest.approx(said("the median ratio is"), abs=0.05)
+    assert np.sum(e["gradient"] < e["non-adaptive"]) == said("lowers the RMS error in")
+    assert np.sum(th["concurrent"] < 0.01) == said("within 1 % of θ in")
+    assert 100 * th["concurrent"].max() == pytest.approx(said("of the 100 draws ("), abs=0.005)
+    assert np.all(e["concurrent"] < e["gradient"])  # "tracks better than the gradient law in each draw"
+    # the timing paragraph: the median wall time of a point's simulation, per law
+    wall = {c: np.median([float(r["wall_time_s"]) for r in v]) for c, v in by.items()}
+    assert wall["gradient"] == pytest.approx(said("A point's simulation took"), rel=0.02)
+    assert wall["concurrent"] == pytest.approx(said("(gradient law, native step) and"), rel=0.02)
+    over = np.mean([float(r["point_time_s"]) - float(r["wall_time_s"]) for r in rows])
+    assert over == pytest.approx(said("points, with"), abs=0.0005)
+    # the sweep's own count and the reduction of the parameter error by the gradient law
+    summary = (STUDY / "summary.md").read_text()
+    assert f"workers in {said('count was')} s; mean set-up overhead per point {said('points, with')} s" in summary
+    red = 1 - np.median(th["gradient"]) / np.median(th["non-adaptive"])
+    assert 0.2 < red < 0.3  # "only a quarter of the parameter error"
 
 
 @pytest.mark.slow
 def test_the_study_reruns(tmp_path):
-    """Two points of the committed study, rerun from examples/study_payloads.toml, give its rows."""
+    """Two points of the committed study (a gradient and a concurrent-learning one), rerun from
+    examples/study_payloads.toml, give its rows."""
     root = Path(__file__).resolve().parents[1]
     exp = root / "examples" / "study_payloads.toml"
     base = files.load(exp)
@@ -316,8 +426,8 @@ def test_the_study_reruns(tmp_path):
     pts = S.points(base, S.make_sweep(table=table))
     rows = {r["point"]: r for r in _study_rows()}
     assert {p.key for p in pts} == set(rows)
-    for p in (pts[3], pts[150]):
+    for p in (pts[3], pts[250]):
         got, want = S.run_point(p.doc), rows[p.key]
         assert got["status"] == want["status"] == "ok"
-        for m in ("e_rms", "e_max", "tau_max", "theta_error_final"):
+        for m in ("e_rms", "e_max", "tau_max", "theta_error_final", "theta_rel_error_final"):
             assert got[m] == pytest.approx(float(want[m]), rel=1e-6), m

@@ -67,7 +67,7 @@ from .._checks import as_vector
 from ..errors import PlantMismatchError, PlantOptionError, RobotLoadError
 from ..robot import Robot
 from ..robot.limits import TorqueLimiter, effort_limiter
-from .pinocchio_plant import PinocchioPlant
+from .pinocchio_plant import PinocchioPlant, payload_offset
 from .plant import Plant, rate_limited
 
 #: MuJoCo integrators by name (MuJoCo's ``mjtIntegrator``)
@@ -178,8 +178,10 @@ class MuJoCoPlant(Plant):
             ``"frictionloss"`` (default; MuJoCo's soft constraint) or ``"smooth"`` (f tanh(q̇/ε), the
             regressor's Coulomb column exactly).
         coulomb_eps: ε of the smooth model, rad/s (> 0; default 0.01, the regressor's).
-        payload_mass: extra point mass (kg, > 0) at the origin of ``payload_frame``.
+        payload_mass: extra point mass (kg, > 0) at ``payload_com`` in ``payload_frame``.
         payload_frame: frame name (default: the model's last frame).
+        payload_com: the point mass's position (3,), m, in ``payload_frame``'s coordinates
+            (default: the frame's origin).
         substeps: MuJoCo steps per period in a sampled loop (sub-period dt / substeps); default
             :data:`DEFAULT_SUBSTEPS` (1, measured: see that constant). Stiff options (large
             damping, friction, a short control period of a stiff arm) may want more.
@@ -224,6 +226,7 @@ class MuJoCoPlant(Plant):
         coulomb_eps: float | None = None,
         payload_mass: float = 0.0,
         payload_frame: str | None = None,
+        payload_com=None,
         substeps: int = DEFAULT_SUBSTEPS,
         integrator: str = DEFAULT_INTEGRATOR,
         torque_limits=False,
@@ -263,7 +266,9 @@ class MuJoCoPlant(Plant):
             raise PlantOptionError(f"payload_mass must be >= 0 on the MuJoCo plant (it adds a body), "
                                    f"got {payload_mass}")
         self.payload_mass = float(payload_mass)
+        self.payload_com = payload_offset(payload_com)
         self.reference = PinocchioPlant(robot, payload_mass=payload_mass, payload_frame=payload_frame,
+                                        payload_com=self.payload_com,
                                         armature=self.armature)
 
         spec = mujoco.MjSpec.from_string(urdf_for_mujoco(robot))
@@ -272,9 +277,11 @@ class MuJoCoPlant(Plant):
             frm = robot.model.frames[robot.frame_id(fname)]
             jname = robot.model.names[frm.parentJoint]
             body = self._joint_body(spec, jname)
-            # a rigidly attached child body: the point mass at the frame's origin
-            # (ipos/iquat set explicitly: the spec's default "unset" ipos is not the body origin)
-            body.add_body(name="rac_payload", pos=np.array(frm.placement.translation), mass=self.payload_mass,
+            # a rigidly attached child body: the point mass at payload_com in the frame (at the frame's
+            # origin by default), placed in the joint's body (ipos/iquat set explicitly: the spec's
+            # default "unset" ipos is not the body origin)
+            pos = frm.placement.translation + frm.placement.rotation @ self.payload_com
+            body.add_body(name="rac_payload", pos=np.array(pos), mass=self.payload_mass,
                           ipos=np.zeros(3), iquat=np.array([1.0, 0.0, 0.0, 0.0]), inertia=np.zeros(3),
                           explicitinertial=True)
         try:
@@ -451,6 +458,7 @@ class MuJoCoPlant(Plant):
         return {"kind": "mujoco", "integrator": self.integrator, "substeps": self.substeps,
                 "armature": lst(self.armature), "damping": lst(self.damping), "friction": lst(self.friction),
                 "friction_model": self.friction_model, "coulomb_eps": self.coulomb_eps,
-                "payload_mass": self.payload_mass, "enforce_joint_limits": self.enforce_joint_limits,
+                "payload_mass": self.payload_mass, "payload_com": self.payload_com.tolist(),
+                "enforce_joint_limits": self.enforce_joint_limits,
                 "torque_limits": None if self.limiter is None else self.limiter.to_dict(),
                 "check_errors": self.check_errors}
