@@ -193,8 +193,7 @@ class CompositeLaw(UpdateLaw):
             the pair is filtered once more, W₂ = f[W], τ_f₂ = f[τ_f]: τ_f₂ = W₂ θ holds exactly as
             τ_f = W θ does (f is linear and time-invariant; both start at 0 from rest), and white noise
             on q̇ reaches W₂ only through f (at 1 kHz and λ_f = 10 1/s its standard deviation shrinks by
-            √(λ_f T / 2) ≈ 0.07). The standard remedy of filtered-regressor identification (Slotine &
-            Li, *Applied Nonlinear Control*, 1991, sec. 8.9: "filtering both sides").
+            √(λ_f T / 2) ≈ 0.07): the first filter's argument (Slotine & Li 1989) applied once more.
 
     States z = (vec Z (n p, row-major), τ_f (n)), with order 2 followed by (vec W₂, τ_f₂) (module
     docstring). Signals: ``prediction_error`` ‖W θ̂ - τ_f‖ (N m) and ``regressor_norm`` ‖W‖_F (of the pair
