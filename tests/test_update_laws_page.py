@@ -229,3 +229,30 @@ def test_panda_noise_table(label):
     assert noisy["e_rms_last_5s"] == pytest.approx(si_value(cells[7]), rel=0.2)
     if "order 2" in label and label.startswith("smooth"):
         assert figures[1] <= 2 * figures[0] and figures[4] <= 2 * figures[3]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("label", ["order 1", "order 2", "order 1, noise", "order 2, noise"])
+def test_panda_pose_table(label):
+    """The pose-task rows: errors to 0.1 percentage point, the largest armature/friction error to 0.5
+    percentage point, the time to 10 % to 0.05 s, the position RMS to 20 %; noise-free, every parameter
+    within 1 %."""
+    t = table(PAGE, "pose task, law", "‖θ̂ − θ‖/‖θ‖ at 5 s")
+    row = next(r for r in t.rows if r[0] == label)
+    order, noise = int(label.split()[1].rstrip(",")), 1e-3 if "noise" in label else 0.0
+    key = ("pose", order, noise)
+    if key not in _PANDA_RUNS:
+        _PANDA_RUNS[key] = _panda_tool().run("concurrent", 20.0, 100.0, 1e5, 30, "smooth", noise, order, "pose")
+    r = _PANDA_RUNS[key]
+    for k, T in enumerate(("5", "10", "20")):
+        assert r["rel_error"][T] == pytest.approx(_pct(row[1 + k]), abs=1e-3), T
+    if row[4] == "never":
+        assert r["below_10pct_from"] is None
+    else:
+        assert r["below_10pct_from"] == pytest.approx(si_value(row[4]), abs=0.05)
+    worst = max(v["rel_error"] for v in r["extras"].values())
+    assert worst == pytest.approx(_pct(row[5]), abs=5e-3)
+    assert r["e_position_rms_last_5s"] == pytest.approx(si_value(row[6]), rel=0.2)
+    assert r["qd_rms"][6] == pytest.approx(0.21, abs=0.005)
+    if noise == 0.0:
+        assert worst < 0.01

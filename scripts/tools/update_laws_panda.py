@@ -11,7 +11,7 @@ joint 7 to the null-space objective, which holds it still), the first time the e
 10 %, the RMS tracking error over the last 5 s and each armature and friction estimate against the
 truth. ``--noise`` adds white noise (rad/s) to the q̇ the controller reads.
 Usage: ``python scripts/tools/update_laws_panda.py [--duration 20] [--laws gradient,composite]
-[--friction-model smooth] [--noise 0.001] [--order 2] [--json out.json]``.
+[--friction-model smooth] [--noise 0.001] [--order 2] [--task pose] [--json out.json]``.
 """
 
 from __future__ import annotations
@@ -29,10 +29,11 @@ UNEXCITED = "panda_joint7:viscous"
 
 
 def run(law: str, duration: float, kp: float, kc: float, stack: int, friction_model: str, noise: float,
-        order: int = 1) -> dict:
+        order: int = 1, task: str = "position") -> dict:
     """One run's figures (a JSON-ready dict)."""
-    cfg = ArmConfig("panda", plant="mujoco", rate=1000.0, armature=0.1, damping=0.5, friction=0.05, payload=1.0,
-                    friction_model=friction_model, theta_scale=0.0, duration=duration, law=law, update="implicit",
+    cfg = ArmConfig("panda", task=task, plant="mujoco", rate=1000.0, armature=0.1, damping=0.5, friction=0.05,
+                    payload=1.0, friction_model=friction_model, theta_scale=0.0, duration=duration, law=law,
+                    update="implicit",
                     law_k_p=kp, law_k_c=kc, law_stack=stack, noise_qd=noise, law_filter_order=order,
                     columns=("armature", "viscous", "coulomb")).resolved()
     ctrl, plant, q0, extras = build(cfg)
@@ -70,12 +71,17 @@ def run(law: str, duration: float, kp: float, kc: float, stack: int, friction_mo
     return {"law": law, "k_p": kp, "k_c": kc, "stack": stack, "friction_model": friction_model, "noise_qd": noise,
             "filter_order": order,
             "duration": duration, "n_params": len(names), "rel_error": at(rel), "rel_error_excited": at(rel_x),
-            "below_10pct_from": t10, "e_rms_last_5s": m["e_rms_last_5s"],
+            "below_10pct_from": t10, "e_rms_last_5s": m["e_rms_last_5s"], "task": task,
+            "e_position_rms_last_5s": m.get("e_position_rms_last_5s", m["e_rms_last_5s"]),
             "qd_rms": np.sqrt(np.mean(res.qd ** 2, axis=0)).tolist(),
             "qd7_rms": float(np.sqrt(np.mean(res.qd[:, 6] ** 2))),
             "coulomb_mismatch_rms": np.sqrt(np.mean((fric - column) ** 2, axis=0)).tolist(),
             "damping_mismatch_max": float(np.abs(passive - (column if friction_model == "smooth" else 0.0)).max()),
             "extras": extra, "wall_s": wall}
+
+
+def task_label(r: dict) -> str:
+    return "" if r["task"] == "position" else r["task"] + " task, "
 
 
 def main() -> None:
@@ -88,11 +94,14 @@ def main() -> None:
     ap.add_argument("--friction-model", default="smooth", choices=("smooth", "frictionloss"))
     ap.add_argument("--noise", type=float, default=0.0, help="white noise on the q̇ the controller reads, rad/s")
     ap.add_argument("--order", type=int, default=1, help="the law's filter_order (1 or 2)")
+    ap.add_argument("--task", default="position", choices=("position", "pose"),
+                    help="pose: the circle with the TCP's orientation held (moves joint 7)")
     ap.add_argument("--json", default=None, help="append each run's figures to this JSON-lines file")
     args = ap.parse_args()
     for law in args.laws.split(","):
-        r = run(law, args.duration, args.kp, args.kc, args.stack, args.friction_model, args.noise, args.order)
-        print(f"{law} [{r['friction_model']}, order {r['filter_order']}, noise {r['noise_qd']:g}] "
+        r = run(law, args.duration, args.kp, args.kc, args.stack, args.friction_model, args.noise, args.order,
+                args.task)
+        print(f"{law} [{task_label(r)}{r['friction_model']}, order {r['filter_order']}, noise {r['noise_qd']:g}] "
               f"p = {r['n_params']}  rel err at "
               + "/".join(f"{v:.4f}" for v in r["rel_error"].values()) + "  without "
               + UNEXCITED + ": " + "/".join(f"{v:.4f}" for v in r["rel_error_excited"].values())
