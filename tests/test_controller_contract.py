@@ -186,3 +186,32 @@ def test_every_update_law_runs_through_both_simulators(law):
     for s, nxt in zip(seen[:-2], seen[1:-1]):
         th = np.concatenate((s.theta_hat[:n_p], nxt.theta_hat[n_p:]))
         np.testing.assert_allclose(s.output.tau, ctrl2.evaluate(s.t, s.q, s.qd, th).tau, atol=1e-12)
+
+
+def test_the_output_contract_is_checked_on_the_first_output_and_a_later_non_array_is_named(rpr):
+    """evaluate checks its first output's fields (check_fields) and, later, only that τ and θ̂̇ are finite
+    arrays: a τ that turns into a list at a later call is still a ShapeError naming it."""
+    from rac.errors import ShapeError
+
+    class Turns(Controller):
+        def __init__(self, robot):
+            super().__init__(robot)
+            self.calls = 0
+
+        def evaluate(self, t, q, qd, theta_hat):
+            self.calls += 1
+            tau = np.zeros(self.n) if self.calls < 3 else [0.0] * self.n
+            return ControllerOutput(tau=tau, theta_hat_dot=np.zeros(0))
+
+    ctrl, z = Turns(rpr), np.zeros(3)
+    ctrl.evaluate(0.0, z, z, np.zeros(0))
+    ctrl.evaluate(0.0, z, z, np.zeros(0))
+    with pytest.raises(ShapeError, match=r"Turns\.evaluate returned tau as a list of length 3.*shape \(3,\)"):
+        ctrl.evaluate(0.0, z, z, np.zeros(0))
+
+    class Short(Controller):  # wrong from the first output: the whole contract names it
+        def evaluate(self, t, q, qd, theta_hat):
+            return ControllerOutput(tau=np.zeros(2), theta_hat_dot=np.zeros(0))
+
+    with pytest.raises(ShapeError, match=r"Short\.evaluate returned tau as an array of shape \(2,\)"):
+        Short(rpr).evaluate(0.0, z, z, np.zeros(0))

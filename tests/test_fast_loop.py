@@ -142,3 +142,34 @@ def test_the_null_fixtures_cost_nothing_and_record_their_outputs(panda):
     np.testing.assert_array_equal(res.q, np.tile(q0, (201, 1)))
     assert set(res.signals) >= {"v", "a", "rho", "w", "sigma", "tau_applied"}
     assert res.info["not_recorded"]["V"].startswith("the controller has no regressor")
+
+
+@pytest.mark.parametrize("loop, plant, backend", [("sampled", "pinocchio", "native"),
+                                                  ("sampled", "pinocchio", "python"), ("sampled", "mujoco", "native"),
+                                                  ("continuous", "pinocchio", "native")])
+def test_V_after_the_run_is_V_per_sample(loop, plant, backend):
+    """Theorem 1's V, computed after the run from the recorded ρ, θ̂ and M(q) (Controller.lyapunov_series), is
+    what lyapunov() gives sample by sample (the path a callback takes: it is handed V), and is
+    ½ ρᵀ M(q) ρ + ½ θ̃ᵀ Γ θ̃ at the recorded samples."""
+    _native_or_skip(backend)
+    ctrl, p, q0 = _panda(plant, backend)
+    sim = drivers.simulate_sampled if loop == "sampled" else drivers.simulate
+    after = sim(ctrl, p, q0, duration=0.2)
+    handed = []
+    each = sim(ctrl, p, q0, duration=0.2, on_sample=lambda t, s: handed.append(s.V))
+    np.testing.assert_allclose(after.signals["V"], each.signals["V"], rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(each.signals["V"], handed)
+    G, th_true = np.linalg.inv(ctrl.Gamma_inv), after.theta_true
+    for k in (0, len(after.t) // 2, len(after.t) - 1):
+        rho, dth = after.signals["rho"][k], after.theta_hat[k] - th_true
+        V = 0.5 * rho @ p.mass_matrix(after.q[k]) @ rho + 0.5 * dth @ G @ dth
+        assert after.signals["V"][k] == pytest.approx(V, rel=1e-12)
+
+
+def test_a_controllers_own_lyapunov_is_called_per_sample():
+    """A lyapunov() set on the instance (or a subclass's) is not Theorem 1's: no series, V is what it returns."""
+    ctrl, p, q0 = _panda("pinocchio", "python")
+    ctrl.lyapunov = lambda out, D, theta_hat, theta_true: float(out.tau[0])
+    assert ctrl.lyapunov_series() is None
+    res = drivers.simulate_sampled(ctrl, p, q0, duration=0.05)
+    np.testing.assert_array_equal(res.signals["V"], res.tau[:, 0])

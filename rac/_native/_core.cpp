@@ -1238,7 +1238,10 @@ NB_MODULE(_core, mod) {
            })
       .def("last_step",
            [](Core& core) {
-             return core.with([](auto& c) { return std::make_tuple(c.last_t, c.last_q, c.last_qd, c.last_th); });
+             // np_vec, not the Eigen caster (which cost ~1.3 µs a vector; the sampled loop reads it per sample)
+             return core.with([](auto& c) {
+               return nb::make_tuple(c.last_t, np_vec(c.last_q), np_vec(c.last_qd), np_vec(c.last_th));
+             });
            })
       .def("signals",
            [](Core& core, bool of_step) {

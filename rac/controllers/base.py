@@ -273,6 +273,18 @@ class Controller(abc.ABC):
         """
         return None
 
+    def lyapunov_series(self) -> Callable[[Mapping[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray],
+                                          np.ndarray] | None:
+        """:meth:`lyapunov` at every recorded sample in one call, for the simulators to compute after the run,
+        or None (default: they call :meth:`lyapunov` at each recorded sample).
+
+        Returns:
+            ``f(signals, D, theta_hat, theta_true) -> V (N,)``, from the recorded ``signals`` (name -> array
+            (N, ...)), the plant's M(q) at each sample D (N, n, n), θ̂ (N, p) and θ (p,): the values
+            :meth:`lyapunov` gives sample by sample (to rounding), or None if the signals lack what it needs.
+        """
+        return None
+
     def closed_loop_rhs(self, dynamics: RigidBodyDynamics) -> ClosedLoopRHS | None:
         """A fused right-hand side of the closed loop with a plant of these dynamics, or None (default).
 
@@ -410,15 +422,23 @@ class Controller(abc.ABC):
         raise ArgumentError(f"the inputs at t = {t:g} are too large: their sum overflows (largest |entry| "
                             f"{np.abs(a).max():.3g}); q, qd and theta_hat must be finite and physical")
 
+    #: True once an output of this controller passed :func:`check_fields` (see :meth:`_check_output`)
+    _fields_checked = False
+
     def _check_output(self, t, q, qd, theta_hat, out: ControllerOutput) -> ControllerOutput:
-        """``out`` if τ and θ̂̇ are float arrays (n,), (p,) and finite, else ShapeError naming the field
-        (:func:`check_fields`) or NonFiniteError naming the first non-finite signal."""
-        tau, thd = getattr(out, "tau", None), getattr(out, "theta_hat_dot", None)
-        if not (type(tau) is np.ndarray and type(thd) is np.ndarray and tau.shape == (self.n,)
-                and thd.shape == (self.p,) and tau.dtype == np.float64 and thd.dtype == np.float64):
+        """``out`` if τ and θ̂̇ are finite, else NonFiniteError naming the first non-finite signal; the contract
+        (:func:`check_fields`: float arrays (n,), (p,), ...) on this controller's first output, as the drivers
+        check it (rac.sim.contract), and on any later one whose τ or θ̂̇ is not an array (ShapeError)."""
+        if not self._fields_checked:
             check_fields(self, out)  # names the field (raises)
-        if math.isfinite(sum(tau.tolist()) + sum(thd.tolist())):
-            return out
+            self._fields_checked = True
+        try:
+            if math.isfinite(sum(out.tau.tolist()) + sum(out.theta_hat_dot.tolist())):
+                return out
+        except (AttributeError, TypeError):  # not arrays of numbers (any more)
+            check_fields(self, out)  # names the field (raises)
+            raise
+        tau = out.tau
         what = "tau" if not np.isfinite(tau).all() else "theta_hat_dot"
         causes = [k for k, v in out.signals.items()
                   if not np.isfinite(np.asarray(v, dtype=float)).all()]

@@ -22,6 +22,16 @@ def lyapunov(ctrl, D: np.ndarray, out, theta_hat: np.ndarray,
     return 0.5 * float(out.rho @ D @ out.rho) + 0.5 * float(th @ G @ th)
 
 
+def lyapunov_series(rho: np.ndarray, D: np.ndarray, theta_hat: np.ndarray, theta_true: np.ndarray,
+                    Gamma: np.ndarray) -> np.ndarray:
+    """V of Theorem 1 at N samples at once, vectorised: :func:`lyapunov` row by row (to rounding).
+
+    rho: ρ (N, n); D: the true inertia at each sample (N, n, n); theta_hat: θ̂ (N, p); theta_true: θ (p,);
+    Gamma: Γ (p, p). Returns V (N,)."""
+    th = theta_hat - theta_true
+    return 0.5 * np.einsum("ki,kij,kj->k", rho, D, rho) + 0.5 * np.einsum("kj,kj->k", th @ Gamma, th)
+
+
 def lyapunov_rate(ctrl, plant, t: float, q: np.ndarray, qd: np.ndarray,
                   theta_hat: np.ndarray, theta_true: np.ndarray) -> tuple[float, float]:
     """(V̇ from its definition, the bound -ρᵀK_rρ - σθ̃ᵀθ̂ of Theorem 1) at one state."""

@@ -89,6 +89,10 @@ class _Recorder:
         self.ctrl, self.plant, self.times = controller, plant, times
         self.theta_true, self.no_V = _true_parameters(controller, plant, theta_true)
         self.on_sample = on_sample
+        # Theorem 1's V after the run, vectorised, where the controller offers it; per sample with a callback
+        # (it is handed V) or where the controller has only lyapunov()
+        self.V_series = (None if on_sample is not None or self.theta_true is None
+                         else controller.lyapunov_series())
         self.sampled = sampled  # a sampled loop: the plant reports the torque it applied
         n, p, N = controller.n, controller.p, len(times)
         self.q = np.empty((N, n))
@@ -144,10 +148,26 @@ class _Recorder:
         """Theorem 1's V at output sample i (recorded in ``signals["V"]``), or None without the plant's θ."""
         if self.theta_true is None:
             return None
+        if self.V_series is not None:  # after the run (_V_after), if the series takes these signals
+            if i or self.V_series({k: a[:1] for k, a in self.signals.items()}, self.plant.mass_matrix(q)[None],
+                                  np.asarray(th)[None], self.theta_true) is not None:
+                return None
+            self.V_series = None  # it does not: V per sample
         V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
         if V is not None:
             self.signals["V"][i] = V
         return V
+
+    def _V_after(self, N: int) -> None:
+        """V at output samples [0, N) in one call (the controller's ``lyapunov_series``, which took the first
+        sample's signals: :meth:`_lyapunov`), from the recorded signals, θ̂ and the plant's M(q) at each
+        recorded q."""
+        f, self.V_series = self.V_series, None
+        if f is None or not N or "V" not in self.signals:
+            return
+        D = np.array([self.plant.mass_matrix(q) for q in self.q[:N]])
+        self.signals["V"][:N] = f({k: a[:N] for k, a in self.signals.items()}, D, self.theta_hat[:N],
+                                  self.theta_true)
 
     def record_output(self, i: int, t: float, q, qd, th, out: ControllerOutput) -> None:
         """Output sample i of a sampled loop: what the controller returned (τ, x, x_d, e, signals, R_d) and V;
@@ -179,6 +199,7 @@ class _Recorder:
 
     def result(self, info: dict) -> SimulationResult:
         N = self.count
+        self._V_after(N)
         cut = lambda a: a[:N].copy()  # noqa: E731
         none = np.empty((N, 0))  # x, x_d, e of a controller without a task
         if self.tau is None:  # nothing recorded

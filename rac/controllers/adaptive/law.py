@@ -52,7 +52,7 @@ from ...task.redundancy import MIN_SINGULAR_VALUE, Damping
 from ...task.tasks import Pose, Task
 from ..adaptation import check_update, implicit_step, inertia_at, inertia_scale_now
 from ..base import Controller, check_parts, check_regressor_fits, numbers
-from ..lyapunov import lyapunov
+from ..lyapunov import lyapunov, lyapunov_series
 from ..references import compute_references
 from ..update_laws import make_law
 from ..weighting import Constant, Weighting
@@ -465,6 +465,21 @@ class AdaptiveController(Controller):
         if self.law.replaces_gradient:
             return None
         return lyapunov(self, D, output, theta_hat, theta_true, self._Gamma)
+
+    def lyapunov_series(self) -> Callable | None:
+        """V of Theorem 1 at every recorded sample at once (:func:`rac.controllers.lyapunov.lyapunov_series`,
+        from the recorded ρ), or None where :meth:`lyapunov` is another function (a subclass's, an instance's,
+        or a law whose Lyapunov function is another)."""
+        if (self.law.replaces_gradient or type(self).lyapunov is not AdaptiveController.lyapunov
+                or "lyapunov" in vars(self)):
+            return None
+        Gamma = self._Gamma
+
+        def series(signals, D, theta_hat, theta_true):
+            rho = signals.get("rho")
+            return None if rho is None else lyapunov_series(rho, D, theta_hat, theta_true, Gamma)
+
+        return series
 
 
 class ReferencePath:
