@@ -188,30 +188,67 @@ def test_every_update_law_runs_through_both_simulators(law):
         np.testing.assert_allclose(s.output.tau, ctrl2.evaluate(s.t, s.q, s.qd, th).tau, atol=1e-12)
 
 
-def test_the_output_contract_is_checked_on_the_first_output_and_a_later_non_array_is_named(rpr):
-    """evaluate checks its first output's fields (check_fields) and, later, only that τ and θ̂̇ are finite
-    arrays: a τ that turns into a list at a later call is still a ShapeError naming it."""
+_LATER_BAD = {  # what a controller's evaluate returns from its 3rd call on, and the field the error names
+    "tau_list": ("tau", lambda n, p: ([0.0] * n, np.zeros(p)), r"a list of length 3"),
+    "tau_short": ("tau", lambda n, p: (np.zeros(1), np.zeros(p)), r"an array of shape \(1,\) and dtype float64"),
+    "tau_int": ("tau", lambda n, p: (np.zeros(n, dtype=int), np.zeros(p)), r"an array of shape \(3,\) and dtype int64"),
+    "theta_hat_dot_short": ("theta_hat_dot", lambda n, p: (np.zeros(n), np.ones(1)), r"an array of shape \(1,\)"),
+}
+
+
+@pytest.mark.parametrize("bad", sorted(_LATER_BAD))
+@pytest.mark.parametrize("where", ["evaluate", "simulate_sampled"])
+def test_a_bad_output_at_a_later_call_is_named(rpr, bad, where):
+    """The output contract holds at every call, not only the first: a τ or θ̂̇ of the wrong type, length or
+    dtype at the 3rd call is a ShapeError naming the field and the expected shape, never broadcast into
+    θ̂ + dt θ̂̇ or a recorded row (a (1,) θ̂̇ would broadcast over p = 2 parameters: silent garbage)."""
     from rac.errors import ShapeError
+
+    field, make, got = _LATER_BAD[bad]
 
     class Turns(Controller):
         def __init__(self, robot):
-            super().__init__(robot)
+            super().__init__(robot, 2)
             self.calls = 0
 
         def evaluate(self, t, q, qd, theta_hat):
             self.calls += 1
-            tau = np.zeros(self.n) if self.calls < 3 else [0.0] * self.n
-            return ControllerOutput(tau=tau, theta_hat_dot=np.zeros(0))
+            tau, thd = (np.zeros(self.n), np.zeros(self.p)) if self.calls < 3 else make(self.n, self.p)
+            return ControllerOutput(tau=tau, theta_hat_dot=thd)
 
     ctrl, z = Turns(rpr), np.zeros(3)
-    ctrl.evaluate(0.0, z, z, np.zeros(0))
-    ctrl.evaluate(0.0, z, z, np.zeros(0))
-    with pytest.raises(ShapeError, match=r"Turns\.evaluate returned tau as a list of length 3.*shape \(3,\)"):
-        ctrl.evaluate(0.0, z, z, np.zeros(0))
+    shape = r"\(3,\)" if field == "tau" else r"\(2,\)"
+    with pytest.raises(ShapeError, match=rf"Turns\.evaluate returned {field} as {got}.*shape {shape}"):
+        if where == "evaluate":
+            for _ in range(3):
+                ctrl.evaluate(0.0, z, z, np.zeros(2))
+        else:
+            simulate_sampled(ctrl, _Still(3), z, duration=0.01)
+
+
+class _Still(Plant):
+    """A plant that does not move."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def acceleration(self, t, q, qd, tau):
+        return np.zeros(self.n)
+
+    def mass_matrix(self, q):
+        return np.eye(self.n)
+
+    def advance(self, t, q, qd, tau, dt):
+        return q, qd
+
+
+def test_a_bad_first_output_is_named(rpr):
+    from rac.errors import ShapeError
 
     class Short(Controller):  # wrong from the first output: the whole contract names it
         def evaluate(self, t, q, qd, theta_hat):
             return ControllerOutput(tau=np.zeros(2), theta_hat_dot=np.zeros(0))
 
+    z = np.zeros(3)
     with pytest.raises(ShapeError, match=r"Short\.evaluate returned tau as an array of shape \(2,\)"):
         Short(rpr).evaluate(0.0, z, z, np.zeros(0))

@@ -173,3 +173,16 @@ def test_a_controllers_own_lyapunov_is_called_per_sample():
     assert ctrl.lyapunov_series() is None
     res = drivers.simulate_sampled(ctrl, p, q0, duration=0.05)
     np.testing.assert_array_equal(res.signals["V"], res.tau[:, 0])
+
+
+def test_V_after_the_run_in_chunks_and_a_series_that_disagrees_at_sample_0(monkeypatch):
+    """The after-the-run V in chunks (here of 7 samples: the chunk edges inside the run) is V per sample;
+    a series that does not give sample 0's V is dropped for V per sample."""
+    ctrl, p, q0 = _panda("pinocchio", "python")
+    each = drivers.simulate_sampled(ctrl, p, q0, duration=0.05, on_sample=lambda t, s: None)
+    monkeypatch.setattr(drivers._Recorder, "V_CHUNK", 7)
+    after = drivers.simulate_sampled(ctrl, p, q0, duration=0.05)
+    np.testing.assert_allclose(after.signals["V"], each.signals["V"], rtol=1e-12, atol=0)
+    ctrl.lyapunov_series = lambda: (lambda signals, D, theta_hat, theta_true: np.ones(len(D)))
+    wrong = drivers.simulate_sampled(ctrl, p, q0, duration=0.05)
+    np.testing.assert_array_equal(wrong.signals["V"], each.signals["V"])

@@ -75,6 +75,8 @@ if TYPE_CHECKING:  # annotations only
 ClosedLoopRHS = Callable[[float, np.ndarray, np.ndarray], int]
 #: a fused sample of a sampled loop ``f(t, q, qd, dt) -> (tau, q_next, qd_next)`` (:meth:`Controller.closed_loop_step`)
 ClosedLoopStep = Callable[[float, np.ndarray, np.ndarray, float], tuple]
+#: float64 (numpy's dtype objects of float64 arrays are this one: ``is`` is the quick test of _check_output)
+_F64 = np.dtype(np.float64)
 
 
 @dataclass
@@ -422,23 +424,22 @@ class Controller(abc.ABC):
         raise ArgumentError(f"the inputs at t = {t:g} are too large: their sum overflows (largest |entry| "
                             f"{np.abs(a).max():.3g}); q, qd and theta_hat must be finite and physical")
 
-    #: True once an output of this controller passed :func:`check_fields` (see :meth:`_check_output`)
-    _fields_checked = False
-
     def _check_output(self, t, q, qd, theta_hat, out: ControllerOutput) -> ControllerOutput:
-        """``out`` if τ and θ̂̇ are finite, else NonFiniteError naming the first non-finite signal; the contract
-        (:func:`check_fields`: float arrays (n,), (p,), ...) on this controller's first output, as the drivers
-        check it (rac.sim.contract), and on any later one whose τ or θ̂̇ is not an array (ShapeError)."""
-        if not self._fields_checked:
-            check_fields(self, out)  # names the field (raises)
-            self._fields_checked = True
+        """``out`` if τ and θ̂̇ are float64 arrays (n,), (p,) and finite, at every call; else ShapeError
+        naming the field (:func:`check_fields`, where the quick test fails) or NonFiniteError naming the
+        first non-finite signal. (A wrong shape at a later call must not broadcast into θ̂ + dt θ̂̇ or the
+        recorded rows: ``tests/test_controller_contract.py``.)"""
         try:
-            if math.isfinite(sum(out.tau.tolist()) + sum(out.theta_hat_dot.tolist())):
-                return out
-        except (AttributeError, TypeError):  # not arrays of numbers (any more)
-            check_fields(self, out)  # names the field (raises)
-            raise
-        tau = out.tau
+            tau, thd = out.tau, out.theta_hat_dot
+            ok = (tau.dtype is _F64 and thd.dtype is _F64 and tau.shape == (self.n,)
+                  and thd.shape == (self.p,))
+        except AttributeError:  # not arrays (or not an output)
+            ok = False
+        if not ok:
+            check_fields(self, out)  # names the field (raises), or accepts another float dtype
+            tau, thd = out.tau, out.theta_hat_dot
+        if math.isfinite(sum(tau.tolist()) + sum(thd.tolist())):
+            return out
         what = "tau" if not np.isfinite(tau).all() else "theta_hat_dot"
         causes = [k for k, v in out.signals.items()
                   if not np.isfinite(np.asarray(v, dtype=float)).all()]

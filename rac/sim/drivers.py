@@ -145,29 +145,39 @@ class _Recorder:
             self.on_sample(t, Sample(i, t, self.q[i], self.qd[i], self.theta_hat[i], out, V))
 
     def _lyapunov(self, i: int, out: ControllerOutput, q, th) -> float | None:
-        """Theorem 1's V at output sample i (recorded in ``signals["V"]``), or None without the plant's θ."""
+        """Theorem 1's V at output sample i (recorded in ``signals["V"]``), or None without the plant's θ or
+        where it is computed after the run (:meth:`_V_after`). At sample 0 V is computed both ways: the series
+        is kept only if it takes these signals and gives the per-sample value (to 1e-12 relative)."""
         if self.theta_true is None:
             return None
-        if self.V_series is not None:  # after the run (_V_after), if the series takes these signals
-            if i or self.V_series({k: a[:1] for k, a in self.signals.items()}, self.plant.mass_matrix(q)[None],
-                                  np.asarray(th)[None], self.theta_true) is not None:
-                return None
-            self.V_series = None  # it does not: V per sample
-        V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
+        if self.V_series is not None and i:
+            return None  # after the run (_V_after)
+        D = self.plant.mass_matrix(q)
+        V = self.ctrl.lyapunov(out, D, th, self.theta_true)
         if V is not None:
             self.signals["V"][i] = V
+        if self.V_series is not None:  # i == 0: does the series give this V from the recorded signals?
+            first = self.V_series({k: a[:1] for k, a in self.signals.items()}, D[None], np.asarray(th)[None],
+                                  self.theta_true)
+            if V is None or first is None or not abs(float(first[0]) - V) <= 1e-12 * abs(V):
+                self.V_series = None  # it does not: V per sample
         return V
 
+    #: samples per chunk of the after-the-run V (the M(q) of a chunk: CHUNK n² floats)
+    V_CHUNK = 4096
+
     def _V_after(self, N: int) -> None:
-        """V at output samples [0, N) in one call (the controller's ``lyapunov_series``, which took the first
-        sample's signals: :meth:`_lyapunov`), from the recorded signals, θ̂ and the plant's M(q) at each
-        recorded q."""
+        """V at output samples [1, N) (sample 0 is per sample: :meth:`_lyapunov`) by the controller's
+        ``lyapunov_series``, from the recorded signals, θ̂ and the plant's M(q) at each recorded q, in chunks
+        of :data:`V_CHUNK` samples."""
         f, self.V_series = self.V_series, None
-        if f is None or not N or "V" not in self.signals:
+        if f is None or N < 2 or "V" not in self.signals:
             return
-        D = np.array([self.plant.mass_matrix(q) for q in self.q[:N]])
-        self.signals["V"][:N] = f({k: a[:N] for k, a in self.signals.items()}, D, self.theta_hat[:N],
-                                  self.theta_true)
+        mass, V = self.plant.mass_matrix, self.signals["V"]
+        for a in range(1, N, self.V_CHUNK):
+            b = min(N, a + self.V_CHUNK)
+            D = np.array([mass(q) for q in self.q[a:b]])
+            V[a:b] = f({k: v[a:b] for k, v in self.signals.items()}, D, self.theta_hat[a:b], self.theta_true)
 
     def record_output(self, i: int, t: float, q, qd, th, out: ControllerOutput) -> None:
         """Output sample i of a sampled loop: what the controller returned (τ, x, x_d, e, signals, R_d) and V;
