@@ -53,7 +53,7 @@ def _plants(panda, **kw):
     return py, nat
 
 
-def _controller(robot, q0, frame, kind="position", backend="native", update="explicit", base=True):
+def _controller(robot, q0, frame, kind="position", backend="native", update="explicit", base=True, **options):
     task = (Pose if kind == "pose" else Position)(robot, frame)
     if kind == "pose":
         import pinocchio as pin
@@ -68,7 +68,7 @@ def _controller(robot, q0, frame, kind="position", backend="native", update="exp
     reg = PinocchioRegressor(robot, base=base)
     return AdaptiveController(task, path, reg, K_r=20.0, Gamma_inv=0.5, gamma=5.0, lam=-0.8,
                               objective=Quadratic(q0, 1.0), theta_hat0=0.9 * reg.parameters_of(robot),
-                              backend=backend, update=update)
+                              backend=backend, update=update, **options)
 
 
 # -- disturbances as data ------------------------------------------------------------------------------
@@ -202,6 +202,101 @@ def test_fused_step_records_what_the_two_calls_record(panda, kind, monkeypatch):
     assert two.info["fused_step"] is False
     _same_records(fused, two, atol=1e-12)
     np.testing.assert_allclose(fused.signals["tau_applied"][:-1], fused.tau[:-1], rtol=0, atol=0)
+
+
+def _without_blocks(monkeypatch):
+    """The sampled driver without the fused block: every sample by the fused sample, one call each."""
+    from rac.sim import drivers
+
+    monkeypatch.setattr(drivers, "_block_records", lambda rec, run_block: None)
+
+
+@needs_native
+@pytest.mark.parametrize("output_period", [None, 5e-3])
+def test_fused_blocks_record_what_the_fused_sample_records(panda, output_period, monkeypatch):
+    """The fused block (Core.run_sampled: many samples per call, written into the record's rows) gives bit
+    for bit the records of the fused sample called once per sample, full and decimated."""
+    _, plant = _plants(panda)
+    ctrl = _controller(panda, Q0, "panda_hand_tcp")
+    blocks = simulate_sampled(ctrl, plant, Q0, duration=0.5, dt=1e-3, output_period=output_period)
+    assert blocks.info["fused_block_samples"] == 499  # all but sample 0 and the last (a pure evaluation)
+    _without_blocks(monkeypatch)
+    one = simulate_sampled(ctrl, plant, Q0, duration=0.5, dt=1e-3, output_period=output_period)
+    assert one.info["fused_step"] is True and one.info["fused_block_samples"] == 0
+    _same_records(blocks, one, atol=0.0)
+    np.testing.assert_array_equal(blocks.signals["tau_applied"], one.signals["tau_applied"])
+    np.testing.assert_array_equal(ctrl.theta_hat, simulate_sampled(ctrl, plant, Q0, duration=0.5, dt=1e-3,
+                                                                   output_period=output_period).theta_hat[-1])
+
+
+@needs_native
+def test_a_run_that_diverges_inside_a_fused_block_stops_as_one_sample_at_a_time(panda, monkeypatch):
+    """|q̇| leaves qd_max inside a block: the same error (time, reason) and partial result as the fused
+    sample one call at a time."""
+    from rac.errors import SimulationDivergedError
+
+    _, plant = _plants(panda)
+    ctrl = _controller(panda, Q0, "panda_hand_tcp")
+    errs = []
+    for blocks in (True, False):
+        if not blocks:
+            _without_blocks(monkeypatch)
+        with pytest.raises(SimulationDivergedError) as info:
+            simulate_sampled(ctrl, plant, Q0, duration=1.0, dt=1e-3, qd_max=0.05)
+        errs.append(info.value)
+    a, b = errs
+    assert (a.t, a.reason) == (b.t, b.reason) and 0 < a.t < 1.0 and "qd_max" in a.reason
+    assert a.partial.info["fused_block_samples"] > 0
+    _same_records(a.partial, b.partial, atol=0.0)
+
+
+@needs_native
+def test_a_step_that_fails_inside_a_fused_block_raises_as_one_sample_at_a_time(panda, monkeypatch):
+    """The step refuses a sample inside a block (here the Jacobian's test, trace((J Jᵀ)⁻¹) σ_min² > 1, with a
+    min_singular_value the run crosses at t ≈ 0.15 s): that sample runs by the fused sample, which raises step's
+    error; the same error and partial result as one call per sample."""
+    from rac.errors import SimulationDivergedError
+
+    _, plant = _plants(panda)
+    errs = []
+    for blocks in (True, False):
+        if not blocks:
+            _without_blocks(monkeypatch)
+        ctrl = _controller(panda, Q0, "panda_hand_tcp", min_singular_value=0.2458)
+        with pytest.raises(SimulationDivergedError) as info:
+            simulate_sampled(ctrl, plant, Q0, duration=0.5, dt=1e-3)
+        errs.append(info.value)
+    a, b = errs
+    assert (a.t, a.reason) == (b.t, b.reason) and 0.01 < a.t < 0.5 and "singular" in a.reason
+    assert a.partial.info["fused_block_samples"] > 0
+    _same_records(a.partial, b.partial, atol=0.0)
+
+
+@needs_native
+def test_fused_blocks_stop_for_the_effort_warning_and_go_on(monkeypatch):
+    """A τ beyond an effort limit inside a block: the sample runs by the fused sample, which warns once
+    (EffortLimitWarning, as step does); the blocks then go on, and record what one call per sample does."""
+    from rac.robot import load_robot
+
+    robot = load_robot("panda", locked_joints=["panda_finger_joint1", "panda_finger_joint2"])
+    robot.model.effortLimit[:] = 23.0  # |τ| grows from 20.6 N m (sample 0) to 26 N m (0.18 s) on this run
+    _, plant = _plants(robot)
+    ctrl = _controller(robot, Q0, "panda_hand_tcp")
+    calls, check = [], AdaptiveController._check_effort
+
+    def counted(self, t, tau, stacklevel=3):
+        calls.append((t, self._effort_warned))
+        return check(self, t, tau, stacklevel=stacklevel)
+
+    monkeypatch.setattr(AdaptiveController, "_check_effort", counted)
+    blocks = simulate_sampled(ctrl, plant, Q0, duration=0.3, dt=1e-3)
+    assert ctrl._effort_warned and [w for _, w in calls].count(False) == 1  # warned once (then ignored)
+    assert len(calls) == 1 and 0.01 < calls[0][0] < 0.2  # inside a block, by the fused sample
+    assert blocks.info["fused_block_samples"] == 298  # the blocks went on (all but samples 0, it and the last)
+    assert np.abs(blocks.tau[0]).max() < 23.0 < np.abs(blocks.tau).max()
+    _without_blocks(monkeypatch)
+    one = simulate_sampled(ctrl, plant, Q0, duration=0.3, dt=1e-3)
+    _same_records(blocks, one, atol=0.0)
 
 
 @needs_native

@@ -1147,6 +1147,80 @@ NB_MODULE(_core, mod) {
                return code;
              });
            })
+      .def("run_sampled",
+           // `count` fused samples k0, k0 + 1, ... of the sampled loop (step_advance's step and sub-steps, in its
+           // order) in one call, written where rac.sim.drivers' Python loop writes them: the state before each
+           // step into row j0 + s of the block buffers bq, bqd, bth (n, n, p per row); at an output sample
+           // (k % every == 0, i = k / every) τ, x, x_d, e, v, a, ρ = w s, w, σ (the step's last_output) and the
+           // applied τ into row i of the flattened record arrays. It stops before the first sample whose step
+           // returns a code (EFFORT too, unless effort_ok: the caller has warned), without writing it: the
+           // caller runs that sample by step_advance, which raises or warns. Returns (samples done, that code);
+           // q_out, qd_out, th_out hold the state after the last sample done, tau_out its τ.
+           [](Core& core, NativePlant& pl, nb::handle times_, int k0, int count, int every, double dt,
+              nb::handle q_, nb::handle qd_, nb::handle th_, nb::handle fr_, int substeps, bool effort_ok,
+              nb::handle bq_, nb::handle bqd_, nb::handle bth_, int j0, nb::handle tau_, nb::handle x_,
+              nb::handle xd_, nb::handle e_, nb::handle v_, nb::handle a_, nb::handle rho_, nb::handle w_,
+              nb::handle sg_, nb::handle ap_, nb::handle qo_, nb::handle qdo_, nb::handle tho_,
+              nb::handle tlo_) -> nb::tuple {
+             VecArg times(times_, false), qi(q_, false), qdi(qd_, false), thi(th_, false), fr(fr_, false);
+             VecArg bq(bq_, true), bqd(bqd_, true), bth(bth_, true), tau(tau_, true), x(x_, true), xd(xd_, true);
+             VecArg e(e_, true), v(v_, true), a(a_, true), rho(rho_, true), w(w_, true), sg(sg_, true);
+             VecArg ap(ap_, true), qo(qo_, true), qdo(qdo_, true), tho(tho_, true), tlo(tlo_, true);
+             return core.with([&](auto& c) -> nb::tuple {
+               const int n = c.n, p = c.p;
+               const int N = w.len;  // output samples
+               const int rows = n ? bq.len / n : 0;
+               const int mx = N ? x.len / N : 0, mxd = N ? xd.len / N : 0, me = N ? e.len / N : 0;
+               bool ok = qi.len == n && qdi.len == n && thi.len == p && fr.len == n && qo.len == n &&
+                         qdo.len == n && tho.len == p && tlo.len == n && pl.n == n && substeps >= 1 && every >= 1 && k0 >= 0 &&
+                         count >= 0 && j0 >= 0 && j0 + count <= rows && bqd.len == rows * n && bth.len == rows * p &&
+                         tau.len == N * n && v.len == N * n && a.len == N * n && rho.len == N * n &&
+                         sg.len == N && ap.len == N * n && x.len == N * mx && xd.len == N * mxd && e.len == N * me &&
+                         k0 + count <= times.len && (k0 + count - 1) / every < N;
+               if (!ok) return nb::make_tuple(0, (int)SHAPE);
+               std::vector<double> q(qi.data, qi.data + n), qd(qdi.data, qdi.data + n), th(thi.data, thi.data + p);
+               std::vector<double> tv(n), thn(p), q1(n), qd1(n);
+               int done = 0, code = OK;
+               for (; done < count; ++done) {
+                 const int k = k0 + done;
+                 const double t = times.data[k];
+                 code = step_inputs(c, t, q.data(), qd.data(), th.data(), dt);
+                 if (!code) code = c.compute(t, q.data(), qd.data(), th.data(), tv.data(), thn.data());
+                 if (!code) code = step_finish(c, t, q.data(), qd.data(), th.data(), dt, tv.data(), thn.data());
+                 if (code == EFFORT && effort_ok) code = OK;
+                 if (code) break;
+                 const int j = j0 + done;
+                 std::copy(q.begin(), q.end(), bq.data + (size_t)j * n);
+                 std::copy(qd.begin(), qd.end(), bqd.data + (size_t)j * n);
+                 std::copy(th.begin(), th.end(), bth.data + (size_t)j * p);
+                 pl.advance(t, q.data(), qd.data(), tv.data(), fr.data, dt, substeps, q1.data(), qd1.data());
+                 if (k % every == 0) {
+                   const size_t i = (size_t)(k / every);
+                   const auto& g = c.step_sig;
+                   for (int r = 0; r < n; ++r) {
+                     tau.data[i * n + r] = g.tau[r];
+                     ap.data[i * n + r] = g.tau[r];
+                     v.data[i * n + r] = g.v[r];
+                     a.data[i * n + r] = g.a[r];
+                     rho.data[i * n + r] = g.w * g.s[r];  // ρ = w_t (q̇ - v), eq. (20), as signals() gives it
+                   }
+                   for (int r = 0; r < mx && r < g.xpos.size(); ++r) x.data[i * mx + r] = g.xpos[r];
+                   for (int r = 0; r < mxd && r < g.xdes.size(); ++r) xd.data[i * mxd + r] = g.xdes[r];
+                   for (int r = 0; r < me && r < g.e.size(); ++r) e.data[i * me + r] = g.e[r];
+                   w.data[i] = g.w;
+                   sg.data[i] = g.sigma;
+                 }
+                 std::copy(tv.begin(), tv.end(), tlo.data);  // the applied τ of the last sample done
+                 q.swap(q1);
+                 qd.swap(qd1);
+                 th.swap(thn);
+               }
+               std::copy(q.begin(), q.end(), qo.data);
+               std::copy(qd.begin(), qd.end(), qdo.data);
+               std::copy(th.begin(), th.end(), tho.data);
+               return nb::make_tuple(done, code);
+             });
+           })
       .def("step_implicit",
            [](Core& core, double t, In q, In qd, double dt, In th, nb::ndarray<const double, nb::ndim<2>, nb::c_contig,
               nb::device::cpu> D, double cs, Out tau, Out th_new) -> int {

@@ -723,10 +723,40 @@ def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float,
     # the fused sample (step + advance in one call), unless a measurement guard stands between them
     fused = None if guarded else controller.closed_loop_step(plant)
     stats["fused_step"] = fused is not None
+    stats["fused_block_samples"] = 0
+    # several fused samples per call where the fused sample offers it (its `block`) and the recorder's rows
+    # are what it writes (_block_records); from sample 1 on (sample 0: the contract checks, V by lyapunov())
+    run_block = None if per_sample or fused is None else getattr(fused, "block", None)
+    records = None
     tl = times.tolist()
     j = 0  # the row of sample k in the block
+    k = 0
     try:
-        for k in range(last + 1):
+        while k <= last:
+            if run_block is not None and 0 < k < last:
+                if records is None:
+                    records = _block_records(rec, run_block)
+                    if records is None:
+                        run_block = None
+                        continue
+                count = min(size - j, last - k)
+                done, q, qd = run_block(times, k, count, every, dt, q, qd, (Bq, Bqd, Bth, j), records)
+                if done is None:  # it does not apply (any more): one sample at a time
+                    run_block = None
+                elif done:
+                    stats["fused_block_samples"] += done
+                    i0, i1 = -(-k // every), (k + done - 1) // every + 1  # the output samples among them
+                    for name, value in run_block.constants.items():
+                        rec.signals[name][i0:i1] = value
+                    rec.count = max(rec.count, i1)
+                    k += done
+                    j += done
+                    if j == size:
+                        block.flush(j)
+                        j = 0
+                    if done == count:
+                        continue
+                    # done < count: sample k has a code (its step raises or warns): the fused sample below
             t = tl[k]
             th = controller.theta_hat
             Bq[j], Bqd[j], Bth[j] = q, qd, th  # the state of sample k (a copy: θ̂ may change in place)
@@ -771,9 +801,28 @@ def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float,
                 j = 0
                 if per_sample and out_k:
                     rec.announce(k // every, t)
+            k += 1
     except KeyboardInterrupt:
         rec.count = min(rec.count, -(-block.k0 // every))  # the checked samples
         raise
+
+
+def _block_records(rec: _Recorder, run_block) -> dict | None:
+    """The recorder's arrays by name for a fused block (``run_block.records``: what it writes at an output
+    sample; ``run_block.constants``: the signals it holds constant), or None if the recorder keeps other
+    rows (a desired rotation, other signals), needs V at each sample (no ``lyapunov_series``), or arrays the
+    block cannot write in place."""
+    if rec.tau is None or rec.R_d is not None or rec.tau_applied is None:
+        return None
+    if rec.theta_true is not None and rec.V_series is None and not np.isnan(rec.signals["V"][0]):
+        return None  # V by lyapunov() at each recorded sample
+    arrays = {"tau": rec.tau, "tau_applied": rec.tau_applied, **{name: a for name, a in rec._task},
+              **{k: a for k, a in rec._rows}}
+    if set(arrays) != set(run_block.records) | set(run_block.constants):
+        return None
+    if not all(a.flags.c_contiguous and a.dtype == np.float64 for a in arrays.values()):
+        return None
+    return {k: arrays[k] for k in run_block.records}
 
 
 def _decimation(dt: float, output_period) -> int:
@@ -836,7 +885,11 @@ def simulate_sampled(
     controller's step and the plant's advance in one call
     (:meth:`~rac.controllers.Controller.closed_loop_step`: a natively running AdaptiveController on a
     :class:`~rac.sim.PinocchioPlant` without torque limits nor a measurement guard), which records what
-    the two calls do.
+    the two calls do. Where the fused sample also offers a block (the native one: ``Core.run_sampled``) and
+    no ``on_sample`` is given, the samples between the first and the last run as whole blocks of the
+    divergence check (:data:`CHECK_BLOCK` samples per call), written straight into the block buffer and
+    the record's rows, with the same numbers bit for bit (``info["fused_block_samples"]`` counts them); a
+    sample whose step raises or warns runs by the fused sample alone, so the error or warning is step's.
 
     What runs per control sample, and nothing else: ``controller.step``, ``plant.advance``
     (the plant's own integration: its hook, whatever it does inside), the read of

@@ -28,7 +28,9 @@ from .output import LazyOutput
 Code = _native.Code
 _NO_MATRIX = np.zeros((0, 0))  # the native implicit step then forms D̂ = M(q) itself
 _empty = np.empty  # bound once: the native step's output buffers are allocated per call
-_EFFORT = int(Code.EFFORT)
+_EFFORT, _SHAPE = int(Code.EFFORT), int(Code.SHAPE)
+#: what Core.run_sampled writes at an output sample, in its argument order (NativeBackend.closed_loop_step's block)
+_BLOCK_RECORDS = ("tau", "x", "x_d", "e", "v", "a", "rho", "w", "sigma", "tau_applied")
 _INPUT_CODES = frozenset(map(int, (Code.SHAPE, Code.NONFINITE, Code.TOO_LARGE, Code.BAD_DT, Code.BAD_INPUT)))
 
 
@@ -305,6 +307,39 @@ class NativeBackend:
             plant.last_applied_torque = tau.copy()
             return tau, q1, qd1
 
+        def block(times, k0: int, count: int, every: int, dt: float, q, qd, state_rows, records: dict):
+            """Samples k0 … k0 + count - 1 as ``fused`` runs them one by one, in one native call
+            (``Core.run_sampled``), written into the driver's rows: ``state_rows`` = (bq, bqd, bth, j0), the
+            block buffers (rows j0 …) of the states before each step; ``records``: name -> the record's
+            array (N, ...) of each name in :attr:`block.records`, written at row k // every of an output
+            sample. Stops before a sample whose step returns a code (the caller runs it by ``fused``, which
+            raises or warns). Returns (samples done, q, q̇ after them); (None, q, q̇) when the block does not
+            apply (any more: a limiter, another disturbance, arrays it cannot take; ``fused`` then runs)."""
+            if plant.limiter is not None or getattr(plant, "disturbance", None) is not disturbance:
+                return None, q, qd
+            bq, bqd, bth, j0 = state_rows
+            qo, qdo, tho, tlo = _empty(n), _empty(n), _empty(p), _empty(n)
+            flat = [records[k].reshape(-1) for k in _BLOCK_RECORDS]
+            warned = bool(getattr(ctrl, "_effort_warned", False))  # EFFORT then needs no warning: go on
+            try:
+                done, code = core.run_sampled(cplant, times, k0, count, every, dt, q, qd, ctrl.theta_hat,
+                                              plant.friction, plant.substeps, warned,
+                                              bq.reshape(-1), bqd.reshape(-1), bth.reshape(-1), j0, *flat,
+                                              qo, qdo, tho, tlo)
+            except TypeError:  # not contiguous float64 vectors: the two calls convert and check them
+                return None, q, qd
+            if code == _SHAPE and not done:  # arrays of other sizes than the core's
+                return None, q, qd
+            if done:
+                ctrl._last_out, ctrl._last_rec = None, self
+                ctrl.theta_hat = tho
+                plant.last_applied_torque = tlo
+                return done, qo, qdo
+            return 0, q, qd
+
+        block.records = frozenset(_BLOCK_RECORDS)
+        block.constants = {"damping": 0.0}  # the signals the native output holds constant (_output)
+        fused.block = block
         return fused
 
     def closed_loop(self, dynamics):
