@@ -38,13 +38,16 @@ def _panda(plant: str, backend: str, duration: float = 0.5, **options):
     return ctrl, plant_obj, q0
 
 
-def _same(new, old):
-    assert new.t.shape == old.t.shape
+def _same(new, old, rtol=RTOL, every=1):
+    """The same records (old's every ``every``-th sample: a decimated run against a full one)."""
+    assert new.t.shape == old.t[::every].shape
     for name in ("t", "q", "qd", "tau", "theta_hat", "x", "x_d", "e"):
-        np.testing.assert_allclose(getattr(new, name), getattr(old, name), rtol=RTOL, atol=0, err_msg=name)
+        np.testing.assert_allclose(getattr(new, name), getattr(old, name)[::every], rtol=rtol, atol=0, err_msg=name)
     assert set(new.signals) == set(old.signals)
     for k in old.signals:
-        np.testing.assert_allclose(new.signals[k], old.signals[k], rtol=RTOL, atol=0, err_msg=k)
+        np.testing.assert_allclose(new.signals[k], old.signals[k][::every], rtol=rtol, atol=0, err_msg=k)
+    if every != 1:
+        return
     assert new.info["limits"] == old.info["limits"]
     assert new.info.get("not_recorded") == old.info.get("not_recorded")
     assert new.joint_limit_violations == old.joint_limit_violations
@@ -66,6 +69,20 @@ def test_panda_run_is_the_old_drivers(plant, backend):
     a, b = arm_metrics(new), arm_metrics(old)
     assert a["e_rms_last_5s"] == pytest.approx(b["e_rms_last_5s"], rel=RTOL)
     assert a["lyapunov_final"] == pytest.approx(b["lyapunov_final"], rel=RTOL)
+
+
+@pytest.mark.parametrize("output_period", [None, 4e-3])
+def test_the_fused_native_blocks_record_what_the_old_driver_records(output_period):
+    """The Panda run without torque limits, where the sampled loop runs the native step and sub-steps in
+    blocks (Core.run_sampled), against the old driver's step + advance one sample at a time: every signal,
+    V and the limit report to 1e-12 relative."""
+    _native_or_skip("native")
+    ctrl, p, q0 = _panda("pinocchio", "native")
+    new = drivers.simulate_sampled(ctrl, p, q0, duration=0.5, dt=1e-3, output_period=output_period)
+    assert new.info["fused_block_samples"] == 499
+    ctrl, p, q0 = _panda("pinocchio", "native")
+    old = legacy_drivers.simulate_sampled(ctrl, p, q0, duration=0.5, dt=1e-3)
+    _same(new, old, rtol=1e-12, every=4 if output_period else 1)
 
 
 def test_pose_run_records_the_same_desired_rotation(panda):
