@@ -93,6 +93,8 @@ class _Recorder:
         # (it is handed V) or where the controller has only lyapunov()
         self.V_series = (None if on_sample is not None or self.theta_true is None
                          else controller.lyapunov_series())
+        # V by lyapunov() at each recorded sample (else at sample 0 only, the rest after the run)
+        self.per_sample_V = self.theta_true is not None and self.V_series is None
         self.sampled = sampled  # a sampled loop: the plant reports the torque it applied
         n, p, N = controller.n, controller.p, len(times)
         self.q = np.empty((N, n))
@@ -161,6 +163,7 @@ class _Recorder:
                                   self.theta_true)
             if V is None or first is None or not abs(float(first[0]) - V) <= 1e-12 * abs(V):
                 self.V_series = None  # it does not: V per sample
+                self.per_sample_V = True
         return V
 
     #: samples per chunk of the after-the-run V (the M(q) of a chunk: CHUNK n² floats)
@@ -197,7 +200,7 @@ class _Recorder:
             a[i] = sig[k]
         if self.R_d is not None:
             self.R_d[i] = R if R is not None else self.ctrl.desired_rotation(t, out)
-        V = self._lyapunov(i, out, q, th)
+        V = self._lyapunov(i, out, q, th) if self.per_sample_V or not i else None
         self.count = i + 1
         if self.on_sample is not None:
             self._pending = (out, V)
