@@ -325,3 +325,14 @@ def test_metrics_page_documents_every_key(tmp_path):
     keys = set(m) | set(m["experiments"]["adaptive"]) | set(m["experiments"]["ns_p5"]) | set(m["zero_dynamics"])
     missing = sorted(k for k in keys if f'"{k}"' not in page)
     assert not missing, f"docs/metrics.md does not name {missing}"
+
+
+def test_the_performance_page_has_the_sections_its_script_writes():
+    """scripts/tools/performance_page.py rewrites what lies between its markers: each pair once, in order."""
+    spec = importlib.util.spec_from_file_location("performance_page", ROOT / "scripts" / "tools" / "performance_page.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    page = (DOCS / "performance.md").read_text(encoding="utf-8")
+    for begin, end in ((mod.BEGIN, mod.END), (mod.JOINTS_BEGIN, mod.JOINTS_END)):
+        assert page.count(begin) == page.count(end) == 1 and page.index(begin) < page.index(end)
+    assert mod._replace("a<b>old<e>z", "<b>", "<e>", "new") == "a<b>\nnew\n<e>z"
