@@ -37,8 +37,8 @@ def section() -> str:
     rows = mujoco_substeps.measure()
     load1 = os.getloadavg()[0]
     out = [f"Measured by `scripts/tools/performance_page.py` on {machine()} (load average {load0:.1f} at the "
-           f"start, {load1:.1f} at the end: the machine was shared, so the figures are slower than an idle "
-           "machine's, and ratios within the table are the comparable part; one Panda `rnea` took "
+           f"start, {load1:.1f} at the end; the machine is shared, so ratios within the table are the "
+           "comparable part, and any figure can be slower than an idle machine's; one Panda `rnea` took "
            f"{fig['rnea_us']:.2f} µs during the run, 1.11 µs on the idle machine).", "",
            "| plant | step | wall of 10 s simulated | real-time factor |", "|---|---|---|---|"]
     for r in fig["runs"]:
