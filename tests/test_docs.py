@@ -329,7 +329,8 @@ def test_metrics_page_documents_every_key(tmp_path):
 
 def test_the_performance_page_has_the_sections_its_script_writes():
     """scripts/tools/performance_page.py rewrites what lies between its markers: each pair once, in order."""
-    spec = importlib.util.spec_from_file_location("performance_page", ROOT / "scripts" / "tools" / "performance_page.py")
+    script = ROOT / "scripts" / "tools" / "performance_page.py"
+    spec = importlib.util.spec_from_file_location("performance_page", script)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     page = (DOCS / "performance.md").read_text(encoding="utf-8")

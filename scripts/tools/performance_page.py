@@ -55,6 +55,11 @@ def section() -> str:
     return "\n".join(out)
 
 
+def _us(v: float) -> str:
+    """µs with the digits the timings carry: 2.40, 29.0, 124."""
+    return f"{v:.2f}" if v < 10 else f"{v:.1f}" if v < 100 else f"{v:.0f}"
+
+
 def joints_section() -> str:
     """The step on serial chains of n = 4 … 30 joints (``rac bench --joints``) as the page's table, with the
     load and what the figures say (the fixed sizes' gain, the dynamic path's cost per joint)."""
@@ -68,7 +73,7 @@ def joints_section() -> str:
 
     def cell(f, key):
         v = f[key]
-        return "n/a" if v is None else f"{v:.3g} µs ({v / f['rnea_us']:.1f}×)"
+        return "n/a" if v is None else f"{_us(v)} µs ({v / f['rnea_us']:.1f}×)"
 
     rows = ["| n | one `rnea` | `step`, Python | `step`, native, fixed sizes | `step`, native, dynamic sizes |",
             "|---|---|---|---|---|"]
