@@ -182,6 +182,10 @@ class _Recorder:
             D = np.array([mass(q) for q in self.q[a:b]])
             V[a:b] = f({k: v[a:b] for k, v in self.signals.items()}, D, self.theta_hat[a:b], self.theta_true)
 
+    def finish(self) -> None:
+        """What the recorder computes after the run, before its result is cut: V (:meth:`_V_after`)."""
+        self._V_after(self.count)
+
     def record_output(self, i: int, t: float, q, qd, th, out: ControllerOutput) -> None:
         """Output sample i of a sampled loop: what the controller returned (τ, x, x_d, e, signals, R_d) and V;
         the state (q, q̇, θ̂) goes into ``self.q``/``qd``/``theta_hat`` separately (:class:`_StateBlock`)."""
@@ -416,6 +420,7 @@ def _run(rec: _Recorder, times: np.ndarray, info: _RunInfo, loop: Callable[[], N
         t_last = float(times[rec.count - 1]) if rec.count else 0.0
         exc.partial = rec.result(info(False, f"interrupted (KeyboardInterrupt) after t = {t_last:.6g} s"))
         raise
+    rec.finish()  # V after the run is part of its wall time (info["wall_time_s"])
     return rec.result(info(True))
 
 
