@@ -173,6 +173,22 @@ def test_native_plant_falls_back_and_says_why(panda):
         PinocchioPlant(panda, backend="fast")
 
 
+@needs_native
+def test_mass_matrices_at_once_are_mass_matrix_row_by_row(panda, rng):
+    """PinocchioPlant.mass_matrices (one native CRBA call for N states, the V after a run) is its
+    mass_matrix at each state, payload (off the frame's origin) and armature included; the Python plant
+    (Plant.mass_matrices: row by row) too."""
+    py, nat = _plants(panda, payload_com=[0.01, -0.02, 0.03])
+    Q = Q0 + 0.3 * rng.standard_normal((50, 7))
+    for plant in (nat, py):
+        M = plant.mass_matrices(Q)
+        assert M.shape == (50, 7, 7)
+        for k in (0, 17, 49):
+            ref = plant.mass_matrix(Q[k])
+            np.testing.assert_allclose(M[k], ref, rtol=0, atol=1e-12 * np.abs(ref).max())
+        np.testing.assert_array_equal(M, np.swapaxes(M, 1, 2))
+
+
 # -- the fused sample of the sampled loop ---------------------------------------------------------------
 def _records(res):
     out = {"q": res.q, "qd": res.qd, "tau": res.tau, "theta_hat": res.theta_hat, "x": res.x, "x_d": res.x_d,

@@ -1108,6 +1108,22 @@ NB_MODULE(_core, mod) {
              std::copy(out.begin() + n, out.end(), qdd.data);
              return OK;
            })
+      .def("mass_matrices",  // M(q) by CRBA (armature on the diagonal, as pinocchio.crba) at each row of Q (N n),
+           // into out (N n n, row-major, symmetric): the plant's mass_matrix at many states in one call
+           [](NativePlant& pl, nb::handle Q_, nb::handle out_) -> int {
+             VecArg Q(Q_, false), out(out_, true);
+             const int n = pl.n;
+             if (n == 0 || Q.len % n || out.len != (Q.len / n) * n * n) return SHAPE;
+             const int N = Q.len / n;
+             for (int k = 0; k < N; ++k) {
+               const Eigen::Map<const VectorXd> q(Q.data + (size_t)k * n, n);
+               pin::crba(pl.model, pl.data, q);  // the upper triangle of data.M
+               double* M = out.data + (size_t)k * n * n;
+               for (int i = 0; i < n; ++i)
+                 for (int j = 0; j < n; ++j) M[i * n + j] = i <= j ? pl.data.M(i, j) : pl.data.M(j, i);
+             }
+             return OK;
+           })
       .def_ro("n", &NativePlant::n);
   nb::class_<Core>(mod, "Core")
       .def(nb::init<const CoreParams&>(), nb::arg("params"))

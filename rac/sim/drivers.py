@@ -171,15 +171,15 @@ class _Recorder:
 
     def _V_after(self, N: int) -> None:
         """V at output samples [1, N) (sample 0 is per sample: :meth:`_lyapunov`) by the controller's
-        ``lyapunov_series``, from the recorded signals, θ̂ and the plant's M(q) at each recorded q, in chunks
-        of :data:`V_CHUNK` samples."""
+        ``lyapunov_series``, from the recorded signals, θ̂ and the plant's M(q) at each recorded q
+        (:meth:`~rac.sim.Plant.mass_matrices`), in chunks of :data:`V_CHUNK` samples."""
         f, self.V_series = self.V_series, None
         if f is None or N < 2 or "V" not in self.signals:
             return
-        mass, V = self.plant.mass_matrix, self.signals["V"]
+        mass, V = self.plant.mass_matrices, self.signals["V"]
         for a in range(1, N, self.V_CHUNK):
             b = min(N, a + self.V_CHUNK)
-            D = np.array([mass(q) for q in self.q[a:b]])
+            D = mass(self.q[a:b])
             V[a:b] = f({k: v[a:b] for k, v in self.signals.items()}, D, self.theta_hat[a:b], self.theta_true)
 
     def finish(self) -> None:

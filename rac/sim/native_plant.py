@@ -66,6 +66,15 @@ class NativeSubsteps:
             raise ValueError(f"native plant advance refused its arguments ({_native.Code(code).name})")
         return qn, qdn
 
+    def mass_matrices(self, Q: np.ndarray) -> np.ndarray:
+        """M(q) (N, n, n) by CRBA at each row of ``Q`` (N, n), armature included, in one native call."""
+        Q = np.ascontiguousarray(Q, dtype=float)
+        out = _empty((len(Q), self.n, self.n))
+        code = self.core.mass_matrices(Q.reshape(-1), out.reshape(-1))
+        if code:
+            raise ValueError(f"native plant mass_matrices refused its arguments ({_native.Code(code).name})")
+        return out
+
     def acceleration(self, t: float, q, qd, tau, friction: np.ndarray) -> np.ndarray:
         """q̈ (n,) at (t, q, q̇) under τ, the friction and the disturbance (for the tests)."""
         qdd = _empty(self.n)

@@ -298,6 +298,15 @@ class PinocchioPlant(Plant):
         """True M(q) (n, n)."""
         return self.robot.mass_matrix(q)
 
+    def mass_matrices(self, Q: np.ndarray) -> np.ndarray:
+        """M(q) (N, n, n) at each row of ``Q`` (N, n): in one native call where the sub-steps run natively
+        (the model they read at the last ``reset()``) and :meth:`mass_matrix` is this class's, else row by
+        row (:meth:`Plant.mass_matrices`)."""
+        nat = self._native
+        if nat is None or type(self).mass_matrix is not PinocchioPlant.mass_matrix:
+            return super().mass_matrices(Q)
+        return nat.mass_matrices(Q)
+
     def true_parameters(self, regressor) -> np.ndarray | None:
         """``regressor.parameters_of(self.robot)`` where the regressor has it (the true θ).
 

@@ -99,6 +99,11 @@ class Plant(abc.ABC):
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """The plant's true inertia matrix M(q) (n, n)."""
 
+    def mass_matrices(self, Q: np.ndarray) -> np.ndarray:
+        """M(q) (N, n, n) at each row of ``Q`` (N, n), for the simulators' V after a run. Default:
+        :meth:`mass_matrix` row by row; a plant may compute them at once (the same values, to rounding)."""
+        return np.array([self.mass_matrix(q) for q in Q]).reshape(len(Q), self.n, self.n)
+
     def advance(self, t: float, q: np.ndarray, qd: np.ndarray, tau: np.ndarray,
                 dt: float) -> tuple[np.ndarray, np.ndarray]:
         """The state (q, q̇) at t + dt under τ held constant from t (zero-order hold).
