@@ -38,13 +38,16 @@ def _panda(plant: str, backend: str, duration: float = 0.5, **options):
     return ctrl, plant_obj, q0
 
 
-def _same(new, old):
-    assert new.t.shape == old.t.shape
+def _same(new, old, rtol=RTOL, every=1):
+    """The same records (old's every ``every``-th sample: a decimated run against a full one)."""
+    assert new.t.shape == old.t[::every].shape
     for name in ("t", "q", "qd", "tau", "theta_hat", "x", "x_d", "e"):
-        np.testing.assert_allclose(getattr(new, name), getattr(old, name), rtol=RTOL, atol=0, err_msg=name)
+        np.testing.assert_allclose(getattr(new, name), getattr(old, name)[::every], rtol=rtol, atol=0, err_msg=name)
     assert set(new.signals) == set(old.signals)
     for k in old.signals:
-        np.testing.assert_allclose(new.signals[k], old.signals[k], rtol=RTOL, atol=0, err_msg=k)
+        np.testing.assert_allclose(new.signals[k], old.signals[k][::every], rtol=rtol, atol=0, err_msg=k)
+    if every != 1:
+        return
     assert new.info["limits"] == old.info["limits"]
     assert new.info.get("not_recorded") == old.info.get("not_recorded")
     assert new.joint_limit_violations == old.joint_limit_violations
@@ -66,6 +69,20 @@ def test_panda_run_is_the_old_drivers(plant, backend):
     a, b = arm_metrics(new), arm_metrics(old)
     assert a["e_rms_last_5s"] == pytest.approx(b["e_rms_last_5s"], rel=RTOL)
     assert a["lyapunov_final"] == pytest.approx(b["lyapunov_final"], rel=RTOL)
+
+
+@pytest.mark.parametrize("output_period", [None, 4e-3])
+def test_the_fused_native_blocks_record_what_the_old_driver_records(output_period):
+    """The Panda run without torque limits, where the sampled loop runs the native step and sub-steps in
+    blocks (Core.run_sampled), against the old driver's step + advance one sample at a time: every signal,
+    V and the limit report to 1e-12 relative."""
+    _native_or_skip("native")
+    ctrl, p, q0 = _panda("pinocchio", "native")
+    new = drivers.simulate_sampled(ctrl, p, q0, duration=0.5, dt=1e-3, output_period=output_period)
+    assert new.info["fused_block_samples"] == 499
+    ctrl, p, q0 = _panda("pinocchio", "native")
+    old = legacy_drivers.simulate_sampled(ctrl, p, q0, duration=0.5, dt=1e-3)
+    _same(new, old, rtol=1e-12, every=4 if output_period else 1)
 
 
 def test_pose_run_records_the_same_desired_rotation(panda):
@@ -142,3 +159,47 @@ def test_the_null_fixtures_cost_nothing_and_record_their_outputs(panda):
     np.testing.assert_array_equal(res.q, np.tile(q0, (201, 1)))
     assert set(res.signals) >= {"v", "a", "rho", "w", "sigma", "tau_applied"}
     assert res.info["not_recorded"]["V"].startswith("the controller has no regressor")
+
+
+@pytest.mark.parametrize("loop, plant, backend", [("sampled", "pinocchio", "native"),
+                                                  ("sampled", "pinocchio", "python"), ("sampled", "mujoco", "native"),
+                                                  ("continuous", "pinocchio", "native")])
+def test_V_after_the_run_is_V_per_sample(loop, plant, backend):
+    """Theorem 1's V, computed after the run from the recorded ρ, θ̂ and M(q) (Controller.lyapunov_series), is
+    what lyapunov() gives sample by sample (the path a callback takes: it is handed V), and is
+    ½ ρᵀ M(q) ρ + ½ θ̃ᵀ Γ θ̃ at the recorded samples."""
+    _native_or_skip(backend)
+    ctrl, p, q0 = _panda(plant, backend)
+    sim = drivers.simulate_sampled if loop == "sampled" else drivers.simulate
+    after = sim(ctrl, p, q0, duration=0.2)
+    handed = []
+    each = sim(ctrl, p, q0, duration=0.2, on_sample=lambda t, s: handed.append(s.V))
+    np.testing.assert_allclose(after.signals["V"], each.signals["V"], rtol=1e-12, atol=0)
+    np.testing.assert_array_equal(each.signals["V"], handed)
+    G, th_true = np.linalg.inv(ctrl.Gamma_inv), after.theta_true
+    for k in (0, len(after.t) // 2, len(after.t) - 1):
+        rho, dth = after.signals["rho"][k], after.theta_hat[k] - th_true
+        V = 0.5 * rho @ p.mass_matrix(after.q[k]) @ rho + 0.5 * dth @ G @ dth
+        assert after.signals["V"][k] == pytest.approx(V, rel=1e-12)
+
+
+def test_a_controllers_own_lyapunov_is_called_per_sample():
+    """A lyapunov() set on the instance (or a subclass's) is not Theorem 1's: no series, V is what it returns."""
+    ctrl, p, q0 = _panda("pinocchio", "python")
+    ctrl.lyapunov = lambda out, D, theta_hat, theta_true: float(out.tau[0])
+    assert ctrl.lyapunov_series() is None
+    res = drivers.simulate_sampled(ctrl, p, q0, duration=0.05)
+    np.testing.assert_array_equal(res.signals["V"], res.tau[:, 0])
+
+
+def test_V_after_the_run_in_chunks_and_a_series_that_disagrees_at_sample_0(monkeypatch):
+    """The after-the-run V in chunks (here of 7 samples: the chunk edges inside the run) is V per sample;
+    a series that does not give sample 0's V is dropped for V per sample."""
+    ctrl, p, q0 = _panda("pinocchio", "python")
+    each = drivers.simulate_sampled(ctrl, p, q0, duration=0.05, on_sample=lambda t, s: None)
+    monkeypatch.setattr(drivers._Recorder, "V_CHUNK", 7)
+    after = drivers.simulate_sampled(ctrl, p, q0, duration=0.05)
+    np.testing.assert_allclose(after.signals["V"], each.signals["V"], rtol=1e-12, atol=0)
+    ctrl.lyapunov_series = lambda: (lambda signals, D, theta_hat, theta_true: np.ones(len(D)))
+    wrong = drivers.simulate_sampled(ctrl, p, q0, duration=0.05)
+    np.testing.assert_array_equal(wrong.signals["V"], each.signals["V"])

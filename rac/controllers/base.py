@@ -75,6 +75,8 @@ if TYPE_CHECKING:  # annotations only
 ClosedLoopRHS = Callable[[float, np.ndarray, np.ndarray], int]
 #: a fused sample of a sampled loop ``f(t, q, qd, dt) -> (tau, q_next, qd_next)`` (:meth:`Controller.closed_loop_step`)
 ClosedLoopStep = Callable[[float, np.ndarray, np.ndarray, float], tuple]
+#: float64 (numpy's dtype objects of float64 arrays are this one: ``is`` is the quick test of _check_output)
+_F64 = np.dtype(np.float64)
 
 
 @dataclass
@@ -273,6 +275,18 @@ class Controller(abc.ABC):
         """
         return None
 
+    def lyapunov_series(self) -> Callable[[Mapping[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray],
+                                          np.ndarray] | None:
+        """:meth:`lyapunov` at every recorded sample in one call, for the simulators to compute after the run,
+        or None (default: they call :meth:`lyapunov` at each recorded sample).
+
+        Returns:
+            ``f(signals, D, theta_hat, theta_true) -> V (N,)``, from the recorded ``signals`` (name -> array
+            (N, ...)), the plant's M(q) at each sample D (N, n, n), θ̂ (N, p) and θ (p,): the values
+            :meth:`lyapunov` gives sample by sample (to rounding), or None if the signals lack what it needs.
+        """
+        return None
+
     def closed_loop_rhs(self, dynamics: RigidBodyDynamics) -> ClosedLoopRHS | None:
         """A fused right-hand side of the closed loop with a plant of these dynamics, or None (default).
 
@@ -411,12 +425,19 @@ class Controller(abc.ABC):
                             f"{np.abs(a).max():.3g}); q, qd and theta_hat must be finite and physical")
 
     def _check_output(self, t, q, qd, theta_hat, out: ControllerOutput) -> ControllerOutput:
-        """``out`` if τ and θ̂̇ are float arrays (n,), (p,) and finite, else ShapeError naming the field
-        (:func:`check_fields`) or NonFiniteError naming the first non-finite signal."""
-        tau, thd = getattr(out, "tau", None), getattr(out, "theta_hat_dot", None)
-        if not (type(tau) is np.ndarray and type(thd) is np.ndarray and tau.shape == (self.n,)
-                and thd.shape == (self.p,) and tau.dtype == np.float64 and thd.dtype == np.float64):
-            check_fields(self, out)  # names the field (raises)
+        """``out`` if τ and θ̂̇ are float64 arrays (n,), (p,) and finite, at every call; else ShapeError
+        naming the field (:func:`check_fields`, where the quick test fails) or NonFiniteError naming the
+        first non-finite signal. (A wrong shape at a later call must not broadcast into θ̂ + dt θ̂̇ or the
+        recorded rows: ``tests/test_controller_contract.py``.)"""
+        try:
+            tau, thd = out.tau, out.theta_hat_dot
+            ok = (tau.dtype is _F64 and thd.dtype is _F64 and tau.shape == (self.n,)
+                  and thd.shape == (self.p,))
+        except AttributeError:  # not arrays (or not an output)
+            ok = False
+        if not ok:
+            check_fields(self, out)  # names the field (raises), or accepts another float dtype
+            tau, thd = out.tau, out.theta_hat_dot
         if math.isfinite(sum(tau.tolist()) + sum(thd.tolist())):
             return out
         what = "tau" if not np.isfinite(tau).all() else "theta_hat_dot"

@@ -89,6 +89,12 @@ class _Recorder:
         self.ctrl, self.plant, self.times = controller, plant, times
         self.theta_true, self.no_V = _true_parameters(controller, plant, theta_true)
         self.on_sample = on_sample
+        # Theorem 1's V after the run, vectorised, where the controller offers it; per sample with a callback
+        # (it is handed V) or where the controller has only lyapunov()
+        self.V_series = (None if on_sample is not None or self.theta_true is None
+                         else controller.lyapunov_series())
+        # V by lyapunov() at each recorded sample (else at sample 0 only, the rest after the run)
+        self.per_sample_V = self.theta_true is not None and self.V_series is None
         self.sampled = sampled  # a sampled loop: the plant reports the torque it applied
         n, p, N = controller.n, controller.p, len(times)
         self.q = np.empty((N, n))
@@ -141,13 +147,44 @@ class _Recorder:
             self.on_sample(t, Sample(i, t, self.q[i], self.qd[i], self.theta_hat[i], out, V))
 
     def _lyapunov(self, i: int, out: ControllerOutput, q, th) -> float | None:
-        """Theorem 1's V at output sample i (recorded in ``signals["V"]``), or None without the plant's θ."""
+        """Theorem 1's V at output sample i (recorded in ``signals["V"]``), or None without the plant's θ or
+        where it is computed after the run (:meth:`_V_after`). At sample 0 V is computed both ways: the series
+        is kept only if it takes these signals and gives the per-sample value (to 1e-12 relative)."""
         if self.theta_true is None:
             return None
-        V = self.ctrl.lyapunov(out, self.plant.mass_matrix(q), th, self.theta_true)
+        if self.V_series is not None and i:
+            return None  # after the run (_V_after)
+        D = self.plant.mass_matrix(q)
+        V = self.ctrl.lyapunov(out, D, th, self.theta_true)
         if V is not None:
             self.signals["V"][i] = V
+        if self.V_series is not None:  # i == 0: does the series give this V from the recorded signals?
+            first = self.V_series({k: a[:1] for k, a in self.signals.items()}, D[None], np.asarray(th)[None],
+                                  self.theta_true)
+            if V is None or first is None or not abs(float(first[0]) - V) <= 1e-12 * abs(V):
+                self.V_series = None  # it does not: V per sample
+                self.per_sample_V = True
         return V
+
+    #: samples per chunk of the after-the-run V (the M(q) of a chunk: CHUNK n² floats)
+    V_CHUNK = 4096
+
+    def _V_after(self, N: int) -> None:
+        """V at output samples [1, N) (sample 0 is per sample: :meth:`_lyapunov`) by the controller's
+        ``lyapunov_series``, from the recorded signals, θ̂ and the plant's M(q) at each recorded q
+        (:meth:`~rac.sim.Plant.mass_matrices`), in chunks of :data:`V_CHUNK` samples."""
+        f, self.V_series = self.V_series, None
+        if f is None or N < 2 or "V" not in self.signals:
+            return
+        mass, V = self.plant.mass_matrices, self.signals["V"]
+        for a in range(1, N, self.V_CHUNK):
+            b = min(N, a + self.V_CHUNK)
+            D = mass(self.q[a:b])
+            V[a:b] = f({k: v[a:b] for k, v in self.signals.items()}, D, self.theta_hat[a:b], self.theta_true)
+
+    def finish(self) -> None:
+        """What the recorder computes after the run, before its result is cut: V (:meth:`_V_after`)."""
+        self._V_after(self.count)
 
     def record_output(self, i: int, t: float, q, qd, th, out: ControllerOutput) -> None:
         """Output sample i of a sampled loop: what the controller returned (τ, x, x_d, e, signals, R_d) and V;
@@ -167,7 +204,7 @@ class _Recorder:
             a[i] = sig[k]
         if self.R_d is not None:
             self.R_d[i] = R if R is not None else self.ctrl.desired_rotation(t, out)
-        V = self._lyapunov(i, out, q, th)
+        V = self._lyapunov(i, out, q, th) if self.per_sample_V or not i else None
         self.count = i + 1
         if self.on_sample is not None:
             self._pending = (out, V)
@@ -179,6 +216,7 @@ class _Recorder:
 
     def result(self, info: dict) -> SimulationResult:
         N = self.count
+        self._V_after(N)
         cut = lambda a: a[:N].copy()  # noqa: E731
         none = np.empty((N, 0))  # x, x_d, e of a controller without a task
         if self.tau is None:  # nothing recorded
@@ -383,6 +421,7 @@ def _run(rec: _Recorder, times: np.ndarray, info: _RunInfo, loop: Callable[[], N
         t_last = float(times[rec.count - 1]) if rec.count else 0.0
         exc.partial = rec.result(info(False, f"interrupted (KeyboardInterrupt) after t = {t_last:.6g} s"))
         raise
+    rec.finish()  # V after the run is part of its wall time (info["wall_time_s"])
     return rec.result(info(True))
 
 
@@ -693,10 +732,40 @@ def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float,
     # the fused sample (step + advance in one call), unless a measurement guard stands between them
     fused = None if guarded else controller.closed_loop_step(plant)
     stats["fused_step"] = fused is not None
+    stats["fused_block_samples"] = 0
+    # several fused samples per call where the fused sample offers it (its `block`) and the recorder's rows
+    # are what it writes (_block_records); from sample 1 on (sample 0: the contract checks, V by lyapunov())
+    run_block = None if per_sample or fused is None else getattr(fused, "block", None)
+    records = None
     tl = times.tolist()
     j = 0  # the row of sample k in the block
+    k = 0
     try:
-        for k in range(last + 1):
+        while k <= last:
+            if run_block is not None and 0 < k < last:
+                if records is None:
+                    records = _block_records(rec, run_block)
+                    if records is None:
+                        run_block = None
+                        continue
+                count = min(size - j, last - k)
+                done, q, qd = run_block(times, k, count, every, dt, q, qd, (Bq, Bqd, Bth, j), records)
+                if done is None:  # it does not apply (any more): one sample at a time
+                    run_block = None
+                elif done:
+                    stats["fused_block_samples"] += done
+                    i0, i1 = -(-k // every), (k + done - 1) // every + 1  # the output samples among them
+                    for name, value in run_block.constants.items():
+                        rec.signals[name][i0:i1] = value
+                    rec.count = max(rec.count, i1)
+                    k += done
+                    j += done
+                    if j == size:
+                        block.flush(j)
+                        j = 0
+                    if done == count:
+                        continue
+                    # done < count: sample k has a code (its step raises or warns): the fused sample below
             t = tl[k]
             th = controller.theta_hat
             Bq[j], Bqd[j], Bth[j] = q, qd, th  # the state of sample k (a copy: θ̂ may change in place)
@@ -741,9 +810,28 @@ def _sampled_loop(controller: Controller, plant: Plant, q, qd, times, dt: float,
                 j = 0
                 if per_sample and out_k:
                     rec.announce(k // every, t)
+            k += 1
     except KeyboardInterrupt:
         rec.count = min(rec.count, -(-block.k0 // every))  # the checked samples
         raise
+
+
+def _block_records(rec: _Recorder, run_block) -> dict | None:
+    """The recorder's arrays by name for a fused block (``run_block.records``: what it writes at an output
+    sample; ``run_block.constants``: the signals it holds constant), or None if the recorder keeps other
+    rows (a desired rotation, other signals), needs V at each sample (no ``lyapunov_series``), or arrays the
+    block cannot write in place."""
+    if rec.tau is None or rec.R_d is not None or rec.tau_applied is None:
+        return None
+    if rec.theta_true is not None and rec.V_series is None and not np.isnan(rec.signals["V"][0]):
+        return None  # V by lyapunov() at each recorded sample
+    arrays = {"tau": rec.tau, "tau_applied": rec.tau_applied, **{name: a for name, a in rec._task},
+              **{k: a for k, a in rec._rows}}
+    if set(arrays) != set(run_block.records) | set(run_block.constants):
+        return None
+    if not all(a.flags.c_contiguous and a.dtype == np.float64 for a in arrays.values()):
+        return None
+    return {k: arrays[k] for k in run_block.records}
 
 
 def _decimation(dt: float, output_period) -> int:
@@ -806,7 +894,11 @@ def simulate_sampled(
     controller's step and the plant's advance in one call
     (:meth:`~rac.controllers.Controller.closed_loop_step`: a natively running AdaptiveController on a
     :class:`~rac.sim.PinocchioPlant` without torque limits nor a measurement guard), which records what
-    the two calls do.
+    the two calls do. Where the fused sample also offers a block (the native one: ``Core.run_sampled``) and
+    no ``on_sample`` is given, the samples between the first and the last run as whole blocks of the
+    divergence check (:data:`CHECK_BLOCK` samples per call), written straight into the block buffer and
+    the record's rows, with the same numbers bit for bit (``info["fused_block_samples"]`` counts them); a
+    sample whose step raises or warns runs by the fused sample alone, so the error or warning is step's.
 
     What runs per control sample, and nothing else: ``controller.step``, ``plant.advance``
     (the plant's own integration: its hook, whatever it does inside), the read of
