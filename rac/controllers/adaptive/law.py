@@ -479,11 +479,12 @@ class AdaptiveController(Controller):
         if (self.law.replaces_gradient or type(self).lyapunov is not AdaptiveController.lyapunov
                 or "lyapunov" in vars(self)):
             return None
-        Gamma = self._Gamma
+        Gamma, n_p = self._Gamma, self.n_params
 
-        def series(signals, D, theta_hat, theta_true):
+        def series(signals, D, theta_hat, theta_true):  # θ̂ is the first n_params columns (a law's states follow)
             rho = signals.get("rho")
-            return None if rho is None else lyapunov_series(rho, D, theta_hat, theta_true, Gamma)
+            return None if rho is None else lyapunov_series(rho, D, theta_hat[:, :n_p],
+                                                            np.asarray(theta_true)[:n_p], Gamma)
 
         return series
 
