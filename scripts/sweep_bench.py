@@ -1,13 +1,17 @@
 """Sweep scaling and per-point overhead on this machine (figures for docs/experiment-files.md).
 
 A 40-point sweep of examples/panda_mujoco.toml (random payloads and theta_hat(0) scales, a
-short run each) on a LocalCluster of 1 worker, then of 2 workers, then in this process:
+10 s run each by default: at 1 kHz with the native step a 0.5 s point runs in ~20 ms, and such a
+sweep measures Dask's per-task cost, not the sweep) on a LocalCluster of 1 worker, then of 2
+workers, then in this process:
 
 * scaling: compute time (cluster up -> last row) with 2 workers / with 1;
 * overhead per point: (compute time with 1 worker - the sum of the runs' own wall times) / points,
   i.e. what Dask, the set-up of the point (model cache, plant, controller) and the table cost.
 
-Run: python scripts/sweep_bench.py [--points 40] [--duration 0.5]; prints the figures and the load.
+Run: python scripts/sweep_bench.py [--points 40] [--duration 10]; prints the figures and the load.
+The three sweeps run one after the other: on a shared machine whose speed drifts, the ratio
+moves with it (compare the workers=0 line of two runs).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--points", type=int, default=40)
-    ap.add_argument("--duration", type=float, default=0.5)
+    ap.add_argument("--duration", type=float, default=10.0)
     a = ap.parse_args()
     base = replace(files.load(ROOT / "examples" / "panda_mujoco.toml"), duration=a.duration)
     sw = S.make_sweep([], [f"payload=U(0,2)x{a.points}", f"theta_scale=U(0,1.2)x{a.points}"], seed=1)
