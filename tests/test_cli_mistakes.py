@@ -29,6 +29,10 @@ MISTAKES = [
     (["simulate", "panda", "--friction", "0.1"], ["--friction", "--plant mujoco"]),
     (["simulate", "panda", "--torque-rate-limit", "1000"], ["--torque-rate-limit", "--rate"]),
     (["simulate", "panda", "--w-max", "abc"], ["--w-max"]),
+    # a law's gain with a law that has none is not silently ignored
+    (["simulate", "panda", "--law-k-c", "1e4"], ["--law-k-c applies to --law concurrent, not --law gradient"]),
+    (["simulate", "panda", "--law", "composite", "--law-stack", "10"], ["--law-stack", "--law concurrent"]),
+    (["simulate", "panda", "--law", "concurrent", "--law-k-p", "-1"], ["--law-k-p", "must be a finite number > 0"]),
     (["simulate", "panda", "--frame", "nope"], ["no frame 'nope'"]),
     (["simulate", "panda", "--lock", "nosuchjoint"], ["nosuchjoint"]),
     (["simulate", "ur5", "--task", "pose"], ["not redundant"]),

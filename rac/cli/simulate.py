@@ -56,6 +56,14 @@ def add_parser(sub) -> None:
     p.add_argument("--no-adapt", action="store_true", help="freeze theta_hat (section 6.4)")
     p.add_argument("--law", choices=["gradient", "composite", "concurrent", "consistent"], default="gradient",
                    help="update law of theta_hat (default gradient, the paper's; docs: update-laws)")
+    p.add_argument("--law-k-p", dest="law_k_p", type=positive_float,
+                   help="--law composite/concurrent: prediction-error weight k_p (default 1)")
+    p.add_argument("--law-k-c", dest="law_k_c", type=positive_float,
+                   help="--law concurrent: history-stack weight k_c (default 1)")
+    p.add_argument("--law-stack", dest="law_stack", type=positive_int,
+                   help="--law concurrent: history-stack size (default 30)")
+    p.add_argument("--law-filter-order", dest="law_filter_order", type=int, choices=[1, 2],
+                   help="--law composite/concurrent: 1 (default) or 2 filters on the data pair (2 under noise)")
     p.add_argument("--columns", nargs="*", choices=["armature", "viscous", "coulomb"], default=[],
                    help="extra regressor columns (rotor inertia, viscous and Coulomb friction)")
     p.add_argument("--plant", choices=PLANTS, default="pinocchio")
@@ -100,7 +108,7 @@ def _config(a):
         payload=a.payload, payload_com=tuple(a.payload_com), armature=a.armature, damping=a.damping,
         friction=a.friction, friction_model=a.friction_model,
         torque_limits=a.torque_limits, torque_rate_limit=a.torque_rate_limit, anti_windup=a.anti_windup,
-        rate=a.rate, substeps=a.substeps,
+        rate=a.rate, substeps=a.substeps, **_law_options(a),
     )
 
 
@@ -115,8 +123,29 @@ def run(a) -> int:
 
     if not (a.w_max in ("safe", "none") or _positive_number(a.w_max)):
         raise ExperimentConfigError(f"--w-max must be 'safe', 'none' or a number > 0, got {a.w_max!r}")
+    _check_law_options(a)
     out = check_output_dir(a.out, "--out") if a.out else None  # before any work
     return run_config(a, _config(a).resolved(), out)
+
+
+#: the update laws each --law-* option applies to
+LAW_OPTIONS = {"law_k_p": ("composite", "concurrent"), "law_k_c": ("concurrent",), "law_stack": ("concurrent",),
+               "law_filter_order": ("composite", "concurrent")}
+
+
+def _check_law_options(a) -> None:
+    """A law's gain given with a law that has no such gain is a mistake, not an option to ignore."""
+    from ..experiments.arm import ExperimentConfigError
+
+    for name, laws in LAW_OPTIONS.items():
+        if getattr(a, name, None) is not None and a.law not in laws:
+            flag = "--" + name.replace("_", "-")
+            raise ExperimentConfigError(f"{flag} applies to --law {' or '.join(laws)}, not --law {a.law}")
+
+
+def _law_options(a) -> dict:
+    """The --law-* options given (the others keep ArmConfig's defaults)."""
+    return {name: getattr(a, name) for name in LAW_OPTIONS if getattr(a, name, None) is not None}
 
 
 def run_config(a, cfg, out, names=None, before_run=None) -> int:
