@@ -78,6 +78,21 @@ def _rpr_run(law, duration=0.6):
     return ctrl, plant, res
 
 
+def test_momentum_parts_kept_for_the_last_state_only(rng):
+    """The composite law keeps momentum_parts for the last (q, q̇) (one sampled step asks for them up to
+    five times): at a new state, and at a state whose q̇ changed in place, it gives that state's parts."""
+    law = CompositeLaw()
+    build_adaptive(PaperConfig(), law=law)
+    q, qd = rng.standard_normal(3), rng.standard_normal(3)
+    q2, qd2 = rng.standard_normal(3), rng.standard_normal(3)
+    for a, b in ((q, qd), (q2, qd2), (q, qd)):
+        P, Yr = law._parts(a, b)
+        P0, Yr0 = momentum_parts(law.compute, a, b)
+        assert np.array_equal(P, P0) and np.array_equal(Yr, Yr0)
+    qd[0] += 0.1  # the same array object, another state
+    assert np.array_equal(law._parts(q, qd)[1], momentum_parts(law.compute, q, qd)[1])
+
+
 @pytest.mark.parametrize("order", [1, 2])
 def test_continuous_filters_satisfy_the_filtered_torque_equation(order):
     """τ_f = W θ along a run from rest (module docstring of update_laws), with the plant's θ; with

@@ -212,9 +212,11 @@ class CompositeLaw(UpdateLaw):
             raise GainError(f"filter_order must be 1 or 2, got {filter_order!r}")
         self.filter_rate, self.k_p, self.filter_order = float(filter_rate), float(k_p), int(filter_order)
         self._prev = None  # (u, τ, λ_f P) of the previous sample (sampled loop)
+        self._memo = None  # ((q, q̇) bytes, momentum_parts there)
 
     def bind(self, ctrl) -> None:
         super().bind(ctrl)
+        self._memo = None  # a new regressor
         self.n_states = (self.n * self.p + self.n) * self.filter_order
 
     def _split(self, z):
@@ -226,15 +228,24 @@ class CompositeLaw(UpdateLaw):
             return Z, tf, None, None
         return Z, tf, z[k:k + n * p].reshape(n, p), z[k + n * p:]
 
+    def _parts(self, q, qd):
+        """momentum_parts at (q, q̇), kept for the last state: one sampled step asks for them up to
+        five times at the same state (advance, state_rate, data_term twice, observe), 7 regressor
+        calls each. The same arithmetic, so the same bits; callers never write into them."""
+        key = (q.tobytes(), qd.tobytes())
+        memo = self._memo
+        if memo is None or memo[0] != key:
+            memo = self._memo = (key, momentum_parts(self.compute, q, qd))
+        return memo[1]
+
     def _input(self, q, qd):
         """(λ_f P, u = λ_f P - Y_r) at (q, q̇)."""
-        P, Yr = momentum_parts(self.compute, q, qd)
+        P, Yr = self._parts(q, qd)
         lP = self.filter_rate * P
         return lP, lP - Yr
 
     def _lP(self, q, qd):
-        z = 0 * qd
-        return self.filter_rate * (self.compute(q, z, z, qd) - self.compute(q, z, z, z))
+        return self.filter_rate * self._parts(q, qd)[0]
 
     def filtered(self, q, qd, z) -> tuple[np.ndarray, np.ndarray]:
         """(W (n, p), τ_f (n,)) of the filtered torque equation τ_f = W θ at this state (with order 2:
@@ -283,6 +294,7 @@ class CompositeLaw(UpdateLaw):
 
     def reset(self):
         self._prev = None
+        self._memo = None
 
     def data_term(self, t, q, qd, z, theta_hat):
         W, tf = self.filtered(q, qd, z)
