@@ -3,7 +3,9 @@ concurrent-learning law (scripts/tools/update_laws.py makes the table)."""
 
 from __future__ import annotations
 
+import csv
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -71,20 +73,27 @@ def _monte_carlo_module():
     return mc
 
 
-@pytest.mark.slow
+MC_CSV = Path(__file__).resolve().parent.parent / "docs" / "update-laws" / "monte_carlo.csv"
+
+
+def _mc_rows() -> dict:
+    """{law: [(realisable, rms, min margin) per run]} of the committed Monte Carlo table."""
+    out: dict = {"gradient": [], "consistent": []}
+    with open(MC_CSV) as f:
+        for r in csv.DictReader(f):
+            assert int(r["run"]) == len(out[r["law"]])  # every run, in order
+            out[r["law"]].append((bool(int(r["realisable"])), float(r["rms_m"]), float(r["min_margin"])))
+    return out
+
+
 def test_monte_carlo_table():
-    """The whole Monte Carlo of the page (100 runs of 10 s per law, seed 0; about 4 min of CPU): the counts
-    exactly, the median RMS errors to 1 % and the smallest margins to 2 % (the runs are deterministic; the
-    tolerances cover BLAS round-off)."""
-    mc = _monte_carlo_module()
+    """The Monte Carlo table of the page is that of its committed per-run table (100 runs of 10 s per law,
+    seed 0; scripts/tools/consistent_monte_carlo.py --csv): the counts exactly, the median RMS errors to 1 %,
+    the smallest margins to 2 % (the page's 2-3 digits)."""
+    stats = _mc_rows()
     t = table(PAGE, "law", "runs realisable")
-    rng = np.random.default_rng(0)
-    stats = {"gradient": [], "consistent": []}
-    for _ in range(100):
-        theta0 = mc.random_theta(rng, 3)
-        for law in stats:
-            stats[law].append(mc.one(law, theta0, 5.0, 10.0, 5.0))
     for law, rows in stats.items():
+        assert len(rows) == 100
         cells = t.row(law)
         ran, total = (int(v) for v in re.search(r"(\d+)\s*/\s*(\d+)", cells[t.header[t.column(
             "runs realisable")]]).groups())
@@ -93,6 +102,21 @@ def test_monte_carlo_table():
                                                                 rel=0.01)
         margin = float(cells[t.header[t.column("smallest")]].replace("−", "-"))
         assert min(r[2] for r in rows) == pytest.approx(margin, rel=0.02)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("run", [0, 41, 99])
+def test_monte_carlo_runs_rerun(run):
+    """Three runs of the committed table (both laws, the same θ̂(0) draw), rerun, give its rows: whether
+    every link stayed realisable exactly, the RMS error and the smallest margin to 1e-6 (deterministic runs;
+    the tolerance covers BLAS round-off)."""
+    mc = _monte_carlo_module()
+    theta0 = mc.draws(run + 1)[run]
+    for law, rows in _mc_rows().items():
+        ok, rms, margin = mc.one(law, theta0, 5.0, 10.0, 5.0)
+        assert ok == rows[run][0], law
+        assert rms == pytest.approx(rows[run][1], rel=1e-6), law
+        assert margin == pytest.approx(rows[run][2], rel=1e-6, abs=1e-12), law
 
 
 # -- Panda on the MuJoCo plant (scripts/tools/update_laws_panda.py; each run 20 s of simulated time, 15 to 80 s wall)

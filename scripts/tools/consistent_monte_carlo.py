@@ -7,7 +7,9 @@ random realisable pseudo-inertia J = A Aᵀ (A with standard normal entries, sca
 starts realisable. For the Euclidean gradient law (``"gradient"``) and the natural-gradient law
 (``"consistent"``) from the same θ̂(0): the number of runs whose every body keeps λ_min(Ĵ_i) > 0 at every
 sample, and the median RMS tracking error over the last ``--window`` s (default 5).
-Usage: ``python scripts/tools/consistent_monte_carlo.py [--runs 100] [--duration 10] [--gain 5]``.
+Usage: ``python scripts/tools/consistent_monte_carlo.py [--runs 100] [--duration 10] [--gain 5] [--csv F]``;
+``--csv`` writes one row per run and law (run, law, realisable, rms_m, min_margin), the table the page's
+figures are read from (docs/update-laws/monte_carlo.csv; a test reruns some of its runs).
 """
 
 from __future__ import annotations
@@ -31,6 +33,12 @@ def random_theta(rng, n_bodies: int) -> np.ndarray:
         A = 0.5 * rng.standard_normal((4, 4))
         parts.append(_L_PINV @ (A @ A.T).ravel())
     return np.concatenate(parts)
+
+
+def draws(n: int, seed: int = 0) -> list[np.ndarray]:
+    """The θ̂(0) of runs 0 … n-1 (drawn in order from ``default_rng(seed)``)."""
+    rng = np.random.default_rng(seed)
+    return [random_theta(rng, 3) for _ in range(n)]
 
 
 def one(law: str, theta0: np.ndarray, gain: float, duration: float, window: float = 1.0) -> tuple[bool, float, float]:
@@ -64,16 +72,21 @@ def main() -> None:
     ap.add_argument("--window", type=float, default=5.0, help="RMS window at the end of each run, s")
     ap.add_argument("--gain", type=float, default=5.0)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--csv", default=None, help="write each run's figures to this CSV file")
     args = ap.parse_args()
-    rng = np.random.default_rng(args.seed)
     stats = {"gradient": [], "consistent": []}
-    for k in range(args.runs):
-        theta0 = random_theta(rng, 3)
+    for k, theta0 in enumerate(draws(args.runs, args.seed)):
         for law in stats:
             stats[law].append(one(law, theta0, args.gain, args.duration, args.window))
         if (k + 1) % 10 == 0:
             print(f"{k + 1} runs: " + ", ".join(f"{law} {sum(r[0] for r in v)} realisable" for law, v in stats.items()),
                   flush=True)
+    if args.csv:
+        from rac.io import atomic_write_text
+
+        lines = ["run,law,realisable,rms_m,min_margin"]
+        lines += [f"{k},{law},{int(r[0])},{r[1]!r},{r[2]!r}" for law, v in stats.items() for k, r in enumerate(v)]
+        atomic_write_text(args.csv, "\n".join(lines) + "\n")
     for law, v in stats.items():
         ok = sum(r[0] for r in v)
         rms = np.array([r[1] for r in v])
