@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import inspect
+from pathlib import Path
+from types import ModuleType
 
 import numpy as np
 
@@ -10,6 +13,20 @@ from rac.robot.registry import KNOWN_ROBOTS
 
 PANDA_FINGERS = list(KNOWN_ROBOTS["panda"].locked_joints)
 PANDA_Q0 = np.array(KNOWN_ROBOTS["panda"].q0)
+
+
+SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
+
+
+def load_script(name: str) -> ModuleType:
+    """``scripts/<name>.py`` (else ``scripts/tools/<name>.py``) loaded as a module, for its functions."""
+    path = SCRIPTS / f"{name}.py"
+    if not path.exists():
+        path = SCRIPTS / "tools" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def rpr_config(rng):

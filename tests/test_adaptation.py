@@ -4,18 +4,14 @@ docs/sampled-loops.md publishes (each figure read from its table cell)."""
 
 from __future__ import annotations
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
+from helpers import load_script
 from pages import si_values, table
 
 from rac.controllers.adaptation import C_MIN, auto_inertia_scale, implicit_increment, velocity_loop_number
 from rac.errors import GainError
 from rac.experiments.paper import PaperConfig, build_adaptive
-
-ROOT = Path(__file__).resolve().parent.parent
 
 
 def _random_problem(rng, n=4, p=9):
@@ -125,11 +121,7 @@ def test_update_options_are_validated(rpr):
 
 # -- docs/sampled-loops.md's tables (slow: 11 sampled runs of 10 s, then 6 noisy ones) ------------
 def _script():
-    spec = importlib.util.spec_from_file_location("sampled_adaptation",
-                                                  ROOT / "scripts" / "tools" / "sampled_adaptation.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("sampled_adaptation")
 
 
 def _published(run: str, column: str) -> list[float]:

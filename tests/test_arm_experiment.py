@@ -3,6 +3,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from helpers import load_script
 from pages import si_value, table, value_after
 
 from rac.cli import main
@@ -154,36 +155,24 @@ def test_choices_that_need_newer_parts(field, value, available, name):
         assert run.failure is None and np.linalg.norm(run.result.e, axis=1).max() < 5e-3
 
 
-def _script(name):
-    import importlib.util
-    from pathlib import Path
-
-    scripts = Path(__file__).resolve().parent.parent / "scripts"
-    path = scripts / f"{name}.py" if (scripts / f"{name}.py").exists() else scripts / "tools" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(name, path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 def test_example_own_urdf_runs_alike_on_both_plants():
     """scripts/own_urdf.py: a generated URDF file, loaded by path, tracked on both plants; MuJoCo's
     compile of the file gives the same run as Pinocchio's (both RK4 at the same sub-steps)."""
     pytest.importorskip("mujoco")
-    rows = _script("own_urdf").run(verbose=False)
+    rows = load_script("own_urdf").run(verbose=False)
     assert rows["pinocchio"]["e_max"] < 2e-3
     assert rows["mujoco"]["e_rms_last_5s"] == pytest.approx(rows["pinocchio"]["e_rms_last_5s"], rel=1e-6)
 
 
 def test_example_ur5_reaches_its_goal():
-    out = _script("ur5_example").run(duration=3.0, verbose=False)
+    out = load_script("ur5_example").run(duration=3.0, verbose=False)
     np.testing.assert_allclose(out["moved"], [0.0, 0.15, 0.1], atol=1e-3)
     assert not out["diverged"] and out["e_final"] < 1e-3
 
 
 @pytest.mark.slow
 def test_example_panda_mujoco_payload():
-    rows = _script("panda_mujoco_payload").run(duration=3.0, verbose=False)
+    rows = load_script("panda_mujoco_payload").run(duration=3.0, verbose=False)
     assert not rows["adaptive"]["diverged"]
     assert rows["adaptive"]["e_rms_last_2s"] < 0.25 * rows["fixed"]["e_rms_last_2s"]
 
@@ -198,7 +187,7 @@ def test_published_benchmark_figures():
     """docs/real-arms.md's Panda/MuJoCo benchmark table (scripts/tools/panda_mujoco_benchmark.py), each
     figure read from its cell and pinned to ± 2 units of the last digit printed there (± 0.1 µm
     for the µm figures)."""
-    bench = _script("panda_mujoco_benchmark")
+    bench = load_script("panda_mujoco_benchmark")
     rows = bench.cases(bench.BASE)
     runs = {name: run_arm(cfg) for name, cfg in rows.items()}
     e = {name: r.metrics["e_rms_last_5s"] for name, r in runs.items()}

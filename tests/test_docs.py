@@ -26,6 +26,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import load_script
 from pages import DOCS, ROOT, markdown_files, si_value, si_values, table, text, value_after
 
 MARKER = re.compile(r"^<!--\s*docs-test:\s*(\w+)\s*(.*?)\s*-->$")
@@ -329,10 +330,7 @@ def test_metrics_page_documents_every_key(tmp_path):
 
 def test_the_performance_page_has_the_sections_its_script_writes():
     """scripts/tools/performance_page.py rewrites what lies between its markers: each pair once, in order."""
-    script = ROOT / "scripts" / "tools" / "performance_page.py"
-    spec = importlib.util.spec_from_file_location("performance_page", script)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
+    mod = load_script("performance_page")
     page = (DOCS / "performance.md").read_text(encoding="utf-8")
     for begin, end in ((mod.BEGIN, mod.END), (mod.JOINTS_BEGIN, mod.JOINTS_END)):
         assert page.count(begin) == page.count(end) == 1 and page.index(begin) < page.index(end)

@@ -2,20 +2,13 @@
 w_t, the implicit update and σ. Memory must stay flat and θ̂ bounded; step times are printed by the
 script, not asserted (a shared machine)."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "soak.py"
+from helpers import load_script
 
 
 def _soak():
-    spec = importlib.util.spec_from_file_location("rac_soak", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_script("soak")
 
 
 @pytest.mark.slow

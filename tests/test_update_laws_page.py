@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import load_script
 from pages import si_value, table, text
 
 from rac.controllers.update_laws import ConcurrentLaw
@@ -62,17 +63,6 @@ def test_rpr_table(row, law):
         assert rms <= si_value(g[t.header[t.column("RMS")]])
 
 
-def _monte_carlo_module():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "scripts" / "tools" / "consistent_monte_carlo.py"
-    spec = importlib.util.spec_from_file_location("consistent_monte_carlo", path)
-    mc = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mc)
-    return mc
-
-
 MC_CSV = Path(__file__).resolve().parent.parent / "docs" / "update-laws" / "monte_carlo.csv"
 
 
@@ -110,7 +100,7 @@ def test_monte_carlo_runs_rerun(run):
     """Three runs of the committed table (both laws, the same θ̂(0) draw), rerun, give its rows: whether
     every link stayed realisable exactly, the RMS error and the smallest margin to 1e-6 (deterministic runs;
     the tolerance covers BLAS round-off)."""
-    mc = _monte_carlo_module()
+    mc = load_script("consistent_monte_carlo")
     theta0 = mc.draws(run + 1)[run]
     for law, rows in _mc_rows().items():
         ok, rms, margin = mc.one(law, theta0, 5.0, 10.0, 5.0)
@@ -121,17 +111,6 @@ def test_monte_carlo_runs_rerun(run):
 
 # -- Panda on the MuJoCo plant (scripts/tools/update_laws_panda.py; each run 20 s of simulated time, 15 to 80 s wall)
 _PANDA_RUNS: dict = {}
-
-
-def _panda_tool():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parent.parent / "scripts" / "tools" / "update_laws_panda.py"
-    spec = importlib.util.spec_from_file_location("update_laws_panda", path)
-    tool = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(tool)
-    return tool
 
 
 def _panda(label: str, noise: float = 0.0) -> dict:
@@ -145,7 +124,8 @@ def _panda(label: str, noise: float = 0.0) -> dict:
     key = (friction, law, float(kp.group(1)) if kp else 100.0, float(kc.group(1)) if kc else 1e5,
            int(order.group(1)) if order else 1, noise)
     if key not in _PANDA_RUNS:
-        _PANDA_RUNS[key] = _panda_tool().run(key[1], 20.0, key[2], key[3], 30, key[0], key[5], key[4])
+        tool = load_script("update_laws_panda")
+        _PANDA_RUNS[key] = tool.run(key[1], 20.0, key[2], key[3], 30, key[0], key[5], key[4])
     return _PANDA_RUNS[key]
 
 
@@ -194,7 +174,7 @@ def test_panda_diagnostics():
         r = _panda(label)
         assert lo7 * 0.95 <= r["qd_rms"][6] <= hi7 * 1.05, label
         assert lo * 0.95 <= min(r["qd_rms"][:6]) and max(r["qd_rms"][:6]) <= hi * 1.05, label
-    tool = _panda_tool()
+    tool = load_script("update_laws_panda")
     r = _panda("frictionloss, concurrent, k_p = 10, k_c = 1e4")
     names = [n for n in r["extras"]]
     assert tool.UNEXCITED in names
@@ -266,7 +246,8 @@ def test_panda_pose_table(label):
     order, noise = int(label.split()[1].rstrip(",")), 1e-3 if "noise" in label else 0.0
     key = ("pose", order, noise)
     if key not in _PANDA_RUNS:
-        _PANDA_RUNS[key] = _panda_tool().run("concurrent", 20.0, 100.0, 1e5, 30, "smooth", noise, order, "pose")
+        tool = load_script("update_laws_panda")
+        _PANDA_RUNS[key] = tool.run("concurrent", 20.0, 100.0, 1e5, 30, "smooth", noise, order, "pose")
     r = _PANDA_RUNS[key]
     for k, T in enumerate(("5", "10", "20")):
         assert r["rel_error"][T] == pytest.approx(_pct(row[1 + k]), abs=1e-3), T
