@@ -245,25 +245,33 @@ def test_fused_blocks_record_what_the_fused_sample_records(panda, output_period,
                                                                    output_period=output_period).theta_hat[-1])
 
 
-@needs_native
-def test_a_run_that_diverges_inside_a_fused_block_stops_as_one_sample_at_a_time(panda, monkeypatch):
-    """|q̇| leaves qd_max inside a block: the same error (time, reason) and partial result as the fused
-    sample one call at a time."""
+def _diverged_with_and_without_blocks(monkeypatch, make_controller, plant, **run):
+    """A sampled run from Q0 that stops, with the fused blocks and then one fused sample at a time (a fresh
+    controller each): the same error (time, reason) and partial records both ways; the first error."""
     from rac.errors import SimulationDivergedError
 
-    _, plant = _plants(panda)
-    ctrl = _controller(panda, Q0, "panda_hand_tcp")
     errs = []
     for blocks in (True, False):
         if not blocks:
             _without_blocks(monkeypatch)
         with pytest.raises(SimulationDivergedError) as info:
-            simulate_sampled(ctrl, plant, Q0, duration=1.0, dt=1e-3, qd_max=0.05)
+            simulate_sampled(make_controller(), plant, Q0, dt=1e-3, **run)
         errs.append(info.value)
     a, b = errs
-    assert (a.t, a.reason) == (b.t, b.reason) and 0 < a.t < 1.0 and "qd_max" in a.reason
+    assert (a.t, a.reason) == (b.t, b.reason)
     assert a.partial.info["fused_block_samples"] > 0
     _same_records(a.partial, b.partial, atol=0.0)
+    return a
+
+
+@needs_native
+def test_a_run_that_diverges_inside_a_fused_block_stops_as_one_sample_at_a_time(panda, monkeypatch):
+    """|q̇| leaves qd_max inside a block: the same error (time, reason) and partial result as the fused
+    sample one call at a time."""
+    _, plant = _plants(panda)
+    a = _diverged_with_and_without_blocks(monkeypatch, lambda: _controller(panda, Q0, "panda_hand_tcp"), plant,
+                                          duration=1.0, qd_max=0.05)
+    assert 0 < a.t < 1.0 and "qd_max" in a.reason
 
 
 @needs_native
@@ -271,21 +279,11 @@ def test_a_step_that_fails_inside_a_fused_block_raises_as_one_sample_at_a_time(p
     """The step refuses a sample inside a block (here the Jacobian's test, trace((J Jᵀ)⁻¹) σ_min² > 1, with a
     min_singular_value the run crosses at t ≈ 0.15 s): that sample runs by the fused sample, which raises step's
     error; the same error and partial result as one call per sample."""
-    from rac.errors import SimulationDivergedError
-
     _, plant = _plants(panda)
-    errs = []
-    for blocks in (True, False):
-        if not blocks:
-            _without_blocks(monkeypatch)
-        ctrl = _controller(panda, Q0, "panda_hand_tcp", min_singular_value=0.2458)
-        with pytest.raises(SimulationDivergedError) as info:
-            simulate_sampled(ctrl, plant, Q0, duration=0.5, dt=1e-3)
-        errs.append(info.value)
-    a, b = errs
-    assert (a.t, a.reason) == (b.t, b.reason) and 0.01 < a.t < 0.5 and "singular" in a.reason
-    assert a.partial.info["fused_block_samples"] > 0
-    _same_records(a.partial, b.partial, atol=0.0)
+    a = _diverged_with_and_without_blocks(
+        monkeypatch, lambda: _controller(panda, Q0, "panda_hand_tcp", min_singular_value=0.2458), plant,
+        duration=0.5)
+    assert 0.01 < a.t < 0.5 and "singular" in a.reason
 
 
 @needs_native
