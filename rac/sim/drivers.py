@@ -823,7 +823,7 @@ def _block_records(rec: _Recorder, run_block) -> dict | None:
     block cannot write in place."""
     if rec.tau is None or rec.R_d is not None or rec.tau_applied is None:
         return None
-    if rec.theta_true is not None and rec.V_series is None and not np.isnan(rec.signals["V"][0]):
+    if rec.per_sample_V and not np.isnan(rec.signals["V"][0]):
         return None  # V by lyapunov() at each recorded sample
     arrays = {"tau": rec.tau, "tau_applied": rec.tau_applied, **{name: a for name, a in rec._task},
               **{k: a for k, a in rec._rows}}
