@@ -15,7 +15,7 @@ _TAIL = ("Defaults for the arms rac knows (rpr, panda, ur5, kinova): frame, q0, 
 
 
 def add_parser(sub) -> None:
-    from ..experiments.arm import OBJECTIVES, PATHS, PLANTS, TASKS, UPDATES
+    from ..experiments.arm import FRICTION_MODELS, OBJECTIVES, PATHS, PLANTS, TASKS, UPDATES
 
     p = sub.add_parser("simulate", help="the adaptive law on any arm: a path from its start, on a Pinocchio or "
                        "MuJoCo plant, continuous or sampled", description=_TAIL)
@@ -74,7 +74,7 @@ def add_parser(sub) -> None:
     p.add_argument("--damping", type=nonnegative_float, default=0.0, help="plant joint damping, N m s/rad")
     p.add_argument("--friction", type=nonnegative_float, default=0.0,
                    help="plant Coulomb friction, N m (--plant mujoco)")
-    p.add_argument("--friction-model", choices=["frictionloss", "smooth"], default="frictionloss",
+    p.add_argument("--friction-model", choices=FRICTION_MODELS, default="frictionloss",
                    help="how the MuJoCo plant applies it: its frictionloss constraint (default) or "
                         "f tanh(qdot/0.01), what the coulomb column models")
     p.add_argument("--torque-limits", dest="torque_limits", action="store_true",

@@ -128,7 +128,7 @@ def _schema() -> tuple[Key, ...]:
         Key("plant.damping", "damping", "float", "joint viscous damping, N m s/rad", check="nonnegative"),
         Key("plant.friction", "friction", "float", "Coulomb friction, N m (mujoco only)", check="nonnegative"),
         Key("plant.friction_model", "friction_model", "str", "how mujoco applies it: its frictionloss "
-            "constraint or f tanh(qdot/0.01)", choices=("frictionloss", "smooth")),
+            "constraint or f tanh(qdot/0.01)", choices=arm.FRICTION_MODELS),
         Key("plant.torque_limits", "torque_limits", "bool", "saturate tau at the URDF effort limits"),
         Key("plant.torque_rate_limit", "torque_rate_limit", "float", "torque-rate limit, N m/s (sampled loops)",
             optional=True, check="positive"),

@@ -177,9 +177,8 @@ def parse_random(spec: str, what: str = "--random") -> tuple[Random, int]:
                              "(e.g. theta_scale=U(0,1.2)x100)")
     key = _key(name, what)
     if _BY_KEY[key].kind != "float":
-        three = _BY_KEY[key].kind == "floats" and _BY_KEY[key].length == 3
         raise SweepSpecError(f"{what}: {key} is not a number, it cannot be drawn at random"
-                             + (" with U or N (Ball(r) draws its three numbers)" if three else ""))
+                             + (" with U or N (Ball(r) draws its three numbers)" if _three_numbers(key) else ""))
     try:
         a, b = float(m.group(2)), float(m.group(3))
     except ValueError:
@@ -200,8 +199,13 @@ def parse_random(spec: str, what: str = "--random") -> tuple[Random, int]:
     return r, n
 
 
+def _three_numbers(key: str) -> bool:
+    """``key`` takes exactly three numbers (``plant.payload_com``): what ``Ball(r)`` draws."""
+    return _BY_KEY[key].kind == "floats" and _BY_KEY[key].length == 3
+
+
 def _parse_ball(key: str, m: re.Match, what: str) -> tuple[Random, int]:
-    if not (_BY_KEY[key].kind == "floats" and _BY_KEY[key].length == 3):
+    if not _three_numbers(key):
         raise SweepSpecError(f"{what}: Ball(r) draws three numbers; {key} is not a key of three numbers")
     try:
         r = float(m.group(1))

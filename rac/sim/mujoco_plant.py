@@ -77,7 +77,6 @@ INTEGRATORS = ("RK4", "Euler", "implicit", "implicitfast")
 FRICTION_MODELS = ("frictionloss", "smooth")
 
 
-
 def _smooth_coulomb(vadr: np.ndarray, f: np.ndarray, eps: float, identity: bool):
     """MuJoCo's mjcb_passive for a plant with smooth friction: qfrc_passive -= f tanh(q̇/ε) on its dofs.
 
