@@ -1017,6 +1017,16 @@ static int step_finish(C& c, double t, const double* qp, const double* qdp, cons
   return OK;
 }
 
+// The explicit step at (t, q, q̇, θ̂): the input checks, compute() (τ into taup, θ̂̇ into thn) and
+// step_finish (θ̂ + dt θ̂̇ into thn). Core.step, Core.step_advance and Core.run_sampled all take it. A Code.
+template <class C>
+static int step_explicit(C& c, double t, const double* qp, const double* qdp, const double* thp, double dt,
+                         double* taup, double* thn) {
+  int code = step_inputs(c, t, qp, qdp, thp, dt);
+  if (!code) code = c.compute(t, qp, qdp, thp, taup, thn);  // θ̂̇ into thn
+  return code ? code : step_finish(c, t, qp, qdp, thp, dt, taup, thn);  // explicit Euler
+}
+
 NB_MODULE(_core, mod) {
   mod.doc() = "rac's native adaptive-controller step (see rac/_native/_core.cpp)";
   rac_check_pinocchio_version();
@@ -1135,9 +1145,7 @@ NB_MODULE(_core, mod) {
                if (q.len != c.n || qd.len != c.n || th.len != c.p || tau.len != c.n || thn_a.len != c.p) return SHAPE;
                const double *qp = q.data, *qdp = qd.data, *thp = th.data;
                double *taup = tau.data, *thn = thn_a.data;
-               int code = step_inputs(c, t, qp, qdp, thp, dt);
-               if (!code) code = c.compute(t, qp, qdp, thp, taup, thn);  // θ̂̇ into th_new
-               return code ? code : step_finish(c, t, qp, qdp, thp, dt, taup, thn);  // explicit Euler
+               return step_explicit(c, t, qp, qdp, thp, dt, taup, thn);
              });
            })
       .def("step_advance",
@@ -1156,9 +1164,7 @@ NB_MODULE(_core, mod) {
                  return SHAPE;
                const double *qp = q.data, *qdp = qd.data, *thp = th.data;
                double *taup = tau.data, *thn = thn_a.data;
-               int code = step_inputs(c, t, qp, qdp, thp, dt);
-               if (!code) code = c.compute(t, qp, qdp, thp, taup, thn);
-               if (!code) code = step_finish(c, t, qp, qdp, thp, dt, taup, thn);
+               const int code = step_explicit(c, t, qp, qdp, thp, dt, taup, thn);
                if (code == OK || code == EFFORT) pl.advance(t, qp, qdp, taup, fr.data, dt, substeps, qo.data, qdo.data);
                return code;
              });
@@ -1200,9 +1206,7 @@ NB_MODULE(_core, mod) {
                for (; done < count; ++done) {
                  const int k = k0 + done;
                  const double t = times.data[k];
-                 code = step_inputs(c, t, q.data(), qd.data(), th.data(), dt);
-                 if (!code) code = c.compute(t, q.data(), qd.data(), th.data(), tv.data(), thn.data());
-                 if (!code) code = step_finish(c, t, q.data(), qd.data(), th.data(), dt, tv.data(), thn.data());
+                 code = step_explicit(c, t, q.data(), qd.data(), th.data(), dt, tv.data(), thn.data());
                  if (code == EFFORT && effort_ok) code = OK;
                  if (code) break;
                  const int j = j0 + done;
